@@ -1,0 +1,267 @@
+//! The static ceiling solver: how high the machine can climb at a control voltage.
+//!
+//! The absolute ceiling is where the steady thrust of the four rotors (eq. 5 with the motor's
+//! steady speed) equals the weight; the service ceiling is where thrust/weight equals a margin
+//! (1.15 by default). Thrust falls with density and weight falls (slightly) with gravity, so
+//! both are found by bisection on `T(h) - k m g(h)` between the field and the model's top.
+
+use serde::{Deserialize, Serialize};
+
+use crate::airframe::Airframe;
+use crate::atmosphere::{DensityProfile, MAX_ALTITUDE_M};
+use crate::gravity_m_s2;
+
+/// Default thrust/weight margin that defines the service ceiling.
+pub const DEFAULT_SERVICE_MARGIN: f64 = 1.15;
+
+/// A height the machine can reach.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Limit {
+    /// At this geometric altitude above mean sea level, m.
+    Msl(f64),
+    /// Above the top of the atmosphere model ([`MAX_ALTITUDE_M`]), or never for a density that
+    /// does not fall with altitude.
+    AboveModelTop,
+}
+
+impl Limit {
+    /// The altitude, if it is within the model.
+    pub fn msl_m(&self) -> Option<f64> {
+        match self {
+            Self::Msl(h) => Some(*h),
+            Self::AboveModelTop => None,
+        }
+    }
+}
+
+/// The answer of the solver.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Ceiling {
+    /// Thrust does not exceed the weight at the field: the machine cannot take off.
+    CannotLift {
+        /// Thrust/weight at the field.
+        thrust_to_weight: f64,
+    },
+    /// The machine climbs until the absolute ceiling.
+    Reached {
+        /// Where thrust equals weight.
+        absolute: Limit,
+        /// Where thrust/weight equals the margin; `None` when even the field is below the margin.
+        service: Option<Limit>,
+        /// Thrust/weight at the field.
+        thrust_to_weight: f64,
+    },
+}
+
+impl Ceiling {
+    /// Whether the machine can take off.
+    pub fn can_lift(&self) -> bool {
+        matches!(self, Self::Reached { .. })
+    }
+
+    /// The absolute ceiling, if it can lift.
+    pub fn absolute(&self) -> Option<Limit> {
+        match self {
+            Self::CannotLift { .. } => None,
+            Self::Reached { absolute, .. } => Some(*absolute),
+        }
+    }
+
+    /// The service ceiling, if there is one.
+    pub fn service(&self) -> Option<Limit> {
+        match self {
+            Self::CannotLift { .. } => None,
+            Self::Reached { service, .. } => *service,
+        }
+    }
+
+    /// Thrust/weight at the field.
+    pub fn thrust_to_weight(&self) -> f64 {
+        match self {
+            Self::CannotLift { thrust_to_weight }
+            | Self::Reached {
+                thrust_to_weight, ..
+            } => *thrust_to_weight,
+        }
+    }
+}
+
+/// One question to the solver.
+#[derive(Clone, Copy, Debug)]
+pub struct CeilingQuery<'a> {
+    /// The machine.
+    pub airframe: &'a Airframe,
+    /// Mass including payload, kg.
+    pub mass_kg: f64,
+    /// Control voltage held on all four motors, V.
+    pub control_voltage_v: f64,
+    /// Field elevation above mean sea level, m.
+    pub field_elevation_m: f64,
+    /// Density against altitude.
+    pub density: &'a DensityProfile,
+    /// Thrust/weight that defines the service ceiling (> 1).
+    pub service_margin: f64,
+}
+
+impl CeilingQuery<'_> {
+    /// Thrust minus `margin` times the weight at an altitude, N.
+    fn excess_n(&self, altitude_m: f64, margin: f64) -> f64 {
+        let rho = self.density.density_kg_m3(altitude_m);
+        self.airframe.steady_thrust_n(rho, self.control_voltage_v)
+            - margin * self.mass_kg * gravity_m_s2(altitude_m)
+    }
+
+    /// Where the excess for `margin` crosses zero above the field (it is positive at the field).
+    fn crossing(&self, margin: f64) -> Limit {
+        let top = MAX_ALTITUDE_M;
+        if self.excess_n(top, margin) > 0.0 {
+            return Limit::AboveModelTop;
+        }
+        let (mut lo, mut hi) = (self.field_elevation_m, top);
+        // 64 halvings of 20.5 km reach far below a micrometre.
+        for _ in 0..64 {
+            let mid = 0.5 * (lo + hi);
+            if self.excess_n(mid, margin) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        Limit::Msl(0.5 * (lo + hi))
+    }
+
+    /// Solves for the absolute and service ceilings.
+    pub fn solve(&self) -> Ceiling {
+        let rho = self.density.density_kg_m3(self.field_elevation_m);
+        let weight = self.mass_kg * gravity_m_s2(self.field_elevation_m);
+        let thrust_to_weight = self.airframe.steady_thrust_n(rho, self.control_voltage_v) / weight;
+        if !(thrust_to_weight > 1.0) {
+            return Ceiling::CannotLift {
+                thrust_to_weight: if thrust_to_weight.is_finite() {
+                    thrust_to_weight
+                } else {
+                    0.0
+                },
+            };
+        }
+        let service = if thrust_to_weight > self.service_margin {
+            Some(self.crossing(self.service_margin))
+        } else {
+            None
+        };
+        Ceiling::Reached {
+            absolute: self.crossing(1.0),
+            service,
+            thrust_to_weight,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::airframe::{F450_3S, PAPER_LAB};
+    use crate::atmosphere::{Conditions, DensityModel, Isa};
+
+    fn query<'a>(a: &'a Airframe, d: &'a DensityProfile, payload: f64, v: f64) -> CeilingQuery<'a> {
+        CeilingQuery {
+            airframe: a,
+            mass_kg: a.mass_kg + payload,
+            control_voltage_v: v,
+            field_elevation_m: 0.0,
+            density: d,
+            service_margin: DEFAULT_SERVICE_MARGIN,
+        }
+    }
+
+    /// Closed form for the exponential model with constant gravity would be
+    /// `h = H ln(T0 / W)`; with inverse-square gravity check the balance itself.
+    #[test]
+    fn absolute_ceiling_balances_thrust_and_weight() {
+        for model in [
+            DensityModel::Isa,
+            DensityModel::Exponential,
+            DensityModel::Linear,
+        ] {
+            let d = model.profile(Conditions::STANDARD);
+            let q = query(&PAPER_LAB, &d, 1.0, 5.0);
+            let c = q.solve();
+            let h = c
+                .absolute()
+                .and_then(|l| l.msl_m())
+                .expect("reaches a ceiling");
+            let t = PAPER_LAB.steady_thrust_n(d.density_kg_m3(h), 5.0);
+            let w = q.mass_kg * gravity_m_s2(h);
+            assert!((t / w - 1.0).abs() < 1e-9, "{model:?}: {h}");
+            let s = c
+                .service()
+                .and_then(|l| l.msl_m())
+                .expect("service ceiling");
+            assert!(s < h);
+            let t = PAPER_LAB.steady_thrust_n(d.density_kg_m3(s), 5.0);
+            assert!((t / (q.mass_kg * gravity_m_s2(s)) - 1.15).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn isa_ceiling_is_the_density_altitude_of_the_required_density() {
+        // With gravity held at g0 the ceiling is where rho = W / (T at unit density); the
+        // inverse-square gravity moves it up by well under 1 %.
+        let d = DensityModel::Isa.profile(Conditions::STANDARD);
+        let q = query(&F450_3S, &d, 0.5, 11.1);
+        let h = q.solve().absolute().and_then(|l| l.msl_m()).unwrap();
+        let rho_req = q.mass_kg * crate::G0_M_S2 / F450_3S.steady_thrust_n(1.0, 11.1);
+        let h0 = Isa::standard().altitude_for_density(rho_req);
+        assert!(h > h0 && (h - h0) / h0 < 0.01, "{h} vs {h0}");
+    }
+
+    #[test]
+    fn cannot_lift_is_typed_never_nan() {
+        let d = DensityModel::Isa.profile(Conditions::STANDARD);
+        let c = query(&PAPER_LAB, &d, 1.0, 1.0).solve();
+        assert!(!c.can_lift());
+        assert!(c.thrust_to_weight() < 1.0);
+        assert_eq!(c.absolute(), None);
+        let c = query(&PAPER_LAB, &d, 1.0, f64::NAN).solve();
+        assert_eq!(
+            c,
+            Ceiling::CannotLift {
+                thrust_to_weight: 0.0
+            }
+        );
+        let c = query(&PAPER_LAB, &d, 1.0, 0.0).solve();
+        assert!(!c.can_lift());
+    }
+
+    #[test]
+    fn fixed_density_never_tops_out() {
+        let d = DensityModel::Fixed.profile(Conditions::STANDARD);
+        let c = query(&PAPER_LAB, &d, 0.5, 5.0).solve();
+        assert_eq!(c.absolute(), Some(Limit::AboveModelTop));
+    }
+
+    #[test]
+    fn service_ceiling_absent_when_margin_not_met_at_field() {
+        let d = DensityModel::Isa.profile(Conditions::STANDARD);
+        // Find a voltage with 1 < T/W < 1.15 at sea level.
+        let q = query(&PAPER_LAB, &d, 1.0, 5.0 * (1.07f64 / 1.6).sqrt());
+        let c = q.solve();
+        assert!(c.can_lift() && c.thrust_to_weight() < 1.15, "{c:?}");
+        assert_eq!(c.service(), None);
+    }
+
+    #[test]
+    fn hot_day_lowers_the_ceiling_and_the_field_does_not_move_it() {
+        // Hot day: lower density everywhere, lower ceiling.
+        let std = DensityModel::Isa.profile(Conditions::STANDARD);
+        let hot = DensityModel::Isa.profile(Conditions::new(101_325.0, 20.0).unwrap());
+        let a = query(&F450_3S, &std, 1.0, 11.1).solve().absolute().unwrap();
+        let b = query(&F450_3S, &hot, 1.0, 11.1).solve().absolute().unwrap();
+        assert!(b.msl_m().unwrap() < a.msl_m().unwrap());
+        // The absolute ceiling MSL does not depend on where you take off from.
+        let mut q = query(&F450_3S, &std, 1.0, 11.1);
+        q.field_elevation_m = 3_000.0;
+        let c = q.solve().absolute().unwrap().msl_m().unwrap();
+        assert!((c - a.msl_m().unwrap()).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,506 @@
+//! The 6-DOF rigid-body quadcopter of eq. (1)-(4), in the corrected forms of `docs/model.md`,
+//! with motor lag, body drag, altitude-dependent density and gravity, ground contact and an
+//! RK4 integrator.
+//!
+//! Frames: inertial east-north-up with `z` the geometric altitude above mean sea level; body
+//! x forward, y left, z up. Attitude is roll `phi`, pitch `theta`, yaw `psi` (Z-Y-X order).
+
+use serde::{Deserialize, Serialize};
+
+use crate::airframe::Airframe;
+use crate::atmosphere::DensityProfile;
+use crate::gravity_m_s2;
+
+/// The plant's state.
+#[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
+pub struct State {
+    /// Position: east, north, altitude above mean sea level, m.
+    pub position_m: [f64; 3],
+    /// Velocity in the inertial frame, m/s.
+    pub velocity_m_s: [f64; 3],
+    /// Roll, pitch, yaw, rad.
+    pub attitude_rad: [f64; 3],
+    /// Body angular rates p, q, r, rad/s.
+    pub body_rate_rad_s: [f64; 3],
+    /// Rotor speeds, rad/s.
+    pub rotor_speed_rad_s: [f64; 4],
+}
+
+const N_STATE: usize = 16;
+
+impl State {
+    /// At rest on the ground at `elevation_m`, level, rotors stopped.
+    pub fn at_rest(elevation_m: f64) -> Self {
+        Self {
+            position_m: [0.0, 0.0, elevation_m],
+            ..Self::default()
+        }
+    }
+
+    fn to_array(self) -> [f64; N_STATE] {
+        let mut a = [0.0; N_STATE];
+        a[0..3].copy_from_slice(&self.position_m);
+        a[3..6].copy_from_slice(&self.velocity_m_s);
+        a[6..9].copy_from_slice(&self.attitude_rad);
+        a[9..12].copy_from_slice(&self.body_rate_rad_s);
+        a[12..16].copy_from_slice(&self.rotor_speed_rad_s);
+        a
+    }
+
+    fn from_array(a: &[f64; N_STATE]) -> Self {
+        let v3 = |i: usize| [a[i], a[i + 1], a[i + 2]];
+        Self {
+            position_m: v3(0),
+            velocity_m_s: v3(3),
+            attitude_rad: v3(6),
+            body_rate_rad_s: v3(9),
+            rotor_speed_rad_s: [a[12], a[13], a[14], a[15]],
+        }
+    }
+
+    /// The body-to-inertial rotation of this attitude, eq. (1) (corrected, see `docs/model.md`).
+    pub fn rotation(&self) -> Rotation {
+        Rotation::from_euler(self.attitude_rad)
+    }
+}
+
+/// A rotation matrix, row-major: `v_inertial = M v_body`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rotation(pub [[f64; 3]; 3]);
+
+impl Rotation {
+    /// `R = Rz(psi) Ry(theta) Rx(phi)`, eq. (1) with the (2,3) entry corrected to
+    /// `s(psi) s(theta) c(phi) - c(psi) s(phi)`.
+    pub fn from_euler([phi, theta, psi]: [f64; 3]) -> Self {
+        let (sf, cf) = (libm::sin(phi), libm::cos(phi));
+        let (st, ct) = (libm::sin(theta), libm::cos(theta));
+        let (sp, cp) = (libm::sin(psi), libm::cos(psi));
+        Self([
+            [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+            [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
+            [-st, ct * sf, ct * cf],
+        ])
+    }
+
+    /// `M v`: body to inertial.
+    pub fn apply(&self, v: [f64; 3]) -> [f64; 3] {
+        let m = &self.0;
+        [
+            m[0][0] * v[0] + m[0][1] * v[1] + m[0][2] * v[2],
+            m[1][0] * v[0] + m[1][1] * v[1] + m[1][2] * v[2],
+            m[2][0] * v[0] + m[2][1] * v[1] + m[2][2] * v[2],
+        ]
+    }
+
+    /// `M^T v`: inertial to body.
+    pub fn apply_transpose(&self, v: [f64; 3]) -> [f64; 3] {
+        let m = &self.0;
+        [
+            m[0][0] * v[0] + m[1][0] * v[1] + m[2][0] * v[2],
+            m[0][1] * v[0] + m[1][1] * v[1] + m[2][1] * v[2],
+            m[0][2] * v[0] + m[1][2] * v[1] + m[2][2] * v[2],
+        ]
+    }
+}
+
+/// Collective thrust and body torques: the control variables of eq. (2).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Wrench {
+    /// Collective thrust `U_H`, N.
+    pub thrust_n: f64,
+    /// Torques about body x (roll), y (pitch), z (yaw), N m.
+    pub torque_nm: [f64; 3],
+}
+
+/// Eq. (2), corrected: rotor thrusts (and the yaw arm `Q/T`) to collective thrust and torques.
+/// Roll `U_phi = (F2 - F4) L`, pitch `U_theta = (F3 - F1) L`, yaw from the reaction torques
+/// `U_psi = (F1 + F3 - F2 - F4) Q/T` (the paper writes thrusts where torques belong).
+pub fn mix(thrust_n: [f64; 4], arm_length_m: f64, torque_per_thrust_m: f64) -> Wrench {
+    let [f1, f2, f3, f4] = thrust_n;
+    Wrench {
+        thrust_n: f1 + f2 + f3 + f4,
+        torque_nm: [
+            (f2 - f4) * arm_length_m,
+            (f3 - f1) * arm_length_m,
+            (f1 + f3 - f2 - f4) * torque_per_thrust_m,
+        ],
+    }
+}
+
+/// The inverse of [`mix`]: the rotor thrusts that produce a wrench (some may come out negative).
+pub fn unmix(w: &Wrench, arm_length_m: f64, torque_per_thrust_m: f64) -> [f64; 4] {
+    let base = w.thrust_n / 4.0;
+    let roll = w.torque_nm[0] / (2.0 * arm_length_m);
+    let pitch = w.torque_nm[1] / (2.0 * arm_length_m);
+    let yaw = w.torque_nm[2] / (4.0 * torque_per_thrust_m);
+    [
+        base - pitch + yaw,
+        base + roll - yaw,
+        base + pitch + yaw,
+        base - roll - yaw,
+    ]
+}
+
+/// What the air does to the machine besides density: wind, m/s (inertial frame).
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Air {
+    /// Wind velocity, m/s.
+    pub wind_m_s: [f64; 3],
+}
+
+/// The plant: an airframe with its payload in an atmosphere above a field.
+#[derive(Clone, Copy, Debug)]
+pub struct Plant {
+    /// The machine.
+    pub airframe: Airframe,
+    /// Mass including payload, kg.
+    pub mass_kg: f64,
+    /// Density against altitude.
+    pub density: DensityProfile,
+    /// Ground elevation above mean sea level, m.
+    pub ground_msl_m: f64,
+    /// Wind.
+    pub air: Air,
+}
+
+/// What happened during one step.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct StepReport {
+    /// Vertical speed at the moment the machine came down on the ground in this step, m/s
+    /// (positive down), if it did.
+    pub touchdown_speed_m_s: Option<f64>,
+}
+
+/// Euler angle rates from body rates; `cos(theta)` is kept away from zero (the model is for a
+/// multirotor that never flies at 90 degrees of pitch).
+fn euler_rates([phi, theta, _]: [f64; 3], [p, q, r]: [f64; 3]) -> [f64; 3] {
+    let (sf, cf) = (libm::sin(phi), libm::cos(phi));
+    let ct = libm::cos(theta);
+    let ct = if ct.abs() < 1e-6 {
+        1e-6f64.copysign(ct)
+    } else {
+        ct
+    };
+    let tt = libm::sin(theta) / ct;
+    [
+        p + (q * sf + r * cf) * tt,
+        q * cf - r * sf,
+        (q * sf + r * cf) / ct,
+    ]
+}
+
+impl Plant {
+    /// Whether the state rests on (or below) the ground, not climbing.
+    pub fn on_ground(&self, s: &State) -> bool {
+        s.position_m[2] <= self.ground_msl_m + 1e-9 && s.velocity_m_s[2] <= 0.0
+    }
+
+    /// Thrusts of the four rotors in a state, N (eq. 5).
+    pub fn rotor_thrusts_n(&self, s: &State) -> [f64; 4] {
+        let rho = self.density.density_kg_m3(s.position_m[2]);
+        s.rotor_speed_rad_s
+            .map(|w| self.airframe.rotor.thrust_n(rho, w))
+    }
+
+    /// The time derivative of a state under constant control voltages (eq. 3 and 4, corrected).
+    pub fn derivative(&self, s: &State, control_v: &[f64; 4]) -> State {
+        let a = &self.airframe;
+        let z = s.position_m[2];
+        let rho = self.density.density_kg_m3(z);
+        let thrusts = s.rotor_speed_rad_s.map(|w| a.rotor.thrust_n(rho, w));
+        let wrench = mix(thrusts, a.arm_length_m, a.rotor.torque_per_thrust_m());
+        let rot = s.rotation();
+
+        // Translational: m r'' = R [0 0 U_H]^T - m g z + drag (eq. 3 without the spurious
+        // q' x m r' term: the inertial frame has no Coriolis term).
+        let thrust_i = rot.apply([0.0, 0.0, wrench.thrust_n]);
+        let v_air = [
+            s.velocity_m_s[0] - self.air.wind_m_s[0],
+            s.velocity_m_s[1] - self.air.wind_m_s[1],
+            s.velocity_m_s[2] - self.air.wind_m_s[2],
+        ];
+        let vb = rot.apply_transpose(v_air);
+        let drag_b = [0, 1, 2].map(|i| -0.5 * rho * a.drag_area_m2[i] * vb[i].abs() * vb[i]);
+        let drag_i = rot.apply(drag_b);
+        let g = gravity_m_s2(z);
+        let mut accel = [0, 1, 2].map(|i| (thrust_i[i] + drag_i[i]) / self.mass_kg);
+        accel[2] -= g;
+
+        // Rotational: I w' = tau - w x (I w), in body axes.
+        let [p, q, r] = s.body_rate_rad_s;
+        let [ixx, iyy, izz] = a.inertia_kg_m2;
+        let tau = wrench.torque_nm;
+        // w x (I w) = [(izz - iyy) q r, (ixx - izz) r p, (iyy - ixx) p q]
+        let mut ang = [
+            (tau[0] + (iyy - izz) * q * r) / ixx,
+            (tau[1] + (izz - ixx) * r * p) / iyy,
+            (tau[2] + (ixx - iyy) * p * q) / izz,
+        ];
+
+        let mut vel = s.velocity_m_s;
+        let mut att_rates = euler_rates(s.attitude_rad, s.body_rate_rad_s);
+        if self.on_ground(s) && accel[2] <= 0.0 {
+            // Resting on the legs: the ground carries the weight, friction holds it in place.
+            accel = [0.0; 3];
+            vel = [0.0; 3];
+            ang = [0.0; 3];
+            att_rates = [0.0; 3];
+        }
+
+        let motor = &a.motor;
+        State {
+            position_m: vel,
+            velocity_m_s: accel,
+            attitude_rad: att_rates,
+            body_rate_rad_s: ang,
+            rotor_speed_rad_s: [0, 1, 2, 3]
+                .map(|i| motor.acceleration_rad_s2(s.rotor_speed_rad_s[i], control_v[i])),
+        }
+    }
+
+    /// One classical Runge-Kutta step of `dt_s` with the control voltages held, then ground
+    /// contact: a state that ends below the ground is put on it, level and at rest.
+    pub fn step(&self, s: &mut State, control_v: &[f64; 4], dt_s: f64) -> StepReport {
+        let x0 = s.to_array();
+        let k1 = self.derivative(s, control_v).to_array();
+        let k2 = self
+            .derivative(&State::from_array(&axpy(&x0, &k1, dt_s / 2.0)), control_v)
+            .to_array();
+        let k3 = self
+            .derivative(&State::from_array(&axpy(&x0, &k2, dt_s / 2.0)), control_v)
+            .to_array();
+        let k4 = self
+            .derivative(&State::from_array(&axpy(&x0, &k3, dt_s)), control_v)
+            .to_array();
+        let mut x = x0;
+        for i in 0..N_STATE {
+            x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        let was_airborne = s.position_m[2] > self.ground_msl_m + 1e-9;
+        *s = State::from_array(&x);
+        let mut report = StepReport::default();
+        if s.position_m[2] < self.ground_msl_m {
+            if was_airborne {
+                report.touchdown_speed_m_s = Some(-s.velocity_m_s[2]);
+            }
+            s.position_m[2] = self.ground_msl_m;
+            s.velocity_m_s = [0.0; 3];
+            s.body_rate_rad_s = [0.0; 3];
+            s.attitude_rad[0] = 0.0;
+            s.attitude_rad[1] = 0.0;
+        }
+        report
+    }
+
+    /// Specific force the accelerometer feels, in body axes, m/s^2 (at rest: +g up).
+    pub fn specific_force_body(&self, s: &State, control_v: &[f64; 4]) -> [f64; 3] {
+        let d = self.derivative(s, control_v);
+        let g = gravity_m_s2(s.position_m[2]);
+        let a = d.velocity_m_s;
+        s.rotation().apply_transpose([a[0], a[1], a[2] + g])
+    }
+}
+
+fn axpy(x: &[f64; N_STATE], k: &[f64; N_STATE], h: f64) -> [f64; N_STATE] {
+    let mut out = *x;
+    for i in 0..N_STATE {
+        out[i] += h * k[i];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::airframe::{F450_3S, PAPER_LAB};
+    use crate::atmosphere::{Conditions, DensityModel};
+    use crate::G0_M_S2;
+
+    fn plant(model: DensityModel) -> Plant {
+        Plant {
+            airframe: F450_3S,
+            mass_kg: F450_3S.mass_kg,
+            density: model.profile(Conditions::STANDARD),
+            ground_msl_m: 0.0,
+            air: Air::default(),
+        }
+    }
+
+    #[test]
+    fn rotation_is_orthonormal_and_matches_eq4() {
+        let r = Rotation::from_euler([0.3, -0.2, 1.1]);
+        for i in 0..3 {
+            for j in 0..3 {
+                let dot: f64 = (0..3).map(|k| r.0[i][k] * r.0[j][k]).sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-12);
+            }
+        }
+        // Third column times U_H/m is eq. (4)'s x'', y'', z'' + g.
+        let (f, t, p) = (0.3f64, -0.2f64, 1.1f64);
+        let x = p.sin() * f.sin() + p.cos() * t.sin() * f.cos();
+        let y = p.sin() * t.sin() * f.cos() - p.cos() * f.sin();
+        let z = f.cos() * t.cos();
+        assert!((r.0[0][2] - x).abs() < 1e-12);
+        assert!((r.0[1][2] - y).abs() < 1e-12);
+        assert!((r.0[2][2] - z).abs() < 1e-12);
+        let v = [1.0, -2.0, 0.5];
+        let back = r.apply_transpose(r.apply(v));
+        for i in 0..3 {
+            assert!((back[i] - v[i]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn mixer_and_inverse_agree() {
+        let f = [3.0, 2.5, 2.0, 4.0];
+        let w = mix(f, 0.25, 0.02);
+        let back = unmix(&w, 0.25, 0.02);
+        for i in 0..4 {
+            assert!((back[i] - f[i]).abs() < 1e-12);
+        }
+        // Rotor 2 (+y) harder rolls positive about x; rotor 3 (-x) harder pitches positive.
+        assert!(mix([1.0, 2.0, 1.0, 1.0], 0.2, 0.02).torque_nm[0] > 0.0);
+        assert!(mix([1.0, 1.0, 2.0, 1.0], 0.2, 0.02).torque_nm[1] > 0.0);
+    }
+
+    #[test]
+    fn rests_on_the_ground_until_thrust_exceeds_weight() {
+        let p = plant(DensityModel::Isa);
+        let mut s = State::at_rest(0.0);
+        // Rotors at a speed just below hover.
+        let hover_v = hover_voltage(&p, 0.0);
+        for _ in 0..2000 {
+            p.step(&mut s, &[0.98 * hover_v; 4], 1e-3);
+        }
+        assert_eq!(s.position_m[2], 0.0);
+        assert_eq!(s.velocity_m_s, [0.0; 3]);
+        for _ in 0..2000 {
+            p.step(&mut s, &[1.05 * hover_v; 4], 1e-3);
+        }
+        assert!(s.position_m[2] > 0.1, "{:?}", s.position_m);
+    }
+
+    fn hover_voltage(p: &Plant, z: f64) -> f64 {
+        let rho = p.density.density_kg_m3(z);
+        let w = p
+            .airframe
+            .rotor
+            .speed_for_thrust(rho, p.mass_kg * gravity_m_s2(z) / 4.0);
+        w / p.airframe.motor.speed_per_volt
+    }
+
+    /// Free fall from rest in vacuum-like conditions (no drag, no thrust): z = z0 - g t^2 / 2.
+    #[test]
+    fn free_fall_matches_closed_form() {
+        let mut p = plant(DensityModel::Fixed);
+        p.airframe.drag_area_m2 = [0.0; 3];
+        let mut s = State::at_rest(1_000.0);
+        s.position_m[2] = 1_000.0;
+        p.ground_msl_m = 0.0;
+        let dt = 1e-3;
+        for _ in 0..2000 {
+            p.step(&mut s, &[0.0; 4], dt);
+        }
+        // g varies by 0.03 % over 1 km; use the local value.
+        let g = gravity_m_s2(1_000.0);
+        let expected = 1_000.0 - 0.5 * g * 4.0;
+        assert!(
+            (s.position_m[2] - expected).abs() < 2e-3,
+            "{}",
+            s.position_m[2]
+        );
+    }
+
+    /// At hover thrust in still air the machine stays put (equilibrium), and energy is conserved
+    /// in a drag-free torque-free spin (the gyroscopic term does no work).
+    #[test]
+    fn hover_is_an_equilibrium() {
+        let p = plant(DensityModel::Isa);
+        let v = hover_voltage(&p, 100.0);
+        let mut s = State::at_rest(100.0);
+        s.position_m[2] = 100.0;
+        s.rotor_speed_rad_s = [v * p.airframe.motor.speed_per_volt; 4];
+        for _ in 0..5000 {
+            p.step(&mut s, &[v; 4], 1e-3);
+        }
+        assert!(
+            (s.position_m[2] - 100.0).abs() < 1e-6,
+            "{}",
+            s.position_m[2]
+        );
+    }
+
+    #[test]
+    fn torque_free_rotation_conserves_kinetic_energy() {
+        let mut p = plant(DensityModel::Fixed);
+        p.airframe.inertia_kg_m2 = [0.01, 0.02, 0.03];
+        let mut s = State::at_rest(500.0);
+        s.position_m[2] = 500.0;
+        s.body_rate_rad_s = [0.5, 0.1, -0.3];
+        let energy = |s: &State| {
+            let i = p.airframe.inertia_kg_m2;
+            let w = s.body_rate_rad_s;
+            0.5 * (i[0] * w[0] * w[0] + i[1] * w[1] * w[1] + i[2] * w[2] * w[2])
+        };
+        // Angular momentum in the inertial frame, R I w, is constant.
+        let momentum = |s: &State| {
+            let i = p.airframe.inertia_kg_m2;
+            let w = s.body_rate_rad_s;
+            s.rotation().apply([i[0] * w[0], i[1] * w[1], i[2] * w[2]])
+        };
+        let (e0, l0) = (energy(&s), momentum(&s));
+        for _ in 0..1000 {
+            p.step(&mut s, &[0.0; 4], 1e-3);
+        }
+        assert!((energy(&s) - e0).abs() / e0 < 1e-9);
+        let l1 = momentum(&s);
+        for k in 0..3 {
+            assert!((l1[k] - l0[k]).abs() < 1e-8, "{l0:?} -> {l1:?}");
+        }
+        // The rates changed (the gyroscopic term is there).
+        assert!((s.body_rate_rad_s[0] - 0.5).abs() > 1e-4);
+    }
+
+    /// Held at full command the machine climbs to where thrust equals weight and oscillates
+    /// about it (the density gradient is the spring, drag the weak damper): the mean altitude
+    /// of the late oscillation is the static solver's ceiling.
+    #[test]
+    fn full_throttle_climb_settles_about_the_static_ceiling() {
+        let mut p = plant(DensityModel::Isa);
+        p.airframe = PAPER_LAB;
+        p.mass_kg = PAPER_LAB.mass_kg + 1.0;
+        let mut s = State::at_rest(0.0);
+        let v = [5.0; 4];
+        let dt = 0.01;
+        let (mut sum, mut n, mut peak) = (0.0, 0.0, 0.0f64);
+        for k in 0..300_000 {
+            p.step(&mut s, &v, dt);
+            peak = peak.max(s.position_m[2]);
+            if k >= 200_000 {
+                sum += s.position_m[2];
+                n += 1.0;
+            }
+        }
+        let mean = sum / n;
+        let q = crate::ceiling::CeilingQuery {
+            airframe: &p.airframe,
+            mass_kg: p.mass_kg,
+            control_voltage_v: 5.0,
+            field_elevation_m: 0.0,
+            density: &p.density,
+            service_margin: 1.15,
+        };
+        let h = q.solve().absolute().and_then(|l| l.msl_m()).unwrap();
+        assert!((mean - h).abs() / h < 5e-3, "mean {mean} vs static {h}");
+        assert!(peak > h, "the climb overshoots: peak {peak}, ceiling {h}");
+    }
+
+    #[test]
+    fn accelerometer_reads_one_g_up_at_rest() {
+        let p = plant(DensityModel::Isa);
+        let s = State::at_rest(0.0);
+        let f = p.specific_force_body(&s, &[0.0; 4]);
+        assert!((f[2] - G0_M_S2).abs() < 1e-12 && f[0] == 0.0 && f[1] == 0.0);
+    }
+}

@@ -1,0 +1,40 @@
+//! Types and physics shared by the aloft firmware and the host simulator.
+//!
+//! Everything here is `no_std`, allocation-free and free of `unsafe`, so the same code runs in the
+//! flight controller (Cortex-M4F) and in the host plant. Heights are geometric metres above mean sea
+//! level unless a name says otherwise (`_agl`, `_gp` for geopotential).
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod airframe;
+pub mod atmosphere;
+pub mod ceiling;
+pub mod dynamics;
+pub mod protocol;
+pub mod rotor;
+
+/// Standard gravity, m/s^2 (ICAO / ISO 80000).
+pub const G0_M_S2: f64 = 9.806_65;
+
+/// Radius of the Earth used for geopotential heights in the ISA, m (ICAO Doc 7488).
+pub const EARTH_RADIUS_M: f64 = 6_356_766.0;
+
+/// Gravity at a geometric altitude above mean sea level (inverse-square law), m/s^2.
+pub fn gravity_m_s2(altitude_msl_m: f64) -> f64 {
+    let k = EARTH_RADIUS_M / (EARTH_RADIUS_M + altitude_msl_m);
+    G0_M_S2 * k * k
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gravity_falls_with_inverse_square() {
+        assert_eq!(gravity_m_s2(0.0), G0_M_S2);
+        // 10 km up: (6356.766 / 6366.766)^2 = 0.996862
+        let g = gravity_m_s2(10_000.0);
+        assert!((g / G0_M_S2 - 0.996_862).abs() < 1e-6, "{g}");
+    }
+}

@@ -1,0 +1,598 @@
+//! The wire protocol between the host and the flight controller (see `docs/wire-format.md`).
+//!
+//! A frame is `COBS(version || postcard(message) || crc32(version || postcard(message))) || 0x00`.
+//! The CRC is CRC-32/ISO-HDLC (the zlib and Ethernet CRC), little-endian. Decoding is total:
+//! every byte sequence gives a message or a [`WireError`], and [`StreamDecoder`] resynchronizes
+//! on the next `0x00` after garbage or an overlong frame.
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+/// Protocol version carried in every frame; a frame of another version is refused.
+pub const PROTOCOL_VERSION: u8 = 1;
+/// Largest postcard body of any message, bytes.
+pub const MAX_BODY_LEN: usize = 64;
+/// Largest unencoded frame: version, body, CRC.
+pub const MAX_RAW_LEN: usize = 1 + MAX_BODY_LEN + 4;
+/// Largest encoded frame on the wire, including the delimiter.
+pub const MAX_FRAME_LEN: usize = MAX_RAW_LEN + MAX_RAW_LEN / 254 + 2;
+
+const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+
+/// Why bytes were not a message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum WireError {
+    /// The output buffer cannot hold the frame.
+    BufferTooSmall,
+    /// The message does not fit in [`MAX_BODY_LEN`] bytes.
+    MessageTooLong,
+    /// The COBS encoding is broken.
+    Cobs,
+    /// Fewer bytes than a version, an empty body and a CRC.
+    TooShort,
+    /// The CRC does not match the bytes.
+    Crc,
+    /// The frame is of another protocol version.
+    Version(u8),
+    /// The body is not a valid message.
+    Body,
+    /// The body has bytes after the message.
+    TrailingBytes,
+    /// More bytes arrived before a delimiter than any frame can have; they were dropped.
+    Overflow,
+}
+
+impl core::fmt::Display for WireError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            Self::BufferTooSmall => write!(f, "output buffer too small for the frame"),
+            Self::MessageTooLong => write!(f, "message longer than {MAX_BODY_LEN} bytes"),
+            Self::Cobs => write!(f, "broken COBS encoding"),
+            Self::TooShort => write!(f, "frame too short"),
+            Self::Crc => write!(f, "CRC mismatch"),
+            Self::Version(v) => write!(f, "protocol version {v}, expected {PROTOCOL_VERSION}"),
+            Self::Body => write!(f, "body is not a valid message"),
+            Self::TrailingBytes => write!(f, "trailing bytes after the message"),
+            Self::Overflow => write!(f, "frame longer than {MAX_FRAME_LEN} bytes"),
+        }
+    }
+}
+
+/// Sensor readings of one control period, host to flight controller.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct SensorFrame {
+    /// Time of the readings since boot, microseconds.
+    pub time_us: u64,
+    /// Barometric static pressure, Pa.
+    pub baro_pressure_pa: f32,
+    /// Barometer (air) temperature, K.
+    pub baro_temperature_k: f32,
+    /// Accelerometer specific force in body axes, m/s^2 (+9.8 up at rest).
+    pub accel_m_s2: [f32; 3],
+    /// Gyro rates about body axes, rad/s.
+    pub gyro_rad_s: [f32; 3],
+    /// Battery voltage, V.
+    pub battery_v: f32,
+}
+
+/// A flight-controller parameter that commands can set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ParamId {
+    /// Mass without payload, kg.
+    MassKg,
+    /// Payload mass, kg.
+    PayloadKg,
+    /// Thrust of one rotor at full command per unit density, N per kg/m^3.
+    ThrustGain,
+    /// Arm length, m.
+    ArmLengthM,
+    /// Moment of inertia about body x, kg m^2.
+    InertiaXx,
+    /// Moment of inertia about body y, kg m^2.
+    InertiaYy,
+    /// Moment of inertia about body z, kg m^2.
+    InertiaZz,
+    /// Rotor torque per unit thrust, m.
+    YawArmM,
+    /// Motor time constant, s.
+    MotorTimeConstantS,
+    /// Thrust/weight that defines the service ceiling.
+    ServiceMargin,
+    /// Sea-level pressure for the altimeter, Pa.
+    QnhPa,
+    /// Largest climb rate, m/s.
+    MaxClimbRate,
+    /// Largest descent rate, m/s.
+    MaxDescentRate,
+    /// Battery voltage at which full command gives the rated thrust, V.
+    BatteryNominalV,
+}
+
+/// A command, host to flight controller.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Command {
+    /// Arm the motors (on the ground, disarmed).
+    Arm,
+    /// Take off and climb to an altitude above the take-off point, m.
+    TakeOff {
+        /// Target altitude above the take-off point, m.
+        altitude_agl_m: f32,
+    },
+    /// Change the altitude setpoint in flight, m above the take-off point.
+    SetAltitude {
+        /// New target altitude above the take-off point, m.
+        altitude_agl_m: f32,
+    },
+    /// Descend and land where it is.
+    Land,
+    /// Stop the motors (only on the ground).
+    Disarm,
+    /// Set a parameter.
+    SetParam {
+        /// Which parameter.
+        param: ParamId,
+        /// Its new value.
+        value: f32,
+    },
+}
+
+/// A command with a sequence number that its reply echoes.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct CommandFrame {
+    /// Chosen by the host; echoed in the reply.
+    pub seq: u16,
+    /// The command.
+    pub command: Command,
+}
+
+/// Everything the host sends.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum HostMessage {
+    /// Sensor readings; answered by an [`ActuatorFrame`].
+    Sensor(SensorFrame),
+    /// A command; answered by a [`CommandReply`].
+    Command(CommandFrame),
+}
+
+/// The flight controller's mode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FlightMode {
+    /// Motors off.
+    Disarmed,
+    /// Armed on the ground, motors idling, ceiling estimated.
+    Preflight,
+    /// Climbing to the take-off altitude.
+    Takeoff,
+    /// Holding the altitude setpoint.
+    Hold,
+    /// Descending to land.
+    Land,
+    /// A failsafe is flying the machine.
+    Failsafe,
+}
+
+impl FlightMode {
+    /// Lower-case name for logs and tables.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Disarmed => "disarmed",
+            Self::Preflight => "preflight",
+            Self::Takeoff => "takeoff",
+            Self::Hold => "hold",
+            Self::Land => "land",
+            Self::Failsafe => "failsafe",
+        }
+    }
+}
+
+/// Status flags of an [`ActuatorFrame`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct Status(pub u16);
+
+impl Status {
+    /// `ceiling_msl_m` holds an estimate.
+    pub const CEILING_VALID: u16 = 1 << 0;
+    /// The machine cannot lift its weight here.
+    pub const CANNOT_LIFT: u16 = 1 << 1;
+    /// The ceiling is above the atmosphere model's top; `ceiling_msl_m` is that top.
+    pub const CEILING_ABOVE_MODEL: u16 = 1 << 2;
+    /// The altitude setpoint was clamped below the service ceiling.
+    pub const SETPOINT_CLAMPED: u16 = 1 << 3;
+    /// The collective thrust hit its limit.
+    pub const THRUST_SATURATED: u16 = 1 << 4;
+    /// On the ground (touchdown detected or not yet taken off).
+    pub const ON_GROUND: u16 = 1 << 5;
+    /// Sensor data was refused as implausible.
+    pub const SENSOR_REJECTED: u16 = 1 << 6;
+    /// The link timed out.
+    pub const LINK_LOST: u16 = 1 << 7;
+    /// The barometer is judged failed.
+    pub const BARO_FAULT: u16 = 1 << 8;
+    /// The battery is critically low.
+    pub const BATTERY_CRITICAL: u16 = 1 << 9;
+
+    /// Whether every bit of `flag` is set.
+    pub fn has(&self, flag: u16) -> bool {
+        self.0 & flag == flag
+    }
+
+    /// Sets or clears `flag`.
+    pub fn set(&mut self, flag: u16, on: bool) {
+        if on {
+            self.0 |= flag;
+        } else {
+            self.0 &= !flag;
+        }
+    }
+}
+
+/// The flight controller's answer to a sensor frame.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct ActuatorFrame {
+    /// `time_us` of the sensor frame this answers.
+    pub time_us: u64,
+    /// Motor commands, 0 (off) to 1 (full control voltage), rotors 1 to 4.
+    pub motor: [f32; 4],
+    /// Flight mode after this step.
+    pub mode: FlightMode,
+    /// Estimated altitude above mean sea level, m.
+    pub altitude_msl_m: f32,
+    /// Estimated climb rate, m/s.
+    pub climb_rate_m_s: f32,
+    /// Latest ceiling estimate above mean sea level, m (see the status flags).
+    pub ceiling_msl_m: f32,
+    /// Status flags.
+    pub status: Status,
+}
+
+/// Why a command was refused; the state is unchanged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+#[non_exhaustive]
+pub enum RejectReason {
+    /// The command needs the machine armed.
+    NotArmed,
+    /// The command needs the machine disarmed.
+    NotDisarmed,
+    /// The command needs the machine in flight.
+    NotFlying,
+    /// The command needs the machine on the ground.
+    NotOnGround,
+    /// The machine cannot lift its weight here.
+    CannotLift,
+    /// A value is out of its allowed range.
+    OutOfRange,
+    /// No valid sensor data yet.
+    SensorsNotReady,
+    /// A failsafe is active.
+    FailsafeActive,
+    /// The battery is too low.
+    BatteryLow,
+}
+
+/// Accepted or refused.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum Outcome {
+    /// Done.
+    Accepted,
+    /// Refused, with the reason.
+    Rejected(RejectReason),
+}
+
+/// The answer to a command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub struct CommandReply {
+    /// The command's sequence number.
+    pub seq: u16,
+    /// What became of it.
+    pub outcome: Outcome,
+}
+
+/// Everything the flight controller sends.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum FirmwareMessage {
+    /// Answer to a sensor frame.
+    Actuator(ActuatorFrame),
+    /// Answer to a command.
+    Reply(CommandReply),
+}
+
+/// Encodes a message as one frame, delimiter included, into `out`; returns its length.
+pub fn encode<T: Serialize>(message: &T, out: &mut [u8]) -> Result<usize, WireError> {
+    let mut raw = [0u8; MAX_RAW_LEN];
+    raw[0] = PROTOCOL_VERSION;
+    let body_len = postcard::to_slice(message, &mut raw[1..1 + MAX_BODY_LEN])
+        .map_err(|_| WireError::MessageTooLong)?
+        .len();
+    let crc = CRC.checksum(&raw[..1 + body_len]);
+    raw[1 + body_len..5 + body_len].copy_from_slice(&crc.to_le_bytes());
+    let raw = &raw[..5 + body_len];
+    if out.len() < cobs::max_encoding_length(raw.len()) + 1 {
+        return Err(WireError::BufferTooSmall);
+    }
+    let n = cobs::try_encode(raw, out).map_err(|_| WireError::BufferTooSmall)?;
+    out[n] = 0;
+    Ok(n + 1)
+}
+
+/// Decodes one frame given without its delimiter.
+pub fn decode<T: DeserializeOwned>(frame: &[u8]) -> Result<T, WireError> {
+    let mut raw = [0u8; MAX_RAW_LEN];
+    if frame.len() > MAX_FRAME_LEN - 1 {
+        return Err(WireError::Overflow);
+    }
+    let n = cobs::decode(frame, &mut raw).map_err(|_| WireError::Cobs)?;
+    // cobs::decode stops at an embedded zero; a valid frame has none.
+    if frame.contains(&0) {
+        return Err(WireError::Cobs);
+    }
+    if n < 6 {
+        return Err(WireError::TooShort);
+    }
+    let (data, crc) = raw[..n].split_at(n - 4);
+    let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+    if CRC.checksum(data) != crc {
+        return Err(WireError::Crc);
+    }
+    if data[0] != PROTOCOL_VERSION {
+        return Err(WireError::Version(data[0]));
+    }
+    let (message, rest) = postcard::take_from_bytes(&data[1..]).map_err(|_| WireError::Body)?;
+    if !rest.is_empty() {
+        return Err(WireError::TrailingBytes);
+    }
+    Ok(message)
+}
+
+/// Splits a byte stream into frames and decodes them, without allocating.
+///
+/// Bytes accumulate until a `0x00`; an empty frame (two delimiters in a row) is skipped
+/// silently, anything else yields a message or an error. A frame longer than
+/// [`MAX_FRAME_LEN`] is dropped and reported once, at its delimiter.
+#[derive(Debug, Default)]
+pub struct StreamDecoder {
+    buf: heapless::Vec<u8, MAX_FRAME_LEN>,
+    overflowed: bool,
+}
+
+impl StreamDecoder {
+    /// An empty decoder.
+    pub const fn new() -> Self {
+        Self {
+            buf: heapless::Vec::new(),
+            overflowed: false,
+        }
+    }
+
+    /// Feeds one byte; at a delimiter, returns the frame's message or error.
+    pub fn push<T: DeserializeOwned>(&mut self, byte: u8) -> Option<Result<T, WireError>> {
+        if byte == 0 {
+            let result = if self.overflowed {
+                Some(Err(WireError::Overflow))
+            } else if self.buf.is_empty() {
+                None
+            } else {
+                Some(decode(&self.buf))
+            };
+            self.buf.clear();
+            self.overflowed = false;
+            return result;
+        }
+        if !self.overflowed && self.buf.push(byte).is_err() {
+            self.overflowed = true;
+            self.buf.clear();
+        }
+        None
+    }
+
+    /// Bytes waiting for a delimiter.
+    pub fn pending(&self) -> usize {
+        self.buf.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    extern crate std;
+    use std::vec::Vec;
+
+    fn sensor() -> SensorFrame {
+        SensorFrame {
+            time_us: 1_000,
+            baro_pressure_pa: 101_325.0,
+            baro_temperature_k: 288.15,
+            accel_m_s2: [0.0, 0.0, 9.806_65],
+            gyro_rad_s: [0.0, 0.0, 0.0],
+            battery_v: 11.1,
+        }
+    }
+
+    fn actuator() -> ActuatorFrame {
+        ActuatorFrame {
+            time_us: 1_000,
+            motor: [0.5, 0.5, 0.5, 0.5],
+            mode: FlightMode::Hold,
+            altitude_msl_m: 10.0,
+            climb_rate_m_s: 0.0,
+            ceiling_msl_m: 4_500.0,
+            status: Status(Status::CEILING_VALID),
+        }
+    }
+
+    fn all_messages() -> Vec<(HostMessage, FirmwareMessage)> {
+        let commands = [
+            Command::Arm,
+            Command::TakeOff {
+                altitude_agl_m: 10.0,
+            },
+            Command::SetAltitude {
+                altitude_agl_m: 25.5,
+            },
+            Command::Land,
+            Command::Disarm,
+            Command::SetParam {
+                param: ParamId::PayloadKg,
+                value: 0.75,
+            },
+        ];
+        let mut v = Vec::new();
+        v.push((
+            HostMessage::Sensor(sensor()),
+            FirmwareMessage::Actuator(actuator()),
+        ));
+        for (i, c) in commands.into_iter().enumerate() {
+            v.push((
+                HostMessage::Command(CommandFrame {
+                    seq: i as u16,
+                    command: c,
+                }),
+                FirmwareMessage::Reply(CommandReply {
+                    seq: i as u16,
+                    outcome: Outcome::Rejected(RejectReason::OutOfRange),
+                }),
+            ));
+        }
+        v
+    }
+
+    fn frame_of<T: Serialize>(m: &T) -> Vec<u8> {
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let n = encode(m, &mut out).unwrap();
+        out[..n].to_vec()
+    }
+
+    #[test]
+    fn every_message_round_trips_and_fits() {
+        for (h, f) in all_messages() {
+            let bytes = frame_of(&h);
+            assert!(bytes.len() <= MAX_FRAME_LEN);
+            assert_eq!(*bytes.last().unwrap(), 0);
+            assert!(!bytes[..bytes.len() - 1].contains(&0));
+            assert_eq!(decode::<HostMessage>(&bytes[..bytes.len() - 1]), Ok(h));
+            let bytes = frame_of(&f);
+            assert_eq!(decode::<FirmwareMessage>(&bytes[..bytes.len() - 1]), Ok(f));
+        }
+    }
+
+    /// Golden bytes: these pin the wire format of `docs/wire-format.md`. A change here is a
+    /// protocol change and needs a new `PROTOCOL_VERSION`.
+    #[test]
+    fn golden_bytes() {
+        let arm = frame_of(&HostMessage::Command(CommandFrame {
+            seq: 7,
+            command: Command::Arm,
+        }));
+        assert_eq!(arm, GOLDEN_ARM);
+        let sensor = frame_of(&HostMessage::Sensor(sensor()));
+        assert_eq!(sensor, GOLDEN_SENSOR);
+        let reply = frame_of(&FirmwareMessage::Reply(CommandReply {
+            seq: 300,
+            outcome: Outcome::Rejected(RejectReason::CannotLift),
+        }));
+        assert_eq!(reply, GOLDEN_REPLY);
+    }
+
+    const GOLDEN_ARM: &[u8] = &[4, 1, 1, 7, 5, 137, 68, 123, 215, 0];
+    const GOLDEN_SENSOR: &[u8] = &[
+        2, 1, 11, 232, 7, 128, 230, 197, 71, 51, 19, 144, 67, 1, 1, 1, 1, 1, 1, 1, 5, 10, 232, 28,
+        65, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 9, 154, 153, 49, 65, 22, 23, 157, 7, 0,
+    ];
+    const GOLDEN_REPLY: &[u8] = &[11, 1, 1, 172, 2, 1, 4, 61, 220, 177, 93, 0];
+
+    #[test]
+    fn corruption_is_detected() {
+        let good = frame_of(&HostMessage::Sensor(sensor()));
+        let body = &good[..good.len() - 1];
+        // Every single-bit flip of every byte is refused (CRC-32 detects all of them).
+        for i in 0..body.len() {
+            for bit in 0..8 {
+                let mut b = body.to_vec();
+                b[i] ^= 1 << bit;
+                assert!(decode::<HostMessage>(&b).is_err(), "byte {i} bit {bit}");
+            }
+        }
+        // Every truncation is refused.
+        for n in 0..body.len() {
+            assert!(decode::<HostMessage>(&body[..n]).is_err(), "length {n}");
+        }
+    }
+
+    #[test]
+    fn wrong_version_is_named() {
+        let mut raw = [0u8; 16];
+        raw[0] = 9;
+        let body = postcard::to_slice(
+            &HostMessage::Command(CommandFrame {
+                seq: 1,
+                command: Command::Land,
+            }),
+            &mut raw[1..12],
+        )
+        .unwrap()
+        .len();
+        let crc = CRC.checksum(&raw[..1 + body]);
+        raw[1 + body..5 + body].copy_from_slice(&crc.to_le_bytes());
+        let mut enc = [0u8; 32];
+        let n = cobs::encode(&raw[..5 + body], &mut enc);
+        assert_eq!(decode::<HostMessage>(&enc[..n]), Err(WireError::Version(9)));
+    }
+
+    #[test]
+    fn stream_decoder_resynchronizes_after_garbage() {
+        let mut stream = Vec::new();
+        stream.extend_from_slice(&[0x13, 0x37, 0xff, 0x00]); // garbage then a delimiter
+        stream.extend(frame_of(&HostMessage::Sensor(sensor())));
+        stream.extend(std::iter::repeat_n(0x55, 500)); // an overlong run
+        stream.push(0);
+        stream.push(0); // an empty frame
+        stream.extend(frame_of(&HostMessage::Command(CommandFrame {
+            seq: 3,
+            command: Command::Land,
+        })));
+        let mut d = StreamDecoder::new();
+        let out: Vec<Result<HostMessage, WireError>> =
+            stream.iter().filter_map(|b| d.push(*b)).collect();
+        assert_eq!(out.len(), 4, "{out:?}");
+        assert!(out[0].is_err());
+        assert_eq!(out[1], Ok(HostMessage::Sensor(sensor())));
+        assert_eq!(out[2], Err(WireError::Overflow));
+        assert!(matches!(
+            out[3],
+            Ok(HostMessage::Command(CommandFrame { seq: 3, .. }))
+        ));
+        assert_eq!(d.pending(), 0);
+    }
+
+    #[test]
+    fn encode_refuses_a_small_buffer() {
+        let mut out = [0u8; 8];
+        assert_eq!(
+            encode(&HostMessage::Sensor(sensor()), &mut out),
+            Err(WireError::BufferTooSmall)
+        );
+    }
+
+    #[test]
+    fn status_flags() {
+        let mut s = Status::default();
+        s.set(Status::LINK_LOST, true);
+        assert!(s.has(Status::LINK_LOST) && !s.has(Status::BARO_FAULT));
+        s.set(Status::LINK_LOST, false);
+        assert_eq!(s, Status(0));
+    }
+}
