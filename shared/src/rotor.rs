@@ -63,7 +63,7 @@ pub struct Motor {
 impl Motor {
     /// Steady speed for a control voltage (clipped to `0..=max_voltage_v`), rad/s.
     pub fn steady_speed_rad_s(&self, voltage_v: f64) -> f64 {
-        self.speed_per_volt * voltage_v.clamp(0.0, self.max_voltage_v)
+        self.speed_per_volt * voltage_v.max(0.0).min(self.max_voltage_v)
     }
 
     /// Rate of change of the speed under a control voltage, rad/s^2 (the first-order lag).

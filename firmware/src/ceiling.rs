@@ -1,0 +1,258 @@
+//! The onboard ceiling estimator: before take-off, from the field's barometric pressure and air
+//! temperature, the configured mass and the thrust model, how high the machine can climb.
+//!
+//! The day's atmosphere is inferred from the field reading and the altimeter setting (QNH):
+//! with the ISA lapse rate, `T_sl = T_field (QNH / p_field)^(1/n)` gives the temperature
+//! deviation and the field's true altitude; the ceiling is then where the density has fallen
+//! to `m g / (4 k)` (thrust `T = rho k` per rotor at full command, eq. 5), read from the
+//! atmosphere table without transcendental functions.
+
+use aloft_shared::atmosphere::{
+    AtmosphereTable, Conditions, ISA_DEV_RANGE_K, LAPSE_K_M, R_AIR_J_KG_K, T0_K,
+};
+
+use crate::math::{clamp, sqrt};
+use crate::params::Params;
+
+/// Exponent `g0 / (R L)` of the troposphere's pressure law.
+const N_TROPO: f32 = (aloft_shared::G0_M_S2 / (R_AIR_J_KG_K * LAPSE_K_M)) as f32;
+
+/// The estimate.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum CeilingEstimate {
+    /// No estimate yet (no valid field reading).
+    Unknown,
+    /// Full thrust does not exceed the weight at the field.
+    CannotLift {
+        /// Thrust/weight at the field.
+        thrust_to_weight: f32,
+    },
+    /// The machine can climb.
+    Reached {
+        /// Absolute ceiling above mean sea level, m (the model's top if `above_model`).
+        absolute_msl_m: f32,
+        /// Service ceiling above mean sea level, m; `None` when the margin is not met at the field.
+        service_msl_m: Option<f32>,
+        /// The absolute ceiling is above the atmosphere model's top (20 km).
+        above_model: bool,
+        /// Thrust/weight at the field.
+        thrust_to_weight: f32,
+    },
+}
+
+/// The field as the estimator inferred it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Field {
+    /// Field elevation above mean sea level, m (true, temperature-corrected).
+    pub elevation_m: f32,
+    /// Inferred ISA temperature deviation, K.
+    pub isa_dev_k: f32,
+    /// Air density at the field, kg/m^3.
+    pub density_kg_m3: f32,
+    /// Collective command that hovers at the field (0 to 1; above 1 cannot lift).
+    pub hover_command: f32,
+}
+
+/// The estimator: the day's atmosphere table and the latest estimate.
+#[derive(Clone, Debug)]
+pub struct CeilingEstimator {
+    table: AtmosphereTable,
+    /// Latest estimate.
+    pub estimate: CeilingEstimate,
+    /// The field of the latest estimate.
+    pub field: Option<Field>,
+}
+
+impl Default for CeilingEstimator {
+    fn default() -> Self {
+        Self {
+            table: AtmosphereTable::new(Conditions::STANDARD),
+            estimate: CeilingEstimate::Unknown,
+            field: None,
+        }
+    }
+}
+
+/// Gravity at an altitude in `f32`, m/s^2.
+fn gravity(altitude_m: f32) -> f32 {
+    aloft_shared::gravity_m_s2(f64::from(altitude_m)) as f32
+}
+
+impl CeilingEstimator {
+    /// Infers the day's atmosphere from a field reading and recomputes the estimate. This
+    /// rebuilds the atmosphere table (85 exact evaluations): call it on the ground, not per step.
+    pub fn preflight(
+        &mut self,
+        params: &Params,
+        pressure_pa: f32,
+        temperature_k: f32,
+    ) -> CeilingEstimate {
+        if !(pressure_pa > 1_000.0
+            && pressure_pa < 120_000.0
+            && temperature_k > 150.0
+            && temperature_k < 350.0)
+        {
+            self.estimate = CeilingEstimate::Unknown;
+            self.field = None;
+            return self.estimate;
+        }
+        // Sea-level temperature of a standard-lapse atmosphere through (p, T) with this QNH.
+        let t_sl = temperature_k * libm::powf(params.qnh_pa / pressure_pa, 1.0 / N_TROPO);
+        let isa_dev = clamp(
+            t_sl - T0_K as f32,
+            ISA_DEV_RANGE_K.0 as f32,
+            ISA_DEV_RANGE_K.1 as f32,
+        );
+        let qnh = clamp(params.qnh_pa, 85_000.0, 110_000.0);
+        let conditions = Conditions {
+            qnh_pa: f64::from(qnh),
+            isa_dev_k: f64::from(isa_dev),
+        };
+        if self.table.conditions() != conditions {
+            self.table = AtmosphereTable::new(conditions);
+        }
+        let elevation = self.table.altitude_for_pressure(pressure_pa);
+        let rho_field = pressure_pa / (R_AIR_J_KG_K as f32 * temperature_k);
+        self.estimate = self.solve(params, elevation, rho_field);
+        let mass = params.total_mass_kg();
+        let hover = sqrt(mass * gravity(elevation) / (4.0 * params.thrust_gain * rho_field));
+        self.field = Some(Field {
+            elevation_m: elevation,
+            isa_dev_k: isa_dev,
+            density_kg_m3: rho_field,
+            hover_command: hover,
+        });
+        self.estimate
+    }
+
+    /// The altitude where full thrust is `margin` times the weight, m, or `None` above the model.
+    fn crossing(&self, params: &Params, margin: f32) -> Option<f32> {
+        let k4 = 4.0 * params.thrust_gain;
+        let mass = params.total_mass_kg();
+        let top_rho = self.table.top_density_kg_m3();
+        // Gravity falls with height: two fixed-point passes settle it to millimetres.
+        let mut g = gravity(0.0);
+        let mut h = 0.0;
+        for _ in 0..3 {
+            let rho_req = margin * mass * g / k4;
+            if rho_req < top_rho {
+                return None;
+            }
+            h = self.table.altitude_for_density(rho_req);
+            g = gravity(h);
+        }
+        Some(h)
+    }
+
+    fn solve(&self, params: &Params, elevation_m: f32, rho_field: f32) -> CeilingEstimate {
+        let weight = params.total_mass_kg() * gravity(elevation_m);
+        let tw = 4.0 * params.thrust_gain * rho_field / weight;
+        if !(tw > 1.0) {
+            return CeilingEstimate::CannotLift {
+                thrust_to_weight: if tw.is_finite() { tw } else { 0.0 },
+            };
+        }
+        let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
+        let absolute = self.crossing(params, 1.0);
+        let service = if tw > params.service_margin {
+            Some(self.crossing(params, params.service_margin).unwrap_or(top))
+        } else {
+            None
+        };
+        CeilingEstimate::Reached {
+            absolute_msl_m: absolute.unwrap_or(top),
+            service_msl_m: service,
+            above_model: absolute.is_none(),
+            thrust_to_weight: tw,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aloft_shared::airframe::{F450_3S, PAPER_LAB};
+    use aloft_shared::atmosphere::{DensityModel, Isa};
+    use aloft_shared::ceiling::{CeilingQuery, Limit};
+
+    fn truth(
+        a: &aloft_shared::airframe::Airframe,
+        payload: f64,
+        field: f64,
+        cond: Conditions,
+    ) -> aloft_shared::ceiling::Ceiling {
+        let d = DensityModel::Isa.profile(cond);
+        CeilingQuery {
+            airframe: a,
+            mass_kg: a.mass_kg + payload,
+            control_voltage_v: a.motor.max_voltage_v,
+            field_elevation_m: field,
+            density: &d,
+            service_margin: 1.15,
+        }
+        .solve()
+    }
+
+    #[test]
+    fn agrees_with_the_static_solver_across_fields_and_days() {
+        for (a, payload) in [
+            (&F450_3S, 0.0),
+            (&F450_3S, 1.0),
+            (&PAPER_LAB, 0.5),
+            (&PAPER_LAB, 1.0),
+        ] {
+            for field in [0.0, 1_500.0, 4_000.0] {
+                for dev in [-20.0, 0.0, 20.0] {
+                    let cond = Conditions::new(101_325.0, dev).unwrap();
+                    let air = Isa::new(cond).at(field);
+                    let mut params = Params::for_airframe(a);
+                    params.payload_kg = payload as f32;
+                    let mut est = CeilingEstimator::default();
+                    let got =
+                        est.preflight(&params, air.pressure_pa as f32, air.temperature_k as f32);
+                    let want = truth(a, payload, field, cond);
+                    let f = est.field.unwrap();
+                    assert!(
+                        (f.elevation_m - field as f32).abs() < 0.5,
+                        "field {field}: {}",
+                        f.elevation_m
+                    );
+                    assert!((f.isa_dev_k - dev as f32).abs() < 0.05);
+                    match (got, want) {
+                        (CeilingEstimate::CannotLift { .. }, c) => assert!(!c.can_lift(), "{c:?}"),
+                        (
+                            CeilingEstimate::Reached {
+                                absolute_msl_m,
+                                above_model,
+                                ..
+                            },
+                            c,
+                        ) => match c.absolute() {
+                            Some(Limit::Msl(h)) => {
+                                assert!(!above_model);
+                                assert!(
+                                    (f64::from(absolute_msl_m) - h).abs() < 1.0 + 1e-4 * h,
+                                    "{absolute_msl_m} vs {h}"
+                                );
+                            }
+                            Some(Limit::AboveModelTop) => assert!(above_model),
+                            None => panic!("truth cannot lift, estimate can: {got:?}"),
+                        },
+                        (CeilingEstimate::Unknown, _) => panic!("no estimate"),
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn bad_readings_give_no_estimate() {
+        let mut est = CeilingEstimator::default();
+        let p = Params::default();
+        assert_eq!(est.preflight(&p, f32::NAN, 288.0), CeilingEstimate::Unknown);
+        assert_eq!(
+            est.preflight(&p, 101_325.0, f32::INFINITY),
+            CeilingEstimate::Unknown
+        );
+    }
+}

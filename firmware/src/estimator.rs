@@ -1,0 +1,301 @@
+//! State estimation: attitude from gyro and accelerometer (complementary filter), and altitude,
+//! climb rate and accelerometer bias from barometer and vertical acceleration (Kalman filter).
+
+use crate::math::{clamp, cos, sin, sqrt};
+
+/// Standard gravity in `f32`, m/s^2.
+pub const G0: f32 = aloft_shared::G0_M_S2 as f32;
+
+/// Roll, pitch, yaw from integrated gyro rates, with roll and pitch pulled toward the gravity
+/// direction the accelerometer sees (time constant `tau_s`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AttitudeEstimator {
+    /// Roll, pitch, yaw, rad.
+    pub attitude_rad: [f32; 3],
+    /// Time constant of the accelerometer correction, s.
+    pub tau_s: f32,
+}
+
+impl Default for AttitudeEstimator {
+    fn default() -> Self {
+        Self {
+            attitude_rad: [0.0; 3],
+            tau_s: 2.0,
+        }
+    }
+}
+
+impl AttitudeEstimator {
+    /// One update with body rates and specific force over `dt_s`.
+    pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
+        let [phi, theta, psi] = self.attitude_rad;
+        let [p, q, r] = gyro_rad_s;
+        let (sf, cf) = (sin(phi), cos(phi));
+        let ct = cos(theta);
+        let ct = if ct.abs() < 1e-3 { 1e-3 } else { ct };
+        let tt = sin(theta) / ct;
+        let mut next = [
+            phi + dt_s * (p + (q * sf + r * cf) * tt),
+            theta + dt_s * (q * cf - r * sf),
+            psi + dt_s * ((q * sf + r * cf) / ct),
+        ];
+        let [ax, ay, az] = accel_m_s2;
+        let norm = sqrt(ax * ax + ay * ay + az * az);
+        // Trust the accelerometer only near 1 g (not during hard manoeuvres or free fall).
+        if (norm - G0).abs() < 0.2 * G0 {
+            let roll_acc = libm::atan2f(ay, az);
+            let pitch_acc = libm::atan2f(-ax, sqrt(ay * ay + az * az));
+            let k = clamp(dt_s / self.tau_s, 0.0, 1.0);
+            next[0] += k * (roll_acc - next[0]);
+            next[1] += k * (pitch_acc - next[1]);
+        }
+        self.attitude_rad = next;
+    }
+
+    /// Vertical (up) component of a body-frame vector in the inertial frame.
+    pub fn vertical(&self, v_body: [f32; 3]) -> f32 {
+        let [phi, theta, _] = self.attitude_rad;
+        let (sf, cf) = (sin(phi), cos(phi));
+        let (st, ct) = (sin(theta), cos(theta));
+        -st * v_body[0] + ct * sf * v_body[1] + ct * cf * v_body[2]
+    }
+
+    /// `cos(roll) cos(pitch)`: the share of the collective thrust that points up.
+    pub fn tilt_cosine(&self) -> f32 {
+        cos(self.attitude_rad[0]) * cos(self.attitude_rad[1])
+    }
+}
+
+/// Tuning of the altitude filter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AltitudeFilterTuning {
+    /// Accelerometer (process) noise, m/s^2.
+    pub accel_noise_m_s2: f32,
+    /// Accelerometer bias random walk, m/s^2 per root second.
+    pub bias_walk: f32,
+    /// Barometric altitude noise, m.
+    pub baro_noise_m: f32,
+    /// Innovation gate in standard deviations: larger innovations are refused as outliers.
+    pub gate_sigma: f32,
+    /// Consecutive refused samples after which the filter re-initialises on the barometer.
+    pub max_rejections: u32,
+}
+
+impl Default for AltitudeFilterTuning {
+    fn default() -> Self {
+        Self {
+            accel_noise_m_s2: 0.5,
+            bias_walk: 0.02,
+            baro_noise_m: 0.3,
+            gate_sigma: 5.0,
+            max_rejections: 500,
+        }
+    }
+}
+
+/// What one barometer update did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaroUpdate {
+    /// Fused.
+    Accepted,
+    /// Refused by the innovation gate.
+    Rejected,
+    /// Too many refusals in a row: the filter was re-initialised on the barometer.
+    Reset,
+}
+
+/// Altitude, climb rate and accelerometer bias: a three-state Kalman filter driven by the
+/// vertical acceleration and corrected by the barometric altitude.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AltitudeEstimator {
+    /// `[altitude m, climb rate m/s, accelerometer bias m/s^2]`.
+    pub x: [f32; 3],
+    p: [[f32; 3]; 3],
+    tuning: AltitudeFilterTuning,
+    initialised: bool,
+    rejections: u32,
+}
+
+impl AltitudeEstimator {
+    /// An uninitialised filter; the first barometer sample sets the altitude.
+    pub fn new(tuning: AltitudeFilterTuning) -> Self {
+        Self {
+            x: [0.0; 3],
+            p: [[0.0; 3]; 3],
+            tuning,
+            initialised: false,
+            rejections: 0,
+        }
+    }
+
+    /// Whether a barometer sample has initialised the filter.
+    pub fn is_initialised(&self) -> bool {
+        self.initialised
+    }
+
+    fn init(&mut self, altitude_m: f32) {
+        self.x = [altitude_m, 0.0, self.x[2]];
+        let b = self.tuning.baro_noise_m;
+        self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
+        self.initialised = true;
+        self.rejections = 0;
+    }
+
+    /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
+    pub fn predict(&mut self, accel_up_m_s2: f32, dt_s: f32) {
+        if !self.initialised || dt_s <= 0.0 {
+            return;
+        }
+        let a = accel_up_m_s2 - self.x[2];
+        let dt = dt_s;
+        self.x[0] += self.x[1] * dt + 0.5 * a * dt * dt;
+        self.x[1] += a * dt;
+        // P = F P F^T + Q with F = [[1, dt, -dt^2/2], [0, 1, -dt], [0, 0, 1]].
+        let f = [[1.0, dt, -0.5 * dt * dt], [0.0, 1.0, -dt], [0.0, 0.0, 1.0]];
+        let mut fp = [[0.0f32; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                fp[i][j] = (0..3).map(|k| f[i][k] * self.p[k][j]).sum();
+            }
+        }
+        let mut p = [[0.0f32; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                p[i][j] = (0..3).map(|k| fp[i][k] * f[j][k]).sum();
+            }
+        }
+        let q = self.tuning.accel_noise_m_s2 * self.tuning.accel_noise_m_s2;
+        p[0][0] += q * dt * dt * dt * dt / 4.0;
+        p[0][1] += q * dt * dt * dt / 2.0;
+        p[1][0] += q * dt * dt * dt / 2.0;
+        p[1][1] += q * dt * dt;
+        p[2][2] += self.tuning.bias_walk * self.tuning.bias_walk * dt;
+        self.p = p;
+    }
+
+    /// Correction with a barometric altitude, m.
+    pub fn update_baro(&mut self, altitude_m: f32) -> BaroUpdate {
+        if !self.initialised {
+            self.init(altitude_m);
+            return BaroUpdate::Accepted;
+        }
+        let r = self.tuning.baro_noise_m * self.tuning.baro_noise_m;
+        let y = altitude_m - self.x[0];
+        let s = self.p[0][0] + r;
+        let gate = self.tuning.gate_sigma;
+        if y * y > gate * gate * s {
+            self.rejections += 1;
+            if self.rejections > self.tuning.max_rejections {
+                self.init(altitude_m);
+                return BaroUpdate::Reset;
+            }
+            return BaroUpdate::Rejected;
+        }
+        self.rejections = 0;
+        let k = [self.p[0][0] / s, self.p[1][0] / s, self.p[2][0] / s];
+        for (i, ki) in k.iter().enumerate() {
+            self.x[i] += ki * y;
+        }
+        let row0 = self.p[0];
+        for (i, ki) in k.iter().enumerate() {
+            for j in 0..3 {
+                self.p[i][j] -= ki * row0[j];
+            }
+        }
+        BaroUpdate::Accepted
+    }
+
+    /// Altitude, m.
+    pub fn altitude_m(&self) -> f32 {
+        self.x[0]
+    }
+
+    /// Climb rate, m/s.
+    pub fn climb_rate_m_s(&self) -> f32 {
+        self.x[1]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random sequence for test noise (xorshift, then a uniform on
+    /// (-sqrt 3, sqrt 3): unit variance).
+    struct Noise(u32);
+    impl Noise {
+        fn next(&mut self) -> f32 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 17;
+            self.0 ^= self.0 << 5;
+            (self.0 as f32 / u32::MAX as f32 - 0.5) * 2.0 * 1.732
+        }
+    }
+
+    #[test]
+    fn tracks_a_climb_and_learns_the_accelerometer_bias() {
+        let mut est = AltitudeEstimator::new(AltitudeFilterTuning::default());
+        let mut noise = Noise(12345);
+        let dt = 0.001;
+        let bias = 0.3;
+        let (mut h, mut v) = (100.0f32, 0.0f32);
+        for k in 0..30_000 {
+            let t = k as f32 * dt;
+            let a = if (5.0..7.0).contains(&t) {
+                1.0
+            } else if (7.0..9.0).contains(&t) {
+                -1.0
+            } else {
+                0.0
+            };
+            h += v * dt + 0.5 * a * dt * dt;
+            v += a * dt;
+            est.predict(a + bias + 0.05 * noise.next(), dt);
+            est.update_baro(h + 0.1 * noise.next());
+        }
+        assert!(
+            (est.altitude_m() - h).abs() < 0.1,
+            "{} vs {h}",
+            est.altitude_m()
+        );
+        assert!(
+            est.climb_rate_m_s().abs() < 0.05,
+            "{}",
+            est.climb_rate_m_s()
+        );
+        assert!((est.x[2] - bias).abs() < 0.05, "bias {}", est.x[2]);
+    }
+
+    #[test]
+    fn gates_outliers_and_resets_after_a_long_run() {
+        let mut est = AltitudeEstimator::new(AltitudeFilterTuning::default());
+        for _ in 0..2000 {
+            est.predict(0.0, 0.001);
+            est.update_baro(50.0);
+        }
+        assert_eq!(est.update_baro(80.0), BaroUpdate::Rejected);
+        assert!((est.altitude_m() - 50.0).abs() < 0.01);
+        let mut last = BaroUpdate::Rejected;
+        for _ in 0..600 {
+            est.predict(0.0, 0.001);
+            last = est.update_baro(80.0);
+            if last == BaroUpdate::Reset {
+                break;
+            }
+        }
+        assert_eq!(last, BaroUpdate::Reset);
+        assert_eq!(est.altitude_m(), 80.0);
+    }
+
+    #[test]
+    fn attitude_converges_to_the_accelerometer_tilt() {
+        let mut att = AttitudeEstimator::default();
+        // Tilted 0.1 rad in roll: gravity seen along +y and +z.
+        let f = [0.0, G0 * sin(0.1), G0 * cos(0.1)];
+        for _ in 0..20_000 {
+            att.update([0.0; 3], f, 0.001);
+        }
+        assert!((att.attitude_rad[0] - 0.1).abs() < 1e-3);
+        assert!((att.vertical(f) - G0).abs() < 1e-3);
+    }
+}

@@ -1,0 +1,18 @@
+//! The aloft flight controller, portable `no_std` part: altitude estimation and control,
+//! flight modes, and the onboard ceiling estimator. It runs on the host (in-process link,
+//! tests) and in the board binary (`src/bin/board.rs`) unchanged.
+#![no_std]
+#![forbid(unsafe_code)]
+#![deny(missing_docs)]
+
+pub mod altitude;
+pub mod attitude;
+pub mod ceiling;
+pub mod estimator;
+pub mod flight;
+pub mod link;
+pub mod math;
+pub mod mixer;
+pub mod params;
+
+pub use flight::FlightController;

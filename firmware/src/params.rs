@@ -1,0 +1,160 @@
+//! Flight-controller parameters: the vehicle model, limits and margins, each with its allowed
+//! range. A value out of range is refused and the old value kept.
+
+use aloft_shared::airframe::{Airframe, PAPER_LAB};
+use aloft_shared::protocol::{ParamId, RejectReason};
+
+/// Every parameter the controller uses.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Params {
+    /// Mass without payload, kg.
+    pub mass_kg: f32,
+    /// Payload mass, kg.
+    pub payload_kg: f32,
+    /// Thrust of one rotor at full command per unit density, N per kg/m^3.
+    pub thrust_gain: f32,
+    /// Arm length, m.
+    pub arm_length_m: f32,
+    /// Moments of inertia about body x, y, z, kg m^2.
+    pub inertia_kg_m2: [f32; 3],
+    /// Rotor torque per unit thrust, m.
+    pub yaw_arm_m: f32,
+    /// Motor time constant, s.
+    pub motor_time_constant_s: f32,
+    /// Thrust/weight that defines the service ceiling.
+    pub service_margin: f32,
+    /// Altimeter setting (sea-level pressure), Pa.
+    pub qnh_pa: f32,
+    /// Largest climb rate, m/s.
+    pub max_climb_rate_m_s: f32,
+    /// Largest descent rate, m/s.
+    pub max_descent_rate_m_s: f32,
+    /// Battery voltage at which full command gives the rated thrust, V.
+    pub battery_nominal_v: f32,
+}
+
+impl Params {
+    /// Parameters of an airframe with no payload and default limits.
+    pub fn for_airframe(a: &Airframe) -> Self {
+        Self {
+            mass_kg: a.mass_kg as f32,
+            payload_kg: 0.0,
+            thrust_gain: a.thrust_gain_n_per_kg_m3() as f32,
+            arm_length_m: a.arm_length_m as f32,
+            inertia_kg_m2: a.inertia_kg_m2.map(|i| i as f32),
+            yaw_arm_m: a.rotor.torque_per_thrust_m() as f32,
+            motor_time_constant_s: a.motor.time_constant_s as f32,
+            service_margin: aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN as f32,
+            qnh_pa: aloft_shared::atmosphere::P0_PA as f32,
+            max_climb_rate_m_s: 4.0,
+            max_descent_rate_m_s: 2.0,
+            battery_nominal_v: 11.1,
+        }
+    }
+
+    /// Total mass the controller believes it carries, kg.
+    pub fn total_mass_kg(&self) -> f32 {
+        self.mass_kg + self.payload_kg
+    }
+
+    /// The allowed range of a parameter.
+    pub fn range(id: ParamId) -> (f32, f32) {
+        match id {
+            ParamId::MassKg => (0.05, 200.0),
+            ParamId::PayloadKg => (0.0, 100.0),
+            ParamId::ThrustGain => (1e-3, 1e5),
+            ParamId::ArmLengthM => (0.02, 5.0),
+            ParamId::InertiaXx | ParamId::InertiaYy | ParamId::InertiaZz => (1e-6, 100.0),
+            ParamId::YawArmM => (1e-5, 1.0),
+            ParamId::MotorTimeConstantS => (1e-3, 2.0),
+            ParamId::ServiceMargin => (1.01, 3.0),
+            ParamId::QnhPa => (85_000.0, 110_000.0),
+            ParamId::MaxClimbRate => (0.2, 20.0),
+            ParamId::MaxDescentRate => (0.2, 10.0),
+            ParamId::BatteryNominalV => (1.0, 100.0),
+        }
+    }
+
+    /// Sets a parameter if the value is in range.
+    pub fn set(&mut self, id: ParamId, value: f32) -> Result<(), RejectReason> {
+        let (lo, hi) = Self::range(id);
+        if !(lo..=hi).contains(&value) {
+            return Err(RejectReason::OutOfRange);
+        }
+        let slot = match id {
+            ParamId::MassKg => &mut self.mass_kg,
+            ParamId::PayloadKg => &mut self.payload_kg,
+            ParamId::ThrustGain => &mut self.thrust_gain,
+            ParamId::ArmLengthM => &mut self.arm_length_m,
+            ParamId::InertiaXx => &mut self.inertia_kg_m2[0],
+            ParamId::InertiaYy => &mut self.inertia_kg_m2[1],
+            ParamId::InertiaZz => &mut self.inertia_kg_m2[2],
+            ParamId::YawArmM => &mut self.yaw_arm_m,
+            ParamId::MotorTimeConstantS => &mut self.motor_time_constant_s,
+            ParamId::ServiceMargin => &mut self.service_margin,
+            ParamId::QnhPa => &mut self.qnh_pa,
+            ParamId::MaxClimbRate => &mut self.max_climb_rate_m_s,
+            ParamId::MaxDescentRate => &mut self.max_descent_rate_m_s,
+            ParamId::BatteryNominalV => &mut self.battery_nominal_v,
+        };
+        *slot = value;
+        Ok(())
+    }
+
+    /// The commands that load an airframe and payload into a controller (what a ground
+    /// station sends before flight).
+    pub fn upload_list(a: &Airframe, payload_kg: f32) -> [(ParamId, f32); 9] {
+        let p = Self::for_airframe(a);
+        [
+            (ParamId::MassKg, p.mass_kg),
+            (ParamId::PayloadKg, payload_kg),
+            (ParamId::ThrustGain, p.thrust_gain),
+            (ParamId::ArmLengthM, p.arm_length_m),
+            (ParamId::InertiaXx, p.inertia_kg_m2[0]),
+            (ParamId::InertiaYy, p.inertia_kg_m2[1]),
+            (ParamId::InertiaZz, p.inertia_kg_m2[2]),
+            (ParamId::YawArmM, p.yaw_arm_m),
+            (ParamId::MotorTimeConstantS, p.motor_time_constant_s),
+        ]
+    }
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Self::for_airframe(&PAPER_LAB)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn out_of_range_is_refused_and_old_value_kept() {
+        let mut p = Params::default();
+        let before = p.payload_kg;
+        assert_eq!(
+            p.set(ParamId::PayloadKg, -1.0),
+            Err(RejectReason::OutOfRange)
+        );
+        assert_eq!(
+            p.set(ParamId::PayloadKg, f32::NAN),
+            Err(RejectReason::OutOfRange)
+        );
+        assert_eq!(p.payload_kg, before);
+        assert_eq!(p.set(ParamId::PayloadKg, 0.5), Ok(()));
+        assert_eq!(p.payload_kg, 0.5);
+    }
+
+    #[test]
+    fn upload_list_reproduces_the_airframe() {
+        let a = aloft_shared::airframe::F450_3S;
+        let mut p = Params::default();
+        for (id, v) in Params::upload_list(&a, 0.25) {
+            p.set(id, v).unwrap();
+        }
+        let mut want = Params::for_airframe(&a);
+        want.payload_kg = 0.25;
+        assert_eq!(p, want);
+    }
+}
