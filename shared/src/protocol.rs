@@ -308,6 +308,9 @@ pub enum FirmwareMessage {
     Actuator(ActuatorFrame),
     /// Answer to a command.
     Reply(CommandReply),
+    /// Sent once after reset, when the controller is ready for its first frame (bytes sent
+    /// before it may be lost while the UART starts).
+    Ready,
 }
 
 /// Encodes a message as one frame, delimiter included, into `out`; returns its length.

@@ -6,6 +6,7 @@
 
 use aloft_firmware::link::Link;
 use aloft_firmware::FlightController;
+use aloft_shared::protocol::{encode, FirmwareMessage, MAX_FRAME_LEN};
 use cortex_m_rt::entry;
 
 mod usart1 {
@@ -62,6 +63,10 @@ fn main() -> ! {
     usart1::init();
     let mut fc = FlightController::default();
     let mut link = Link::new();
+    let mut hello = [0u8; MAX_FRAME_LEN];
+    if let Ok(n) = encode(&FirmwareMessage::Ready, &mut hello) {
+        usart1::write_all(&hello[..n]);
+    }
     loop {
         let byte = usart1::read_byte();
         if let Some(answer) = link.push(&mut fc, byte) {

@@ -1,0 +1,81 @@
+//! Airframes by preset name or from a TOML file.
+
+use std::path::Path;
+
+use aloft_shared::airframe::{self, Airframe};
+
+use crate::error::{Error, Result};
+
+/// An airframe with the name it was found by.
+#[derive(Clone, Debug)]
+pub struct NamedAirframe {
+    /// Preset name or file path.
+    pub name: String,
+    /// The parameters (validated).
+    pub airframe: Airframe,
+}
+
+/// Resolves `--airframe NAME|FILE`: a preset name, else a TOML file.
+pub fn resolve(spec: &str) -> Result<NamedAirframe> {
+    if let Some(a) = airframe::preset(spec) {
+        return Ok(NamedAirframe {
+            name: spec.to_string(),
+            airframe: *a,
+        });
+    }
+    let path = Path::new(spec);
+    if !path.exists() {
+        let names: Vec<&str> = airframe::PRESETS.iter().map(|(n, _)| *n).collect();
+        return Err(Error::Airframe {
+            origin: spec.to_string(),
+            reason: format!(
+                "no such preset or file (presets: {})",
+                names.join(", ")
+            ),
+        });
+    }
+    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&text, spec)
+}
+
+/// Parses and validates an airframe file's text; `origin` names it in errors.
+pub fn parse(text: &str, origin: &str) -> Result<NamedAirframe> {
+    let airframe: Airframe = toml::from_str(text).map_err(|e| Error::Airframe {
+        origin: origin.to_string(),
+        reason: e.to_string().trim_end().replace('\n', " "),
+    })?;
+    airframe.validate().map_err(|e| Error::Airframe {
+        origin: origin.to_string(),
+        reason: e.to_string(),
+    })?;
+    Ok(NamedAirframe {
+        name: origin.to_string(),
+        airframe,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_resolve_and_unknown_names_list_the_presets() {
+        assert_eq!(resolve("f450-3s").unwrap().airframe, airframe::F450_3S);
+        let e = resolve("no-such-frame").unwrap_err().to_string();
+        assert!(e.contains("paper-lab") && e.contains("no-such-frame"), "{e}");
+    }
+
+    #[test]
+    fn files_are_validated_with_the_field_named() {
+        let good = toml::to_string(&airframe::PAPER_LAB).unwrap();
+        assert_eq!(parse(&good, "x.toml").unwrap().airframe, airframe::PAPER_LAB);
+        let bad = good.replace("mass_kg = 1.2", "mass_kg = -3.0");
+        let e = parse(&bad, "x.toml").unwrap_err().to_string();
+        assert!(e.contains("x.toml") && e.contains("mass_kg") && e.contains("-3"), "{e}");
+        let e = parse("mass_kg = \"heavy\"", "y.toml").unwrap_err().to_string();
+        assert!(e.contains("y.toml") && e.contains("line 1"), "{e}");
+    }
+}

@@ -1,0 +1,213 @@
+//! Altitude-Range-Analysis: attainable altitude over a grid of control voltage, payload, field
+//! elevation and ISA deviation.
+
+use aloft_shared::airframe::Airframe;
+use aloft_shared::atmosphere::{Conditions, DensityModel};
+use aloft_shared::ceiling::{Ceiling, CeilingQuery, Limit};
+
+use crate::error::{Error, Result};
+use crate::output::{Cell, Table};
+
+/// The ARA columns (SPEC section 5).
+pub const COLUMNS: [&str; 8] = [
+    "voltage",
+    "payload_kg",
+    "field_elevation_m",
+    "isa_dev_k",
+    "ceiling_msl_m",
+    "ceiling_agl_m",
+    "service_ceiling_msl_m",
+    "can_lift",
+];
+
+/// The grid and the model.
+#[derive(Clone, Debug)]
+pub struct AraGrid {
+    /// Control voltages, V.
+    pub voltages: Vec<f64>,
+    /// Payloads, kg.
+    pub payloads_kg: Vec<f64>,
+    /// Field elevations, m.
+    pub field_elevations_m: Vec<f64>,
+    /// ISA deviations, K.
+    pub isa_devs_k: Vec<f64>,
+    /// QNH, Pa.
+    pub qnh_pa: f64,
+    /// Density model.
+    pub density: DensityModel,
+    /// Service-ceiling margin.
+    pub service_margin: f64,
+}
+
+/// One cell's answer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AraCell {
+    /// Control voltage, V.
+    pub voltage: f64,
+    /// Payload, kg.
+    pub payload_kg: f64,
+    /// Field elevation, m.
+    pub field_elevation_m: f64,
+    /// ISA deviation, K.
+    pub isa_dev_k: f64,
+    /// The solver's answer.
+    pub ceiling: Ceiling,
+}
+
+/// Parses a list option: `a,b,c` or `start:stop:step` (inclusive), each value within `range`.
+pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result<Vec<f64>> {
+    let bad = |reason: String| Error::Option { option, reason };
+    let num = |s: &str| -> Result<f64> {
+        let v: f64 = s
+            .trim()
+            .parse()
+            .map_err(|_| bad(format!("'{s}' is not a number")))?;
+        if !(range.0..=range.1).contains(&v) {
+            return Err(bad(format!("{v} is outside the allowed range {} to {}", range.0, range.1)));
+        }
+        Ok(v)
+    };
+    let parts: Vec<&str> = spec.split(':').collect();
+    let values = match parts.as_slice() {
+        [start, stop, step] => {
+            let (a, b) = (num(start)?, num(stop)?);
+            let h: f64 = step
+                .trim()
+                .parse()
+                .map_err(|_| bad(format!("step '{step}' is not a number")))?;
+            if !(h > 0.0) || b < a {
+                return Err(bad(format!("'{spec}' needs start <= stop and a positive step")));
+            }
+            let n = ((b - a) / h + 1e-9).floor() as usize + 1;
+            if n > 100_000 {
+                return Err(bad(format!("'{spec}' has {n} values; at most 100000")));
+            }
+            (0..n).map(|i| a + h * i as f64).collect()
+        }
+        [_] => spec.split(',').map(num).collect::<Result<Vec<_>>>()?,
+        _ => return Err(bad(format!("'{spec}' is neither a list a,b,c nor start:stop:step"))),
+    };
+    if values.is_empty() {
+        return Err(bad("no values".into()));
+    }
+    Ok(values)
+}
+
+impl AraGrid {
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.voltages.len() * self.payloads_kg.len() * self.field_elevations_m.len() * self.isa_devs_k.len()
+    }
+
+    /// Whether the grid has no cells.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Solves every cell with the static solver.
+    pub fn solve_static(&self, airframe: &Airframe) -> Result<Vec<AraCell>> {
+        let mut out = Vec::with_capacity(self.len());
+        for &dev in &self.isa_devs_k {
+            let conditions = Conditions::new(self.qnh_pa, dev).map_err(|e| Error::Option {
+                option: "isa-dev",
+                reason: e.to_string(),
+            })?;
+            let profile = self.density.profile(conditions);
+            for &field in &self.field_elevations_m {
+                for &payload in &self.payloads_kg {
+                    let mass = airframe.total_mass_kg(payload).map_err(|e| Error::Option {
+                        option: "payloads",
+                        reason: e.to_string(),
+                    })?;
+                    for &v in &self.voltages {
+                        let ceiling = CeilingQuery {
+                            airframe,
+                            mass_kg: mass,
+                            control_voltage_v: v,
+                            field_elevation_m: field,
+                            density: &profile,
+                            service_margin: self.service_margin,
+                        }
+                        .solve();
+                        out.push(AraCell {
+                            voltage: v,
+                            payload_kg: payload,
+                            field_elevation_m: field,
+                            isa_dev_k: dev,
+                            ceiling,
+                        });
+                    }
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+fn limit_cell(limit: Option<Limit>, minus: f64) -> Cell {
+    match limit {
+        Some(Limit::Msl(h)) => Cell::Num(h - minus, 1),
+        Some(Limit::AboveModelTop) => Cell::Text(format!(
+            ">{}",
+            aloft_shared::atmosphere::MAX_ALTITUDE_M - minus
+        )),
+        None => Cell::Empty,
+    }
+}
+
+/// The cells as a table with the SPEC columns.
+pub fn table(cells: &[AraCell]) -> Table {
+    let mut t = Table::new(&COLUMNS);
+    for c in cells {
+        t.push(vec![
+            Cell::Num(c.voltage, 2),
+            Cell::Num(c.payload_kg, 3),
+            Cell::Num(c.field_elevation_m, 1),
+            Cell::Num(c.isa_dev_k, 1),
+            limit_cell(c.ceiling.absolute(), 0.0),
+            limit_cell(c.ceiling.absolute(), c.field_elevation_m),
+            limit_cell(c.ceiling.service(), 0.0),
+            Cell::Bool(c.ceiling.can_lift()),
+        ]);
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aloft_shared::airframe::PAPER_LAB;
+
+    #[test]
+    fn lists_and_ranges_parse_with_errors_named() {
+        assert_eq!(parse_list("voltages", "1,2,3", (0.0, 10.0)).unwrap(), vec![1.0, 2.0, 3.0]);
+        assert_eq!(parse_list("voltages", "1:2:0.5", (0.0, 10.0)).unwrap(), vec![1.0, 1.5, 2.0]);
+        let e = parse_list("voltages", "1,x", (0.0, 10.0)).unwrap_err().to_string();
+        assert!(e.contains("--voltages") && e.contains("'x'"), "{e}");
+        let e = parse_list("payloads", "-1", (0.0, 10.0)).unwrap_err().to_string();
+        assert!(e.contains("outside the allowed range 0 to 10"), "{e}");
+        assert!(parse_list("voltages", "3:1:1", (0.0, 10.0)).is_err());
+        assert!(parse_list("voltages", "1:3:0", (0.0, 10.0)).is_err());
+    }
+
+    #[test]
+    fn grid_rows_follow_the_solver() {
+        let grid = AraGrid {
+            voltages: vec![1.0, 5.0],
+            payloads_kg: vec![1.0],
+            field_elevations_m: vec![0.0, 1_000.0],
+            isa_devs_k: vec![0.0],
+            qnh_pa: 101_325.0,
+            density: DensityModel::Isa,
+            service_margin: 1.15,
+        };
+        let cells = grid.solve_static(&PAPER_LAB).unwrap();
+        assert_eq!(cells.len(), 4);
+        assert!(!cells[0].ceiling.can_lift());
+        assert!(cells[1].ceiling.can_lift());
+        let csv = table(&cells).render(crate::output::Format::Csv, false);
+        let mut lines = csv.lines();
+        assert_eq!(lines.next().unwrap(), COLUMNS.join(","));
+        assert!(lines.next().unwrap().ends_with(",,,,false"));
+    }
+}

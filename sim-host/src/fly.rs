@@ -1,0 +1,280 @@
+//! A flight: upload the vehicle to the controller, arm, take off to a target, hold, land, in
+//! lockstep over any link, and the figures that judge it.
+
+use std::io::Write;
+use std::time::Instant;
+
+use aloft_firmware::params::Params;
+use aloft_shared::protocol::{
+    ActuatorFrame, Command, CommandFrame, FirmwareMessage, FlightMode, HostMessage, Outcome,
+    ParamId, Status,
+};
+
+use crate::error::{Error, Result};
+use crate::link::Link;
+use crate::sim::Sim;
+
+/// What to fly.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlightPlan {
+    /// Target altitude above the field, m.
+    pub target_alt_agl_m: f64,
+    /// Time from the take-off command to the land command, s.
+    pub hold_s: f64,
+    /// Time on the ground before arming, for the estimator to settle, s.
+    pub warmup_s: f64,
+    /// Longest time allowed for the landing, s.
+    pub landing_timeout_s: f64,
+    /// Half-width of the band that counts as settled, m.
+    pub settle_band_m: f64,
+}
+
+impl FlightPlan {
+    /// Take off to `target_alt_agl_m`, hold for `hold_s`, land.
+    pub fn new(target_alt_agl_m: f64, hold_s: f64) -> Self {
+        Self {
+            target_alt_agl_m,
+            hold_s,
+            warmup_s: 1.0,
+            landing_timeout_s: 120.0,
+            settle_band_m: 0.1,
+        }
+    }
+}
+
+/// The figures of a flight (the JSON keys of `sim-host fly --format json`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct FlightReport {
+    /// Highest true altitude above mean sea level, m.
+    pub max_altitude_m: f64,
+    /// True altitude at the end, m above mean sea level.
+    pub final_altitude_m: f64,
+    /// Highest altitude above the target, m (0 if it never went above).
+    pub overshoot_m: f64,
+    /// From the take-off command until it stays within the settle band of the target, s.
+    pub settling_time_s: Option<f64>,
+    /// RMS of the altitude error from settling to the land command, m.
+    pub rms_hold_error_m: Option<f64>,
+    /// On the ground and disarmed at the end.
+    pub landed: bool,
+    /// Vertical speed at the landing touchdown, m/s.
+    pub touchdown_speed_m_s: Option<f64>,
+    /// The controller's last ceiling estimate, m above mean sea level.
+    pub ceiling_estimate_msl_m: Option<f64>,
+    /// Frames sent to the firmware.
+    pub frames_sent: u64,
+    /// Frames received from it.
+    pub frames_received: u64,
+    /// Frames that failed to decode plus commands the firmware refused.
+    pub frames_rejected: u64,
+    /// Simulation steps.
+    pub sim_steps: u64,
+    /// Wall-clock time of the flight, s.
+    pub wall_time_s: f64,
+    /// The actuator frames' bit-exact digest (equal digests mean identical frames).
+    pub frame_digest: String,
+}
+
+/// The CSV columns of `--log`.
+pub const LOG_COLUMNS: &str = "time_s,altitude_msl_m,altitude_agl_m,climb_rate_m_s,roll_rad,pitch_rad,yaw_rad,baro_pressure_pa,accel_z_m_s2,est_altitude_msl_m,est_climb_rate_m_s,motor1,motor2,motor3,motor4,mode,status";
+
+/// Runs the flight and returns its figures; writes one CSV row per step to `log` if given.
+pub fn fly(
+    sim: &mut Sim,
+    link: &mut dyn Link,
+    plan: &FlightPlan,
+    mut log: Option<&mut dyn Write>,
+) -> Result<FlightReport> {
+    let start = Instant::now();
+    let mut rejected = 0u64;
+    let mut seq = 0u16;
+    let mut command = |link: &mut dyn Link, c: Command| -> Result<Outcome> {
+        seq = seq.wrapping_add(1);
+        match link.exchange(&HostMessage::Command(CommandFrame { seq, command: c }))? {
+            FirmwareMessage::Reply(r) if r.seq == seq => Ok(r.outcome),
+            other => Err(Error::Link(format!("expected the reply to command {seq}, got {other:?}"))),
+        }
+    };
+    let field = sim.config().field_elevation_m;
+    let vehicle = sim.config().airframe;
+    for (id, value) in Params::upload_list(&vehicle, sim.config().payload_kg as f32) {
+        if command(link, Command::SetParam { param: id, value })? != Outcome::Accepted {
+            return Err(Error::Link(format!("the firmware refused parameter {id:?} = {value}")));
+        }
+    }
+    let qnh = sim.config().conditions.qnh_pa as f32;
+    if command(link, Command::SetParam { param: ParamId::QnhPa, value: qnh })? != Outcome::Accepted {
+        return Err(Error::Link(format!("the firmware refused QNH {qnh} Pa")));
+    }
+    if let Some(w) = log.as_deref_mut() {
+        writeln!(w, "{LOG_COLUMNS}").map_err(|e| Error::Link(format!("log: {e}")))?;
+    }
+
+    let arm_at = plan.warmup_s;
+    let takeoff_at = arm_at + 0.5;
+    let land_at = takeoff_at + plan.hold_s;
+    let end_by = land_at + plan.landing_timeout_s;
+    let target_msl = field + plan.target_alt_agl_m;
+
+    let (mut armed, mut took_off, mut landing) = (false, false, false);
+    let mut max_alt = f64::MIN;
+    let mut last_outside: Option<f64> = None;
+    let mut hold_errors: Vec<(f64, f64)> = Vec::new();
+    let mut touchdown = None;
+    let mut last: ActuatorFrame;
+    let mut digest = Fnv::new();
+    let mut landed_since: Option<f64> = None;
+
+    loop {
+        let t = sim.time_s();
+        if !armed && t >= arm_at {
+            let o = command(link, Command::Arm)?;
+            if o != Outcome::Accepted {
+                return Err(Error::Link(format!("the firmware refused to arm: {o:?}")));
+            }
+            armed = true;
+        }
+        if armed && !took_off && t >= takeoff_at {
+            let o = command(link, Command::TakeOff { altitude_agl_m: plan.target_alt_agl_m as f32 })?;
+            if o != Outcome::Accepted {
+                return Err(Error::Link(format!("the firmware refused to take off: {o:?}")));
+            }
+            took_off = true;
+        }
+        if took_off && !landing && t >= land_at {
+            if command(link, Command::Land)? != Outcome::Accepted {
+                rejected += 1;
+            }
+            landing = true;
+        }
+
+        let sensors = sim.sensor_frame();
+        let act = match link.exchange(&HostMessage::Sensor(sensors))? {
+            FirmwareMessage::Actuator(a) => a,
+            other => return Err(Error::Link(format!("expected an actuator frame, got {other:?}"))),
+        };
+        digest.frame(&act);
+        let report = sim.advance(act.motor);
+        let z = sim.altitude_msl_m();
+        if took_off {
+            max_alt = max_alt.max(z);
+            if !landing {
+                if (z - target_msl).abs() > plan.settle_band_m {
+                    last_outside = Some(sim.time_s());
+                }
+                hold_errors.push((sim.time_s(), z - target_msl));
+            }
+            if landing {
+                if let Some(v) = report.touchdown_speed_m_s {
+                    touchdown = Some(v);
+                }
+            }
+        }
+        if let Some(w) = log.as_deref_mut() {
+            let s = &sim.state;
+            writeln!(
+                w,
+                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{}",
+                sim.time_s(), z, z - field, s.velocity_m_s[2], s.attitude_rad[0], s.attitude_rad[1], s.attitude_rad[2],
+                sensors.baro_pressure_pa, sensors.accel_m_s2[2], act.altitude_msl_m, act.climb_rate_m_s,
+                act.motor[0], act.motor[1], act.motor[2], act.motor[3], act.mode.name(), act.status.0
+            )
+            .map_err(|e| Error::Link(format!("log: {e}")))?;
+        }
+        let done = landing && act.mode == FlightMode::Disarmed && sim.plant.on_ground(&sim.state);
+        last = act;
+        if done {
+            let since = *landed_since.get_or_insert(sim.time_s());
+            if sim.time_s() - since >= 0.5 {
+                break;
+            }
+        } else {
+            landed_since = None;
+        }
+        if sim.time_s() >= end_by {
+            break;
+        }
+    }
+
+    let settle_time = match last_outside {
+        None => Some(0.0),
+        Some(t) if t < land_at - 1e-9 => Some(t - takeoff_at),
+        Some(_) => None,
+    };
+    let rms = settle_time.and_then(|ts| {
+        let from = takeoff_at + ts;
+        let errs: Vec<f64> = hold_errors.iter().filter(|(t, _)| *t >= from).map(|(_, e)| *e).collect();
+        if errs.is_empty() {
+            None
+        } else {
+            Some((errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt())
+        }
+    });
+    let stats = link.stats();
+    Ok(FlightReport {
+        max_altitude_m: max_alt.max(field),
+        final_altitude_m: sim.altitude_msl_m(),
+        overshoot_m: (max_alt - target_msl).max(0.0),
+        settling_time_s: settle_time,
+        rms_hold_error_m: rms,
+        landed: last.mode == FlightMode::Disarmed && sim.plant.on_ground(&sim.state),
+        touchdown_speed_m_s: touchdown,
+        ceiling_estimate_msl_m: last
+            .status
+            .has(Status::CEILING_VALID)
+            .then_some(f64::from(last.ceiling_msl_m)),
+        frames_sent: stats.frames_sent,
+        frames_received: stats.frames_received,
+        frames_rejected: stats.frames_rejected + rejected,
+        sim_steps: sim.steps(),
+        wall_time_s: start.elapsed().as_secs_f64(),
+        frame_digest: format!("{:016x}", digest.0),
+    })
+}
+
+/// FNV-1a over the bits of every actuator frame: a cheap fingerprint of a flight.
+struct Fnv(u64);
+
+impl Fnv {
+    fn new() -> Self {
+        Self(0xcbf2_9ce4_8422_2325)
+    }
+    fn bytes(&mut self, b: &[u8]) {
+        for x in b {
+            self.0 ^= u64::from(*x);
+            self.0 = self.0.wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    fn frame(&mut self, a: &ActuatorFrame) {
+        self.bytes(&a.time_us.to_le_bytes());
+        for m in a.motor {
+            self.bytes(&m.to_bits().to_le_bytes());
+        }
+        self.bytes(&[a.mode as u8]);
+        for x in [a.altitude_msl_m, a.climb_rate_m_s, a.ceiling_msl_m] {
+            self.bytes(&x.to_bits().to_le_bytes());
+        }
+        self.bytes(&a.status.0.to_le_bytes());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::InProcess;
+    use crate::sim::SimConfig;
+    use aloft_shared::airframe::F450_3S;
+
+    #[test]
+    fn flies_to_ten_metres_holds_and_lands() {
+        let mut sim = Sim::new(SimConfig::new(F450_3S)).unwrap();
+        let mut link = InProcess::new();
+        let r = fly(&mut sim, &mut link, &FlightPlan::new(10.0, 10.0), None).unwrap();
+        assert!(r.landed, "{r:?}");
+        assert!((r.max_altitude_m - 10.0).abs() < 1.0, "{r:?}");
+        assert!(r.final_altitude_m.abs() < 1e-9, "{r:?}");
+        assert_eq!(r.frames_rejected, 0);
+        assert_eq!(r.frames_sent, r.frames_received);
+        assert!(r.touchdown_speed_m_s.unwrap() < 1.0, "{r:?}");
+    }
+}

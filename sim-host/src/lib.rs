@@ -1,0 +1,10 @@
+//! The aloft host simulator: the plant and sensors, links to the firmware, flights, the
+//! Altitude-Range-Analysis and the atmosphere tables, behind the `sim-host` command line.
+
+pub mod airframes;
+pub mod ara;
+pub mod error;
+pub mod fly;
+pub mod link;
+pub mod output;
+pub mod sim;

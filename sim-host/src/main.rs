@@ -1,0 +1,301 @@
+//! `sim-host`: the aloft command line.
+
+use std::io::Write;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
+use clap::{Args, Parser, Subcommand};
+use sim_host::ara::{self, AraGrid};
+use sim_host::error::{Error, Result};
+use sim_host::fly::{fly, FlightPlan};
+use sim_host::link::{default_firmware_elf, InProcess, Link, Qemu};
+use sim_host::output::{Cell, Format, Table};
+use sim_host::sim::{SensorNoise, Sim, SimConfig};
+use sim_host::airframes;
+
+#[derive(Parser)]
+#[command(name = "sim-host", version, about = "aloft: quadcopter altitude flight controller simulator and Altitude-Range-Analysis")]
+struct Cli {
+    #[command(subcommand)]
+    command: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Attainable altitude over a grid of control voltage, payload, field elevation and ISA deviation.
+    Ara(AraArgs),
+    /// Fly the firmware: take off to a target, hold, land, over a link.
+    Fly(FlyArgs),
+    /// The atmosphere as the firmware computes it (or the exact model).
+    Atmosphere(AtmosphereArgs),
+}
+
+#[derive(Args)]
+struct Day {
+    /// ISA temperature deviation, K (-40 to 40).
+    #[arg(long = "isa-dev", default_value_t = 0.0, allow_negative_numbers = true)]
+    isa_dev_k: f64,
+    /// Sea-level pressure (QNH), Pa (85000 to 110000).
+    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    qnh_pa: f64,
+}
+
+impl Day {
+    fn conditions(&self) -> Result<Conditions> {
+        Conditions::new(self.qnh_pa, self.isa_dev_k).map_err(|e| Error::Option {
+            option: "isa-dev/--qnh",
+            reason: e.to_string(),
+        })
+    }
+}
+
+#[derive(Args)]
+struct AraArgs {
+    /// Airframe preset name or TOML file.
+    #[arg(long, default_value = "paper-lab")]
+    airframe: String,
+    /// Control voltages, V: a,b,c or start:stop:step (default: 1:5:1 for paper-lab, else 20..100 % of the motors' maximum).
+    #[arg(long)]
+    voltages: Option<String>,
+    /// Payloads, kg.
+    #[arg(long, default_value = "0.5,0.75,1.0")]
+    payloads: String,
+    /// Field elevations, m above mean sea level.
+    #[arg(long = "field-elevations", default_value = "0", allow_negative_numbers = true)]
+    field_elevations: String,
+    /// ISA temperature deviations, K.
+    #[arg(long = "isa-dev", default_value = "0", allow_negative_numbers = true)]
+    isa_dev: String,
+    /// Sea-level pressure (QNH), Pa.
+    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    qnh_pa: f64,
+    /// Density model: fixed, linear, exponential, isa.
+    #[arg(long, default_value = "isa")]
+    density: String,
+    /// Thrust/weight that defines the service ceiling.
+    #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN)]
+    service_margin: f64,
+    /// Solution method: static (the ceiling solver). The dynamic method is not built yet.
+    #[arg(long, default_value = "static")]
+    method: String,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Args)]
+struct FlyArgs {
+    /// Link to the firmware: in-process or qemu.
+    #[arg(long, default_value = "in-process")]
+    link: String,
+    /// Target altitude above the field, m.
+    #[arg(long = "target-alt", default_value_t = 10.0)]
+    target_alt: f64,
+    /// Time from take-off to the land command, s.
+    #[arg(long, default_value_t = 15.0)]
+    duration: f64,
+    /// Payload, kg.
+    #[arg(long, default_value_t = 0.0)]
+    payload: f64,
+    /// Field elevation, m above mean sea level.
+    #[arg(long = "field-elevation", default_value_t = 0.0, allow_negative_numbers = true)]
+    field_elevation: f64,
+    #[command(flatten)]
+    day: Day,
+    /// Airframe preset name or TOML file.
+    #[arg(long, default_value = "f450-3s")]
+    airframe: String,
+    /// Noise seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Switch all sensor noise off.
+    #[arg(long = "no-noise")]
+    no_noise: bool,
+    /// Write every step to this CSV file.
+    #[arg(long)]
+    log: Option<PathBuf>,
+    /// Firmware ELF for the qemu link (default: the workspace's release board binary).
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Args)]
+struct AtmosphereArgs {
+    /// Lowest altitude, m.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    from: f64,
+    /// Highest altitude, m.
+    #[arg(long, default_value_t = 20_000.0)]
+    to: f64,
+    /// Step, m.
+    #[arg(long, default_value_t = 1_000.0)]
+    step: f64,
+    /// Use the exact f64 model instead of the firmware's table.
+    #[arg(long)]
+    exact: bool,
+    #[command(flatten)]
+    day: Day,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+fn density_model(name: &str) -> Result<DensityModel> {
+    DensityModel::from_name(name).ok_or_else(|| Error::Option {
+        option: "density",
+        reason: format!("'{name}' is not a density model (fixed, linear, exponential, isa)"),
+    })
+}
+
+fn run_ara(a: AraArgs) -> Result<String> {
+    let frame = airframes::resolve(&a.airframe)?;
+    if a.method != "static" {
+        return Err(Error::Option {
+            option: "method",
+            reason: format!("'{}' is not available; the static method is (the dynamic method is not built yet)", a.method),
+        });
+    }
+    let vmax = frame.airframe.motor.max_voltage_v;
+    let voltages = match &a.voltages {
+        Some(s) => ara::parse_list("voltages", s, (0.0, vmax))?,
+        None if a.airframe == "paper-lab" => vec![1.0, 2.0, 3.0, 4.0, 5.0],
+        None => (1..=5).map(|k| vmax * 0.2 * k as f64).collect(),
+    };
+    if !(a.service_margin > 1.0 && a.service_margin <= 3.0) {
+        return Err(Error::Option {
+            option: "service-margin",
+            reason: format!("{} must be in (1, 3]", a.service_margin),
+        });
+    }
+    let grid = AraGrid {
+        voltages,
+        payloads_kg: ara::parse_list("payloads", &a.payloads, (0.0, aloft_shared::airframe::MAX_PAYLOAD_KG))?,
+        field_elevations_m: ara::parse_list(
+            "field-elevations",
+            &a.field_elevations,
+            (aloft_shared::atmosphere::MIN_ALTITUDE_M, aloft_shared::atmosphere::MAX_ALTITUDE_M),
+        )?,
+        isa_devs_k: ara::parse_list("isa-dev", &a.isa_dev, aloft_shared::atmosphere::ISA_DEV_RANGE_K)?,
+        qnh_pa: a.qnh_pa,
+        density: density_model(&a.density)?,
+        service_margin: a.service_margin,
+    };
+    let cells = grid.solve_static(&frame.airframe)?;
+    Ok(ara::table(&cells).render(a.format, false))
+}
+
+fn run_fly(a: FlyArgs) -> Result<String> {
+    let frame = airframes::resolve(&a.airframe)?;
+    if !(0.5..=20_000.0).contains(&a.target_alt) {
+        return Err(Error::Option { option: "target-alt", reason: format!("{} m is outside 0.5 to 20000 m", a.target_alt) });
+    }
+    if !(0.0..=3_600.0).contains(&a.duration) {
+        return Err(Error::Option { option: "duration", reason: format!("{} s is outside 0 to 3600 s", a.duration) });
+    }
+    let mut cfg = SimConfig::new(frame.airframe);
+    cfg.payload_kg = a.payload;
+    cfg.field_elevation_m = a.field_elevation;
+    cfg.conditions = a.day.conditions()?;
+    cfg.seed = a.seed;
+    if a.no_noise {
+        cfg.noise = SensorNoise::NONE;
+    }
+    let mut sim = Sim::new(cfg)?;
+    let mut link: Box<dyn Link> = match a.link.as_str() {
+        "in-process" => Box::new(InProcess::new()),
+        "qemu" => Box::new(Qemu::spawn(&a.firmware.clone().unwrap_or_else(default_firmware_elf))?),
+        other => {
+            return Err(Error::Option {
+                option: "link",
+                reason: format!("'{other}' is not a link (in-process, qemu)"),
+            })
+        }
+    };
+    let mut log_file = match &a.log {
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(|source| Error::Io { path: p.clone(), source })?)),
+        None => None,
+    };
+    let plan = FlightPlan::new(a.target_alt, a.duration);
+    let report = fly(&mut sim, link.as_mut(), &plan, log_file.as_mut().map(|w| w as &mut dyn Write))?;
+    if let (Some(w), Some(p)) = (log_file.as_mut(), &a.log) {
+        w.flush().map_err(|source| Error::Io { path: p.clone(), source })?;
+    }
+    let mut t = Table::new(&[
+        "max_altitude_m", "final_altitude_m", "overshoot_m", "settling_time_s", "rms_hold_error_m", "landed",
+        "touchdown_speed_m_s", "ceiling_estimate_msl_m", "frames_sent", "frames_received", "frames_rejected",
+        "sim_steps", "wall_time_s", "frame_digest",
+    ]);
+    t.push(vec![
+        Cell::Num(report.max_altitude_m, 3),
+        Cell::Num(report.final_altitude_m, 3),
+        Cell::Num(report.overshoot_m, 3),
+        Cell::opt(report.settling_time_s, 3),
+        Cell::opt(report.rms_hold_error_m, 4),
+        Cell::Bool(report.landed),
+        Cell::opt(report.touchdown_speed_m_s, 3),
+        Cell::opt(report.ceiling_estimate_msl_m, 1),
+        Cell::Int(report.frames_sent as i64),
+        Cell::Int(report.frames_received as i64),
+        Cell::Int(report.frames_rejected as i64),
+        Cell::Int(report.sim_steps as i64),
+        Cell::Num(report.wall_time_s, 3),
+        Cell::Text(report.frame_digest.clone()),
+    ]);
+    Ok(t.render(a.format, true))
+}
+
+fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
+    let lo = aloft_shared::atmosphere::MIN_ALTITUDE_M;
+    let hi = aloft_shared::atmosphere::MAX_ALTITUDE_M;
+    for (name, v) in [("from", a.from), ("to", a.to)] {
+        if !(lo..=hi).contains(&v) {
+            return Err(Error::Option { option: if name == "from" { "from" } else { "to" }, reason: format!("{v} m is outside {lo} to {hi} m") });
+        }
+    }
+    if !(a.step > 0.0) || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
+        return Err(Error::Option { option: "step", reason: format!("{} m must be positive with --from <= --to and at most 1e6 rows", a.step) });
+    }
+    let conditions = a.day.conditions()?;
+    let exact = Isa::new(conditions);
+    let table = AtmosphereTable::new(conditions);
+    let mut t = Table::new(&["altitude_m", "density_kg_m3", "pressure_pa", "temperature_k"]);
+    let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize;
+    for i in 0..=n {
+        let z = a.from + a.step * i as f64;
+        let (rho, p, temp) = if a.exact {
+            let s = exact.at(z);
+            (s.density_kg_m3, s.pressure_pa, s.temperature_k)
+        } else {
+            let s = table.at(z as f32);
+            (f64::from(s.density_kg_m3), f64::from(s.pressure_pa), f64::from(s.temperature_k))
+        };
+        t.push(vec![Cell::Num(z, 1), Cell::Num(rho, 6), Cell::Num(p, 2), Cell::Num(temp, 3)]);
+    }
+    Ok(t.render(a.format, false))
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Cmd::Ara(a) => run_ara(a),
+        Cmd::Fly(a) => run_fly(a),
+        Cmd::Atmosphere(a) => run_atmosphere(a),
+    };
+    match result {
+        Ok(text) => {
+            let mut out = std::io::stdout().lock();
+            if out.write_all(text.as_bytes()).is_err() {
+                return ExitCode::from(2);
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("sim-host: error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! Tabular output as an aligned table, CSV or JSON, with the column names scripts rely on.
+
+use std::fmt::Write as _;
+
+/// Output format of a data command.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Default)]
+pub enum Format {
+    /// Aligned columns for people.
+    #[default]
+    Table,
+    /// Comma-separated values with a header.
+    Csv,
+    /// A JSON array of objects (one object for single-record commands).
+    Json,
+}
+
+/// One cell.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Cell {
+    /// A number printed with this many decimals.
+    Num(f64, usize),
+    /// An integer.
+    Int(i64),
+    /// A boolean.
+    Bool(bool),
+    /// Text.
+    Text(String),
+    /// No value (empty in CSV, `null` in JSON, `-----` in the table, as in the paper).
+    Empty,
+}
+
+impl Cell {
+    /// A number, or empty when `None`.
+    pub fn opt(x: Option<f64>, decimals: usize) -> Self {
+        x.map_or(Cell::Empty, |v| Cell::Num(v, decimals))
+    }
+
+    fn plain(&self) -> String {
+        match self {
+            Cell::Num(v, d) => format!("{v:.d$}"),
+            Cell::Int(i) => i.to_string(),
+            Cell::Bool(b) => b.to_string(),
+            Cell::Text(t) => t.clone(),
+            Cell::Empty => String::new(),
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        match self {
+            Cell::Num(v, d) => {
+                // Round to the printed precision so JSON and CSV agree.
+                let s = format!("{v:.d$}");
+                s.parse::<f64>()
+                    .ok()
+                    .and_then(serde_json::Number::from_f64)
+                    .map_or(serde_json::Value::Null, serde_json::Value::Number)
+            }
+            Cell::Int(i) => serde_json::Value::from(*i),
+            Cell::Bool(b) => serde_json::Value::Bool(*b),
+            Cell::Text(t) => serde_json::Value::String(t.clone()),
+            Cell::Empty => serde_json::Value::Null,
+        }
+    }
+}
+
+/// Rows under named columns.
+#[derive(Clone, Debug, Default)]
+pub struct Table {
+    /// Column names (CSV header, JSON keys).
+    pub columns: Vec<&'static str>,
+    /// Rows, each as long as `columns`.
+    pub rows: Vec<Vec<Cell>>,
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+impl Table {
+    /// A table with these columns and no rows.
+    pub fn new(columns: &[&'static str]) -> Self {
+        Self {
+            columns: columns.to_vec(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// Adds a row.
+    pub fn push(&mut self, row: Vec<Cell>) {
+        debug_assert_eq!(row.len(), self.columns.len());
+        self.rows.push(row);
+    }
+
+    /// Renders all rows in a format; `single` prints JSON as one object (first row).
+    pub fn render(&self, format: Format, single: bool) -> String {
+        match format {
+            Format::Csv => {
+                let mut out = self.columns.join(",");
+                out.push('\n');
+                for row in &self.rows {
+                    let cells: Vec<String> = row.iter().map(|c| csv_field(&c.plain())).collect();
+                    out.push_str(&cells.join(","));
+                    out.push('\n');
+                }
+                out
+            }
+            Format::Json => {
+                let objects: Vec<serde_json::Value> = self
+                    .rows
+                    .iter()
+                    .map(|row| {
+                        let map = self
+                            .columns
+                            .iter()
+                            .zip(row)
+                            .map(|(k, c)| (k.to_string(), c.json()))
+                            .collect::<serde_json::Map<_, _>>();
+                        serde_json::Value::Object(map)
+                    })
+                    .collect();
+                let value = if single {
+                    objects.into_iter().next().unwrap_or(serde_json::Value::Null)
+                } else {
+                    serde_json::Value::Array(objects)
+                };
+                let mut s = serde_json::to_string_pretty(&value).unwrap_or_default();
+                s.push('\n');
+                s
+            }
+            Format::Table => {
+                let text: Vec<Vec<String>> = self
+                    .rows
+                    .iter()
+                    .map(|r| {
+                        r.iter()
+                            .map(|c| match c {
+                                Cell::Empty => "-----".to_string(),
+                                other => other.plain(),
+                            })
+                            .collect()
+                    })
+                    .collect();
+                let widths: Vec<usize> = (0..self.columns.len())
+                    .map(|i| {
+                        text.iter()
+                            .map(|r| r[i].len())
+                            .chain([self.columns[i].len()])
+                            .max()
+                            .unwrap_or(0)
+                    })
+                    .collect();
+                let mut out = String::new();
+                let line = |cells: &[String], out: &mut String| {
+                    let parts: Vec<String> = cells
+                        .iter()
+                        .zip(&widths)
+                        .map(|(c, w)| format!("{c:>w$}"))
+                        .collect();
+                    let _ = writeln!(out, "{}", parts.join("  ").trim_end());
+                };
+                let header: Vec<String> = self.columns.iter().map(|c| c.to_string()).collect();
+                line(&header, &mut out);
+                for r in &text {
+                    line(r, &mut out);
+                }
+                out
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Table {
+        let mut t = Table::new(&["a", "b", "c"]);
+        t.push(vec![Cell::Num(1.23456, 2), Cell::Empty, Cell::Bool(true)]);
+        t.push(vec![Cell::Int(7), Cell::Text("x,y".into()), Cell::Bool(false)]);
+        t
+    }
+
+    #[test]
+    fn csv_has_header_and_empty_cells() {
+        assert_eq!(sample().render(Format::Csv, false), "a,b,c\n1.23,,true\n7,\"x,y\",false\n");
+    }
+
+    #[test]
+    fn json_uses_column_keys_and_null() {
+        let v: serde_json::Value = serde_json::from_str(&sample().render(Format::Json, false)).unwrap();
+        assert_eq!(v[0]["a"], 1.23);
+        assert!(v[0]["b"].is_null());
+        assert_eq!(v[1]["b"], "x,y");
+        let one: serde_json::Value = serde_json::from_str(&sample().render(Format::Json, true)).unwrap();
+        assert_eq!(one["c"], true);
+    }
+
+    #[test]
+    fn table_marks_empty_cells_like_the_paper() {
+        let s = sample().render(Format::Table, false);
+        assert!(s.lines().nth(1).unwrap().contains("-----"));
+    }
+}

@@ -1,0 +1,279 @@
+//! The simulated world: the 6-DOF plant of `aloft_shared::dynamics` in an atmosphere above a
+//! field, and the sensors the flight controller reads, with seeded noise so runs repeat.
+
+use aloft_shared::airframe::Airframe;
+use aloft_shared::atmosphere::{Conditions, DensityModel, DensityProfile};
+use aloft_shared::dynamics::{Air, Plant, State, StepReport};
+use aloft_shared::protocol::SensorFrame;
+use rand_chacha::rand_core::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{Error, Result};
+
+/// Standard deviations of the sensor noise (zero switches a sensor's noise off).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensorNoise {
+    /// Barometric pressure, Pa (1.2 Pa is about 0.1 m, an MS5611 at its highest resolution).
+    pub baro_pa: f64,
+    /// Barometer temperature, K.
+    pub baro_temperature_k: f64,
+    /// Accelerometer, per axis, m/s^2.
+    pub accel_m_s2: f64,
+    /// Gyro, per axis, rad/s.
+    pub gyro_rad_s: f64,
+    /// Battery voltage, V.
+    pub battery_v: f64,
+}
+
+impl SensorNoise {
+    /// No noise at all.
+    pub const NONE: Self = Self {
+        baro_pa: 0.0,
+        baro_temperature_k: 0.0,
+        accel_m_s2: 0.0,
+        gyro_rad_s: 0.0,
+        battery_v: 0.0,
+    };
+
+    /// Typical noise of flight-controller-grade MEMS sensors.
+    pub const TYPICAL: Self = Self {
+        baro_pa: 1.2,
+        baro_temperature_k: 0.05,
+        accel_m_s2: 0.05,
+        gyro_rad_s: 0.003,
+        battery_v: 0.01,
+    };
+}
+
+/// Everything that defines a simulated world.
+#[derive(Clone, Copy, Debug)]
+pub struct SimConfig {
+    /// The machine.
+    pub airframe: Airframe,
+    /// Payload, kg.
+    pub payload_kg: f64,
+    /// Field elevation above mean sea level, m.
+    pub field_elevation_m: f64,
+    /// The day's atmosphere.
+    pub conditions: Conditions,
+    /// Density model for the thrust (pressure and temperature always follow the ISA).
+    pub density_model: DensityModel,
+    /// Sensor noise.
+    pub noise: SensorNoise,
+    /// Seed of the noise.
+    pub seed: u64,
+    /// Simulation (and control) step, s.
+    pub dt_s: f64,
+    /// Battery voltage reported to the controller, V.
+    pub battery_v: f64,
+}
+
+impl SimConfig {
+    /// A calm standard day at sea level with typical sensors, 1 kHz.
+    pub fn new(airframe: Airframe) -> Self {
+        Self {
+            airframe,
+            payload_kg: 0.0,
+            field_elevation_m: 0.0,
+            conditions: Conditions::STANDARD,
+            density_model: DensityModel::Isa,
+            noise: SensorNoise::TYPICAL,
+            seed: 1,
+            dt_s: 1e-3,
+            battery_v: 11.1,
+        }
+    }
+}
+
+/// The world in motion.
+#[derive(Clone, Debug)]
+pub struct Sim {
+    /// The plant.
+    pub plant: Plant,
+    /// Its state.
+    pub state: State,
+    config: SimConfig,
+    density: DensityProfile,
+    step: u64,
+    rng: ChaCha8Rng,
+    voltages: [f64; 4],
+}
+
+impl Sim {
+    /// A world with the machine at rest on the field.
+    pub fn new(config: SimConfig) -> Result<Self> {
+        config.airframe.validate().map_err(|e| Error::Airframe {
+            origin: "airframe".into(),
+            reason: e.to_string(),
+        })?;
+        let mass_kg = config
+            .airframe
+            .total_mass_kg(config.payload_kg)
+            .map_err(|e| Error::Option {
+                option: "payload",
+                reason: e.to_string(),
+            })?;
+        if !(aloft_shared::atmosphere::MIN_ALTITUDE_M..=aloft_shared::atmosphere::MAX_ALTITUDE_M)
+            .contains(&config.field_elevation_m)
+        {
+            return Err(Error::Option {
+                option: "field-elevation",
+                reason: format!(
+                    "{} m is outside the atmosphere model's range {} to {} m",
+                    config.field_elevation_m,
+                    aloft_shared::atmosphere::MIN_ALTITUDE_M,
+                    aloft_shared::atmosphere::MAX_ALTITUDE_M
+                ),
+            });
+        }
+        if !(config.dt_s > 0.0 && config.dt_s <= 0.02) {
+            return Err(Error::Option {
+                option: "dt",
+                reason: format!("step {} s must be in (0, 0.02] s", config.dt_s),
+            });
+        }
+        let density = config.density_model.profile(config.conditions);
+        Ok(Self {
+            plant: Plant {
+                airframe: config.airframe,
+                mass_kg,
+                density,
+                ground_msl_m: config.field_elevation_m,
+                air: Air::default(),
+            },
+            state: State::at_rest(config.field_elevation_m),
+            config,
+            density,
+            step: 0,
+            rng: ChaCha8Rng::seed_from_u64(config.seed),
+            voltages: [0.0; 4],
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.config
+    }
+
+    /// Simulated time, s.
+    pub fn time_s(&self) -> f64 {
+        self.step as f64 * self.config.dt_s
+    }
+
+    /// Simulated time, microseconds.
+    pub fn time_us(&self) -> u64 {
+        (self.time_s() * 1e6).round() as u64
+    }
+
+    /// Steps taken.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// True altitude above mean sea level, m.
+    pub fn altitude_msl_m(&self) -> f64 {
+        self.state.position_m[2]
+    }
+
+    /// True altitude above the field, m.
+    pub fn altitude_agl_m(&self) -> f64 {
+        self.state.position_m[2] - self.config.field_elevation_m
+    }
+
+    fn gauss(&mut self, sigma: f64) -> f64 {
+        if sigma == 0.0 {
+            return 0.0;
+        }
+        let z: f64 = StandardNormal.sample(&mut self.rng);
+        sigma * z
+    }
+
+    /// What the sensors read now.
+    pub fn sensor_frame(&mut self) -> SensorFrame {
+        let n = self.config.noise;
+        let air = self.density.isa().at(self.state.position_m[2]);
+        let f = self.plant.specific_force_body(&self.state, &self.voltages);
+        let w = self.state.body_rate_rad_s;
+        SensorFrame {
+            time_us: self.time_us(),
+            baro_pressure_pa: (air.pressure_pa + self.gauss(n.baro_pa)) as f32,
+            baro_temperature_k: (air.temperature_k + self.gauss(n.baro_temperature_k)) as f32,
+            accel_m_s2: [
+                (f[0] + self.gauss(n.accel_m_s2)) as f32,
+                (f[1] + self.gauss(n.accel_m_s2)) as f32,
+                (f[2] + self.gauss(n.accel_m_s2)) as f32,
+            ],
+            gyro_rad_s: [
+                (w[0] + self.gauss(n.gyro_rad_s)) as f32,
+                (w[1] + self.gauss(n.gyro_rad_s)) as f32,
+                (w[2] + self.gauss(n.gyro_rad_s)) as f32,
+            ],
+            battery_v: (self.config.battery_v + self.gauss(n.battery_v)) as f32,
+        }
+    }
+
+    /// Applies motor commands (0 to 1 of the full control voltage) for one step.
+    pub fn advance(&mut self, motor: [f32; 4]) -> StepReport {
+        let vmax = self.config.airframe.motor.max_voltage_v;
+        self.voltages = motor.map(|m| {
+            let m = f64::from(m);
+            if m.is_finite() {
+                m.clamp(0.0, 1.0) * vmax
+            } else {
+                0.0
+            }
+        });
+        let report = self
+            .plant
+            .step(&mut self.state, &self.voltages, self.config.dt_s);
+        self.step += 1;
+        report
+    }
+
+    /// Control voltages applied in the last step, V.
+    pub fn voltages(&self) -> [f64; 4] {
+        self.voltages
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aloft_shared::airframe::F450_3S;
+
+    #[test]
+    fn sensors_read_the_field_at_rest() {
+        let mut cfg = SimConfig::new(F450_3S);
+        cfg.noise = SensorNoise::NONE;
+        cfg.field_elevation_m = 1_000.0;
+        let mut sim = Sim::new(cfg).unwrap();
+        let s = sim.sensor_frame();
+        assert!((f64::from(s.baro_pressure_pa) - 89_876.0).abs() < 20.0);
+        assert!((f64::from(s.accel_m_s2[2]) - aloft_shared::gravity_m_s2(1_000.0)).abs() < 1e-5);
+        sim.advance([0.0; 4]);
+        assert_eq!(sim.altitude_agl_m(), 0.0);
+        assert_eq!(sim.time_us(), 1000);
+    }
+
+    #[test]
+    fn noise_is_seeded() {
+        let cfg = SimConfig::new(F450_3S);
+        let a = Sim::new(cfg).unwrap().sensor_frame();
+        let b = Sim::new(cfg).unwrap().sensor_frame();
+        assert_eq!(a, b);
+        let mut other = cfg;
+        other.seed = 2;
+        assert_ne!(a, Sim::new(other).unwrap().sensor_frame());
+    }
+
+    #[test]
+    fn bad_configuration_is_refused_with_the_option_named() {
+        let mut cfg = SimConfig::new(F450_3S);
+        cfg.field_elevation_m = 30_000.0;
+        assert!(Sim::new(cfg).unwrap_err().to_string().contains("field-elevation"));
+        let mut cfg = SimConfig::new(F450_3S);
+        cfg.payload_kg = -1.0;
+        assert!(Sim::new(cfg).unwrap_err().to_string().contains("payload"));
+    }
+}
