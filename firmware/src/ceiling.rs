@@ -87,10 +87,8 @@ impl CeilingEstimator {
         pressure_pa: f32,
         temperature_k: f32,
     ) -> CeilingEstimate {
-        if !(pressure_pa > 1_000.0
-            && pressure_pa < 120_000.0
-            && temperature_k > 150.0
-            && temperature_k < 350.0)
+        if !((1_000.0..=120_000.0).contains(&pressure_pa)
+            && (150.0..=350.0).contains(&temperature_k))
         {
             self.estimate = CeilingEstimate::Unknown;
             self.field = None;
@@ -147,7 +145,7 @@ impl CeilingEstimator {
     fn solve(&self, params: &Params, elevation_m: f32, rho_field: f32) -> CeilingEstimate {
         let weight = params.total_mass_kg() * gravity(elevation_m);
         let tw = 4.0 * params.thrust_gain * rho_field / weight;
-        if !(tw > 1.0) {
+        if tw.is_nan() || tw <= 1.0 {
             return CeilingEstimate::CannotLift {
                 thrust_to_weight: if tw.is_finite() { tw } else { 0.0 },
             };

@@ -142,6 +142,7 @@ impl AltitudeEstimator {
     }
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
+    #[allow(clippy::needless_range_loop)] // matrix products read best with indices
     pub fn predict(&mut self, accel_up_m_s2: f32, dt_s: f32) {
         if !self.initialised || dt_s <= 0.0 {
             return;
@@ -174,6 +175,7 @@ impl AltitudeEstimator {
     }
 
     /// Correction with a barometric altitude, m.
+    #[allow(clippy::needless_range_loop)]
     pub fn update_baro(&mut self, altitude_m: f32) -> BaroUpdate {
         if !self.initialised {
             self.init(altitude_m);

@@ -235,10 +235,10 @@ impl FlightController {
         self.motor = mixed.thrust_n.map(|t| command_for_thrust(t, rho, k));
 
         match self.mode {
-            FlightMode::Takeoff => {
-                if (self.setpoint_msl_m - self.altitude.altitude_m()).abs() < TAKEOFF_DONE_M {
-                    self.mode = FlightMode::Hold;
-                }
+            FlightMode::Takeoff
+                if (self.setpoint_msl_m - self.altitude.altitude_m()).abs() < TAKEOFF_DONE_M =>
+            {
+                self.mode = FlightMode::Hold;
             }
             FlightMode::Land | FlightMode::Failsafe => {
                 let agl = self.altitude.altitude_m() - self.home_msl_m;

@@ -58,7 +58,7 @@ impl Mixer {
 /// (`T = rho k u^2`, eq. 5 with speed proportional to command).
 pub fn command_for_thrust(thrust_n: f32, density_kg_m3: f32, gain: f32) -> f32 {
     let denom = density_kg_m3 * gain;
-    if !(denom > 0.0) {
+    if denom.is_nan() || denom <= 0.0 {
         return 0.0;
     }
     clamp(sqrt(thrust_n / denom), 0.0, 1.0)

@@ -135,7 +135,7 @@ impl CeilingQuery<'_> {
         let rho = self.density.density_kg_m3(self.field_elevation_m);
         let weight = self.mass_kg * gravity_m_s2(self.field_elevation_m);
         let thrust_to_weight = self.airframe.steady_thrust_n(rho, self.control_voltage_v) / weight;
-        if !(thrust_to_weight > 1.0) {
+        if thrust_to_weight.is_nan() || thrust_to_weight <= 1.0 {
             return Ceiling::CannotLift {
                 thrust_to_weight: if thrust_to_weight.is_finite() {
                     thrust_to_weight

@@ -28,10 +28,7 @@ pub fn resolve(spec: &str) -> Result<NamedAirframe> {
         let names: Vec<&str> = airframe::PRESETS.iter().map(|(n, _)| *n).collect();
         return Err(Error::Airframe {
             origin: spec.to_string(),
-            reason: format!(
-                "no such preset or file (presets: {})",
-                names.join(", ")
-            ),
+            reason: format!("no such preset or file (presets: {})", names.join(", ")),
         });
     }
     let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
@@ -65,17 +62,36 @@ mod tests {
     fn presets_resolve_and_unknown_names_list_the_presets() {
         assert_eq!(resolve("f450-3s").unwrap().airframe, airframe::F450_3S);
         let e = resolve("no-such-frame").unwrap_err().to_string();
-        assert!(e.contains("paper-lab") && e.contains("no-such-frame"), "{e}");
+        assert!(
+            e.contains("paper-lab") && e.contains("no-such-frame"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn preset_files_equal_the_built_in_presets() {
+        for (name, preset) in airframe::PRESETS {
+            let path = format!("{}/../airframes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
+            assert_eq!(resolve(&path).unwrap().airframe, *preset, "{path}");
+        }
     }
 
     #[test]
     fn files_are_validated_with_the_field_named() {
         let good = toml::to_string(&airframe::PAPER_LAB).unwrap();
-        assert_eq!(parse(&good, "x.toml").unwrap().airframe, airframe::PAPER_LAB);
+        assert_eq!(
+            parse(&good, "x.toml").unwrap().airframe,
+            airframe::PAPER_LAB
+        );
         let bad = good.replace("mass_kg = 1.2", "mass_kg = -3.0");
         let e = parse(&bad, "x.toml").unwrap_err().to_string();
-        assert!(e.contains("x.toml") && e.contains("mass_kg") && e.contains("-3"), "{e}");
-        let e = parse("mass_kg = \"heavy\"", "y.toml").unwrap_err().to_string();
+        assert!(
+            e.contains("x.toml") && e.contains("mass_kg") && e.contains("-3"),
+            "{e}"
+        );
+        let e = parse("mass_kg = \"heavy\"", "y.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("y.toml") && e.contains("line 1"), "{e}");
     }
 }

@@ -63,7 +63,10 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
             .parse()
             .map_err(|_| bad(format!("'{s}' is not a number")))?;
         if !(range.0..=range.1).contains(&v) {
-            return Err(bad(format!("{v} is outside the allowed range {} to {}", range.0, range.1)));
+            return Err(bad(format!(
+                "{v} is outside the allowed range {} to {}",
+                range.0, range.1
+            )));
         }
         Ok(v)
     };
@@ -75,8 +78,10 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
                 .trim()
                 .parse()
                 .map_err(|_| bad(format!("step '{step}' is not a number")))?;
-            if !(h > 0.0) || b < a {
-                return Err(bad(format!("'{spec}' needs start <= stop and a positive step")));
+            if h.is_nan() || h <= 0.0 || b < a {
+                return Err(bad(format!(
+                    "'{spec}' needs start <= stop and a positive step"
+                )));
             }
             let n = ((b - a) / h + 1e-9).floor() as usize + 1;
             if n > 100_000 {
@@ -85,7 +90,11 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
             (0..n).map(|i| a + h * i as f64).collect()
         }
         [_] => spec.split(',').map(num).collect::<Result<Vec<_>>>()?,
-        _ => return Err(bad(format!("'{spec}' is neither a list a,b,c nor start:stop:step"))),
+        _ => {
+            return Err(bad(format!(
+                "'{spec}' is neither a list a,b,c nor start:stop:step"
+            )))
+        }
     };
     if values.is_empty() {
         return Err(bad("no values".into()));
@@ -96,7 +105,10 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
 impl AraGrid {
     /// Number of cells.
     pub fn len(&self) -> usize {
-        self.voltages.len() * self.payloads_kg.len() * self.field_elevations_m.len() * self.isa_devs_k.len()
+        self.voltages.len()
+            * self.payloads_kg.len()
+            * self.field_elevations_m.len()
+            * self.isa_devs_k.len()
     }
 
     /// Whether the grid has no cells.
@@ -180,11 +192,21 @@ mod tests {
 
     #[test]
     fn lists_and_ranges_parse_with_errors_named() {
-        assert_eq!(parse_list("voltages", "1,2,3", (0.0, 10.0)).unwrap(), vec![1.0, 2.0, 3.0]);
-        assert_eq!(parse_list("voltages", "1:2:0.5", (0.0, 10.0)).unwrap(), vec![1.0, 1.5, 2.0]);
-        let e = parse_list("voltages", "1,x", (0.0, 10.0)).unwrap_err().to_string();
+        assert_eq!(
+            parse_list("voltages", "1,2,3", (0.0, 10.0)).unwrap(),
+            vec![1.0, 2.0, 3.0]
+        );
+        assert_eq!(
+            parse_list("voltages", "1:2:0.5", (0.0, 10.0)).unwrap(),
+            vec![1.0, 1.5, 2.0]
+        );
+        let e = parse_list("voltages", "1,x", (0.0, 10.0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("--voltages") && e.contains("'x'"), "{e}");
-        let e = parse_list("payloads", "-1", (0.0, 10.0)).unwrap_err().to_string();
+        let e = parse_list("payloads", "-1", (0.0, 10.0))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("outside the allowed range 0 to 10"), "{e}");
         assert!(parse_list("voltages", "3:1:1", (0.0, 10.0)).is_err());
         assert!(parse_list("voltages", "1:3:0", (0.0, 10.0)).is_err());

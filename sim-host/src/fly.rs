@@ -92,18 +92,29 @@ pub fn fly(
         seq = seq.wrapping_add(1);
         match link.exchange(&HostMessage::Command(CommandFrame { seq, command: c }))? {
             FirmwareMessage::Reply(r) if r.seq == seq => Ok(r.outcome),
-            other => Err(Error::Link(format!("expected the reply to command {seq}, got {other:?}"))),
+            other => Err(Error::Link(format!(
+                "expected the reply to command {seq}, got {other:?}"
+            ))),
         }
     };
     let field = sim.config().field_elevation_m;
     let vehicle = sim.config().airframe;
     for (id, value) in Params::upload_list(&vehicle, sim.config().payload_kg as f32) {
         if command(link, Command::SetParam { param: id, value })? != Outcome::Accepted {
-            return Err(Error::Link(format!("the firmware refused parameter {id:?} = {value}")));
+            return Err(Error::Link(format!(
+                "the firmware refused parameter {id:?} = {value}"
+            )));
         }
     }
     let qnh = sim.config().conditions.qnh_pa as f32;
-    if command(link, Command::SetParam { param: ParamId::QnhPa, value: qnh })? != Outcome::Accepted {
+    if command(
+        link,
+        Command::SetParam {
+            param: ParamId::QnhPa,
+            value: qnh,
+        },
+    )? != Outcome::Accepted
+    {
         return Err(Error::Link(format!("the firmware refused QNH {qnh} Pa")));
     }
     if let Some(w) = log.as_deref_mut() {
@@ -135,9 +146,16 @@ pub fn fly(
             armed = true;
         }
         if armed && !took_off && t >= takeoff_at {
-            let o = command(link, Command::TakeOff { altitude_agl_m: plan.target_alt_agl_m as f32 })?;
+            let o = command(
+                link,
+                Command::TakeOff {
+                    altitude_agl_m: plan.target_alt_agl_m as f32,
+                },
+            )?;
             if o != Outcome::Accepted {
-                return Err(Error::Link(format!("the firmware refused to take off: {o:?}")));
+                return Err(Error::Link(format!(
+                    "the firmware refused to take off: {o:?}"
+                )));
             }
             took_off = true;
         }
@@ -151,7 +169,11 @@ pub fn fly(
         let sensors = sim.sensor_frame();
         let act = match link.exchange(&HostMessage::Sensor(sensors))? {
             FirmwareMessage::Actuator(a) => a,
-            other => return Err(Error::Link(format!("expected an actuator frame, got {other:?}"))),
+            other => {
+                return Err(Error::Link(format!(
+                    "expected an actuator frame, got {other:?}"
+                )))
+            }
         };
         digest.frame(&act);
         let report = sim.advance(act.motor);
@@ -203,7 +225,11 @@ pub fn fly(
     };
     let rms = settle_time.and_then(|ts| {
         let from = takeoff_at + ts;
-        let errs: Vec<f64> = hold_errors.iter().filter(|(t, _)| *t >= from).map(|(_, e)| *e).collect();
+        let errs: Vec<f64> = hold_errors
+            .iter()
+            .filter(|(t, _)| *t >= from)
+            .map(|(_, e)| *e)
+            .collect();
         if errs.is_empty() {
             None
         } else {

@@ -102,7 +102,9 @@ pub fn default_firmware_elf() -> PathBuf {
             }
         }
     }
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../target").join(REL)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../target")
+        .join(REL)
 }
 
 /// The command that builds the board binary.
@@ -149,8 +151,14 @@ impl Qemu {
                     Error::Link(format!("cannot start qemu-system-arm: {e}"))
                 }
             })?;
-        let stdin = child.stdin.take().ok_or_else(|| Error::Link("no stdin".into()))?;
-        let mut stdout = child.stdout.take().ok_or_else(|| Error::Link("no stdout".into()))?;
+        let stdin = child
+            .stdin
+            .take()
+            .ok_or_else(|| Error::Link("no stdin".into()))?;
+        let mut stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| Error::Link("no stdout".into()))?;
         let (tx, frames) = mpsc::channel();
         let (stats_tx, stats_rx) = mpsc::channel();
         std::thread::spawn(move || {
@@ -182,7 +190,9 @@ impl Qemu {
         // The board announces itself once its UART is up; bytes sent earlier could be lost.
         match link.frames.recv_timeout(Duration::from_secs(20)) {
             Ok(Ok(FirmwareMessage::Ready)) => Ok(link),
-            Ok(Ok(other)) => Err(Error::Link(format!("expected the board's Ready frame, got {other:?}"))),
+            Ok(Ok(other)) => Err(Error::Link(format!(
+                "expected the board's Ready frame, got {other:?}"
+            ))),
             Ok(Err(())) => Err(link.died("sent a corrupt first frame")),
             Err(_) => Err(link.died("did not boot (no Ready frame within 20 s)")),
         }
@@ -198,14 +208,23 @@ impl Qemu {
         if let Some(mut e) = self.child.stderr.take() {
             let _ = e.read_to_string(&mut err);
         }
-        Error::Link(format!("QEMU {what} ({status}){}{}", if err.is_empty() { "" } else { ": " }, err.trim()))
+        Error::Link(format!(
+            "QEMU {what} ({status}){}{}",
+            if err.is_empty() { "" } else { ": " },
+            err.trim()
+        ))
     }
 }
 
 impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
         let (buf, n) = encode_frame(message)?;
-        if self.stdin.write_all(&buf[..n]).and_then(|_| self.stdin.flush()).is_err() {
+        if self
+            .stdin
+            .write_all(&buf[..n])
+            .and_then(|_| self.stdin.flush())
+            .is_err()
+        {
             return Err(self.died("stopped reading"));
         }
         self.stats.frames_sent += 1;
@@ -218,7 +237,9 @@ impl Link for Qemu {
                     return Ok(m);
                 }
                 Ok(Err(())) => self.stats.frames_rejected += 1,
-                Err(RecvTimeoutError::Timeout) => return Err(self.died("did not answer within 5 s")),
+                Err(RecvTimeoutError::Timeout) => {
+                    return Err(self.died("did not answer within 5 s"))
+                }
                 Err(RecvTimeoutError::Disconnected) => return Err(self.died("closed its output")),
             }
         }
@@ -245,7 +266,10 @@ mod tests {
     fn in_process_answers_every_frame() {
         let mut link = InProcess::new();
         let answer = link
-            .exchange(&HostMessage::Command(CommandFrame { seq: 9, command: Cmd::Arm }))
+            .exchange(&HostMessage::Command(CommandFrame {
+                seq: 9,
+                command: Cmd::Arm,
+            }))
             .unwrap();
         match answer {
             FirmwareMessage::Reply(r) => {
@@ -255,12 +279,18 @@ mod tests {
             other => panic!("{other:?}"),
         }
         let s = link.stats();
-        assert_eq!((s.frames_sent, s.frames_received, s.frames_rejected), (1, 1, 0));
+        assert_eq!(
+            (s.frames_sent, s.frames_received, s.frames_rejected),
+            (1, 1, 0)
+        );
     }
 
     #[test]
     fn missing_elf_says_how_to_build_it() {
-        let e = Qemu::spawn(Path::new("/nonexistent/aloft-board")).err().unwrap().to_string();
+        let e = Qemu::spawn(Path::new("/nonexistent/aloft-board"))
+            .err()
+            .unwrap()
+            .to_string();
         assert!(e.contains("cargo build --release -p aloft-firmware"), "{e}");
     }
 }

@@ -6,16 +6,20 @@ use std::process::ExitCode;
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
 use clap::{Args, Parser, Subcommand};
+use sim_host::airframes;
 use sim_host::ara::{self, AraGrid};
 use sim_host::error::{Error, Result};
 use sim_host::fly::{fly, FlightPlan};
 use sim_host::link::{default_firmware_elf, InProcess, Link, Qemu};
 use sim_host::output::{Cell, Format, Table};
 use sim_host::sim::{SensorNoise, Sim, SimConfig};
-use sim_host::airframes;
 
 #[derive(Parser)]
-#[command(name = "sim-host", version, about = "aloft: quadcopter altitude flight controller simulator and Altitude-Range-Analysis")]
+#[command(
+    name = "sim-host",
+    version,
+    about = "aloft: quadcopter altitude flight controller simulator and Altitude-Range-Analysis"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Cmd,
@@ -56,13 +60,17 @@ struct AraArgs {
     #[arg(long, default_value = "paper-lab")]
     airframe: String,
     /// Control voltages, V: a,b,c or start:stop:step (default: 1:5:1 for paper-lab, else 20..100 % of the motors' maximum).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     voltages: Option<String>,
     /// Payloads, kg.
-    #[arg(long, default_value = "0.5,0.75,1.0")]
+    #[arg(long, default_value = "0.5,0.75,1.0", allow_negative_numbers = true)]
     payloads: String,
     /// Field elevations, m above mean sea level.
-    #[arg(long = "field-elevations", default_value = "0", allow_negative_numbers = true)]
+    #[arg(
+        long = "field-elevations",
+        default_value = "0",
+        allow_negative_numbers = true
+    )]
     field_elevations: String,
     /// ISA temperature deviations, K.
     #[arg(long = "isa-dev", default_value = "0", allow_negative_numbers = true)]
@@ -90,16 +98,24 @@ struct FlyArgs {
     #[arg(long, default_value = "in-process")]
     link: String,
     /// Target altitude above the field, m.
-    #[arg(long = "target-alt", default_value_t = 10.0)]
+    #[arg(
+        long = "target-alt",
+        default_value_t = 10.0,
+        allow_negative_numbers = true
+    )]
     target_alt: f64,
     /// Time from take-off to the land command, s.
-    #[arg(long, default_value_t = 15.0)]
+    #[arg(long, default_value_t = 15.0, allow_negative_numbers = true)]
     duration: f64,
     /// Payload, kg.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     payload: f64,
     /// Field elevation, m above mean sea level.
-    #[arg(long = "field-elevation", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(
+        long = "field-elevation",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
     field_elevation: f64,
     #[command(flatten)]
     day: Day,
@@ -132,7 +148,7 @@ struct AtmosphereArgs {
     #[arg(long, default_value_t = 20_000.0)]
     to: f64,
     /// Step, m.
-    #[arg(long, default_value_t = 1_000.0)]
+    #[arg(long, default_value_t = 1_000.0, allow_negative_numbers = true)]
     step: f64,
     /// Use the exact f64 model instead of the firmware's table.
     #[arg(long)]
@@ -156,7 +172,10 @@ fn run_ara(a: AraArgs) -> Result<String> {
     if a.method != "static" {
         return Err(Error::Option {
             option: "method",
-            reason: format!("'{}' is not available; the static method is (the dynamic method is not built yet)", a.method),
+            reason: format!(
+                "'{}' is not available; the static method is (the dynamic method is not built yet)",
+                a.method
+            ),
         });
     }
     let vmax = frame.airframe.motor.max_voltage_v;
@@ -165,7 +184,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
         None if a.airframe == "paper-lab" => vec![1.0, 2.0, 3.0, 4.0, 5.0],
         None => (1..=5).map(|k| vmax * 0.2 * k as f64).collect(),
     };
-    if !(a.service_margin > 1.0 && a.service_margin <= 3.0) {
+    if !(1.0..=3.0).contains(&a.service_margin) || a.service_margin == 1.0 {
         return Err(Error::Option {
             option: "service-margin",
             reason: format!("{} must be in (1, 3]", a.service_margin),
@@ -173,13 +192,24 @@ fn run_ara(a: AraArgs) -> Result<String> {
     }
     let grid = AraGrid {
         voltages,
-        payloads_kg: ara::parse_list("payloads", &a.payloads, (0.0, aloft_shared::airframe::MAX_PAYLOAD_KG))?,
+        payloads_kg: ara::parse_list(
+            "payloads",
+            &a.payloads,
+            (0.0, aloft_shared::airframe::MAX_PAYLOAD_KG),
+        )?,
         field_elevations_m: ara::parse_list(
             "field-elevations",
             &a.field_elevations,
-            (aloft_shared::atmosphere::MIN_ALTITUDE_M, aloft_shared::atmosphere::MAX_ALTITUDE_M),
+            (
+                aloft_shared::atmosphere::MIN_ALTITUDE_M,
+                aloft_shared::atmosphere::MAX_ALTITUDE_M,
+            ),
         )?,
-        isa_devs_k: ara::parse_list("isa-dev", &a.isa_dev, aloft_shared::atmosphere::ISA_DEV_RANGE_K)?,
+        isa_devs_k: ara::parse_list(
+            "isa-dev",
+            &a.isa_dev,
+            aloft_shared::atmosphere::ISA_DEV_RANGE_K,
+        )?,
         qnh_pa: a.qnh_pa,
         density: density_model(&a.density)?,
         service_margin: a.service_margin,
@@ -191,10 +221,16 @@ fn run_ara(a: AraArgs) -> Result<String> {
 fn run_fly(a: FlyArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
     if !(0.5..=20_000.0).contains(&a.target_alt) {
-        return Err(Error::Option { option: "target-alt", reason: format!("{} m is outside 0.5 to 20000 m", a.target_alt) });
+        return Err(Error::Option {
+            option: "target-alt",
+            reason: format!("{} m is outside 0.5 to 20000 m", a.target_alt),
+        });
     }
     if !(0.0..=3_600.0).contains(&a.duration) {
-        return Err(Error::Option { option: "duration", reason: format!("{} s is outside 0 to 3600 s", a.duration) });
+        return Err(Error::Option {
+            option: "duration",
+            reason: format!("{} s is outside 0 to 3600 s", a.duration),
+        });
     }
     let mut cfg = SimConfig::new(frame.airframe);
     cfg.payload_kg = a.payload;
@@ -207,7 +243,9 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     let mut sim = Sim::new(cfg)?;
     let mut link: Box<dyn Link> = match a.link.as_str() {
         "in-process" => Box::new(InProcess::new()),
-        "qemu" => Box::new(Qemu::spawn(&a.firmware.clone().unwrap_or_else(default_firmware_elf))?),
+        "qemu" => Box::new(Qemu::spawn(
+            &a.firmware.clone().unwrap_or_else(default_firmware_elf),
+        )?),
         other => {
             return Err(Error::Option {
                 option: "link",
@@ -216,18 +254,42 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         }
     };
     let mut log_file = match &a.log {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(|source| Error::Io { path: p.clone(), source })?)),
+        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
+            |source| Error::Io {
+                path: p.clone(),
+                source,
+            },
+        )?)),
         None => None,
     };
     let plan = FlightPlan::new(a.target_alt, a.duration);
-    let report = fly(&mut sim, link.as_mut(), &plan, log_file.as_mut().map(|w| w as &mut dyn Write))?;
+    let report = fly(
+        &mut sim,
+        link.as_mut(),
+        &plan,
+        log_file.as_mut().map(|w| w as &mut dyn Write),
+    )?;
     if let (Some(w), Some(p)) = (log_file.as_mut(), &a.log) {
-        w.flush().map_err(|source| Error::Io { path: p.clone(), source })?;
+        w.flush().map_err(|source| Error::Io {
+            path: p.clone(),
+            source,
+        })?;
     }
     let mut t = Table::new(&[
-        "max_altitude_m", "final_altitude_m", "overshoot_m", "settling_time_s", "rms_hold_error_m", "landed",
-        "touchdown_speed_m_s", "ceiling_estimate_msl_m", "frames_sent", "frames_received", "frames_rejected",
-        "sim_steps", "wall_time_s", "frame_digest",
+        "max_altitude_m",
+        "final_altitude_m",
+        "overshoot_m",
+        "settling_time_s",
+        "rms_hold_error_m",
+        "landed",
+        "touchdown_speed_m_s",
+        "ceiling_estimate_msl_m",
+        "frames_sent",
+        "frames_received",
+        "frames_rejected",
+        "sim_steps",
+        "wall_time_s",
+        "frame_digest",
     ]);
     t.push(vec![
         Cell::Num(report.max_altitude_m, 3),
@@ -253,16 +315,30 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
     let hi = aloft_shared::atmosphere::MAX_ALTITUDE_M;
     for (name, v) in [("from", a.from), ("to", a.to)] {
         if !(lo..=hi).contains(&v) {
-            return Err(Error::Option { option: if name == "from" { "from" } else { "to" }, reason: format!("{v} m is outside {lo} to {hi} m") });
+            return Err(Error::Option {
+                option: if name == "from" { "from" } else { "to" },
+                reason: format!("{v} m is outside {lo} to {hi} m"),
+            });
         }
     }
-    if !(a.step > 0.0) || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
-        return Err(Error::Option { option: "step", reason: format!("{} m must be positive with --from <= --to and at most 1e6 rows", a.step) });
+    if a.step.is_nan() || a.step <= 0.0 || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
+        return Err(Error::Option {
+            option: "step",
+            reason: format!(
+                "{} m must be positive with --from <= --to and at most 1e6 rows",
+                a.step
+            ),
+        });
     }
     let conditions = a.day.conditions()?;
     let exact = Isa::new(conditions);
     let table = AtmosphereTable::new(conditions);
-    let mut t = Table::new(&["altitude_m", "density_kg_m3", "pressure_pa", "temperature_k"]);
+    let mut t = Table::new(&[
+        "altitude_m",
+        "density_kg_m3",
+        "pressure_pa",
+        "temperature_k",
+    ]);
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize;
     for i in 0..=n {
         let z = a.from + a.step * i as f64;
@@ -271,9 +347,18 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
             (s.density_kg_m3, s.pressure_pa, s.temperature_k)
         } else {
             let s = table.at(z as f32);
-            (f64::from(s.density_kg_m3), f64::from(s.pressure_pa), f64::from(s.temperature_k))
+            (
+                f64::from(s.density_kg_m3),
+                f64::from(s.pressure_pa),
+                f64::from(s.temperature_k),
+            )
         };
-        t.push(vec![Cell::Num(z, 1), Cell::Num(rho, 6), Cell::Num(p, 2), Cell::Num(temp, 3)]);
+        t.push(vec![
+            Cell::Num(z, 1),
+            Cell::Num(rho, 6),
+            Cell::Num(p, 2),
+            Cell::Num(temp, 3),
+        ]);
     }
     Ok(t.render(a.format, false))
 }

@@ -123,7 +123,10 @@ impl Table {
                     })
                     .collect();
                 let value = if single {
-                    objects.into_iter().next().unwrap_or(serde_json::Value::Null)
+                    objects
+                        .into_iter()
+                        .next()
+                        .unwrap_or(serde_json::Value::Null)
                 } else {
                     serde_json::Value::Array(objects)
                 };
@@ -180,22 +183,31 @@ mod tests {
     fn sample() -> Table {
         let mut t = Table::new(&["a", "b", "c"]);
         t.push(vec![Cell::Num(1.23456, 2), Cell::Empty, Cell::Bool(true)]);
-        t.push(vec![Cell::Int(7), Cell::Text("x,y".into()), Cell::Bool(false)]);
+        t.push(vec![
+            Cell::Int(7),
+            Cell::Text("x,y".into()),
+            Cell::Bool(false),
+        ]);
         t
     }
 
     #[test]
     fn csv_has_header_and_empty_cells() {
-        assert_eq!(sample().render(Format::Csv, false), "a,b,c\n1.23,,true\n7,\"x,y\",false\n");
+        assert_eq!(
+            sample().render(Format::Csv, false),
+            "a,b,c\n1.23,,true\n7,\"x,y\",false\n"
+        );
     }
 
     #[test]
     fn json_uses_column_keys_and_null() {
-        let v: serde_json::Value = serde_json::from_str(&sample().render(Format::Json, false)).unwrap();
+        let v: serde_json::Value =
+            serde_json::from_str(&sample().render(Format::Json, false)).unwrap();
         assert_eq!(v[0]["a"], 1.23);
         assert!(v[0]["b"].is_null());
         assert_eq!(v[1]["b"], "x,y");
-        let one: serde_json::Value = serde_json::from_str(&sample().render(Format::Json, true)).unwrap();
+        let one: serde_json::Value =
+            serde_json::from_str(&sample().render(Format::Json, true)).unwrap();
         assert_eq!(one["c"], true);
     }
 

@@ -127,7 +127,7 @@ impl Sim {
                 ),
             });
         }
-        if !(config.dt_s > 0.0 && config.dt_s <= 0.02) {
+        if !(0.0..=0.02).contains(&config.dt_s) || config.dt_s == 0.0 {
             return Err(Error::Option {
                 option: "dt",
                 reason: format!("step {} s must be in (0, 0.02] s", config.dt_s),
@@ -271,7 +271,10 @@ mod tests {
     fn bad_configuration_is_refused_with_the_option_named() {
         let mut cfg = SimConfig::new(F450_3S);
         cfg.field_elevation_m = 30_000.0;
-        assert!(Sim::new(cfg).unwrap_err().to_string().contains("field-elevation"));
+        assert!(Sim::new(cfg)
+            .unwrap_err()
+            .to_string()
+            .contains("field-elevation"));
         let mut cfg = SimConfig::new(F450_3S);
         cfg.payload_kg = -1.0;
         assert!(Sim::new(cfg).unwrap_err().to_string().contains("payload"));

@@ -1,0 +1,198 @@
+//! The command line as users and scripts see it: outputs, column names, exit codes, errors.
+
+use std::process::{Command, Output};
+
+fn sim_host(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args(args)
+        .output()
+        .expect("sim-host runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+#[test]
+fn ara_on_defaults_prints_a_table() {
+    let o = sim_host(&["ara"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    for c in [
+        "voltage",
+        "payload_kg",
+        "ceiling_msl_m",
+        "service_ceiling_msl_m",
+        "can_lift",
+    ] {
+        assert!(header.contains(c), "{header}");
+    }
+    // The paper's grid: 5 voltages x 3 payloads.
+    assert_eq!(lines.count(), 15);
+    assert!(
+        text.contains("-----"),
+        "cannot-lift cells are marked as in the paper:\n{text}"
+    );
+}
+
+#[test]
+fn ara_csv_has_the_spec_columns_and_monotonic_ceilings() {
+    let o = sim_host(&[
+        "ara",
+        "--format",
+        "csv",
+        "--voltages",
+        "3:5:0.5",
+        "--payloads",
+        "0.5",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "voltage,payload_kg,field_elevation_m,isa_dev_k,ceiling_msl_m,ceiling_agl_m,service_ceiling_msl_m,can_lift"
+    );
+    let ceilings: Vec<f64> = lines
+        .filter_map(|l| l.split(',').nth(4).and_then(|c| c.parse().ok()))
+        .collect();
+    assert!(ceilings.len() >= 3, "{text}");
+    assert!(
+        ceilings.windows(2).all(|w| w[1] > w[0]),
+        "more voltage, higher ceiling: {ceilings:?}"
+    );
+}
+
+#[test]
+fn atmosphere_matches_published_isa() {
+    let o = sim_host(&[
+        "atmosphere",
+        "--from",
+        "0",
+        "--to",
+        "20000",
+        "--step",
+        "1000",
+        "--format",
+        "csv",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "altitude_m,density_kg_m3,pressure_pa,temperature_k"
+    );
+    // ICAO / US Standard Atmosphere 1976 (geometric altitude): density, pressure, temperature.
+    let published = [
+        (0.0, 1.2250, 101_325.0, 288.15),
+        (1_000.0, 1.1117, 89_876.0, 281.65),
+        (5_000.0, 0.736_43, 54_048.0, 255.68),
+        (11_000.0, 0.364_80, 22_700.0, 216.77),
+        (20_000.0, 0.088_910, 5_529.3, 216.65),
+    ];
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|c| c.parse().unwrap()).collect())
+        .collect();
+    for (z, rho, p, t) in published {
+        let row = rows.iter().find(|r| r[0] == z).expect("row present");
+        for (got, want) in [(row[1], rho), (row[2], p), (row[3], t)] {
+            assert!(
+                ((got - want) / want).abs() < 5e-4,
+                "at {z} m: {got} vs {want}"
+            );
+        }
+    }
+}
+
+#[test]
+fn fly_json_has_the_spec_keys() {
+    let o = sim_host(&[
+        "fly",
+        "--target-alt",
+        "5",
+        "--duration",
+        "3",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    for k in [
+        "max_altitude_m",
+        "final_altitude_m",
+        "overshoot_m",
+        "settling_time_s",
+        "rms_hold_error_m",
+        "landed",
+        "touchdown_speed_m_s",
+        "ceiling_estimate_msl_m",
+        "frames_sent",
+        "frames_received",
+        "frames_rejected",
+        "sim_steps",
+        "wall_time_s",
+    ] {
+        assert!(v.get(k).is_some(), "missing {k}: {v}");
+    }
+    assert_eq!(v["landed"], true);
+    assert_eq!(v["frames_rejected"], 0);
+}
+
+#[test]
+fn bad_input_exits_2_and_names_the_option() {
+    for (args, needle) in [
+        (vec!["ara", "--voltages", "1,abc"], "--voltages"),
+        (vec!["ara", "--payloads", "-2"], "--payloads"),
+        (vec!["ara", "--density", "thick"], "--density"),
+        (
+            vec!["ara", "--airframe", "/no/such/file.toml"],
+            "/no/such/file.toml",
+        ),
+        (vec!["ara", "--isa-dev", "60"], "--isa-dev"),
+        (vec!["fly", "--link", "carrier-pigeon"], "--link"),
+        (vec!["fly", "--field-elevation", "25000"], "field-elevation"),
+        (vec!["atmosphere", "--step", "0"], "--step"),
+    ] {
+        let o = sim_host(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+        assert!(stdout(&o).is_empty());
+    }
+}
+
+#[test]
+fn bad_airframe_file_names_file_field_and_range() {
+    let dir = std::env::temp_dir().join(format!("aloft-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("heavy.toml");
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../airframes/f450-3s.toml"
+    ))
+    .unwrap();
+    std::fs::write(&path, text.replace("mass_kg = 0.95", "mass_kg = 500.0")).unwrap();
+    let o = sim_host(&["ara", "--airframe", path.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("heavy.toml") && e.contains("mass_kg") && e.contains("500") && e.contains("200"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for sub in ["ara", "fly", "atmosphere"] {
+        let o = sim_host(&[sub, "--help"]);
+        assert!(o.status.success());
+        assert!(stdout(&o).contains("--format"), "{sub}");
+    }
+}
