@@ -5,6 +5,30 @@
 use crate::estimator::G0;
 use crate::math::{clamp, sqrt};
 
+/// Share of its static thrust (eq. 5) a rotor keeps when climbing at `climb_m_s` through its
+/// disk: momentum theory with the induced power held, `v_h / (v_c/2 + sqrt((v_c/2)^2 + v_h^2))`
+/// with `v_h = sqrt(T / (2 rho A))`, limited in descent to its value at `-v_h`. The plant's
+/// `aloft_shared::rotor::climb_thrust_factor` in `f32`; 1 when `disk_area_m2` is 0 (off).
+pub fn inflow_factor(
+    rotor_thrust_n: f32,
+    density_kg_m3: f32,
+    disk_area_m2: f32,
+    climb_m_s: f32,
+) -> f32 {
+    let denom = 2.0 * density_kg_m3 * disk_area_m2;
+    if denom.is_nan() || denom <= 0.0 || rotor_thrust_n.is_nan() || rotor_thrust_n <= 0.0 {
+        return 1.0;
+    }
+    let v_h = sqrt(rotor_thrust_n / denom);
+    let half = 0.5 * clamp(climb_m_s, -v_h, 100.0);
+    let f = v_h / (half + sqrt(half * half + v_h * v_h));
+    if f.is_finite() {
+        clamp(f, 0.05, 2.0)
+    } else {
+        1.0
+    }
+}
+
 /// Gains and limits of the cascade.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AltitudeGains {
@@ -27,8 +51,8 @@ pub struct AltitudeGains {
 impl Default for AltitudeGains {
     fn default() -> Self {
         Self {
-            altitude_p: 1.6,
-            approach_decel_m_s2: 2.0,
+            altitude_p: 2.5,
+            approach_decel_m_s2: 3.0,
             climb_p: 4.0,
             climb_i: 1.5,
             max_accel_up_m_s2: 6.0,
@@ -68,13 +92,16 @@ pub struct AltitudeController {
     integral_m_s2: f32,
 }
 
-/// Limits of the collective thrust available now, N.
+/// Limits of the collective thrust available now, N, and the share of it the rotors keep at
+/// the present climb rate (induced inflow; 1 at rest).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ThrustLimits {
     /// Least thrust (idle), N.
     pub min_n: f32,
     /// Most thrust, N.
     pub max_n: f32,
+    /// Thrust kept per unit of static thrust at the present climb rate.
+    pub inflow_factor: f32,
 }
 
 impl AltitudeController {
@@ -105,6 +132,22 @@ impl AltitudeController {
         }
     }
 
+    /// `d v_sp / d e` of [`Self::climb_setpoint`] at error `e` and setpoint `v_sp`: the proportional
+    /// gain near the target, `a / v_sp` on the braking curve, 0 where the rate limit holds.
+    fn setpoint_slope(&self, e: f32, v_sp: f32, max_climb: f32, max_descent: f32) -> f32 {
+        let g = &self.gains;
+        let limit = if e >= 0.0 { max_climb } else { max_descent };
+        let v = v_sp.abs();
+        if v >= limit || v == 0.0 || !v.is_finite() {
+            return 0.0;
+        }
+        if g.altitude_p * e.abs() <= sqrt(2.0 * g.approach_decel_m_s2 * e.abs()) {
+            g.altitude_p
+        } else {
+            g.approach_decel_m_s2 / v
+        }
+    }
+
     /// One step: thrust for the target given the estimate, the mass and the tilt.
     #[allow(clippy::too_many_arguments)]
     pub fn update(
@@ -120,16 +163,29 @@ impl AltitudeController {
         dt_s: f32,
     ) -> AltitudeOutput {
         let g = self.gains;
-        let v_sp = match target {
+        // Along the shaped approach the setpoint changes as the altitude does; its rate of
+        // change is fed forward so that the integrator does not wind up while braking.
+        let (v_sp, a_ff) = match target {
             VerticalTarget::Altitude(h) => {
-                self.climb_setpoint(h - altitude_m, max_climb, max_descent)
+                let e = h - altitude_m;
+                let v_sp = self.climb_setpoint(e, max_climb, max_descent);
+                let slope = self.setpoint_slope(e, v_sp, max_climb, max_descent);
+                let a_ff = clamp(
+                    -slope * climb_rate_m_s,
+                    -g.approach_decel_m_s2,
+                    g.approach_decel_m_s2,
+                );
+                (v_sp, a_ff)
             }
-            VerticalTarget::ClimbRate(v) => clamp(v, -max_descent, max_climb),
+            VerticalTarget::ClimbRate(v) => (clamp(v, -max_descent, max_climb), 0.0),
         };
         let err = v_sp - climb_rate_m_s;
         let tilt = clamp(tilt_cosine, 0.5, 1.0);
-        let thrust_for = |a: f32| mass_kg * (G0 + a) / tilt;
-        let unsat = g.climb_p * err + self.integral_m_s2;
+        // The static thrust (eq. 5, what the limits and the mixer speak) that gives the wanted
+        // thrust through the inflow.
+        let inflow = clamp(limits.inflow_factor, 0.05, 2.0);
+        let thrust_for = |a: f32| mass_kg * (G0 + a) / (tilt * inflow);
+        let unsat = g.climb_p * err + self.integral_m_s2 + a_ff;
         let a_sp = clamp(unsat, -g.max_accel_down_m_s2, g.max_accel_up_m_s2);
         let raw = thrust_for(a_sp);
         let thrust = clamp(raw, limits.min_n, limits.max_n);
@@ -159,6 +215,7 @@ mod tests {
     const LIMITS: ThrustLimits = ThrustLimits {
         min_n: 0.5,
         max_n: 40.0,
+        inflow_factor: 1.0,
     };
 
     #[test]
@@ -192,6 +249,26 @@ mod tests {
     }
 
     #[test]
+    fn inflow_factor_agrees_with_the_plant() {
+        for (t, rho, a, v) in [
+            (2.3, 1.225, 0.05, 0.0),
+            (2.3, 1.225, 0.05, 4.0),
+            (5.0, 0.4, 0.1, -2.0),
+            (1.0, 1.0, 0.02, -50.0),
+        ] {
+            let want = aloft_shared::rotor::climb_thrust_factor(t, rho, a, v);
+            let got = inflow_factor(t as f32, rho as f32, a as f32, v as f32);
+            assert!(
+                (f64::from(got) - want).abs() < 1e-5,
+                "{t} {rho} {a} {v}: {got} vs {want}"
+            );
+        }
+        assert_eq!(inflow_factor(2.3, 1.225, 0.0, 4.0), 1.0);
+        assert_eq!(inflow_factor(f32::NAN, 1.225, 0.05, 4.0), 1.0);
+        assert!(inflow_factor(2.3, 1.225, 0.05, f32::NAN).is_finite());
+    }
+
+    #[test]
     fn climb_setpoint_is_limited_and_signed() {
         let c = AltitudeController::default();
         assert_eq!(c.climb_setpoint(100.0, 4.0, 2.0), 4.0);
@@ -206,6 +283,7 @@ mod tests {
         let tight = ThrustLimits {
             min_n: 0.5,
             max_n: 15.0,
+            inflow_factor: 1.0,
         };
         for _ in 0..10_000 {
             let out = c.update(

@@ -79,13 +79,16 @@ fn gravity(altitude_m: f32) -> f32 {
 }
 
 impl CeilingEstimator {
-    /// Infers the day's atmosphere from a field reading and recomputes the estimate. This
-    /// rebuilds the atmosphere table (85 exact evaluations): call it on the ground, not per step.
+    /// Infers the day's atmosphere from a field reading and recomputes the estimate with the
+    /// configured mass. `battery_factor` is the battery voltage over its nominal voltage (full
+    /// command gives `battery_factor^2` of the rated thrust). This rebuilds the atmosphere table
+    /// when the day changed (85 exact evaluations): call it on the ground, not per step.
     pub fn preflight(
         &mut self,
         params: &Params,
         pressure_pa: f32,
         temperature_k: f32,
+        battery_factor: f32,
     ) -> CeilingEstimate {
         if !((1_000.0..=120_000.0).contains(&pressure_pa)
             && (150.0..=350.0).contains(&temperature_k))
@@ -111,28 +114,44 @@ impl CeilingEstimator {
         }
         let elevation = self.table.altitude_for_pressure(pressure_pa);
         let rho_field = pressure_pa / (R_AIR_J_KG_K as f32 * temperature_k);
-        self.estimate = self.solve(params, elevation, rho_field);
         let mass = params.total_mass_kg();
-        let hover = sqrt(mass * gravity(elevation) / (4.0 * params.thrust_gain * rho_field));
-        self.field = Some(Field {
+        let gain = params.thrust_gain * battery_factor * battery_factor;
+        let hover = sqrt(mass * gravity(elevation) / (4.0 * gain * rho_field));
+        let field = Field {
             elevation_m: elevation,
             isa_dev_k: isa_dev,
             density_kg_m3: rho_field,
             hover_command: hover,
-        });
+        };
+        self.field = Some(field);
+        self.estimate = self.solve(&field, gain, mass, params.service_margin);
+        self.estimate
+    }
+
+    /// Refines the estimate in flight with a measured effective mass (from the hover-thrust
+    /// estimator) and the present battery; keeps the day inferred before take-off.
+    pub fn refine(
+        &mut self,
+        params: &Params,
+        mass_kg: f32,
+        battery_factor: f32,
+    ) -> CeilingEstimate {
+        if let Some(field) = self.field {
+            let gain = params.thrust_gain * battery_factor * battery_factor;
+            self.estimate = self.solve(&field, gain, mass_kg, params.service_margin);
+        }
         self.estimate
     }
 
     /// The altitude where full thrust is `margin` times the weight, m, or `None` above the model.
-    fn crossing(&self, params: &Params, margin: f32) -> Option<f32> {
-        let k4 = 4.0 * params.thrust_gain;
-        let mass = params.total_mass_kg();
+    fn crossing(&self, gain: f32, mass_kg: f32, margin: f32) -> Option<f32> {
+        let k4 = 4.0 * gain;
         let top_rho = self.table.top_density_kg_m3();
         // Gravity falls with height: two fixed-point passes settle it to millimetres.
         let mut g = gravity(0.0);
         let mut h = 0.0;
         for _ in 0..3 {
-            let rho_req = margin * mass * g / k4;
+            let rho_req = margin * mass_kg * g / k4;
             if rho_req < top_rho {
                 return None;
             }
@@ -142,18 +161,18 @@ impl CeilingEstimator {
         Some(h)
     }
 
-    fn solve(&self, params: &Params, elevation_m: f32, rho_field: f32) -> CeilingEstimate {
-        let weight = params.total_mass_kg() * gravity(elevation_m);
-        let tw = 4.0 * params.thrust_gain * rho_field / weight;
+    fn solve(&self, field: &Field, gain: f32, mass_kg: f32, margin: f32) -> CeilingEstimate {
+        let weight = mass_kg * gravity(field.elevation_m);
+        let tw = 4.0 * gain * field.density_kg_m3 / weight;
         if tw.is_nan() || tw <= 1.0 {
             return CeilingEstimate::CannotLift {
                 thrust_to_weight: if tw.is_finite() { tw } else { 0.0 },
             };
         }
         let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
-        let absolute = self.crossing(params, 1.0);
-        let service = if tw > params.service_margin {
-            Some(self.crossing(params, params.service_margin).unwrap_or(top))
+        let absolute = self.crossing(gain, mass_kg, 1.0);
+        let service = if tw > margin {
+            Some(self.crossing(gain, mass_kg, margin).unwrap_or(top))
         } else {
             None
         };
@@ -162,6 +181,24 @@ impl CeilingEstimator {
             service_msl_m: service,
             above_model: absolute.is_none(),
             thrust_to_weight: tw,
+        }
+    }
+
+    /// The day's atmosphere (QNH and the inferred temperature deviation) once a field reading
+    /// gave it: the table that turns pressure into true (not pressure) altitude.
+    pub fn day_table(&self) -> Option<&AtmosphereTable> {
+        self.field.map(|_| &self.table)
+    }
+
+    /// Absolute and service ceiling above mean sea level, m, if it can lift.
+    pub fn ceilings_msl_m(&self) -> Option<(f32, Option<f32>)> {
+        match self.estimate {
+            CeilingEstimate::Reached {
+                absolute_msl_m,
+                service_msl_m,
+                ..
+            } => Some((absolute_msl_m, service_msl_m)),
+            _ => None,
         }
     }
 }
@@ -206,8 +243,12 @@ mod tests {
                     let mut params = Params::for_airframe(a);
                     params.payload_kg = payload as f32;
                     let mut est = CeilingEstimator::default();
-                    let got =
-                        est.preflight(&params, air.pressure_pa as f32, air.temperature_k as f32);
+                    let got = est.preflight(
+                        &params,
+                        air.pressure_pa as f32,
+                        air.temperature_k as f32,
+                        1.0,
+                    );
                     let want = truth(a, payload, field, cond);
                     let f = est.field.unwrap();
                     assert!(
@@ -247,9 +288,12 @@ mod tests {
     fn bad_readings_give_no_estimate() {
         let mut est = CeilingEstimator::default();
         let p = Params::default();
-        assert_eq!(est.preflight(&p, f32::NAN, 288.0), CeilingEstimate::Unknown);
         assert_eq!(
-            est.preflight(&p, 101_325.0, f32::INFINITY),
+            est.preflight(&p, f32::NAN, 288.0, 1.0),
+            CeilingEstimate::Unknown
+        );
+        assert_eq!(
+            est.preflight(&p, 101_325.0, f32::INFINITY, 1.0),
             CeilingEstimate::Unknown
         );
     }

@@ -207,6 +207,35 @@ impl AltitudeEstimator {
         BaroUpdate::Accepted
     }
 
+    /// Forgets altitude and climb rate (keeps the bias): the next barometer sample sets them.
+    /// Used after a gap in the data, when the prediction no longer holds.
+    pub fn restart(&mut self) {
+        self.initialised = false;
+        self.rejections = 0;
+    }
+
+    /// Moves the altitude by `dh_m` (keeps everything else): used when the altitude datum
+    /// changes, e.g. once the day's temperature is known.
+    pub fn shift(&mut self, dh_m: f32) {
+        if dh_m.is_finite() {
+            self.x[0] += dh_m;
+        }
+    }
+
+    /// Replaces altitude, climb rate and bias (keeps the covariance), e.g. with an inertial
+    /// solution when the barometer is found to have frozen (the filter followed it, and its
+    /// bias took up the motion the frozen reading hid).
+    pub fn set_state(&mut self, altitude_m: f32, climb_rate_m_s: f32, bias_m_s2: f32) {
+        if altitude_m.is_finite() && climb_rate_m_s.is_finite() && bias_m_s2.is_finite() {
+            self.x = [altitude_m, climb_rate_m_s, bias_m_s2];
+        }
+    }
+
+    /// Accelerometer bias estimate (vertical), m/s^2.
+    pub fn bias_m_s2(&self) -> f32 {
+        self.x[2]
+    }
+
     /// Altitude, m.
     pub fn altitude_m(&self) -> f32 {
         self.x[0]

@@ -1,7 +1,16 @@
 //! The flight controller: flight modes as an explicit state machine around the estimators, the
-//! altitude cascade, attitude stabilisation, the mixer and the ceiling estimator. It consumes
-//! wire messages and produces wire messages; it never panics, never allocates, and clamps
-//! rather than fails.
+//! altitude cascade, attitude stabilisation, the mixer, the hover-thrust estimator and the
+//! ceiling estimator. It consumes wire messages and produces wire messages; it never panics,
+//! never allocates, and clamps rather than fails.
+//!
+//! Failsafes, each latched until the machine is on the ground and disarmed:
+//! - link loss: a gap between sensor frames longer than `link_timeout_s` (in lockstep the
+//!   controller can only see the silence when frames resume; the motors held their last command
+//!   meanwhile, as an ESC does): hold the altitude for `failsafe_hold_s`, then land;
+//! - barometer failure: no usable barometer sample for `BARO_FAULT_S` in flight (out of range,
+//!   refused by the innovation gate), or a reading frozen while the inertial solution moves
+//!   away from it: fly on the accelerometer alone, hold for `failsafe_hold_s`, then land;
+//! - battery critical: the filtered voltage below `battery_critical_v` for `BATTERY_LOW_S`: land.
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, R_AIR_J_KG_K};
 use aloft_shared::protocol::{
@@ -9,12 +18,13 @@ use aloft_shared::protocol::{
     Outcome, ParamId, RejectReason, SensorFrame, Status,
 };
 
-use crate::altitude::{AltitudeController, ThrustLimits, VerticalTarget};
+use crate::altitude::{inflow_factor, AltitudeController, ThrustLimits, VerticalTarget};
 use crate::attitude::{attitude_torques, AttitudeGains};
 use crate::ceiling::{CeilingEstimate, CeilingEstimator};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
+use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::math::clamp;
 use crate::mixer::{command_for_thrust, Mixer};
 use crate::params::Params;
@@ -33,13 +43,30 @@ const LANDED_DWELL_S: f32 = 0.3;
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
 pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
+/// Time in flight without a usable barometer sample that makes the barometer failed, s.
+pub const BARO_FAULT_S: f32 = 0.3;
+/// A barometer reading unchanged this long while the inertial solution departs from it by
+/// `BARO_FROZEN_DEPARTURE_M` is taken as frozen, s.
+pub const BARO_FROZEN_S: f32 = 0.5;
+/// Departure of the inertial solution from a frozen barometer that makes it failed, m.
+pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
+/// Time below the critical voltage that makes the battery critical, s.
+pub const BATTERY_LOW_S: f32 = 1.0;
+/// Time constant of the battery-voltage filter, s.
+const BATTERY_FILTER_S: f32 = 0.5;
+/// Interval of the in-flight ceiling refinement, s.
+const REFINE_EVERY_S: f32 = 0.1;
+/// Height above the take-off point below which hover samples are not used (ground effect), m.
+const HOVER_MIN_AGL_M: f32 = 1.0;
+/// Climb rate above which hover samples are not used (drag and inflow), m/s.
+const HOVER_MAX_RATE_M_S: f32 = 0.5;
 
 /// Counters for telemetry and tests.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct Counters {
     /// Sensor frames processed.
     pub sensor_frames: u32,
-    /// Sensor frames refused as implausible.
+    /// Sensor frames refused as implausible (in part or whole).
     pub sensor_rejected: u32,
     /// Barometer samples refused by the innovation gate.
     pub baro_rejected: u32,
@@ -47,29 +74,73 @@ pub struct Counters {
     pub commands_accepted: u32,
     /// Commands refused.
     pub commands_rejected: u32,
+    /// Link gaps longer than the timeout.
+    pub link_losses: u32,
+}
+
+/// Why the controller is in [`FlightMode::Failsafe`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FailsafeCause {
+    /// Sensor frames stopped for longer than the link timeout.
+    LinkLoss,
+    /// The barometer failed or froze.
+    Baro,
+    /// The battery is critically low.
+    Battery,
+}
+
+/// The barometer's health: what the fault detectors track.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct BaroHealth {
+    /// Time since the last usable sample, s.
+    unusable_s: f32,
+    /// Bits of the last pressure reading and how long it has not changed, s.
+    last_bits: u32,
+    same_s: f32,
+    /// Inertial-only altitude and climb rate since the reading last changed, m and m/s.
+    inertial_m: f32,
+    inertial_rate_m_s: f32,
+    /// Altitude estimate and accelerometer bias when the reading last changed, m and m/s^2.
+    frozen_at_m: f32,
+    bias_at_change_m_s2: f32,
+    /// Latched failure.
+    failed: bool,
 }
 
 /// The whole flight controller.
 #[derive(Clone, Debug)]
 pub struct FlightController {
-    /// Parameters (vehicle model, limits).
+    /// Parameters (vehicle model, limits, gains).
     pub params: Params,
     mode: FlightMode,
+    failsafe: Option<FailsafeCause>,
+    failsafe_hold_s: f32,
     attitude: AttitudeEstimator,
     altitude: AltitudeEstimator,
     altitude_ctl: AltitudeController,
     attitude_gains: AttitudeGains,
+    hover: HoverThrustEstimator,
     ceiling: CeilingEstimator,
-    /// Standard atmosphere with the QNH, for the barometric altitude.
+    /// Atmosphere for the barometric altitude: the standard day with the QNH until arming, then
+    /// the day the ceiling estimator inferred.
     baro_table: AtmosphereTable,
+    baro: BaroHealth,
     last_time_us: Option<u64>,
     home_msl_m: f32,
+    requested_agl_m: f32,
     setpoint_msl_m: f32,
     density_kg_m3: f32,
     last_sensor: Option<SensorFrame>,
+    battery_v: Option<f32>,
+    battery_low_s: f32,
+    refine_s: f32,
     landed_s: f32,
     status: Status,
     motor: [f32; 4],
+    /// The motors' speed as a share of full speed by the thrust model (the command lagged by
+    /// the motor time constant), for the hover-thrust estimator.
+    motor_model: [f32; 4],
+    collective_n: f32,
     /// Counters.
     pub counters: Counters,
 }
@@ -86,23 +157,33 @@ impl FlightController {
         Self {
             params,
             mode: FlightMode::Disarmed,
+            failsafe: None,
+            failsafe_hold_s: 0.0,
             attitude: AttitudeEstimator::default(),
             altitude: AltitudeEstimator::new(AltitudeFilterTuning::default()),
             altitude_ctl: AltitudeController::default(),
             attitude_gains: AttitudeGains::default(),
+            hover: HoverThrustEstimator::new(params.total_mass_kg(), HoverTuning::default()),
             ceiling: CeilingEstimator::default(),
             baro_table: AtmosphereTable::new(Conditions {
                 qnh_pa: f64::from(params.qnh_pa),
                 isa_dev_k: 0.0,
             }),
+            baro: BaroHealth::default(),
             last_time_us: None,
             home_msl_m: 0.0,
+            requested_agl_m: 0.0,
             setpoint_msl_m: 0.0,
             density_kg_m3: aloft_shared::atmosphere::RHO0_KG_M3 as f32,
             last_sensor: None,
+            battery_v: None,
+            battery_low_s: 0.0,
+            refine_s: 0.0,
             landed_s: 0.0,
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
+            motor_model: [0.0; 4],
+            collective_n: 0.0,
             counters: Counters::default(),
         }
     }
@@ -112,14 +193,34 @@ impl FlightController {
         self.mode
     }
 
+    /// Why the controller is in failsafe, if it is.
+    pub fn failsafe(&self) -> Option<FailsafeCause> {
+        self.failsafe
+    }
+
     /// The latest ceiling estimate.
     pub fn ceiling(&self) -> &CeilingEstimator {
         &self.ceiling
     }
 
+    /// The hover-thrust estimator.
+    pub fn hover(&self) -> &HoverThrustEstimator {
+        &self.hover
+    }
+
     /// Estimated altitude above mean sea level, m.
     pub fn altitude_msl_m(&self) -> f32 {
         self.altitude.altitude_m()
+    }
+
+    /// The altitude setpoint, m above mean sea level.
+    pub fn setpoint_msl_m(&self) -> f32 {
+        self.setpoint_msl_m
+    }
+
+    /// The filtered battery voltage, V, once one was read.
+    pub fn battery_v(&self) -> Option<f32> {
+        self.battery_v
     }
 
     /// Handles one message from the host and returns the answer: the lockstep contract.
@@ -130,54 +231,274 @@ impl FlightController {
         }
     }
 
-    /// Whether a sensor frame is physically plausible (finite and in range).
-    pub fn plausible(s: &SensorFrame) -> bool {
-        let finite3 = |v: &[f32; 3], lim: f32| v.iter().all(|x| x.abs() <= lim);
+    /// Whether the inertial part of a sensor frame is usable (finite and in range).
+    pub fn imu_plausible(s: &SensorFrame) -> bool {
+        let within = |v: &[f32; 3], lim: f32| v.iter().all(|x| x.abs() <= lim);
+        within(&s.accel_m_s2, 160.0) && within(&s.gyro_rad_s, 35.0)
+    }
+
+    /// Whether the barometer part of a sensor frame is usable.
+    pub fn baro_plausible(s: &SensorFrame) -> bool {
         (1_000.0..=120_000.0).contains(&s.baro_pressure_pa)
             && (150.0..=350.0).contains(&s.baro_temperature_k)
-            && finite3(&s.accel_m_s2, 160.0)
-            && finite3(&s.gyro_rad_s, 35.0)
-            && (0.0..=100.0).contains(&s.battery_v)
+    }
+
+    /// Whether a whole sensor frame is physically plausible.
+    pub fn plausible(s: &SensorFrame) -> bool {
+        Self::imu_plausible(s) && Self::baro_plausible(s) && (0.0..=100.0).contains(&s.battery_v)
+    }
+
+    fn airborne(&self) -> bool {
+        matches!(
+            self.mode,
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
+        )
+    }
+
+    /// Battery voltage over its nominal, limited to what the model can use.
+    fn battery_factor(&self) -> f32 {
+        match self.battery_v {
+            Some(v) => clamp(v / self.params.battery_nominal_v, 0.2, 1.5),
+            None => 1.0,
+        }
+    }
+
+    /// Thrust of one rotor at full command now, N: density and battery compensated.
+    fn rotor_max_n(&self) -> f32 {
+        let bf = self.battery_factor();
+        self.density_kg_m3 * self.params.thrust_gain * bf * bf
+    }
+
+    /// The mass the controller flies with: measured once the hover estimator has learnt it.
+    fn flying_mass_kg(&self) -> f32 {
+        clamp(
+            self.hover.mass_kg(),
+            0.3 * self.params.total_mass_kg(),
+            3.0 * self.params.total_mass_kg(),
+        )
+    }
+
+    /// Share of the static thrust the rotors keep at the estimated climb rate (induced inflow),
+    /// with the hover induced velocity of this mass here.
+    fn inflow_factor(&self, mass_kg: f32) -> f32 {
+        let climb = self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine();
+        inflow_factor(
+            0.25 * mass_kg * G0,
+            self.density_kg_m3,
+            self.params.disk_area_m2,
+            climb,
+        )
     }
 
     /// One control step on a sensor frame.
     pub fn on_sensor(&mut self, s: &SensorFrame) -> ActuatorFrame {
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
-        let dt = match self.last_time_us {
-            Some(t) if s.time_us > t => clamp((s.time_us - t) as f32 * 1e-6, 0.0, MAX_STEP_S),
+        let gap_s = match self.last_time_us {
+            Some(t) if s.time_us > t => (s.time_us - t) as f32 * 1e-6,
             _ => 0.0,
         };
+        let dt = clamp(gap_s, 0.0, MAX_STEP_S);
         self.last_time_us = Some(s.time_us);
-        let ok = Self::plausible(s);
-        self.status.set(Status::SENSOR_REJECTED, !ok);
-        if ok {
-            self.estimate(s, dt);
-            self.last_sensor = Some(*s);
-        } else {
+        if gap_s > self.params.link_timeout_s {
+            self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
+            // The prediction did not run through the gap: start again from the barometer.
+            self.altitude.restart();
+            if self.airborne() {
+                self.enter_failsafe(FailsafeCause::LinkLoss);
+            }
+        }
+        let imu_ok = Self::imu_plausible(s);
+        let baro_ok = Self::baro_plausible(s);
+        let battery_ok = (0.0..=100.0).contains(&s.battery_v);
+        let all_ok = imu_ok && baro_ok && battery_ok;
+        self.status.set(Status::SENSOR_REJECTED, !all_ok);
+        if !all_ok {
             self.counters.sensor_rejected = self.counters.sensor_rejected.wrapping_add(1);
         }
+        if battery_ok {
+            self.update_battery(s.battery_v, dt);
+        }
+        if imu_ok {
+            self.estimate(s, baro_ok, dt);
+            self.last_sensor = Some(*s);
+        }
+        self.supervise(dt);
         self.control(dt);
         self.actuator_frame(s.time_us)
     }
 
-    fn estimate(&mut self, s: &SensorFrame, dt: f32) {
+    fn update_battery(&mut self, v: f32, dt: f32) {
+        let filtered = match self.battery_v {
+            Some(f) => f + (v - f) * clamp(dt / BATTERY_FILTER_S, 0.0, 1.0),
+            None => v,
+        };
+        self.battery_v = Some(filtered);
+        if filtered < self.params.battery_critical_v {
+            self.battery_low_s += dt;
+        } else {
+            self.battery_low_s = 0.0;
+        }
+    }
+
+    fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
         self.attitude.update(s.gyro_rad_s, s.accel_m_s2, dt);
         let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
         self.altitude.predict(accel_up, dt);
-        let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
-        if self.altitude.update_baro(baro_alt) != BaroUpdate::Accepted {
-            self.counters.baro_rejected = self.counters.baro_rejected.wrapping_add(1);
+        self.track_baro_freeze(s, baro_ok, accel_up, dt);
+        let usable = baro_ok && !self.baro.failed && {
+            let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
+            match self.altitude.update_baro(baro_alt) {
+                BaroUpdate::Accepted => true,
+                BaroUpdate::Reset => !self.airborne(),
+                BaroUpdate::Rejected => {
+                    self.counters.baro_rejected = self.counters.baro_rejected.wrapping_add(1);
+                    false
+                }
+            }
+        };
+        if usable {
+            self.baro.unusable_s = 0.0;
+            self.density_kg_m3 = clamp(
+                s.baro_pressure_pa / (R_AIR_J_KG_K as f32 * s.baro_temperature_k),
+                0.05,
+                1.6,
+            );
+        } else {
+            self.baro.unusable_s += dt;
         }
-        self.density_kg_m3 = clamp(
-            s.baro_pressure_pa / (R_AIR_J_KG_K as f32 * s.baro_temperature_k),
-            0.05,
-            1.6,
+        self.learn_hover(s.accel_m_s2[2], dt);
+    }
+
+    /// Follows an inertial-only solution from the moment the barometer reading last changed,
+    /// so that a frozen barometer shows as a growing departure.
+    fn track_baro_freeze(&mut self, s: &SensorFrame, baro_ok: bool, accel_up: f32, dt: f32) {
+        let airborne = self.airborne();
+        let bias = self.altitude.bias_m_s2();
+        let (h, v) = (self.altitude.altitude_m(), self.altitude.climb_rate_m_s());
+        let b = &mut self.baro;
+        let bits = s.baro_pressure_pa.to_bits();
+        if !baro_ok || bits != b.last_bits || !airborne {
+            b.last_bits = bits;
+            b.same_s = 0.0;
+            b.frozen_at_m = h;
+            b.bias_at_change_m_s2 = bias;
+            b.inertial_m = h;
+            b.inertial_rate_m_s = v;
+            return;
+        }
+        b.same_s += dt;
+        let a = accel_up - b.bias_at_change_m_s2;
+        b.inertial_m += b.inertial_rate_m_s * dt + 0.5 * a * dt * dt;
+        b.inertial_rate_m_s += a * dt;
+    }
+
+    /// Feeds the hover-thrust estimator in steady, slow flight.
+    fn learn_hover(&mut self, specific_force_z: f32, dt: f32) {
+        let rotor_max = self.rotor_max_n();
+        let alpha = clamp(dt / self.params.motor_time_constant_s, 0.0, 1.0);
+        let mut thrust_model = 0.0;
+        for (w, u) in self.motor_model.iter_mut().zip(self.motor.iter()) {
+            *w += (*u - *w) * alpha;
+            thrust_model += rotor_max * *w * *w;
+        }
+        thrust_model *= self.inflow_factor(self.flying_mass_kg());
+        let steady = matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
+            && self.failsafe.is_none()
+            && self.baro.same_s < BARO_FROZEN_S
+            && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
+            && self.altitude.climb_rate_m_s().abs() < HOVER_MAX_RATE_M_S
+            && self.attitude.tilt_cosine() > 0.95
+            && !self.status.has(Status::THRUST_SATURATED);
+        if steady {
+            self.hover.update(thrust_model, specific_force_z, dt);
+        }
+    }
+
+    /// The fault detectors and the in-flight ceiling refinement.
+    fn supervise(&mut self, dt: f32) {
+        if !self.airborne() {
+            self.baro.unusable_s = 0.0;
+            return;
+        }
+        let frozen = self.baro.same_s > BARO_FROZEN_S
+            && (self.baro.inertial_m - self.baro.frozen_at_m).abs() > BARO_FROZEN_DEPARTURE_M;
+        if !self.baro.failed && (self.baro.unusable_s > BARO_FAULT_S || frozen) {
+            self.baro.failed = true;
+            if frozen {
+                // The filter followed the frozen reading; the inertial solution did not.
+                self.altitude.set_state(
+                    self.baro.inertial_m,
+                    self.baro.inertial_rate_m_s,
+                    self.baro.bias_at_change_m_s2,
+                );
+            }
+            self.enter_failsafe(FailsafeCause::Baro);
+        }
+        if self.battery_low_s > BATTERY_LOW_S {
+            self.enter_failsafe(FailsafeCause::Battery);
+        }
+        if self.mode == FlightMode::Failsafe {
+            self.failsafe_hold_s -= dt;
+        }
+        self.refine_s += dt;
+        if self.refine_s >= REFINE_EVERY_S {
+            self.refine_s = 0.0;
+            let bf = self.battery_factor();
+            let mass = self.flying_mass_kg();
+            self.ceiling.refine(&self.params, mass, bf);
+            if matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold) {
+                self.setpoint_msl_m = self.guarded_setpoint(self.requested_agl_m);
+            }
+        }
+    }
+
+    /// Enters (or escalates) a failsafe: hold where it is for `failsafe_hold_s`, then land; a
+    /// battery failsafe, or one that finds a landing under way, lands at once. A running hold is
+    /// not restarted; the newest cause is the one reported.
+    fn enter_failsafe(&mut self, cause: FailsafeCause) {
+        if self.failsafe == Some(FailsafeCause::Battery) {
+            return;
+        }
+        if self.mode != FlightMode::Failsafe {
+            self.failsafe_hold_s = if self.mode == FlightMode::Land {
+                0.0
+            } else {
+                self.params.failsafe_hold_s
+            };
+            self.setpoint_msl_m = self.altitude.altitude_m();
+            self.landed_s = 0.0;
+            self.mode = FlightMode::Failsafe;
+        }
+        if cause == FailsafeCause::Battery {
+            self.failsafe_hold_s = 0.0;
+        }
+        self.failsafe = Some(cause);
+        self.set_failsafe_status();
+    }
+
+    fn set_failsafe_status(&mut self) {
+        self.status.set(
+            Status::LINK_LOST,
+            self.failsafe == Some(FailsafeCause::LinkLoss),
+        );
+        self.status.set(Status::BARO_FAULT, self.baro.failed);
+        self.status.set(
+            Status::BATTERY_CRITICAL,
+            self.failsafe == Some(FailsafeCause::Battery),
         );
     }
 
-    fn thrust_limits(&self) -> (f32, f32) {
-        let per_rotor_max = self.density_kg_m3 * self.params.thrust_gain;
-        (per_rotor_max * IDLE_COMMAND * IDLE_COMMAND, per_rotor_max)
+    fn descent_rate(&self) -> f32 {
+        let mut agl = self.altitude.altitude_m() - self.home_msl_m;
+        if self.baro.failed {
+            // The inertial altitude drifts: come down as if the ground were nearer.
+            agl -= 2.0;
+        }
+        clamp(
+            0.5 * agl,
+            TOUCHDOWN_RATE_M_S,
+            self.params.max_descent_rate_m_s,
+        )
     }
 
     fn control(&mut self, dt: f32) {
@@ -191,31 +512,38 @@ impl FlightController {
                 return;
             }
             FlightMode::Takeoff | FlightMode::Hold => VerticalTarget::Altitude(self.setpoint_msl_m),
+            FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
+                VerticalTarget::Altitude(self.setpoint_msl_m)
+            }
             FlightMode::Land | FlightMode::Failsafe => {
-                let agl = self.altitude.altitude_m() - self.home_msl_m;
-                let rate = clamp(
-                    0.5 * agl,
-                    TOUCHDOWN_RATE_M_S,
-                    self.params.max_descent_rate_m_s,
-                );
-                VerticalTarget::ClimbRate(-rate)
+                VerticalTarget::ClimbRate(-self.descent_rate())
             }
         };
-        let (rotor_min, rotor_max) = self.thrust_limits();
+        let rotor_max = self.rotor_max_n();
+        let rotor_min = rotor_max * IDLE_COMMAND * IDLE_COMMAND;
+        let p = &self.params;
+        let gains = &mut self.altitude_ctl.gains;
+        gains.altitude_p = p.altitude_p;
+        gains.climb_p = p.climb_p;
+        gains.climb_i = p.climb_i;
+        let mass = self.flying_mass_kg();
+        let inflow = self.inflow_factor(mass);
         let out = self.altitude_ctl.update(
             target,
             self.altitude.altitude_m(),
             self.altitude.climb_rate_m_s(),
             self.params.max_climb_rate_m_s,
             self.params.max_descent_rate_m_s,
-            self.params.total_mass_kg(),
+            mass,
             self.attitude.tilt_cosine(),
             ThrustLimits {
                 min_n: 4.0 * rotor_min,
                 max_n: 4.0 * rotor_max,
+                inflow_factor: inflow,
             },
             dt,
         );
+        self.collective_n = out.thrust_n * inflow;
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
         let torques = attitude_torques(
             &self.attitude_gains,
@@ -231,7 +559,9 @@ impl FlightController {
         let mixed = mixer.mix(out.thrust_n, torques, rotor_min, rotor_max);
         let saturated = mixed.saturated || out.thrust_n >= 4.0 * rotor_max;
         self.status.set(Status::THRUST_SATURATED, saturated);
-        let (rho, k) = (self.density_kg_m3, self.params.thrust_gain);
+        // Density and battery compensation: the command that gives this thrust now.
+        let bf = self.battery_factor();
+        let (rho, k) = (self.density_kg_m3, self.params.thrust_gain * bf * bf);
         self.motor = mixed.thrust_n.map(|t| command_for_thrust(t, rho, k));
 
         match self.mode {
@@ -240,21 +570,34 @@ impl FlightController {
             {
                 self.mode = FlightMode::Hold;
             }
-            FlightMode::Land | FlightMode::Failsafe => {
-                let agl = self.altitude.altitude_m() - self.home_msl_m;
-                let still = self.altitude.climb_rate_m_s().abs() < 0.15;
-                if still && agl < 1.5 {
-                    self.landed_s += dt;
-                } else {
-                    self.landed_s = 0.0;
-                }
-                if self.landed_s >= LANDED_DWELL_S {
-                    self.mode = FlightMode::Disarmed;
-                    self.motor = [0.0; 4];
-                    self.status.set(Status::ON_GROUND, true);
-                }
+            FlightMode::Land | FlightMode::Failsafe
+                if !matches!(target, VerticalTarget::Altitude(_)) =>
+            {
+                self.detect_landing(mass, dt);
             }
             _ => {}
+        }
+    }
+
+    /// Disarms once the machine has stopped on the ground: no vertical motion, low enough (or,
+    /// with the barometer failed, the thrust far below the weight: the ground carries it).
+    fn detect_landing(&mut self, mass_kg: f32, dt: f32) {
+        let agl = self.altitude.altitude_m() - self.home_msl_m;
+        let still = self.altitude.climb_rate_m_s().abs() < 0.15;
+        let low = if self.baro.failed {
+            self.collective_n < 0.5 * mass_kg * G0
+        } else {
+            agl < 1.5
+        };
+        if still && low {
+            self.landed_s += dt;
+        } else {
+            self.landed_s = 0.0;
+        }
+        if self.landed_s >= LANDED_DWELL_S {
+            self.mode = FlightMode::Disarmed;
+            self.motor = [0.0; 4];
+            self.status.set(Status::ON_GROUND, true);
         }
     }
 
@@ -291,14 +634,16 @@ impl FlightController {
         }
     }
 
-    /// Re-estimates the ceiling from the latest field reading.
+    /// Re-estimates the ceiling from the latest field reading, the battery and the configured
+    /// mass.
     fn refresh_ceiling(&mut self) -> CeilingEstimate {
+        let bf = self.battery_factor();
         match self.last_sensor {
-            Some(s) => {
+            Some(s) if Self::baro_plausible(&s) => {
                 self.ceiling
-                    .preflight(&self.params, s.baro_pressure_pa, s.baro_temperature_k)
+                    .preflight(&self.params, s.baro_pressure_pa, s.baro_temperature_k, bf)
             }
-            None => CeilingEstimate::Unknown,
+            _ => CeilingEstimate::Unknown,
         }
     }
 
@@ -306,13 +651,10 @@ impl FlightController {
     /// never above the service ceiling less a margin.
     fn guarded_setpoint(&mut self, altitude_agl_m: f32) -> f32 {
         let wanted = self.home_msl_m + altitude_agl_m;
-        let limit = match self.ceiling.estimate {
-            CeilingEstimate::Reached {
-                service_msl_m: Some(s),
-                ..
-            } => s - CEILING_GUARD_M,
-            CeilingEstimate::Reached { absolute_msl_m, .. } => absolute_msl_m - CEILING_GUARD_M,
-            _ => f32::MAX,
+        let limit = match self.ceiling.ceilings_msl_m() {
+            Some((_, Some(service))) => service - CEILING_GUARD_M,
+            Some((absolute, None)) => absolute - CEILING_GUARD_M,
+            None => f32::MAX,
         };
         let clamped = wanted > limit;
         self.status.set(Status::SETPOINT_CLAMPED, clamped);
@@ -341,46 +683,79 @@ impl FlightController {
         }
     }
 
+    fn arm(&mut self) -> Result<(), RejectReason> {
+        if self.last_sensor.is_none() || !self.altitude.is_initialised() {
+            return Err(RejectReason::SensorsNotReady);
+        }
+        // The estimate comes first: a refused arming still tells how high it could go.
+        let estimate = self.refresh_ceiling();
+        if self
+            .battery_v
+            .is_some_and(|v| v < self.params.battery_critical_v)
+        {
+            return Err(RejectReason::BatteryLow);
+        }
+        match estimate {
+            CeilingEstimate::CannotLift { .. } => Err(RejectReason::CannotLift),
+            CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
+            CeilingEstimate::Reached { .. } => {
+                self.mode = FlightMode::Preflight;
+                // Fly on true altitude: the barometer read through the day's atmosphere (a
+                // standard-day altimeter is 7 % short of the true height on a +20 K day).
+                if let (Some(table), Some(s)) = (self.ceiling.day_table(), self.last_sensor) {
+                    let p = s.baro_pressure_pa;
+                    let dh =
+                        table.altitude_for_pressure(p) - self.baro_table.altitude_for_pressure(p);
+                    self.baro_table = table.clone();
+                    self.altitude.shift(dh);
+                }
+                self.home_msl_m = self.altitude.altitude_m();
+                self.altitude_ctl.reset();
+                self.hover.reset(self.params.total_mass_kg());
+                self.failsafe = None;
+                self.baro = BaroHealth::default();
+                self.battery_low_s = 0.0;
+                self.set_failsafe_status();
+                Ok(())
+            }
+        }
+    }
+
     fn command(&mut self, command: &Command) -> Result<(), RejectReason> {
         use FlightMode as M;
         match (*command, self.mode) {
             (Command::SetParam { param, value }, _) => {
                 self.params.set(param, value)?;
-                if param == ParamId::QnhPa {
-                    self.baro_table = AtmosphereTable::new(Conditions {
-                        qnh_pa: f64::from(self.params.qnh_pa),
-                        isa_dev_k: 0.0,
-                    });
+                match param {
+                    ParamId::QnhPa => {
+                        self.baro_table = AtmosphereTable::new(Conditions {
+                            qnh_pa: f64::from(self.params.qnh_pa),
+                            isa_dev_k: 0.0,
+                        });
+                    }
+                    // A new mass is news the hover estimator must start from.
+                    ParamId::MassKg | ParamId::PayloadKg => {
+                        self.hover.reset(self.params.total_mass_kg())
+                    }
+                    _ => {}
                 }
                 if matches!(self.mode, M::Disarmed | M::Preflight) {
                     self.refresh_ceiling();
                 }
                 Ok(())
             }
-            (Command::Arm, M::Disarmed) => {
-                if self.last_sensor.is_none() || !self.altitude.is_initialised() {
-                    return Err(RejectReason::SensorsNotReady);
-                }
-                match self.refresh_ceiling() {
-                    CeilingEstimate::CannotLift { .. } => Err(RejectReason::CannotLift),
-                    CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
-                    CeilingEstimate::Reached { .. } => {
-                        self.mode = M::Preflight;
-                        self.home_msl_m = self.altitude.altitude_m();
-                        self.altitude_ctl.reset();
-                        Ok(())
-                    }
-                }
-            }
+            (Command::Arm, M::Disarmed) => self.arm(),
             (Command::Arm, _) => Err(RejectReason::NotDisarmed),
             (Command::TakeOff { altitude_agl_m }, M::Preflight) => {
                 if !(0.5..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
+                self.requested_agl_m = altitude_agl_m;
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
                 self.mode = M::Takeoff;
                 self.status.set(Status::ON_GROUND, false);
                 self.landed_s = 0.0;
+                self.refine_s = 0.0;
                 Ok(())
             }
             (Command::TakeOff { .. }, M::Disarmed) => Err(RejectReason::NotArmed),
@@ -389,6 +764,7 @@ impl FlightController {
                 if !(0.0..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
+                self.requested_agl_m = altitude_agl_m;
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
                 Ok(())
             }
@@ -400,7 +776,11 @@ impl FlightController {
                 Ok(())
             }
             (Command::Land, M::Land) => Ok(()),
-            (Command::Land, M::Failsafe) => Err(RejectReason::FailsafeActive),
+            (Command::Land, M::Failsafe) => {
+                // Landing is where every failsafe ends: skip the rest of the hold.
+                self.failsafe_hold_s = 0.0;
+                Ok(())
+            }
             (Command::Land, _) => Err(RejectReason::NotFlying),
             (Command::Disarm, M::Disarmed | M::Preflight) => {
                 self.mode = M::Disarmed;

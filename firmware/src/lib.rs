@@ -10,6 +10,7 @@ pub mod attitude;
 pub mod ceiling;
 pub mod estimator;
 pub mod flight;
+pub mod hover;
 pub mod link;
 pub mod math;
 pub mod mixer;

@@ -31,6 +31,20 @@ pub struct Params {
     pub max_descent_rate_m_s: f32,
     /// Battery voltage at which full command gives the rated thrust, V.
     pub battery_nominal_v: f32,
+    /// Battery voltage below which the machine lands and will not arm, V.
+    pub battery_critical_v: f32,
+    /// Silence on the link after which the link counts as lost, s.
+    pub link_timeout_s: f32,
+    /// How long a link-loss or baro failsafe holds altitude before landing, s.
+    pub failsafe_hold_s: f32,
+    /// Altitude error to climb-rate gain, 1/s.
+    pub altitude_p: f32,
+    /// Climb-rate error to acceleration gain, 1/s.
+    pub climb_p: f32,
+    /// Climb-rate error integral gain, 1/s^2.
+    pub climb_i: f32,
+    /// Disk area of one rotor, m^2, for the induced-inflow compensation (0: off).
+    pub disk_area_m2: f32,
 }
 
 impl Params {
@@ -48,7 +62,14 @@ impl Params {
             qnh_pa: aloft_shared::atmosphere::P0_PA as f32,
             max_climb_rate_m_s: 4.0,
             max_descent_rate_m_s: 2.0,
-            battery_nominal_v: 11.1,
+            battery_nominal_v: a.motor.max_voltage_v as f32,
+            battery_critical_v: (0.85 * a.motor.max_voltage_v) as f32,
+            link_timeout_s: 0.5,
+            failsafe_hold_s: 3.0,
+            altitude_p: 2.5,
+            climb_p: 4.0,
+            climb_i: 1.5,
+            disk_area_m2: a.rotor.disk_area_m2() as f32,
         }
     }
 
@@ -72,6 +93,13 @@ impl Params {
             ParamId::MaxClimbRate => (0.2, 20.0),
             ParamId::MaxDescentRate => (0.2, 10.0),
             ParamId::BatteryNominalV => (1.0, 100.0),
+            ParamId::BatteryCriticalV => (0.0, 100.0),
+            ParamId::LinkTimeoutS => (0.01, 10.0),
+            ParamId::FailsafeHoldS => (0.0, 60.0),
+            ParamId::AltitudeP => (0.05, 10.0),
+            ParamId::ClimbP => (0.1, 30.0),
+            ParamId::ClimbI => (0.0, 30.0),
+            ParamId::DiskAreaM2 => (0.0, 10.0),
         }
     }
 
@@ -96,6 +124,13 @@ impl Params {
             ParamId::MaxClimbRate => &mut self.max_climb_rate_m_s,
             ParamId::MaxDescentRate => &mut self.max_descent_rate_m_s,
             ParamId::BatteryNominalV => &mut self.battery_nominal_v,
+            ParamId::BatteryCriticalV => &mut self.battery_critical_v,
+            ParamId::LinkTimeoutS => &mut self.link_timeout_s,
+            ParamId::FailsafeHoldS => &mut self.failsafe_hold_s,
+            ParamId::AltitudeP => &mut self.altitude_p,
+            ParamId::ClimbP => &mut self.climb_p,
+            ParamId::ClimbI => &mut self.climb_i,
+            ParamId::DiskAreaM2 => &mut self.disk_area_m2,
         };
         *slot = value;
         Ok(())
@@ -103,7 +138,7 @@ impl Params {
 
     /// The commands that load an airframe and payload into a controller (what a ground
     /// station sends before flight).
-    pub fn upload_list(a: &Airframe, payload_kg: f32) -> [(ParamId, f32); 9] {
+    pub fn upload_list(a: &Airframe, payload_kg: f32) -> [(ParamId, f32); 12] {
         let p = Self::for_airframe(a);
         [
             (ParamId::MassKg, p.mass_kg),
@@ -115,6 +150,9 @@ impl Params {
             (ParamId::InertiaZz, p.inertia_kg_m2[2]),
             (ParamId::YawArmM, p.yaw_arm_m),
             (ParamId::MotorTimeConstantS, p.motor_time_constant_s),
+            (ParamId::BatteryNominalV, p.battery_nominal_v),
+            (ParamId::BatteryCriticalV, p.battery_critical_v),
+            (ParamId::DiskAreaM2, p.disk_area_m2),
         ]
     }
 }

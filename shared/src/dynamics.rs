@@ -161,6 +161,9 @@ pub struct Plant {
     pub ground_msl_m: f64,
     /// Wind.
     pub air: Air,
+    /// Whether climbing through the air costs thrust (induced inflow, momentum theory); off,
+    /// thrust is eq. (5) at any speed.
+    pub inflow: bool,
 }
 
 /// What happened during one step.
@@ -207,19 +210,29 @@ impl Plant {
         let a = &self.airframe;
         let z = s.position_m[2];
         let rho = self.density.density_kg_m3(z);
-        let thrusts = s.rotor_speed_rad_s.map(|w| a.rotor.thrust_n(rho, w));
-        let wrench = mix(thrusts, a.arm_length_m, a.rotor.torque_per_thrust_m());
         let rot = s.rotation();
-
-        // Translational: m r'' = R [0 0 U_H]^T - m g z + drag (eq. 3 without the spurious
-        // q' x m r' term: the inertial frame has no Coriolis term).
-        let thrust_i = rot.apply([0.0, 0.0, wrench.thrust_n]);
         let v_air = [
             s.velocity_m_s[0] - self.air.wind_m_s[0],
             s.velocity_m_s[1] - self.air.wind_m_s[1],
             s.velocity_m_s[2] - self.air.wind_m_s[2],
         ];
         let vb = rot.apply_transpose(v_air);
+        let area = a.rotor.disk_area_m2();
+        let thrusts = s.rotor_speed_rad_s.map(|w| {
+            let t = a.rotor.thrust_n(rho, w);
+            if self.inflow {
+                // Air coming down through the disks (body +z motion) is the climb of eq. (5)'s
+                // momentum-theory extension.
+                t * crate::rotor::climb_thrust_factor(t, rho, area, vb[2])
+            } else {
+                t
+            }
+        });
+        let wrench = mix(thrusts, a.arm_length_m, a.rotor.torque_per_thrust_m());
+
+        // Translational: m r'' = R [0 0 U_H]^T - m g z + drag (eq. 3 without the spurious
+        // q' x m r' term: the inertial frame has no Coriolis term).
+        let thrust_i = rot.apply([0.0, 0.0, wrench.thrust_n]);
         let drag_b = [0, 1, 2].map(|i| -0.5 * rho * a.drag_area_m2[i] * vb[i].abs() * vb[i]);
         let drag_i = rot.apply(drag_b);
         let g = gravity_m_s2(z);
@@ -301,6 +314,78 @@ impl Plant {
     }
 }
 
+/// The outcome of holding a constant command from rest until the climb stops: the dynamic
+/// counterpart of the static ceiling of [`crate::ceiling`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum DynamicCeiling {
+    /// It never left the ground.
+    CannotLift,
+    /// The climb stopped (climb rate and acceleration below the tolerances).
+    Reached {
+        /// Where it came to rest in the air, m above mean sea level.
+        steady_msl_m: f64,
+        /// The highest point of the climb, m above mean sea level.
+        peak_msl_m: f64,
+        /// Simulated time it took, s.
+        time_s: f64,
+    },
+    /// It climbed through the top of the atmosphere model ([`crate::atmosphere::MAX_ALTITUDE_M`]).
+    AboveModelTop,
+    /// Still moving when the time ran out.
+    NotSettled {
+        /// Altitude at the end, m above mean sea level.
+        last_msl_m: f64,
+        /// The highest point, m above mean sea level.
+        peak_msl_m: f64,
+    },
+}
+
+/// Holds `control_v` on every motor from rest on the ground until the climb stops: the climb
+/// rate below `rate_tol_m_s` and the vertical acceleration below a hundredth of it per second,
+/// or the machine still on the ground once its motors have long reached their speed.
+pub fn climb_to_ceiling(
+    plant: &Plant,
+    control_v: f64,
+    dt_s: f64,
+    max_time_s: f64,
+) -> DynamicCeiling {
+    let rate_tol_m_s = 1e-3;
+    let mut s = State::at_rest(plant.ground_msl_m);
+    let v = [control_v; 4];
+    let spin_up_s = 20.0 * plant.airframe.motor.time_constant_s + 1.0;
+    let mut peak = s.position_m[2];
+    let mut t = 0.0;
+    let mut last_rate = 0.0;
+    while t < max_time_s {
+        plant.step(&mut s, &v, dt_s);
+        t += dt_s;
+        let z = s.position_m[2];
+        peak = peak.max(z);
+        if z > crate::atmosphere::MAX_ALTITUDE_M {
+            return DynamicCeiling::AboveModelTop;
+        }
+        let rate = s.velocity_m_s[2];
+        let accel = (rate - last_rate) / dt_s;
+        last_rate = rate;
+        if t > spin_up_s {
+            if plant.on_ground(&s) && peak <= plant.ground_msl_m {
+                return DynamicCeiling::CannotLift;
+            }
+            if rate.abs() < rate_tol_m_s && accel.abs() < 0.01 * rate_tol_m_s {
+                return DynamicCeiling::Reached {
+                    steady_msl_m: z,
+                    peak_msl_m: peak,
+                    time_s: t,
+                };
+            }
+        }
+    }
+    DynamicCeiling::NotSettled {
+        last_msl_m: s.position_m[2],
+        peak_msl_m: peak,
+    }
+}
+
 fn axpy(x: &[f64; N_STATE], k: &[f64; N_STATE], h: f64) -> [f64; N_STATE] {
     let mut out = *x;
     for i in 0..N_STATE {
@@ -323,6 +408,7 @@ mod tests {
             density: model.profile(Conditions::STANDARD),
             ground_msl_m: 0.0,
             air: Air::default(),
+            inflow: false,
         }
     }
 
@@ -494,6 +580,41 @@ mod tests {
         let h = q.solve().absolute().and_then(|l| l.msl_m()).unwrap();
         assert!((mean - h).abs() / h < 5e-3, "mean {mean} vs static {h}");
         assert!(peak > h, "the climb overshoots: peak {peak}, ceiling {h}");
+    }
+
+    #[test]
+    fn with_inflow_the_climb_creeps_up_to_the_static_ceiling() {
+        let mut p = plant(DensityModel::Isa);
+        p.inflow = true;
+        p.mass_kg = F450_3S.mass_kg + 0.5;
+        let volts = 0.8 * F450_3S.motor.max_voltage_v;
+        let q = crate::ceiling::CeilingQuery {
+            airframe: &p.airframe,
+            mass_kg: p.mass_kg,
+            control_voltage_v: volts,
+            field_elevation_m: 0.0,
+            density: &p.density,
+            service_margin: 1.15,
+        };
+        let h = q.solve().absolute().and_then(|l| l.msl_m()).unwrap();
+        match climb_to_ceiling(&p, volts, 0.02, 50_000.0) {
+            DynamicCeiling::Reached {
+                steady_msl_m,
+                peak_msl_m,
+                ..
+            } => {
+                assert!(
+                    (steady_msl_m - h).abs() / h < 1e-3,
+                    "steady {steady_msl_m} vs {h}"
+                );
+                assert!(peak_msl_m < h * 1.001, "peak {peak_msl_m} vs {h}");
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(
+            climb_to_ceiling(&p, 0.2 * F450_3S.motor.max_voltage_v, 0.02, 100.0),
+            DynamicCeiling::CannotLift
+        );
     }
 
     #[test]

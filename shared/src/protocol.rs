@@ -110,6 +110,20 @@ pub enum ParamId {
     MaxDescentRate,
     /// Battery voltage at which full command gives the rated thrust, V.
     BatteryNominalV,
+    /// Battery voltage below which the machine lands (and will not arm), V.
+    BatteryCriticalV,
+    /// Silence on the link after which the link counts as lost, s.
+    LinkTimeoutS,
+    /// How long a link-loss or baro failsafe holds altitude before landing, s.
+    FailsafeHoldS,
+    /// Altitude error to climb-rate gain, 1/s.
+    AltitudeP,
+    /// Climb-rate error to acceleration gain, 1/s.
+    ClimbP,
+    /// Climb-rate error integral gain, 1/s^2.
+    ClimbI,
+    /// Disk area of one rotor, m^2, for the induced-inflow compensation (0 switches it off).
+    DiskAreaM2,
 }
 
 /// A command, host to flight controller.

@@ -48,6 +48,29 @@ impl Rotor {
     }
 }
 
+/// Thrust lost to the induced inflow in axial climb (momentum theory), as a factor on the
+/// static thrust of eq. (5).
+///
+/// A rotor whose induced power `T v_i` is held while the air comes through it at `v_c` (climb,
+/// positive) keeps `T (v_c / 2 + sqrt((v_c / 2)^2 + v_h^2)) = T_0 v_h`, with the hover induced
+/// velocity `v_h = sqrt(T_0 / (2 rho A))`. The factor is therefore
+/// `v_h / (v_c / 2 + sqrt((v_c / 2)^2 + v_h^2))`: 1 at rest, falling as the climb rate grows.
+/// Descent is limited to the factor at `v_c = -v_h` (about 1.6): momentum theory does not hold
+/// in the vortex-ring state beyond. Eq. (5) of the paper is the `v_c = 0` case.
+pub fn climb_thrust_factor(
+    static_thrust_n: f64,
+    density_kg_m3: f64,
+    disk_area_m2: f64,
+    climb_m_s: f64,
+) -> f64 {
+    if static_thrust_n <= 0.0 || density_kg_m3 <= 0.0 || disk_area_m2 <= 0.0 {
+        return 1.0;
+    }
+    let v_h = libm::sqrt(static_thrust_n / (2.0 * density_kg_m3 * disk_area_m2));
+    let half = 0.5 * climb_m_s.max(-v_h);
+    v_h / (half + libm::sqrt(half * half + v_h * v_h))
+}
+
 /// A motor and its driver: the steady speed is proportional to the applied control voltage and
 /// the speed follows it with a first-order lag.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -75,6 +98,28 @@ impl Motor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn climb_costs_thrust_by_momentum_theory() {
+        let (t0, rho, area) = (5.0, 1.225, 0.05);
+        assert_eq!(climb_thrust_factor(t0, rho, area, 0.0), 1.0);
+        let v_h = (t0 / (2.0 * rho * area)).sqrt();
+        // At v_c = 2 v_h the factor is v_h / (v_h + sqrt(2) v_h) = 1 / (1 + sqrt 2).
+        let f = climb_thrust_factor(t0, rho, area, 2.0 * v_h);
+        assert!((f - 1.0 / (1.0 + 2f64.sqrt())).abs() < 1e-12);
+        // Held induced power: T (v_c/2 + sqrt((v_c/2)^2 + v_i^2 ...)) with T = f T0.
+        for vc in [0.5, 3.0, 10.0] {
+            let f = climb_thrust_factor(t0, rho, area, vc);
+            assert!(f < 1.0 && f > 0.0);
+            let t = f * t0;
+            let half = vc / 2.0;
+            assert!((t * (half + (half * half + v_h * v_h).sqrt()) - t0 * v_h).abs() < 1e-9);
+        }
+        assert!(climb_thrust_factor(t0, rho, area, -1.0) > 1.0);
+        let floor = climb_thrust_factor(t0, rho, area, -v_h);
+        assert_eq!(climb_thrust_factor(t0, rho, area, -100.0), floor);
+        assert_eq!(climb_thrust_factor(0.0, rho, area, 3.0), 1.0);
+    }
 
     const ROTOR: Rotor = Rotor {
         radius_m: 0.127,

@@ -2,8 +2,10 @@
 //! elevation and ISA deviation.
 
 use aloft_shared::airframe::Airframe;
-use aloft_shared::atmosphere::{Conditions, DensityModel};
+use aloft_shared::atmosphere::{Conditions, DensityModel, DensityProfile};
 use aloft_shared::ceiling::{Ceiling, CeilingQuery, Limit};
+use aloft_shared::dynamics::{climb_to_ceiling, Air, DynamicCeiling, Plant};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::output::{Cell, Table};
@@ -52,6 +54,94 @@ pub struct AraCell {
     pub isa_dev_k: f64,
     /// The solver's answer.
     pub ceiling: Ceiling,
+    /// The highest point of the climb (dynamic method only), m above mean sea level.
+    pub peak_msl_m: Option<f64>,
+}
+
+/// How the attainable altitude is found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// The static solver: where thrust at the held command equals the weight (and the margin).
+    Static,
+    /// The full plant: from rest on the field, the command held until the climb stops (RK4,
+    /// motor lag, drag, induced inflow, gravity with height). The service ceiling is the climb
+    /// of the same machine with its weight multiplied by the margin (the same equilibrium:
+    /// thrust = margin x weight).
+    Dynamic,
+}
+
+impl Method {
+    /// Parses `static` or `dynamic`.
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "static" => Ok(Self::Static),
+            "dynamic" => Ok(Self::Dynamic),
+            other => Err(Error::Option {
+                option: "method",
+                reason: format!("'{other}' is not a method (static, dynamic)"),
+            }),
+        }
+    }
+}
+
+/// Step of the dynamic method, s (the motors' lag is the fastest motion; RK4 is exact enough
+/// at a fraction of it, and the end state is an equilibrium).
+pub const DYNAMIC_DT_S: f64 = 0.02;
+/// Longest simulated climb of the dynamic method, s.
+pub const DYNAMIC_MAX_S: f64 = 100_000.0;
+
+/// One cell by the dynamic method.
+fn dynamic_cell(
+    airframe: &Airframe,
+    mass_kg: f64,
+    voltage: f64,
+    field_m: f64,
+    profile: DensityProfile,
+    service_margin: f64,
+) -> Result<(Ceiling, Option<f64>)> {
+    let plant = |mass: f64| Plant {
+        airframe: *airframe,
+        mass_kg: mass,
+        density: profile,
+        ground_msl_m: field_m,
+        air: Air::default(),
+        inflow: true,
+    };
+    let rho = profile.density_kg_m3(field_m);
+    let thrust_to_weight =
+        airframe.steady_thrust_n(rho, voltage) / (mass_kg * aloft_shared::gravity_m_s2(field_m));
+    let climb = |mass: f64| -> Result<Option<(Limit, f64)>> {
+        match climb_to_ceiling(&plant(mass), voltage, DYNAMIC_DT_S, DYNAMIC_MAX_S) {
+            DynamicCeiling::CannotLift => Ok(None),
+            DynamicCeiling::AboveModelTop => Ok(Some((
+                Limit::AboveModelTop,
+                aloft_shared::atmosphere::MAX_ALTITUDE_M,
+            ))),
+            DynamicCeiling::Reached {
+                steady_msl_m,
+                peak_msl_m,
+                ..
+            } => Ok(Some((Limit::Msl(steady_msl_m), peak_msl_m))),
+            DynamicCeiling::NotSettled { last_msl_m, .. } => Err(Error::Option {
+                option: "method",
+                reason: format!(
+                    "the dynamic climb at {voltage} V, {mass} kg from {field_m} m was still moving after {DYNAMIC_MAX_S} s (at {last_msl_m:.1} m)"
+                ),
+            }),
+        }
+    };
+    let Some((absolute, peak)) = climb(mass_kg)? else {
+        return Ok((Ceiling::CannotLift { thrust_to_weight }, None));
+    };
+    let service = climb(mass_kg * service_margin)?.map(|(l, _)| l);
+    Ok((
+        Ceiling::Reached {
+            absolute,
+            service,
+            thrust_to_weight,
+        },
+        Some(peak),
+    ))
 }
 
 /// Parses a list option: `a,b,c` or `start:stop:step` (inclusive), each value within `range`.
@@ -118,7 +208,13 @@ impl AraGrid {
 
     /// Solves every cell with the static solver.
     pub fn solve_static(&self, airframe: &Airframe) -> Result<Vec<AraCell>> {
-        let mut out = Vec::with_capacity(self.len());
+        self.solve(airframe, Method::Static)
+    }
+
+    /// Solves every cell by a method, in parallel on all cores; the cells come in grid order
+    /// (ISA deviation, field, payload, voltage, the last fastest).
+    pub fn solve(&self, airframe: &Airframe, method: Method) -> Result<Vec<AraCell>> {
+        let mut jobs = Vec::with_capacity(self.len());
         for &dev in &self.isa_devs_k {
             let conditions = Conditions::new(self.qnh_pa, dev).map_err(|e| Error::Option {
                 option: "isa-dev",
@@ -132,7 +228,16 @@ impl AraGrid {
                         reason: e.to_string(),
                     })?;
                     for &v in &self.voltages {
-                        let ceiling = CeilingQuery {
+                        jobs.push((dev, profile, field, payload, mass, v));
+                    }
+                }
+            }
+        }
+        jobs.par_iter()
+            .map(|&(dev, profile, field, payload, mass, v)| {
+                let (ceiling, peak_msl_m) = match method {
+                    Method::Static => (
+                        CeilingQuery {
                             airframe,
                             mass_kg: mass,
                             control_voltage_v: v,
@@ -140,19 +245,23 @@ impl AraGrid {
                             density: &profile,
                             service_margin: self.service_margin,
                         }
-                        .solve();
-                        out.push(AraCell {
-                            voltage: v,
-                            payload_kg: payload,
-                            field_elevation_m: field,
-                            isa_dev_k: dev,
-                            ceiling,
-                        });
+                        .solve(),
+                        None,
+                    ),
+                    Method::Dynamic => {
+                        dynamic_cell(airframe, mass, v, field, profile, self.service_margin)?
                     }
-                }
-            }
-        }
-        Ok(out)
+                };
+                Ok(AraCell {
+                    voltage: v,
+                    payload_kg: payload,
+                    field_elevation_m: field,
+                    isa_dev_k: dev,
+                    ceiling,
+                    peak_msl_m,
+                })
+            })
+            .collect()
     }
 }
 
@@ -167,11 +276,17 @@ fn limit_cell(limit: Option<Limit>, minus: f64) -> Cell {
     }
 }
 
-/// The cells as a table with the SPEC columns.
+/// The cells as a table with the SPEC columns (and `peak_msl_m` after them when the cells
+/// come from the dynamic method).
 pub fn table(cells: &[AraCell]) -> Table {
-    let mut t = Table::new(&COLUMNS);
+    let dynamic = cells.iter().any(|c| c.peak_msl_m.is_some());
+    let mut columns = COLUMNS.to_vec();
+    if dynamic {
+        columns.push("peak_msl_m");
+    }
+    let mut t = Table::new(&columns);
     for c in cells {
-        t.push(vec![
+        let mut row = vec![
             Cell::Num(c.voltage, 2),
             Cell::Num(c.payload_kg, 3),
             Cell::Num(c.field_elevation_m, 1),
@@ -180,7 +295,11 @@ pub fn table(cells: &[AraCell]) -> Table {
             limit_cell(c.ceiling.absolute(), c.field_elevation_m),
             limit_cell(c.ceiling.service(), 0.0),
             Cell::Bool(c.ceiling.can_lift()),
-        ]);
+        ];
+        if dynamic {
+            row.push(Cell::opt(c.peak_msl_m, 1));
+        }
+        t.push(row);
     }
     t
 }

@@ -27,6 +27,9 @@ pub struct FlightPlan {
     pub landing_timeout_s: f64,
     /// Half-width of the band that counts as settled, m.
     pub settle_band_m: f64,
+    /// The payload the firmware is told, kg, when it is not the one on board (a wrong
+    /// configuration the hover-thrust estimator must find out); `None`: the true payload.
+    pub told_payload_kg: Option<f64>,
 }
 
 impl FlightPlan {
@@ -38,6 +41,7 @@ impl FlightPlan {
             warmup_s: 1.0,
             landing_timeout_s: 120.0,
             settle_band_m: 0.1,
+            told_payload_kg: None,
         }
     }
 }
@@ -73,7 +77,16 @@ pub struct FlightReport {
     pub wall_time_s: f64,
     /// The actuator frames' bit-exact digest (equal digests mean identical frames).
     pub frame_digest: String,
+    /// The failsafes the firmware reported during the flight (`link_lost`, `baro_fault`,
+    /// `battery_critical`).
+    pub failsafes: Vec<&'static str>,
+    /// The firmware's mode at the end.
+    pub final_mode: &'static str,
 }
+
+/// Called after every step with the world and the firmware's answer (`None` while the link is
+/// down): what tests use to watch a flight.
+pub type Observer<'a> = &'a mut dyn FnMut(&Sim, Option<&ActuatorFrame>);
 
 /// The CSV columns of `--log`.
 pub const LOG_COLUMNS: &str = "time_s,altitude_msl_m,altitude_agl_m,climb_rate_m_s,roll_rad,pitch_rad,yaw_rad,baro_pressure_pa,accel_z_m_s2,est_altitude_msl_m,est_climb_rate_m_s,motor1,motor2,motor3,motor4,mode,status";
@@ -83,7 +96,18 @@ pub fn fly(
     sim: &mut Sim,
     link: &mut dyn Link,
     plan: &FlightPlan,
+    log: Option<&mut dyn Write>,
+) -> Result<FlightReport> {
+    fly_observed(sim, link, plan, log, &mut |_, _| {})
+}
+
+/// [`fly`] with an observer called after every step.
+pub fn fly_observed(
+    sim: &mut Sim,
+    link: &mut dyn Link,
+    plan: &FlightPlan,
     mut log: Option<&mut dyn Write>,
+    observer: Observer<'_>,
 ) -> Result<FlightReport> {
     let start = Instant::now();
     let mut rejected = 0u64;
@@ -99,7 +123,8 @@ pub fn fly(
     };
     let field = sim.config().field_elevation_m;
     let vehicle = sim.config().airframe;
-    for (id, value) in Params::upload_list(&vehicle, sim.config().payload_kg as f32) {
+    let told = plan.told_payload_kg.unwrap_or(sim.config().payload_kg);
+    for (id, value) in Params::upload_list(&vehicle, told as f32) {
         if command(link, Command::SetParam { param: id, value })? != Outcome::Accepted {
             return Err(Error::Link(format!(
                 "the firmware refused parameter {id:?} = {value}"
@@ -132,51 +157,66 @@ pub fn fly(
     let mut last_outside: Option<f64> = None;
     let mut hold_errors: Vec<(f64, f64)> = Vec::new();
     let mut touchdown = None;
-    let mut last: ActuatorFrame;
+    let mut last: Option<ActuatorFrame> = None;
+    let mut status_seen = 0u16;
     let mut digest = Fnv::new();
     let mut landed_since: Option<f64> = None;
 
     loop {
         let t = sim.time_s();
-        if !armed && t >= arm_at {
-            let o = command(link, Command::Arm)?;
-            if o != Outcome::Accepted {
-                return Err(Error::Link(format!("the firmware refused to arm: {o:?}")));
+        let link_up = !sim.link_lost();
+        let ended_early = last.is_some_and(|a| a.mode == FlightMode::Disarmed) && took_off;
+        if link_up {
+            if !armed && t >= arm_at {
+                let o = command(link, Command::Arm)?;
+                if o != Outcome::Accepted {
+                    return Err(Error::Link(format!("the firmware refused to arm: {o:?}")));
+                }
+                armed = true;
             }
-            armed = true;
-        }
-        if armed && !took_off && t >= takeoff_at {
-            let o = command(
-                link,
-                Command::TakeOff {
-                    altitude_agl_m: plan.target_alt_agl_m as f32,
-                },
-            )?;
-            if o != Outcome::Accepted {
-                return Err(Error::Link(format!(
-                    "the firmware refused to take off: {o:?}"
-                )));
+            if armed && !took_off && t >= takeoff_at {
+                let o = command(
+                    link,
+                    Command::TakeOff {
+                        altitude_agl_m: plan.target_alt_agl_m as f32,
+                    },
+                )?;
+                if o != Outcome::Accepted {
+                    return Err(Error::Link(format!(
+                        "the firmware refused to take off: {o:?}"
+                    )));
+                }
+                took_off = true;
             }
-            took_off = true;
-        }
-        if took_off && !landing && t >= land_at {
-            if command(link, Command::Land)? != Outcome::Accepted {
-                rejected += 1;
+            if took_off && !landing && t >= land_at {
+                // A failsafe may have landed it already: then there is nothing to command.
+                if !ended_early && command(link, Command::Land)? != Outcome::Accepted {
+                    rejected += 1;
+                }
+                landing = true;
             }
-            landing = true;
         }
 
         let sensors = sim.sensor_frame();
-        let act = match link.exchange(&HostMessage::Sensor(sensors))? {
-            FirmwareMessage::Actuator(a) => a,
-            other => {
-                return Err(Error::Link(format!(
-                    "expected an actuator frame, got {other:?}"
-                )))
+        let act = if link_up {
+            match link.exchange(&HostMessage::Sensor(sensors))? {
+                FirmwareMessage::Actuator(a) => {
+                    digest.frame(&a);
+                    status_seen |= a.status.0;
+                    Some(a)
+                }
+                other => {
+                    return Err(Error::Link(format!(
+                        "expected an actuator frame, got {other:?}"
+                    )))
+                }
             }
+        } else {
+            None
         };
-        digest.frame(&act);
-        let report = sim.advance(act.motor);
+        // With the link down the motors hold their last command.
+        let motor = act.or(last).map(|a| a.motor).unwrap_or([0.0; 4]);
+        let report = sim.advance(motor);
         let z = sim.altitude_msl_m();
         if took_off {
             max_alt = max_alt.max(z);
@@ -186,13 +226,12 @@ pub fn fly(
                 }
                 hold_errors.push((sim.time_s(), z - target_msl));
             }
-            if landing {
-                if let Some(v) = report.touchdown_speed_m_s {
-                    touchdown = Some(v);
-                }
+            if let Some(v) = report.touchdown_speed_m_s {
+                touchdown = Some(v);
             }
         }
-        if let Some(w) = log.as_deref_mut() {
+        observer(sim, act.as_ref());
+        if let (Some(w), Some(act)) = (log.as_deref_mut(), act.as_ref()) {
             let s = &sim.state;
             writeln!(
                 w,
@@ -203,8 +242,11 @@ pub fn fly(
             )
             .map_err(|e| Error::Link(format!("log: {e}")))?;
         }
-        let done = landing && act.mode == FlightMode::Disarmed && sim.plant.on_ground(&sim.state);
-        last = act;
+        if act.is_some() {
+            last = act;
+        }
+        let disarmed = last.is_some_and(|a| a.mode == FlightMode::Disarmed);
+        let done = took_off && disarmed && sim.plant.on_ground(&sim.state);
         if done {
             let since = *landed_since.get_or_insert(sim.time_s());
             if sim.time_s() - since >= 0.5 {
@@ -237,6 +279,17 @@ pub fn fly(
         }
     });
     let stats = link.stats();
+    let last =
+        last.ok_or_else(|| Error::Link("the firmware never answered a sensor frame".into()))?;
+    let failsafes = [
+        (Status::LINK_LOST, "link_lost"),
+        (Status::BARO_FAULT, "baro_fault"),
+        (Status::BATTERY_CRITICAL, "battery_critical"),
+    ]
+    .iter()
+    .filter(|(bit, _)| status_seen & bit != 0)
+    .map(|(_, name)| *name)
+    .collect();
     Ok(FlightReport {
         max_altitude_m: max_alt.max(field),
         final_altitude_m: sim.altitude_msl_m(),
@@ -255,6 +308,8 @@ pub fn fly(
         sim_steps: sim.steps(),
         wall_time_s: start.elapsed().as_secs_f64(),
         frame_digest: format!("{:016x}", digest.0),
+        failsafes,
+        final_mode: last.mode.name(),
     })
 }
 

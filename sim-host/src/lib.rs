@@ -4,6 +4,8 @@
 pub mod airframes;
 pub mod ara;
 pub mod error;
+pub mod estimate;
+pub mod events;
 pub mod fly;
 pub mod link;
 pub mod output;

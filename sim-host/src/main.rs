@@ -7,8 +7,10 @@ use std::process::ExitCode;
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
 use clap::{Args, Parser, Subcommand};
 use sim_host::airframes;
-use sim_host::ara::{self, AraGrid};
+use sim_host::ara::{self, AraGrid, Method};
 use sim_host::error::{Error, Result};
+use sim_host::estimate::{self, EstimateQuery};
+use sim_host::events::{Event, Timeline};
 use sim_host::fly::{fly, FlightPlan};
 use sim_host::link::{default_firmware_elf, InProcess, Link, Qemu};
 use sim_host::output::{Cell, Format, Table};
@@ -31,8 +33,35 @@ enum Cmd {
     Ara(AraArgs),
     /// Fly the firmware: take off to a target, hold, land, over a link.
     Fly(FlyArgs),
+    /// The firmware's onboard ceiling estimate for a machine on a field on a day.
+    Estimate(EstimateArgs),
     /// The atmosphere as the firmware computes it (or the exact model).
     Atmosphere(AtmosphereArgs),
+}
+
+#[derive(Args)]
+struct EstimateArgs {
+    /// Airframe preset name or TOML file.
+    #[arg(long, default_value = "f450-3s")]
+    airframe: String,
+    /// Payload, kg.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    payload: f64,
+    /// Field elevation, m above mean sea level.
+    #[arg(
+        long = "field-elevation",
+        default_value_t = 0.0,
+        allow_negative_numbers = true
+    )]
+    field_elevation: f64,
+    #[command(flatten)]
+    day: Day,
+    /// Battery voltage, V (default: the airframe's nominal voltage).
+    #[arg(long = "battery-voltage", allow_negative_numbers = true)]
+    battery_voltage: Option<f64>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
 }
 
 #[derive(Args)]
@@ -60,20 +89,20 @@ struct AraArgs {
     #[arg(long, default_value = "paper-lab")]
     airframe: String,
     /// Control voltages, V: a,b,c or start:stop:step (default: 1:5:1 for paper-lab, else 20..100 % of the motors' maximum).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     voltages: Option<String>,
     /// Payloads, kg.
-    #[arg(long, default_value = "0.5,0.75,1.0", allow_negative_numbers = true)]
+    #[arg(long, default_value = "0.5,0.75,1.0", allow_hyphen_values = true)]
     payloads: String,
     /// Field elevations, m above mean sea level.
     #[arg(
         long = "field-elevations",
         default_value = "0",
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     field_elevations: String,
     /// ISA temperature deviations, K.
-    #[arg(long = "isa-dev", default_value = "0", allow_negative_numbers = true)]
+    #[arg(long = "isa-dev", default_value = "0", allow_hyphen_values = true)]
     isa_dev: String,
     /// Sea-level pressure (QNH), Pa.
     #[arg(long = "qnh", default_value_t = 101_325.0)]
@@ -84,7 +113,8 @@ struct AraArgs {
     /// Thrust/weight that defines the service ceiling.
     #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN)]
     service_margin: f64,
-    /// Solution method: static (the ceiling solver). The dynamic method is not built yet.
+    /// Solution method: static (the ceiling solver) or dynamic (the full plant, from rest on the
+    /// field, the command held until the climb stops).
     #[arg(long, default_value = "static")]
     method: String,
     /// Output format.
@@ -134,6 +164,17 @@ struct FlyArgs {
     /// Firmware ELF for the qemu link (default: the workspace's release board binary).
     #[arg(long)]
     firmware: Option<PathBuf>,
+    /// Something that happens in flight (repeatable; times in s from the start, take-off at
+    /// 1.5 s): payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, baro-offset@T1..T2:PA,
+    /// baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], motor-weak@T:MOTOR:FACTOR.
+    #[arg(long = "event")]
+    events: Vec<String>,
+    /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
+    #[arg(long = "told-payload", allow_negative_numbers = true)]
+    told_payload: Option<f64>,
+    /// Battery voltage at take-off, V (default: the airframe's nominal voltage).
+    #[arg(long = "battery-voltage", allow_negative_numbers = true)]
+    battery_voltage: Option<f64>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -169,15 +210,7 @@ fn density_model(name: &str) -> Result<DensityModel> {
 
 fn run_ara(a: AraArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
-    if a.method != "static" {
-        return Err(Error::Option {
-            option: "method",
-            reason: format!(
-                "'{}' is not available; the static method is (the dynamic method is not built yet)",
-                a.method
-            ),
-        });
-    }
+    let method = Method::parse(&a.method)?;
     let vmax = frame.airframe.motor.max_voltage_v;
     let voltages = match &a.voltages {
         Some(s) => ara::parse_list("voltages", s, (0.0, vmax))?,
@@ -214,7 +247,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
         density: density_model(&a.density)?,
         service_margin: a.service_margin,
     };
-    let cells = grid.solve_static(&frame.airframe)?;
+    let cells = grid.solve(&frame.airframe, method)?;
     Ok(ara::table(&cells).render(a.format, false))
 }
 
@@ -240,7 +273,16 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     if a.no_noise {
         cfg.noise = SensorNoise::NONE;
     }
+    if let Some(v) = a.battery_voltage {
+        cfg.battery_v = battery_voltage(v)?;
+    }
     let mut sim = Sim::new(cfg)?;
+    let events = a
+        .events
+        .iter()
+        .map(|e| Event::parse(e))
+        .collect::<Result<Vec<_>>>()?;
+    sim.set_timeline(Timeline::new(events));
     let mut link: Box<dyn Link> = match a.link.as_str() {
         "in-process" => Box::new(InProcess::new()),
         "qemu" => Box::new(Qemu::spawn(
@@ -262,7 +304,19 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         )?)),
         None => None,
     };
-    let plan = FlightPlan::new(a.target_alt, a.duration);
+    let mut plan = FlightPlan::new(a.target_alt, a.duration);
+    if let Some(p) = a.told_payload {
+        if !(0.0..=aloft_shared::airframe::MAX_PAYLOAD_KG).contains(&p) {
+            return Err(Error::Option {
+                option: "told-payload",
+                reason: format!(
+                    "{p} kg is outside 0 to {} kg",
+                    aloft_shared::airframe::MAX_PAYLOAD_KG
+                ),
+            });
+        }
+        plan.told_payload_kg = Some(p);
+    }
     let report = fly(
         &mut sim,
         link.as_mut(),
@@ -290,6 +344,8 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         "sim_steps",
         "wall_time_s",
         "frame_digest",
+        "failsafes",
+        "final_mode",
     ]);
     t.push(vec![
         Cell::Num(report.max_altitude_m, 3),
@@ -306,8 +362,36 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         Cell::Int(report.sim_steps as i64),
         Cell::Num(report.wall_time_s, 3),
         Cell::Text(report.frame_digest.clone()),
+        Cell::Text(report.failsafes.join(" ")),
+        Cell::Text(report.final_mode.to_string()),
     ]);
     Ok(t.render(a.format, true))
+}
+
+fn battery_voltage(v: f64) -> Result<f64> {
+    if !(0.0..=100.0).contains(&v) {
+        return Err(Error::Option {
+            option: "battery-voltage",
+            reason: format!("{v} V is outside 0 to 100 V"),
+        });
+    }
+    Ok(v)
+}
+
+fn run_estimate(a: EstimateArgs) -> Result<String> {
+    let frame = airframes::resolve(&a.airframe)?;
+    let q = EstimateQuery {
+        airframe: frame.airframe,
+        payload_kg: a.payload,
+        field_elevation_m: a.field_elevation,
+        conditions: a.day.conditions()?,
+        battery_v: battery_voltage(
+            a.battery_voltage
+                .unwrap_or(frame.airframe.motor.max_voltage_v),
+        )?,
+    };
+    let report = estimate::estimate(&q)?;
+    Ok(estimate::table(&report).render(a.format, true))
 }
 
 fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
@@ -368,6 +452,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Cmd::Ara(a) => run_ara(a),
         Cmd::Fly(a) => run_fly(a),
+        Cmd::Estimate(a) => run_estimate(a),
         Cmd::Atmosphere(a) => run_atmosphere(a),
     };
     match result {

@@ -10,6 +10,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
+use crate::events::Timeline;
 
 /// Standard deviations of the sensor noise (zero switches a sensor's noise off).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,8 +66,10 @@ pub struct SimConfig {
     pub seed: u64,
     /// Simulation (and control) step, s.
     pub dt_s: f64,
-    /// Battery voltage reported to the controller, V.
+    /// Battery voltage, V: the motors get their command times this, and the controller reads it.
     pub battery_v: f64,
+    /// Induced-inflow thrust loss in climb (off: eq. (5) at any speed).
+    pub inflow: bool,
 }
 
 impl SimConfig {
@@ -81,7 +84,8 @@ impl SimConfig {
             noise: SensorNoise::TYPICAL,
             seed: 1,
             dt_s: 1e-3,
-            battery_v: 11.1,
+            battery_v: airframe.motor.max_voltage_v,
+            inflow: true,
         }
     }
 }
@@ -98,7 +102,16 @@ pub struct Sim {
     step: u64,
     rng: ChaCha8Rng,
     voltages: [f64; 4],
+    timeline: Timeline,
+    frozen_pa: Option<f64>,
+    /// Landing-gear contact after a touchdown: time left and the deceleration it gives, s and
+    /// m/s^2 (the plant stops the machine within one step; the legs take `CONTACT_S`).
+    contact: Option<(f64, f64)>,
 }
+
+/// How long the landing gear takes to stop a touchdown, s: the accelerometer feels the stop
+/// spread over this time, as it does on real legs.
+pub const CONTACT_S: f64 = 0.02;
 
 impl Sim {
     /// A world with the machine at rest on the field.
@@ -141,6 +154,7 @@ impl Sim {
                 density,
                 ground_msl_m: config.field_elevation_m,
                 air: Air::default(),
+                inflow: config.inflow,
             },
             state: State::at_rest(config.field_elevation_m),
             config,
@@ -148,7 +162,36 @@ impl Sim {
             step: 0,
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             voltages: [0.0; 4],
+            timeline: Timeline::default(),
+            frozen_pa: None,
+            contact: None,
         })
+    }
+
+    /// Schedules what will happen to this flight.
+    pub fn set_timeline(&mut self, timeline: Timeline) {
+        self.timeline = timeline;
+    }
+
+    /// The flight's timeline.
+    pub fn timeline(&self) -> &Timeline {
+        &self.timeline
+    }
+
+    /// Whether the link is down now.
+    pub fn link_lost(&self) -> bool {
+        self.timeline.link_lost(self.time_s())
+    }
+
+    /// The battery voltage now, V.
+    pub fn battery_v(&self) -> f64 {
+        self.timeline
+            .battery_v(self.time_s(), self.config.battery_v)
+    }
+
+    /// Mass now (payload drops included), kg.
+    pub fn mass_kg(&self) -> f64 {
+        self.plant.mass_kg
     }
 
     /// The configuration.
@@ -193,11 +236,23 @@ impl Sim {
     pub fn sensor_frame(&mut self) -> SensorFrame {
         let n = self.config.noise;
         let air = self.density.isa().at(self.state.position_m[2]);
-        let f = self.plant.specific_force_body(&self.state, &self.voltages);
+        let mut f = self.plant.specific_force_body(&self.state, &self.voltages);
+        if let Some((_, decel)) = self.contact {
+            f[2] += decel;
+        }
         let w = self.state.body_rate_rad_s;
+        let t = self.time_s();
+        let mut pressure = air.pressure_pa + self.gauss(n.baro_pa);
+        pressure += self.timeline.baro_error_pa(t, self.step, self.config.dt_s);
+        if self.timeline.baro_frozen_since(t).is_some() {
+            pressure = *self.frozen_pa.get_or_insert(pressure);
+        } else {
+            self.frozen_pa = None;
+        }
+        let battery = self.battery_v();
         SensorFrame {
             time_us: self.time_us(),
-            baro_pressure_pa: (air.pressure_pa + self.gauss(n.baro_pa)) as f32,
+            baro_pressure_pa: pressure as f32,
             baro_temperature_k: (air.temperature_k + self.gauss(n.baro_temperature_k)) as f32,
             accel_m_s2: [
                 (f[0] + self.gauss(n.accel_m_s2)) as f32,
@@ -209,25 +264,40 @@ impl Sim {
                 (w[1] + self.gauss(n.gyro_rad_s)) as f32,
                 (w[2] + self.gauss(n.gyro_rad_s)) as f32,
             ],
-            battery_v: (self.config.battery_v + self.gauss(n.battery_v)) as f32,
+            battery_v: (battery + self.gauss(n.battery_v)) as f32,
         }
     }
 
-    /// Applies motor commands (0 to 1 of the full control voltage) for one step.
+    /// Applies motor commands (0 to 1 of the battery voltage) for one step.
     pub fn advance(&mut self, motor: [f32; 4]) -> StepReport {
-        let vmax = self.config.airframe.motor.max_voltage_v;
+        let t = self.time_s();
+        let battery = self.battery_v();
+        let timeline = &self.timeline;
+        let mut i = 0;
         self.voltages = motor.map(|m| {
             let m = f64::from(m);
+            let share = timeline.motor_factor(t, i);
+            i += 1;
             if m.is_finite() {
-                m.clamp(0.0, 1.0) * vmax
+                m.clamp(0.0, 1.0) * battery * share
             } else {
                 0.0
             }
         });
+        let floor = self.config.airframe.mass_kg;
+        let configured = self.config.airframe.mass_kg + self.config.payload_kg;
+        self.plant.mass_kg = (configured - timeline.dropped_kg(t)).max(floor);
         let report = self
             .plant
             .step(&mut self.state, &self.voltages, self.config.dt_s);
         self.step += 1;
+        self.contact = match (report.touchdown_speed_m_s, self.contact) {
+            (Some(v), _) => Some((CONTACT_S, v / CONTACT_S)),
+            (None, Some((left, decel))) if left > self.config.dt_s * 1.5 => {
+                Some((left - self.config.dt_s, decel))
+            }
+            _ => None,
+        };
         report
     }
 

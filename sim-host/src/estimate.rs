@@ -1,0 +1,213 @@
+//! `sim-host estimate`: the firmware's own onboard ceiling estimate for given conditions. The
+//! machine stands on the field in the simulated atmosphere; the firmware (in-process, through
+//! encoded frames) is given the vehicle, reads its sensors for a moment and is asked to arm,
+//! which is when it computes the pre-flight estimate. Nothing here recomputes the answer.
+
+use aloft_firmware::ceiling::CeilingEstimate;
+use aloft_firmware::params::Params;
+use aloft_shared::airframe::Airframe;
+use aloft_shared::atmosphere::{Conditions, DensityModel};
+use aloft_shared::protocol::{
+    Command, CommandFrame, FirmwareMessage, HostMessage, Outcome, ParamId, RejectReason,
+};
+
+use crate::error::{Error, Result};
+use crate::link::{InProcess, Link};
+use crate::output::{Cell, Table};
+use crate::sim::{SensorNoise, Sim, SimConfig};
+
+/// The JSON keys and CSV columns of `sim-host estimate` (SPEC section 5, then extras).
+pub const COLUMNS: [&str; 9] = [
+    "can_lift",
+    "ceiling_msl_m",
+    "ceiling_agl_m",
+    "service_ceiling_msl_m",
+    "service_ceiling_agl_m",
+    "hover_throttle",
+    "thrust_to_weight",
+    "field_elevation_est_m",
+    "isa_dev_est_k",
+];
+
+/// What to estimate for.
+#[derive(Clone, Copy, Debug)]
+pub struct EstimateQuery {
+    /// The machine.
+    pub airframe: Airframe,
+    /// Payload, kg.
+    pub payload_kg: f64,
+    /// Field elevation, m above mean sea level.
+    pub field_elevation_m: f64,
+    /// The day.
+    pub conditions: Conditions,
+    /// Battery voltage, V.
+    pub battery_v: f64,
+}
+
+/// The firmware's answer.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EstimateReport {
+    /// Whether full thrust exceeds the weight at the field.
+    pub can_lift: bool,
+    /// Absolute ceiling, m above mean sea level (the model's top if `above_model`).
+    pub ceiling_msl_m: Option<f64>,
+    /// Service ceiling, m above mean sea level.
+    pub service_ceiling_msl_m: Option<f64>,
+    /// The absolute ceiling is above the atmosphere model's top.
+    pub above_model: bool,
+    /// Command that hovers at the field, 0 to 1 (above 1: cannot lift).
+    pub hover_throttle: Option<f64>,
+    /// Thrust/weight at the field at full command.
+    pub thrust_to_weight: f64,
+    /// Field elevation as the firmware inferred it from pressure and QNH, m.
+    pub field_elevation_est_m: Option<f64>,
+    /// ISA deviation as the firmware inferred it from the field temperature, K.
+    pub isa_dev_est_k: Option<f64>,
+    /// The true field elevation, m (for the AGL columns).
+    pub field_elevation_m: f64,
+}
+
+fn ask(link: &mut InProcess, seq: u16, command: Command) -> Result<Outcome> {
+    match link.exchange(&HostMessage::Command(CommandFrame { seq, command }))? {
+        FirmwareMessage::Reply(r) if r.seq == seq => Ok(r.outcome),
+        other => Err(Error::Link(format!(
+            "expected the reply to command {seq}, got {other:?}"
+        ))),
+    }
+}
+
+/// Runs the firmware's estimator for the query.
+pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
+    let mut cfg = SimConfig::new(q.airframe);
+    cfg.payload_kg = q.payload_kg;
+    cfg.field_elevation_m = q.field_elevation_m;
+    cfg.conditions = q.conditions;
+    cfg.density_model = DensityModel::Isa;
+    cfg.noise = SensorNoise::NONE;
+    cfg.battery_v = q.battery_v;
+    let mut sim = Sim::new(cfg)?;
+    let mut link = InProcess::new();
+    let mut seq = 0u16;
+    let mut upload: Vec<(ParamId, f32)> =
+        Params::upload_list(&q.airframe, q.payload_kg as f32).to_vec();
+    upload.push((ParamId::QnhPa, q.conditions.qnh_pa as f32));
+    for (param, value) in upload {
+        seq += 1;
+        if ask(&mut link, seq, Command::SetParam { param, value })? != Outcome::Accepted {
+            return Err(Error::Option {
+                option: "airframe",
+                reason: format!("the firmware refused {param:?} = {value}"),
+            });
+        }
+    }
+    for _ in 0..200 {
+        let s = sim.sensor_frame();
+        link.exchange(&HostMessage::Sensor(s))?;
+        sim.advance([0.0; 4]);
+    }
+    seq += 1;
+    match ask(&mut link, seq, Command::Arm)? {
+        Outcome::Accepted | Outcome::Rejected(RejectReason::CannotLift) => {}
+        Outcome::Rejected(RejectReason::BatteryLow) => {
+            // Still an estimate: the firmware computes it before it looks at the battery.
+        }
+        Outcome::Rejected(r) => {
+            return Err(Error::Link(format!(
+                "the firmware gave no estimate: arming refused with {r:?}"
+            )))
+        }
+    }
+    let fc = &link.fc;
+    let field = fc.ceiling().field;
+    let (can_lift, absolute, service, above, tw) = match fc.ceiling().estimate {
+        CeilingEstimate::Reached {
+            absolute_msl_m,
+            service_msl_m,
+            above_model,
+            thrust_to_weight,
+        } => (
+            true,
+            Some(f64::from(absolute_msl_m)),
+            service_msl_m.map(f64::from),
+            above_model,
+            thrust_to_weight,
+        ),
+        CeilingEstimate::CannotLift { thrust_to_weight } => {
+            (false, None, None, false, thrust_to_weight)
+        }
+        CeilingEstimate::Unknown => {
+            return Err(Error::Link("the firmware has no estimate".into()));
+        }
+    };
+    Ok(EstimateReport {
+        can_lift,
+        ceiling_msl_m: absolute,
+        service_ceiling_msl_m: service,
+        above_model: above,
+        hover_throttle: field.map(|f| f64::from(f.hover_command)),
+        thrust_to_weight: f64::from(tw),
+        field_elevation_est_m: field.map(|f| f64::from(f.elevation_m)),
+        isa_dev_est_k: field.map(|f| f64::from(f.isa_dev_k)),
+        field_elevation_m: q.field_elevation_m,
+    })
+}
+
+/// The report as a one-row table.
+pub fn table(r: &EstimateReport) -> Table {
+    let mut t = Table::new(&COLUMNS);
+    let agl = |h: Option<f64>| h.map(|h| h - r.field_elevation_m);
+    t.push(vec![
+        Cell::Bool(r.can_lift),
+        Cell::opt(r.ceiling_msl_m, 1),
+        Cell::opt(agl(r.ceiling_msl_m), 1),
+        Cell::opt(r.service_ceiling_msl_m, 1),
+        Cell::opt(agl(r.service_ceiling_msl_m), 1),
+        Cell::opt(r.hover_throttle, 4),
+        Cell::Num(r.thrust_to_weight, 4),
+        Cell::opt(r.field_elevation_est_m, 1),
+        Cell::opt(r.isa_dev_est_k, 2),
+    ]);
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use aloft_shared::airframe::F450_3S;
+
+    fn query(payload: f64, field: f64, dev: f64) -> EstimateQuery {
+        EstimateQuery {
+            airframe: F450_3S,
+            payload_kg: payload,
+            field_elevation_m: field,
+            conditions: Conditions::new(101_325.0, dev).unwrap(),
+            battery_v: F450_3S.motor.max_voltage_v,
+        }
+    }
+
+    #[test]
+    fn the_firmware_infers_the_day_and_answers() {
+        let r = estimate(&query(0.3, 1_500.0, 15.0)).unwrap();
+        assert!(r.can_lift);
+        assert!(
+            (r.field_elevation_est_m.unwrap() - 1_500.0).abs() < 1.0,
+            "{r:?}"
+        );
+        assert!((r.isa_dev_est_k.unwrap() - 15.0).abs() < 0.05, "{r:?}");
+        let h = r.hover_throttle.unwrap();
+        assert!(h > 0.3 && h < 1.0, "{r:?}");
+        assert!(r.service_ceiling_msl_m.unwrap() < r.ceiling_msl_m.unwrap());
+    }
+
+    #[test]
+    fn too_heavy_is_cannot_lift_and_a_weak_battery_lowers_the_ceiling() {
+        let r = estimate(&query(5.0, 0.0, 0.0)).unwrap();
+        assert!(!r.can_lift && r.ceiling_msl_m.is_none() && r.thrust_to_weight < 1.0);
+        let full = estimate(&query(0.3, 0.0, 0.0)).unwrap();
+        let mut weak = query(0.3, 0.0, 0.0);
+        weak.battery_v = 10.0;
+        let weak = estimate(&weak).unwrap();
+        assert!(weak.ceiling_msl_m.unwrap() < full.ceiling_msl_m.unwrap() - 500.0);
+        assert!(weak.hover_throttle.unwrap() > full.hover_throttle.unwrap());
+    }
+}

@@ -1,0 +1,363 @@
+//! Things that happen to a simulated flight at given times: a payload dropped, the link lost,
+//! the barometer frozen, offset or spiking, the battery sagging, a motor weakening. Times are
+//! simulated seconds from the start of the run (the ground warm-up included).
+
+use crate::error::{Error, Result};
+
+/// One event of a flight's timeline.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Event {
+    /// `kg` of payload leave the machine at `at_s`.
+    PayloadDrop {
+        /// When, s.
+        at_s: f64,
+        /// Mass dropped, kg.
+        kg: f64,
+    },
+    /// No frames pass between host and firmware in `[from_s, to_s)`; the motors hold their last
+    /// command.
+    LinkLoss {
+        /// Start, s.
+        from_s: f64,
+        /// End, s.
+        to_s: f64,
+    },
+    /// The barometer repeats the reading it had at `from_s` until `to_s`.
+    BaroFreeze {
+        /// Start, s.
+        from_s: f64,
+        /// End, s.
+        to_s: f64,
+    },
+    /// The barometer reads `pa` too high in the window (a blocked static port, a gust on it).
+    BaroOffset {
+        /// Start, s.
+        from_s: f64,
+        /// End, s.
+        to_s: f64,
+        /// Offset, Pa.
+        pa: f64,
+    },
+    /// Every `every_s` in the window one barometer sample is off by `pa`, alternately up and down.
+    BaroSpikes {
+        /// Start, s.
+        from_s: f64,
+        /// End, s.
+        to_s: f64,
+        /// Spike size, Pa.
+        pa: f64,
+        /// Interval between spikes, s.
+        every_s: f64,
+    },
+    /// The battery voltage falls linearly to `to_v` over `over_s` from `at_s`, and stays there.
+    BatterySag {
+        /// Start, s.
+        at_s: f64,
+        /// Final voltage, V.
+        to_v: f64,
+        /// Duration of the fall, s.
+        over_s: f64,
+    },
+    /// Motor `motor` (0 to 3) gets only `factor` of its voltage from `at_s` on.
+    MotorWeak {
+        /// When, s.
+        at_s: f64,
+        /// Which motor, 0 to 3.
+        motor: usize,
+        /// Share of the voltage it still gets, 0 to 1.
+        factor: f64,
+    },
+}
+
+/// The forms `--event` accepts.
+pub const FORMS: &str = "payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, \
+baro-offset@T1..T2:PA, baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], \
+motor-weak@T:MOTOR:FACTOR";
+
+fn in_window(t: f64, from: f64, to: f64) -> bool {
+    t >= from && t < to
+}
+
+impl Event {
+    /// Parses one of [`FORMS`].
+    pub fn parse(spec: &str) -> Result<Self> {
+        let bad = |reason: String| Error::Option {
+            option: "event",
+            reason: format!("'{spec}': {reason}; the forms are {FORMS}"),
+        };
+        let (kind, rest) = spec
+            .split_once('@')
+            .ok_or_else(|| bad("no '@' after the event's kind".into()))?;
+        let mut fields = rest.split(':');
+        let when = fields.next().unwrap_or("");
+        let args: Vec<&str> = fields.collect();
+        let num = |name: &str, s: &str, lo: f64, hi: f64| -> Result<f64> {
+            let v: f64 = s
+                .trim()
+                .parse()
+                .map_err(|_| bad(format!("{name} '{s}' is not a number")))?;
+            if !(lo..=hi).contains(&v) {
+                return Err(bad(format!("{name} {v} is outside {lo} to {hi}")));
+            }
+            Ok(v)
+        };
+        let time = |s: &str| num("time", s, 0.0, 1e6);
+        let window = || -> Result<(f64, f64)> {
+            let (a, b) = when
+                .split_once("..")
+                .ok_or_else(|| bad(format!("'{when}' is not a window T1..T2")))?;
+            let (a, b) = (time(a)?, time(b)?);
+            if b <= a {
+                return Err(bad(format!("the window {a}..{b} ends before it starts")));
+            }
+            Ok((a, b))
+        };
+        let arity = |n: usize, m: usize| -> Result<()> {
+            if args.len() < n || args.len() > m {
+                return Err(bad(format!(
+                    "'{kind}' takes {n}{} value(s) after the time, got {}",
+                    if m > n {
+                        format!(" to {m}")
+                    } else {
+                        String::new()
+                    },
+                    args.len()
+                )));
+            }
+            Ok(())
+        };
+        let event = match kind {
+            "payload-drop" => {
+                arity(1, 1)?;
+                Event::PayloadDrop {
+                    at_s: time(when)?,
+                    kg: num("mass", args[0], 0.0, 1_000.0)?,
+                }
+            }
+            "link-loss" => {
+                arity(0, 0)?;
+                let (from_s, to_s) = window()?;
+                Event::LinkLoss { from_s, to_s }
+            }
+            "baro-freeze" => {
+                arity(0, 0)?;
+                let (from_s, to_s) = window()?;
+                Event::BaroFreeze { from_s, to_s }
+            }
+            "baro-offset" => {
+                arity(1, 1)?;
+                let (from_s, to_s) = window()?;
+                Event::BaroOffset {
+                    from_s,
+                    to_s,
+                    pa: num("offset", args[0], -50_000.0, 50_000.0)?,
+                }
+            }
+            "baro-spikes" => {
+                arity(2, 2)?;
+                let (from_s, to_s) = window()?;
+                Event::BaroSpikes {
+                    from_s,
+                    to_s,
+                    pa: num("spike", args[0], -50_000.0, 50_000.0)?,
+                    every_s: num("interval", args[1], 1e-4, 1e4)?,
+                }
+            }
+            "battery-sag" => {
+                arity(1, 2)?;
+                Event::BatterySag {
+                    at_s: time(when)?,
+                    to_v: num("voltage", args[0], 0.0, 100.0)?,
+                    over_s: match args.get(1) {
+                        Some(s) => num("duration", s, 0.0, 1e5)?,
+                        None => 0.0,
+                    },
+                }
+            }
+            "motor-weak" => {
+                arity(2, 2)?;
+                Event::MotorWeak {
+                    at_s: time(when)?,
+                    motor: num("motor", args[0], 0.0, 3.0)? as usize,
+                    factor: num("factor", args[1], 0.0, 1.0)?,
+                }
+            }
+            other => return Err(bad(format!("'{other}' is not an event"))),
+        };
+        Ok(event)
+    }
+}
+
+/// A flight's timeline and what it does to the world at a time.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Timeline {
+    events: Vec<Event>,
+}
+
+impl Timeline {
+    /// A timeline of events.
+    pub fn new(events: Vec<Event>) -> Self {
+        Self { events }
+    }
+
+    /// The events.
+    pub fn events(&self) -> &[Event] {
+        &self.events
+    }
+
+    /// Whether the link is down at `t`.
+    pub fn link_lost(&self, t: f64) -> bool {
+        self.events
+            .iter()
+            .any(|e| matches!(*e, Event::LinkLoss { from_s, to_s } if in_window(t, from_s, to_s)))
+    }
+
+    /// The battery voltage at `t` given its voltage before any sag, V.
+    pub fn battery_v(&self, t: f64, base_v: f64) -> f64 {
+        let mut v = base_v;
+        for e in &self.events {
+            if let Event::BatterySag { at_s, to_v, over_s } = *e {
+                if t >= at_s {
+                    let share = if over_s > 0.0 {
+                        ((t - at_s) / over_s).min(1.0)
+                    } else {
+                        1.0
+                    };
+                    v = v.min(base_v + (to_v - base_v) * share);
+                }
+            }
+        }
+        v
+    }
+
+    /// Share of its voltage motor `i` gets at `t`.
+    pub fn motor_factor(&self, t: f64, i: usize) -> f64 {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::MotorWeak {
+                    at_s,
+                    motor,
+                    factor,
+                } if motor == i && t >= at_s => Some(factor),
+                _ => None,
+            })
+            .fold(1.0, f64::min)
+    }
+
+    /// Payload dropped by `t`, kg.
+    pub fn dropped_kg(&self, t: f64) -> f64 {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::PayloadDrop { at_s, kg } if t >= at_s => Some(kg),
+                _ => None,
+            })
+            .sum()
+    }
+
+    /// Whether the barometer is frozen at `t`, and since when.
+    pub fn baro_frozen_since(&self, t: f64) -> Option<f64> {
+        self.events.iter().find_map(|e| match *e {
+            Event::BaroFreeze { from_s, to_s } if in_window(t, from_s, to_s) => Some(from_s),
+            _ => None,
+        })
+    }
+
+    /// What the barometer's faults add to its reading at step `step` (time `t`, step `dt`), Pa.
+    pub fn baro_error_pa(&self, t: f64, step: u64, dt: f64) -> f64 {
+        let mut err = 0.0;
+        for e in &self.events {
+            match *e {
+                Event::BaroOffset { from_s, to_s, pa } if in_window(t, from_s, to_s) => err += pa,
+                Event::BaroSpikes {
+                    from_s,
+                    to_s,
+                    pa,
+                    every_s,
+                } if in_window(t, from_s, to_s) => {
+                    let period = (every_s / dt).round().max(1.0) as u64;
+                    let k = step.saturating_sub((from_s / dt).round() as u64);
+                    if k.is_multiple_of(period) {
+                        err += if (k / period).is_multiple_of(2) {
+                            pa
+                        } else {
+                            -pa
+                        };
+                    }
+                }
+                _ => {}
+            }
+        }
+        err
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_form_parses_and_bad_ones_say_why() {
+        assert_eq!(
+            Event::parse("payload-drop@8:0.3").unwrap(),
+            Event::PayloadDrop { at_s: 8.0, kg: 0.3 }
+        );
+        assert_eq!(
+            Event::parse("link-loss@5..6.5").unwrap(),
+            Event::LinkLoss {
+                from_s: 5.0,
+                to_s: 6.5
+            }
+        );
+        assert_eq!(
+            Event::parse("battery-sag@3:9.5").unwrap(),
+            Event::BatterySag {
+                at_s: 3.0,
+                to_v: 9.5,
+                over_s: 0.0
+            }
+        );
+        assert!(matches!(
+            Event::parse("baro-spikes@1..2:800:0.05").unwrap(),
+            Event::BaroSpikes { every_s, .. } if every_s == 0.05
+        ));
+        assert!(matches!(
+            Event::parse("motor-weak@4:2:0.7").unwrap(),
+            Event::MotorWeak { motor: 2, .. }
+        ));
+        for (spec, says) in [
+            ("payload-drop", "no '@'"),
+            ("gremlins@3", "'gremlins' is not an event"),
+            ("link-loss@6..5", "ends before it starts"),
+            ("link-loss@6", "not a window"),
+            ("payload-drop@x:1", "time 'x' is not a number"),
+            ("motor-weak@1:7:0.5", "motor 7 is outside 0 to 3"),
+            ("baro-offset@1..2", "takes 1 value(s)"),
+        ] {
+            let e = Event::parse(spec).unwrap_err().to_string();
+            assert!(e.contains(says) && e.contains("--event"), "{spec}: {e}");
+        }
+    }
+
+    #[test]
+    fn the_timeline_answers_by_time() {
+        let t = Timeline::new(vec![
+            Event::parse("link-loss@2..3").unwrap(),
+            Event::parse("battery-sag@1:9:2").unwrap(),
+            Event::parse("payload-drop@4:0.2").unwrap(),
+            Event::parse("baro-spikes@5..6:100:0.01").unwrap(),
+        ]);
+        assert!(!t.link_lost(1.99) && t.link_lost(2.0) && !t.link_lost(3.0));
+        assert_eq!(t.battery_v(0.5, 12.0), 12.0);
+        assert!((t.battery_v(2.0, 12.0) - 10.5).abs() < 1e-12);
+        assert_eq!(t.battery_v(10.0, 12.0), 9.0);
+        assert_eq!(t.dropped_kg(3.9), 0.0);
+        assert_eq!(t.dropped_kg(4.0), 0.2);
+        let dt = 1e-3;
+        assert_eq!(t.baro_error_pa(5.0, 5_000, dt), 100.0);
+        assert_eq!(t.baro_error_pa(5.001, 5_001, dt), 0.0);
+        assert_eq!(t.baro_error_pa(5.01, 5_010, dt), -100.0);
+        assert_eq!(t.baro_error_pa(6.0, 6_000, dt), 0.0);
+    }
+}
