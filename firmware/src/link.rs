@@ -39,7 +39,7 @@ impl Link {
             Ok(message) => {
                 let answer = fc.handle(&message);
                 match encode(&answer, &mut self.out) {
-                    Ok(n) => Some(&self.out[..n]),
+                    Ok(n) => self.out.get(..n),
                     Err(e) => {
                         self.last_error = Some(e);
                         None

@@ -454,16 +454,9 @@ impl AtmosphereTable {
 
     /// Interval of a decreasing node array holding `x` (clamped to the table).
     fn bracket(nodes: &[f32; TABLE_LEN], x: f32) -> usize {
-        let (mut lo, mut hi) = (0usize, TABLE_LEN - 1);
-        while hi - lo > 1 {
-            let mid = (lo + hi) / 2;
-            if nodes[mid] > x {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        lo
+        // Nodes fall with height: the first node at or below `x` ends the interval.
+        let below = nodes.partition_point(|&n| n > x);
+        below.saturating_sub(1).min(TABLE_LEN - 2)
     }
 
     /// Geometric altitude from a geopotential height, clamped to the model's range.

@@ -329,19 +329,26 @@ pub enum FirmwareMessage {
 
 /// Encodes a message as one frame, delimiter included, into `out`; returns its length.
 pub fn encode<T: Serialize>(message: &T, out: &mut [u8]) -> Result<usize, WireError> {
+    // Every slice below is taken with `get`, so the encoder has no panic path (the firmware's
+    // release binary is checked for one).
     let mut raw = [0u8; MAX_RAW_LEN];
     raw[0] = PROTOCOL_VERSION;
-    let body_len = postcard::to_slice(message, &mut raw[1..1 + MAX_BODY_LEN])
+    let body = raw
+        .get_mut(1..1 + MAX_BODY_LEN)
+        .ok_or(WireError::MessageTooLong)?;
+    let body_len = postcard::to_slice(message, body)
         .map_err(|_| WireError::MessageTooLong)?
         .len();
-    let crc = CRC.checksum(&raw[..1 + body_len]);
-    raw[1 + body_len..5 + body_len].copy_from_slice(&crc.to_le_bytes());
-    let raw = &raw[..5 + body_len];
+    let crc = CRC.checksum(raw.get(..1 + body_len).ok_or(WireError::MessageTooLong)?);
+    raw.get_mut(1 + body_len..5 + body_len)
+        .ok_or(WireError::MessageTooLong)?
+        .copy_from_slice(&crc.to_le_bytes());
+    let raw = raw.get(..5 + body_len).ok_or(WireError::MessageTooLong)?;
     if out.len() < cobs::max_encoding_length(raw.len()) + 1 {
         return Err(WireError::BufferTooSmall);
     }
     let n = cobs::try_encode(raw, out).map_err(|_| WireError::BufferTooSmall)?;
-    out[n] = 0;
+    *out.get_mut(n).ok_or(WireError::BufferTooSmall)? = 0;
     Ok(n + 1)
 }
 
@@ -351,23 +358,24 @@ pub fn decode<T: DeserializeOwned>(frame: &[u8]) -> Result<T, WireError> {
     if frame.len() > MAX_FRAME_LEN - 1 {
         return Err(WireError::Overflow);
     }
-    let n = cobs::decode(frame, &mut raw).map_err(|_| WireError::Cobs)?;
     // cobs::decode stops at an embedded zero; a valid frame has none.
     if frame.contains(&0) {
         return Err(WireError::Cobs);
     }
-    if n < 6 {
-        return Err(WireError::TooShort);
-    }
-    let (data, crc) = raw[..n].split_at(n - 4);
-    let crc = u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]);
+    let n = cobs::decode(frame, &mut raw).map_err(|_| WireError::Cobs)?;
+    let raw = raw.get(..n).ok_or(WireError::Cobs)?;
+    let (data, crc) = match raw.split_last_chunk::<4>() {
+        Some((data, crc)) if n >= 6 => (data, u32::from_le_bytes(*crc)),
+        _ => return Err(WireError::TooShort),
+    };
     if CRC.checksum(data) != crc {
         return Err(WireError::Crc);
     }
-    if data[0] != PROTOCOL_VERSION {
-        return Err(WireError::Version(data[0]));
+    let (version, body) = data.split_first().ok_or(WireError::TooShort)?;
+    if *version != PROTOCOL_VERSION {
+        return Err(WireError::Version(*version));
     }
-    let (message, rest) = postcard::take_from_bytes(&data[1..]).map_err(|_| WireError::Body)?;
+    let (message, rest) = postcard::take_from_bytes(body).map_err(|_| WireError::Body)?;
     if !rest.is_empty() {
         return Err(WireError::TrailingBytes);
     }

@@ -64,8 +64,11 @@ fn main() -> ! {
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
-    if let Ok(n) = encode(&FirmwareMessage::Ready, &mut hello) {
-        usart1::write_all(&hello[..n]);
+    if let Some(bytes) = encode(&FirmwareMessage::Ready, &mut hello)
+        .ok()
+        .and_then(|n| hello.get(..n))
+    {
+        usart1::write_all(bytes);
     }
     loop {
         let byte = usart1::read_byte();
