@@ -942,3 +942,14 @@ mod tests {
         }
     }
 }
+
+#[cfg(test)]
+mod size {
+    #[test]
+    fn controller_state_fits_the_ram_budget() {
+        let n = core::mem::size_of::<super::FlightController>();
+        extern crate std;
+        std::eprintln!("FlightController: {n} bytes");
+        assert!(n < 16 * 1024, "{n} bytes");
+    }
+}

@@ -22,6 +22,32 @@ use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 
 const RELOAD: u32 = 0x00FF_FFFF;
+/// Stack region painted to find the deepest use, bytes below the stack pointer at entry.
+const PAINT_BYTES: u32 = 32 * 1024;
+const PAINT: u32 = 0xA5A5_5A5A;
+
+/// Fills the free stack below the current frame with a pattern.
+#[inline(never)]
+fn paint_stack(sp: u32) {
+    let mut a = sp - PAINT_BYTES;
+    while a < sp - 256 {
+        // SAFETY: the region lies in the STM32F405's SRAM below this frame's stack pointer, unused
+        // until the calls below grow the stack into it; word-aligned.
+        unsafe { core::ptr::write_volatile(a as *mut u32, PAINT) };
+        a += 4;
+    }
+}
+
+/// Bytes of stack below `sp` that the run has written (the deepest point it reached).
+#[inline(never)]
+fn stack_used(sp: u32) -> u32 {
+    let mut a = sp - PAINT_BYTES;
+    // SAFETY: as in `paint_stack`: reads of SRAM words below the stack pointer.
+    while a < sp && unsafe { core::ptr::read_volatile(a as *const u32) } == PAINT {
+        a += 4;
+    }
+    sp - a
+}
 
 /// Ticks between two readings of the down-counting 24-bit SysTick.
 fn elapsed(start: u32, end: u32) -> u32 {
@@ -67,6 +93,8 @@ fn sensor(k: u32) -> SensorFrame {
 
 #[entry]
 fn main() -> ! {
+    let sp = cortex_m::register::msp::read();
+    paint_stack(sp);
     let Some(mut p) = cortex_m::Peripherals::take() else {
         halt(debug::EXIT_FAILURE);
     };
@@ -122,6 +150,11 @@ fn main() -> ! {
         }
     }
     hprintln!("calibration: 30000 instructions in {} ticks", calib_ticks);
+    hprintln!(
+        "stack: {} bytes used below main's frame (one controller's state is {} bytes; two controllers and a link live there)",
+        stack_used(sp),
+        core::mem::size_of::<FlightController>()
+    );
     hprintln!(
         "control step, all {} steps: ticks min {} mean {} max {}",
         step.n,
