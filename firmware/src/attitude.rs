@@ -1,5 +1,9 @@
-//! Attitude stabilisation: PD on roll and pitch toward level (or a commanded tilt) and rate
-//! damping on yaw, as body torques scaled by the inertia.
+//! Attitude stabilisation: PID on roll and pitch toward level (or a commanded tilt) and PI on the
+//! yaw rate, as body torques scaled by the inertia. The integrals take up steady torques the
+//! model does not know (a weak motor, an off-centre payload), so the attitude holds without a
+//! standing error; they are bounded and frozen while the mixer saturates.
+
+use crate::math::clamp;
 
 /// Gains of the attitude loop, as the natural frequency and damping of the closed loop.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -8,8 +12,14 @@ pub struct AttitudeGains {
     pub natural_frequency_rad_s: f32,
     /// Damping ratio of roll and pitch.
     pub damping: f32,
+    /// Integral gain of roll and pitch relative to the proportional one, 1/s.
+    pub integral_per_s: f32,
     /// Yaw-rate damping, 1/s.
     pub yaw_rate_gain: f32,
+    /// Yaw-rate integral gain, 1/s^2.
+    pub yaw_integral: f32,
+    /// Bound of each integral term, rad/s^2 (angular acceleration it may command).
+    pub max_integral_rad_s2: f32,
 }
 
 impl Default for AttitudeGains {
@@ -17,29 +27,74 @@ impl Default for AttitudeGains {
         Self {
             natural_frequency_rad_s: 8.0,
             damping: 0.9,
+            integral_per_s: 1.5,
             yaw_rate_gain: 4.0,
+            yaw_integral: 4.0,
+            max_integral_rad_s2: 25.0,
         }
     }
 }
 
-/// Body torques that bring roll and pitch to the setpoint and stop the yaw rotation, N m.
-pub fn attitude_torques(
-    gains: &AttitudeGains,
-    attitude_rad: [f32; 3],
-    attitude_setpoint_rad: [f32; 2],
-    body_rate_rad_s: [f32; 3],
-    inertia_kg_m2: [f32; 3],
-) -> [f32; 3] {
-    let wn = gains.natural_frequency_rad_s;
-    let kp = wn * wn;
-    let kd = 2.0 * gains.damping * wn;
-    [
-        inertia_kg_m2[0]
-            * (kp * (attitude_setpoint_rad[0] - attitude_rad[0]) - kd * body_rate_rad_s[0]),
-        inertia_kg_m2[1]
-            * (kp * (attitude_setpoint_rad[1] - attitude_rad[1]) - kd * body_rate_rad_s[1]),
-        -inertia_kg_m2[2] * gains.yaw_rate_gain * body_rate_rad_s[2],
-    ]
+/// The attitude controller's state: its integrals.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct AttitudeController {
+    /// Gains.
+    pub gains: AttitudeGains,
+    integral_rad_s2: [f32; 3],
+}
+
+impl AttitudeController {
+    /// Clears the integrals (on arming).
+    pub fn reset(&mut self) {
+        self.integral_rad_s2 = [0.0; 3];
+    }
+
+    /// The integral terms, rad/s^2.
+    pub fn integrals(&self) -> [f32; 3] {
+        self.integral_rad_s2
+    }
+
+    /// Body torques that bring roll and pitch to the setpoint and stop the yaw rotation, N m.
+    /// `integrate` is false on the ground and while the mixer saturates.
+    pub fn torques(
+        &mut self,
+        attitude_rad: [f32; 3],
+        attitude_setpoint_rad: [f32; 2],
+        body_rate_rad_s: [f32; 3],
+        inertia_kg_m2: [f32; 3],
+        dt_s: f32,
+        integrate: bool,
+    ) -> [f32; 3] {
+        let g = self.gains;
+        let wn = g.natural_frequency_rad_s;
+        let kp = wn * wn;
+        let kd = 2.0 * g.damping * wn;
+        let err = [
+            attitude_setpoint_rad[0] - attitude_rad[0],
+            attitude_setpoint_rad[1] - attitude_rad[1],
+        ];
+        if integrate && dt_s > 0.0 {
+            let lim = g.max_integral_rad_s2;
+            for (i, e) in err.iter().enumerate() {
+                self.integral_rad_s2[i] = clamp(
+                    self.integral_rad_s2[i] + kp * g.integral_per_s * e * dt_s,
+                    -lim,
+                    lim,
+                );
+            }
+            self.integral_rad_s2[2] = clamp(
+                self.integral_rad_s2[2] - g.yaw_integral * body_rate_rad_s[2] * dt_s,
+                -lim,
+                lim,
+            );
+        }
+        let i = self.integral_rad_s2;
+        [
+            inertia_kg_m2[0] * (kp * err[0] + i[0] - kd * body_rate_rad_s[0]),
+            inertia_kg_m2[1] * (kp * err[1] + i[1] - kd * body_rate_rad_s[1]),
+            inertia_kg_m2[2] * (-g.yaw_rate_gain * body_rate_rad_s[2] + i[2]),
+        ]
+    }
 }
 
 #[cfg(test)]
@@ -48,12 +103,64 @@ mod tests {
 
     #[test]
     fn torques_oppose_the_error_and_the_rate() {
-        let g = AttitudeGains::default();
-        let t = attitude_torques(&g, [0.1, -0.1, 0.0], [0.0, 0.0], [0.0, 0.0, 1.0], [0.01; 3]);
+        let mut c = AttitudeController::default();
+        let t = c.torques(
+            [0.1, -0.1, 0.0],
+            [0.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [0.01; 3],
+            0.001,
+            false,
+        );
         assert!(t[0] < 0.0 && t[1] > 0.0 && t[2] < 0.0);
         assert_eq!(
-            attitude_torques(&g, [0.0; 3], [0.0; 2], [0.0; 3], [0.01; 3]),
+            c.torques([0.0; 3], [0.0; 2], [0.0; 3], [0.01; 3], 0.001, true),
             [0.0; 3]
         );
+    }
+
+    #[test]
+    fn the_integral_takes_up_a_steady_torque_and_stays_bounded() {
+        // A rigid body with a constant disturbance torque: the integral must cancel it, so the
+        // roll error goes to zero.
+        let (inertia, disturbance, dt) = (0.01f32, 0.05f32, 0.001f32);
+        let mut c = AttitudeController::default();
+        let (mut roll, mut rate) = (0.0f32, 0.0f32);
+        for _ in 0..20_000 {
+            let t = c.torques(
+                [roll, 0.0, 0.0],
+                [0.0; 2],
+                [rate, 0.0, 0.0],
+                [inertia; 3],
+                dt,
+                true,
+            );
+            rate += (t[0] + disturbance) / inertia * dt;
+            roll += rate * dt;
+        }
+        assert!(roll.abs() < 1e-3, "roll {roll}");
+        assert!((c.integrals()[0] * inertia + disturbance).abs() < 1e-3);
+        // Frozen: a huge error does not wind it up.
+        let before = c.integrals();
+        c.torques(
+            [1.0, 1.0, 0.0],
+            [0.0; 2],
+            [0.0, 0.0, 5.0],
+            [inertia; 3],
+            dt,
+            false,
+        );
+        assert_eq!(c.integrals(), before);
+        for _ in 0..100_000 {
+            c.torques(
+                [1.0, 1.0, 0.0],
+                [0.0; 2],
+                [0.0, 0.0, 5.0],
+                [inertia; 3],
+                dt,
+                true,
+            );
+        }
+        assert!(c.integrals().iter().all(|i| i.abs() <= 25.0));
     }
 }

@@ -19,7 +19,7 @@ use aloft_shared::protocol::{
 };
 
 use crate::altitude::{inflow_factor, AltitudeController, ThrustLimits, VerticalTarget};
-use crate::attitude::{attitude_torques, AttitudeGains};
+use crate::attitude::AttitudeController;
 use crate::ceiling::{CeilingEstimate, CeilingEstimator};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
@@ -118,7 +118,7 @@ pub struct FlightController {
     attitude: AttitudeEstimator,
     altitude: AltitudeEstimator,
     altitude_ctl: AltitudeController,
-    attitude_gains: AttitudeGains,
+    attitude_ctl: AttitudeController,
     hover: HoverThrustEstimator,
     ceiling: CeilingEstimator,
     /// Atmosphere for the barometric altitude: the standard day with the QNH until arming, then
@@ -162,7 +162,7 @@ impl FlightController {
             attitude: AttitudeEstimator::default(),
             altitude: AltitudeEstimator::new(AltitudeFilterTuning::default()),
             altitude_ctl: AltitudeController::default(),
-            attitude_gains: AttitudeGains::default(),
+            attitude_ctl: AttitudeController::default(),
             hover: HoverThrustEstimator::new(params.total_mass_kg(), HoverTuning::default()),
             ceiling: CeilingEstimator::default(),
             baro_table: AtmosphereTable::new(Conditions {
@@ -545,12 +545,16 @@ impl FlightController {
         );
         self.collective_n = out.thrust_n * inflow;
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
-        let torques = attitude_torques(
-            &self.attitude_gains,
+        let airborne_now = !self.status.has(Status::ON_GROUND)
+            && self.altitude.altitude_m() - self.home_msl_m > 0.3;
+        let integrate = airborne_now && !self.status.has(Status::THRUST_SATURATED);
+        let torques = self.attitude_ctl.torques(
             self.attitude.attitude_rad,
             [0.0, 0.0],
             rates,
             self.params.inertia_kg_m2,
+            dt,
+            integrate,
         );
         let mixer = Mixer {
             arm_length_m: self.params.arm_length_m,
@@ -711,6 +715,7 @@ impl FlightController {
                 }
                 self.home_msl_m = self.altitude.altitude_m();
                 self.altitude_ctl.reset();
+                self.attitude_ctl.reset();
                 self.hover.reset(self.params.total_mass_kg());
                 self.failsafe = None;
                 self.baro = BaroHealth::default();

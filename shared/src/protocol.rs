@@ -126,6 +126,65 @@ pub enum ParamId {
     DiskAreaM2,
 }
 
+impl ParamId {
+    /// Every parameter, in wire order.
+    pub const ALL: [ParamId; 21] = [
+        ParamId::MassKg,
+        ParamId::PayloadKg,
+        ParamId::ThrustGain,
+        ParamId::ArmLengthM,
+        ParamId::InertiaXx,
+        ParamId::InertiaYy,
+        ParamId::InertiaZz,
+        ParamId::YawArmM,
+        ParamId::MotorTimeConstantS,
+        ParamId::ServiceMargin,
+        ParamId::QnhPa,
+        ParamId::MaxClimbRate,
+        ParamId::MaxDescentRate,
+        ParamId::BatteryNominalV,
+        ParamId::BatteryCriticalV,
+        ParamId::LinkTimeoutS,
+        ParamId::FailsafeHoldS,
+        ParamId::AltitudeP,
+        ParamId::ClimbP,
+        ParamId::ClimbI,
+        ParamId::DiskAreaM2,
+    ];
+
+    /// The parameter's name in `snake_case` (as scenario files and `--param` spell it).
+    pub fn name(self) -> &'static str {
+        match self {
+            ParamId::MassKg => "mass_kg",
+            ParamId::PayloadKg => "payload_kg",
+            ParamId::ThrustGain => "thrust_gain",
+            ParamId::ArmLengthM => "arm_length_m",
+            ParamId::InertiaXx => "inertia_xx",
+            ParamId::InertiaYy => "inertia_yy",
+            ParamId::InertiaZz => "inertia_zz",
+            ParamId::YawArmM => "yaw_arm_m",
+            ParamId::MotorTimeConstantS => "motor_time_constant_s",
+            ParamId::ServiceMargin => "service_margin",
+            ParamId::QnhPa => "qnh_pa",
+            ParamId::MaxClimbRate => "max_climb_rate",
+            ParamId::MaxDescentRate => "max_descent_rate",
+            ParamId::BatteryNominalV => "battery_nominal_v",
+            ParamId::BatteryCriticalV => "battery_critical_v",
+            ParamId::LinkTimeoutS => "link_timeout_s",
+            ParamId::FailsafeHoldS => "failsafe_hold_s",
+            ParamId::AltitudeP => "altitude_p",
+            ParamId::ClimbP => "climb_p",
+            ParamId::ClimbI => "climb_i",
+            ParamId::DiskAreaM2 => "disk_area_m2",
+        }
+    }
+
+    /// The parameter with a [`ParamId::name`].
+    pub fn from_name(name: &str) -> Option<ParamId> {
+        Self::ALL.iter().copied().find(|p| p.name() == name)
+    }
+}
+
 /// A command, host to flight controller.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
@@ -575,6 +634,17 @@ mod tests {
         let mut enc = [0u8; 32];
         let n = cobs::encode(&raw[..5 + body], &mut enc);
         assert_eq!(decode::<HostMessage>(&enc[..n]), Err(WireError::Version(9)));
+    }
+
+    #[test]
+    fn every_parameter_has_a_name_and_its_wire_index() {
+        for (i, p) in ParamId::ALL.iter().enumerate() {
+            assert_eq!(ParamId::from_name(p.name()), Some(*p));
+            let mut buf = [0u8; 4];
+            let bytes = postcard::to_slice(p, &mut buf).unwrap();
+            assert_eq!(bytes, [i as u8], "{p:?}");
+        }
+        assert_eq!(ParamId::from_name("warp_factor"), None);
     }
 
     #[test]

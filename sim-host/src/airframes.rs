@@ -15,6 +15,11 @@ pub struct NamedAirframe {
     pub airframe: Airframe,
 }
 
+/// Whether a name is one of the built-in presets.
+pub fn is_preset(name: &str) -> bool {
+    airframe::preset(name).is_some()
+}
+
 /// Resolves `--airframe NAME|FILE`: a preset name, else a TOML file.
 pub fn resolve(spec: &str) -> Result<NamedAirframe> {
     if let Some(a) = airframe::preset(spec) {

@@ -32,6 +32,26 @@ pub enum Error {
     /// The link to the firmware failed.
     #[error("link: {0}")]
     Link(String),
+    /// The firmware refused a command the flight needs.
+    #[error("the firmware refused to {command}: {reason:?}")]
+    Refused {
+        /// What was asked (`arm`, `take off`).
+        command: &'static str,
+        /// The firmware's reason code.
+        reason: aloft_shared::protocol::RejectReason,
+    },
+    /// A scenario file is invalid.
+    #[error("{file}:{line}: {field}: {reason}")]
+    Scenario {
+        /// The file.
+        file: String,
+        /// The line (1-based; 0 when the field is missing).
+        line: usize,
+        /// The field (dotted path).
+        field: String,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
 }
 
 /// Result with the host's error.

@@ -15,7 +15,7 @@ use crate::link::Link;
 use crate::sim::Sim;
 
 /// What to fly.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct FlightPlan {
     /// Target altitude above the field, m.
     pub target_alt_agl_m: f64,
@@ -30,6 +30,8 @@ pub struct FlightPlan {
     /// The payload the firmware is told, kg, when it is not the one on board (a wrong
     /// configuration the hover-thrust estimator must find out); `None`: the true payload.
     pub told_payload_kg: Option<f64>,
+    /// Parameters set after the vehicle's (gains, limits, margins), in order.
+    pub params: Vec<(ParamId, f32)>,
 }
 
 impl FlightPlan {
@@ -42,6 +44,7 @@ impl FlightPlan {
             landing_timeout_s: 120.0,
             settle_band_m: 0.1,
             told_payload_kg: None,
+            params: Vec::new(),
         }
     }
 }
@@ -82,6 +85,13 @@ pub struct FlightReport {
     pub failsafes: Vec<&'static str>,
     /// The firmware's mode at the end.
     pub final_mode: &'static str,
+    /// When it was first disarmed on the ground after take-off, s from the start.
+    pub landed_at_s: Option<f64>,
+    /// Every status flag the firmware raised during the flight (OR of all frames).
+    pub status_seen: u16,
+    /// Least margin of the firmware's ceiling estimate over the true altitude, m (negative: the
+    /// machine was above its own estimate).
+    pub min_ceiling_margin_m: Option<f64>,
 }
 
 /// Called after every step with the world and the firmware's answer (`None` while the link is
@@ -131,6 +141,18 @@ pub fn fly_observed(
             )));
         }
     }
+    for &(id, value) in &plan.params {
+        if let Outcome::Rejected(reason) = command(link, Command::SetParam { param: id, value })? {
+            return Err(Error::Option {
+                option: "param",
+                reason: format!(
+                    "the firmware refused {} = {value}: {reason:?} (allowed {:?})",
+                    id.name(),
+                    Params::range(id)
+                ),
+            });
+        }
+    }
     let qnh = sim.config().conditions.qnh_pa as f32;
     if command(
         link,
@@ -161,6 +183,8 @@ pub fn fly_observed(
     let mut status_seen = 0u16;
     let mut digest = Fnv::new();
     let mut landed_since: Option<f64> = None;
+    let mut landed_at: Option<f64> = None;
+    let mut min_margin: Option<f64> = None;
 
     loop {
         let t = sim.time_s();
@@ -168,9 +192,11 @@ pub fn fly_observed(
         let ended_early = last.is_some_and(|a| a.mode == FlightMode::Disarmed) && took_off;
         if link_up {
             if !armed && t >= arm_at {
-                let o = command(link, Command::Arm)?;
-                if o != Outcome::Accepted {
-                    return Err(Error::Link(format!("the firmware refused to arm: {o:?}")));
+                if let Outcome::Rejected(reason) = command(link, Command::Arm)? {
+                    return Err(Error::Refused {
+                        command: "arm",
+                        reason,
+                    });
                 }
                 armed = true;
             }
@@ -181,10 +207,11 @@ pub fn fly_observed(
                         altitude_agl_m: plan.target_alt_agl_m as f32,
                     },
                 )?;
-                if o != Outcome::Accepted {
-                    return Err(Error::Link(format!(
-                        "the firmware refused to take off: {o:?}"
-                    )));
+                if let Outcome::Rejected(reason) = o {
+                    return Err(Error::Refused {
+                        command: "take off",
+                        reason,
+                    });
                 }
                 took_off = true;
             }
@@ -203,6 +230,10 @@ pub fn fly_observed(
                 FirmwareMessage::Actuator(a) => {
                     digest.frame(&a);
                     status_seen |= a.status.0;
+                    if a.status.has(Status::CEILING_VALID) {
+                        let m = f64::from(a.ceiling_msl_m) - sim.altitude_msl_m();
+                        min_margin = Some(min_margin.map_or(m, |x: f64| x.min(m)));
+                    }
                     Some(a)
                 }
                 other => {
@@ -248,6 +279,7 @@ pub fn fly_observed(
         let disarmed = last.is_some_and(|a| a.mode == FlightMode::Disarmed);
         let done = took_off && disarmed && sim.plant.on_ground(&sim.state);
         if done {
+            landed_at.get_or_insert(sim.time_s());
             let since = *landed_since.get_or_insert(sim.time_s());
             if sim.time_s() - since >= 0.5 {
                 break;
@@ -310,6 +342,9 @@ pub fn fly_observed(
         frame_digest: format!("{:016x}", digest.0),
         failsafes,
         final_mode: last.mode.name(),
+        landed_at_s: landed_at,
+        status_seen,
+        min_ceiling_margin_m: min_margin,
     })
 }
 

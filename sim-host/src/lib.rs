@@ -9,4 +9,5 @@ pub mod events;
 pub mod fly;
 pub mod link;
 pub mod output;
+pub mod scenario;
 pub mod sim;

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
+use aloft_shared::protocol::ParamId;
 use clap::{Args, Parser, Subcommand};
 use sim_host::airframes;
 use sim_host::ara::{self, AraGrid, Method};
@@ -14,6 +15,7 @@ use sim_host::events::{Event, Timeline};
 use sim_host::fly::{fly, FlightPlan};
 use sim_host::link::{default_firmware_elf, InProcess, Link, Qemu};
 use sim_host::output::{Cell, Format, Table};
+use sim_host::scenario::{self, Scenario, Verdict};
 use sim_host::sim::{SensorNoise, Sim, SimConfig};
 
 #[derive(Parser)]
@@ -35,8 +37,35 @@ enum Cmd {
     Fly(FlyArgs),
     /// The firmware's onboard ceiling estimate for a machine on a field on a day.
     Estimate(EstimateArgs),
+    /// Run host-in-the-loop scenario files and judge them; exit status 1 if any fails.
+    Scenario(ScenarioArgs),
     /// The atmosphere as the firmware computes it (or the exact model).
     Atmosphere(AtmosphereArgs),
+}
+
+#[derive(Args)]
+struct ScenarioArgs {
+    /// Scenario files (TOML).
+    #[arg(required = true)]
+    files: Vec<PathBuf>,
+    /// Link to the firmware: in-process or qemu (one emulator per scenario, in parallel).
+    #[arg(long, default_value = "in-process")]
+    link: String,
+    /// Firmware ELF for the qemu link (default: the workspace's release board binary).
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// Write a JUnit XML report here.
+    #[arg(long)]
+    junit: Option<PathBuf>,
+    /// Set a firmware parameter in every scenario after its own (NAME=VALUE, repeatable).
+    #[arg(long = "param")]
+    params: Vec<String>,
+    /// Scenarios flown at once (default: one per core).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
 }
 
 #[derive(Args)]
@@ -378,6 +407,140 @@ fn battery_voltage(v: f64) -> Result<f64> {
     Ok(v)
 }
 
+fn parse_param(spec: &str) -> Result<(ParamId, f32)> {
+    let bad = |reason: String| Error::Option {
+        option: "param",
+        reason: format!("'{spec}': {reason}"),
+    };
+    let (name, value) = spec
+        .split_once('=')
+        .ok_or_else(|| bad("expected NAME=VALUE".into()))?;
+    let id = ParamId::from_name(name.trim()).ok_or_else(|| {
+        bad(format!(
+            "not a parameter; the parameters are {}",
+            ParamId::ALL.map(|p| p.name()).join(", ")
+        ))
+    })?;
+    let v: f32 = value
+        .trim()
+        .parse()
+        .map_err(|_| bad(format!("'{value}' is not a number")))?;
+    let (lo, hi) = aloft_firmware::params::Params::range(id);
+    if !(lo..=hi).contains(&v) {
+        return Err(bad(format!("{v} is outside {lo} to {hi}")));
+    }
+    Ok((id, v))
+}
+
+/// Runs the scenarios; the text to print and whether all passed.
+fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
+    use rayon::prelude::*;
+    let extra = a
+        .params
+        .iter()
+        .map(|p| parse_param(p))
+        .collect::<Result<Vec<_>>>()?;
+    let mut scenarios = a
+        .files
+        .iter()
+        .map(|f| Scenario::load(f))
+        .collect::<Result<Vec<_>>>()?;
+    for s in &mut scenarios {
+        s.plan.params.extend(extra.iter().copied());
+    }
+    let elf = match a.link.as_str() {
+        "in-process" => None,
+        "qemu" => {
+            let elf = a.firmware.clone().unwrap_or_else(default_firmware_elf);
+            // Fail early, once, with the message that says how to get it.
+            drop(Qemu::spawn(&elf)?);
+            Some(elf)
+        }
+        other => {
+            return Err(Error::Option {
+                option: "link",
+                reason: format!("'{other}' is not a link (in-process, qemu)"),
+            })
+        }
+    };
+    let jobs = a.jobs.unwrap_or(0);
+    if a.jobs == Some(0) {
+        return Err(Error::Option {
+            option: "jobs",
+            reason: "0 scenarios at once: at least 1".into(),
+        });
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs)
+        .build()
+        .map_err(|e| Error::Option {
+            option: "jobs",
+            reason: e.to_string(),
+        })?;
+    let verdicts: Vec<Verdict> = pool.install(|| {
+        scenarios
+            .par_iter()
+            .map(|s| match &elf {
+                None => scenario::run(s, &mut InProcess::new()),
+                Some(elf) => match Qemu::spawn(elf) {
+                    Ok(mut q) => scenario::run(s, &mut q),
+                    Err(e) => Verdict {
+                        name: s.name.clone(),
+                        path: s.path.clone(),
+                        criteria: Vec::new(),
+                        error: Some(e.to_string()),
+                        wall_time_s: 0.0,
+                    },
+                },
+            })
+            .collect()
+    });
+    if let Some(path) = &a.junit {
+        std::fs::write(
+            path,
+            scenario::junit(&format!("aloft scenarios ({})", a.link), &verdicts),
+        )
+        .map_err(|source| Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    let mut t = Table::new(&["scenario", "criterion", "limit", "measured", "verdict"]);
+    for v in &verdicts {
+        if let Some(e) = &v.error {
+            t.push(vec![
+                Cell::Text(v.name.clone()),
+                Cell::Text("flight".into()),
+                Cell::Text("completes".into()),
+                Cell::Text(e.clone()),
+                Cell::Text("FAIL".into()),
+            ]);
+        }
+        for c in &v.criteria {
+            t.push(vec![
+                Cell::Text(v.name.clone()),
+                Cell::Text(c.name.clone()),
+                Cell::Text(c.limit.clone()),
+                Cell::Text(c.measured.clone()),
+                Cell::Text(if c.pass { "pass" } else { "FAIL" }.into()),
+            ]);
+        }
+    }
+    let passed = verdicts.iter().filter(|v| v.pass()).count();
+    let mut text = t.render(a.format, false);
+    if a.format == Format::Table {
+        text.push_str(&format!(
+            "\n{passed} of {} scenarios passed on the {} link\n",
+            verdicts.len(),
+            a.link
+        ));
+        for v in verdicts.iter().filter(|v| !v.pass()) {
+            text.push_str(&format!("FAILED: {} ({})\n", v.name, v.path.display()));
+        }
+    }
+    Ok((text, passed == verdicts.len()))
+}
+
 fn run_estimate(a: EstimateArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
     let q = EstimateQuery {
@@ -449,19 +612,25 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    // The text to print and whether every check passed (only `scenario` checks).
     let result = match cli.command {
-        Cmd::Ara(a) => run_ara(a),
-        Cmd::Fly(a) => run_fly(a),
-        Cmd::Estimate(a) => run_estimate(a),
-        Cmd::Atmosphere(a) => run_atmosphere(a),
+        Cmd::Ara(a) => run_ara(a).map(|t| (t, true)),
+        Cmd::Fly(a) => run_fly(a).map(|t| (t, true)),
+        Cmd::Estimate(a) => run_estimate(a).map(|t| (t, true)),
+        Cmd::Scenario(a) => run_scenarios(a),
+        Cmd::Atmosphere(a) => run_atmosphere(a).map(|t| (t, true)),
     };
     match result {
-        Ok(text) => {
+        Ok((text, all_passed)) => {
             let mut out = std::io::stdout().lock();
             if out.write_all(text.as_bytes()).is_err() {
                 return ExitCode::from(2);
             }
-            ExitCode::SUCCESS
+            if all_passed {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
         }
         Err(e) => {
             eprintln!("sim-host: error: {e}");

@@ -70,6 +70,8 @@ pub struct SimConfig {
     pub battery_v: f64,
     /// Induced-inflow thrust loss in climb (off: eq. (5) at any speed).
     pub inflow: bool,
+    /// Steady wind, m/s (east, north, up).
+    pub wind_m_s: [f64; 3],
 }
 
 impl SimConfig {
@@ -86,6 +88,7 @@ impl SimConfig {
             dt_s: 1e-3,
             battery_v: airframe.motor.max_voltage_v,
             inflow: true,
+            wind_m_s: [0.0; 3],
         }
     }
 }
@@ -153,7 +156,9 @@ impl Sim {
                 mass_kg,
                 density,
                 ground_msl_m: config.field_elevation_m,
-                air: Air::default(),
+                air: Air {
+                    wind_m_s: config.wind_m_s,
+                },
                 inflow: config.inflow,
             },
             state: State::at_rest(config.field_elevation_m),

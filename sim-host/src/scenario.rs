@@ -1,0 +1,820 @@
+//! Host-in-the-loop scenarios: a TOML file describes the machine, the day, a flight, what
+//! happens during it and what the flight must achieve; [`run`] flies it over any link and judges
+//! every criterion with the figure it measured.
+//!
+//! ```toml
+//! name = "link lost for a second in the hover"
+//! airframe = "f450-3s"          # preset or file (relative to the scenario file)
+//! events = ["link-loss@8..9"]   # the grammar of `fly --event`
+//!
+//! [world]                       # all optional
+//! payload_kg = 0.2
+//! field_elevation_m = 1500.0
+//! isa_dev_k = 10.0
+//! qnh_pa = 101325.0
+//! battery_v = 11.1
+//! wind_m_s = [3.0, 0.0, 0.0]
+//! noise = "typical"             # or "none"
+//! seed = 1
+//!
+//! [flight]
+//! target_alt_m = 10.0
+//! hold_s = 10.0
+//! told_payload_kg = 0.1         # optional: what the firmware is told
+//!
+//! [params]                      # optional: firmware parameters by name
+//! climb_p = 4.0
+//!
+//! [expect]                      # every criterion optional
+//! landed = true
+//! max_touchdown_m_s = 0.5
+//! failsafes = ["link_lost"]
+//! bands = [{ from_s = 5.5, to_s = 8.0, min_agl_m = 9.8, max_agl_m = 10.2 }]
+//! ```
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use aloft_firmware::params::Params;
+use aloft_shared::atmosphere::{Conditions, DensityModel, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
+use aloft_shared::ceiling::CeilingQuery;
+use aloft_shared::protocol::{ParamId, Status};
+use serde::Deserialize;
+
+use crate::airframes;
+use crate::error::{Error, Result};
+use crate::events::{Event, Timeline};
+use crate::fly::{fly_observed, FlightPlan, FlightReport};
+use crate::link::Link;
+use crate::sim::{SensorNoise, Sim, SimConfig};
+
+/// The world of a scenario.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct World {
+    /// Payload on board, kg.
+    #[serde(default)]
+    pub payload_kg: f64,
+    /// Field elevation, m above mean sea level.
+    #[serde(default)]
+    pub field_elevation_m: f64,
+    /// ISA temperature deviation, K.
+    #[serde(default)]
+    pub isa_dev_k: f64,
+    /// Sea-level pressure, Pa.
+    #[serde(default = "standard_qnh")]
+    pub qnh_pa: f64,
+    /// Battery voltage at the start, V (default: the airframe's nominal).
+    pub battery_v: Option<f64>,
+    /// Steady wind, m/s.
+    #[serde(default)]
+    pub wind_m_s: [f64; 3],
+    /// `typical` or `none`.
+    #[serde(default = "typical")]
+    pub noise: String,
+    /// Noise seed.
+    #[serde(default = "one")]
+    pub seed: u64,
+}
+
+fn standard_qnh() -> f64 {
+    aloft_shared::atmosphere::P0_PA
+}
+fn typical() -> String {
+    "typical".into()
+}
+fn one() -> u64 {
+    1
+}
+
+impl Default for World {
+    fn default() -> Self {
+        Self {
+            payload_kg: 0.0,
+            field_elevation_m: 0.0,
+            isa_dev_k: 0.0,
+            qnh_pa: standard_qnh(),
+            battery_v: None,
+            wind_m_s: [0.0; 3],
+            noise: typical(),
+            seed: 1,
+        }
+    }
+}
+
+/// The flight of a scenario.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Flight {
+    /// Target above the field, m.
+    pub target_alt_m: f64,
+    /// From the take-off command to the land command, s.
+    pub hold_s: f64,
+    /// Payload the firmware is told, kg (default: the true one).
+    pub told_payload_kg: Option<f64>,
+    /// Longest landing, s.
+    #[serde(default = "landing_timeout")]
+    pub landing_timeout_s: f64,
+}
+
+fn landing_timeout() -> f64 {
+    120.0
+}
+
+/// An altitude band the machine must stay in for a time.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Band {
+    /// Start, s from the start of the run.
+    pub from_s: f64,
+    /// End, s.
+    pub to_s: f64,
+    /// Lowest allowed true altitude above the field, m.
+    pub min_agl_m: f64,
+    /// Highest allowed, m.
+    pub max_agl_m: f64,
+}
+
+/// Pass criteria; each one given is judged.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Expect {
+    /// Largest overshoot over the target, m.
+    pub max_overshoot_m: Option<f64>,
+    /// Longest time from take-off to staying within 0.1 m of the target, s.
+    pub max_settling_s: Option<f64>,
+    /// Largest RMS altitude error while holding, m.
+    pub max_rms_hold_m: Option<f64>,
+    /// Fastest touchdown, m/s.
+    pub max_touchdown_m_s: Option<f64>,
+    /// Whether it must end on the ground, disarmed.
+    pub landed: Option<bool>,
+    /// Latest landing, s from the start.
+    pub landed_by_s: Option<f64>,
+    /// Most frames lost or refused on the link.
+    pub max_frames_rejected: Option<u64>,
+    /// The true altitude never above the firmware's own ceiling estimate.
+    pub never_above_ceiling: Option<bool>,
+    /// Exactly these failsafes (`link_lost`, `baro_fault`, `battery_critical`).
+    pub failsafes: Option<Vec<String>>,
+    /// Altitude bands by time.
+    #[serde(default)]
+    pub bands: Vec<Band>,
+    /// Highest true altitude above the field, m.
+    pub max_altitude_agl_m: Option<f64>,
+    /// The firmware must refuse to arm with this reason (`CannotLift`, `BatteryLow`, ...).
+    pub arm_refused: Option<String>,
+    /// The ceiling guard must (or must not) clamp the setpoint.
+    pub setpoint_clamped: Option<bool>,
+    /// The firmware's final ceiling estimate within this many percent of the true ceiling.
+    pub ceiling_within_pct: Option<f64>,
+}
+
+/// A scenario file.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Name (default: the file's stem).
+    pub name: Option<String>,
+    /// What it is about.
+    pub description: Option<String>,
+    /// Airframe preset or file.
+    #[serde(default = "default_airframe")]
+    pub airframe: String,
+    /// The world.
+    #[serde(default)]
+    pub world: World,
+    /// The flight.
+    pub flight: Flight,
+    /// Events, in the grammar of `fly --event`.
+    #[serde(default)]
+    pub events: Vec<String>,
+    /// Firmware parameters by name.
+    #[serde(default)]
+    pub params: BTreeMap<String, f64>,
+    /// Pass criteria.
+    #[serde(default)]
+    pub expect: Expect,
+}
+
+fn default_airframe() -> String {
+    "f450-3s".into()
+}
+
+/// A scenario ready to fly.
+#[derive(Clone, Debug)]
+pub struct Scenario {
+    /// Its name.
+    pub name: String,
+    /// Its file.
+    pub path: PathBuf,
+    /// The world's configuration.
+    pub config: SimConfig,
+    /// The timeline.
+    pub timeline: Timeline,
+    /// The flight plan.
+    pub plan: FlightPlan,
+    /// Pass criteria.
+    pub expect: Expect,
+}
+
+/// The line of the first `key =` in a TOML text (1-based), or 0.
+fn line_of(text: &str, key: &str) -> usize {
+    text.lines()
+        .position(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(key)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        })
+        .map_or(0, |i| i + 1)
+}
+
+impl Scenario {
+    /// Reads and checks a scenario file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and checks a scenario text; `path` names it in errors and anchors relative
+    /// airframe files.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let file = path.display().to_string();
+        let file_ = file.clone();
+        let fail = move |field: &str, key: &str, reason: String| Error::Scenario {
+            file: file_.clone(),
+            line: line_of(text, key),
+            field: field.to_string(),
+            reason,
+        };
+        let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
+            let line = e.span().map_or(0, |s| {
+                text[..s.start.min(text.len())].lines().count().max(1)
+            });
+            Error::Scenario {
+                file: file.clone(),
+                line,
+                field: "(syntax)".into(),
+                reason: e.message().to_string(),
+            }
+        })?;
+        let check = |field: &str, key: &str, v: f64, lo: f64, hi: f64| -> Result<f64> {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(fail(field, key, format!("{v} is outside {lo} to {hi}")))
+            }
+        };
+        let base = path.parent().unwrap_or(Path::new("."));
+        let frame_spec = if airframes::is_preset(&raw.airframe) {
+            raw.airframe.clone()
+        } else {
+            base.join(&raw.airframe).display().to_string()
+        };
+        let frame = airframes::resolve(&frame_spec)
+            .map_err(|e| fail("airframe", "airframe", e.to_string()))?;
+        let a = frame.airframe;
+        let w = &raw.world;
+        let mut config = SimConfig::new(a);
+        config.payload_kg = check(
+            "world.payload_kg",
+            "payload_kg",
+            w.payload_kg,
+            0.0,
+            aloft_shared::airframe::MAX_PAYLOAD_KG,
+        )?;
+        config.field_elevation_m = check(
+            "world.field_elevation_m",
+            "field_elevation_m",
+            w.field_elevation_m,
+            MIN_ALTITUDE_M,
+            MAX_ALTITUDE_M,
+        )?;
+        config.conditions = Conditions::new(w.qnh_pa, w.isa_dev_k)
+            .map_err(|e| fail("world.isa_dev_k / world.qnh_pa", "isa_dev_k", e.to_string()))?;
+        if let Some(v) = w.battery_v {
+            config.battery_v = check("world.battery_v", "battery_v", v, 0.0, 100.0)?;
+        }
+        for (i, v) in w.wind_m_s.iter().enumerate() {
+            check(&format!("world.wind_m_s[{i}]"), "wind_m_s", *v, -50.0, 50.0)?;
+        }
+        config.wind_m_s = w.wind_m_s;
+        config.noise = match w.noise.as_str() {
+            "typical" => SensorNoise::TYPICAL,
+            "none" => SensorNoise::NONE,
+            other => {
+                return Err(fail(
+                    "world.noise",
+                    "noise",
+                    format!("'{other}' is not a noise level (typical, none)"),
+                ))
+            }
+        };
+        config.seed = w.seed;
+        Sim::new(config).map_err(|e| fail("world", "[world]", e.to_string()))?;
+
+        let f = &raw.flight;
+        let mut plan = FlightPlan::new(
+            check(
+                "flight.target_alt_m",
+                "target_alt_m",
+                f.target_alt_m,
+                0.5,
+                20_000.0,
+            )?,
+            check("flight.hold_s", "hold_s", f.hold_s, 0.0, 3_600.0)?,
+        );
+        plan.landing_timeout_s = check(
+            "flight.landing_timeout_s",
+            "landing_timeout_s",
+            f.landing_timeout_s,
+            1.0,
+            3_600.0,
+        )?;
+        if let Some(p) = f.told_payload_kg {
+            plan.told_payload_kg = Some(check(
+                "flight.told_payload_kg",
+                "told_payload_kg",
+                p,
+                0.0,
+                aloft_shared::airframe::MAX_PAYLOAD_KG,
+            )?);
+        }
+        for (name, value) in &raw.params {
+            let id = ParamId::from_name(name).ok_or_else(|| {
+                fail(
+                    &format!("params.{name}"),
+                    name,
+                    format!(
+                        "not a parameter; the parameters are {}",
+                        ParamId::ALL.map(|p| p.name()).join(", ")
+                    ),
+                )
+            })?;
+            // The f32 bounds as they read (0.1, not 0.100000001).
+            let (lo, hi) = Params::range(id);
+            let widen = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
+            let v = check(
+                &format!("params.{name}"),
+                name,
+                *value,
+                widen(lo),
+                widen(hi),
+            )?;
+            plan.params.push((id, v as f32));
+        }
+        let events = raw
+            .events
+            .iter()
+            .map(|e| Event::parse(e).map_err(|err| fail("events", "events", err.to_string())))
+            .collect::<Result<Vec<_>>>()?;
+        if let Some(list) = &raw.expect.failsafes {
+            for f in list {
+                if !FAILSAFES.contains(&f.as_str()) {
+                    return Err(fail(
+                        "expect.failsafes",
+                        "failsafes",
+                        format!("'{f}' is not a failsafe ({})", FAILSAFES.join(", ")),
+                    ));
+                }
+            }
+        }
+        for (i, b) in raw.expect.bands.iter().enumerate() {
+            if !(b.to_s > b.from_s && b.max_agl_m >= b.min_agl_m) {
+                return Err(fail(
+                    &format!("expect.bands[{i}]"),
+                    "bands",
+                    format!("{b:?} needs from_s < to_s and min_agl_m <= max_agl_m"),
+                ));
+            }
+        }
+        let name = raw.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| file.clone())
+        });
+        Ok(Self {
+            name,
+            path: path.to_path_buf(),
+            config,
+            timeline: Timeline::new(events),
+            plan,
+            expect: raw.expect,
+        })
+    }
+
+    /// The true absolute ceiling of the machine at full command, m above mean sea level.
+    fn true_ceiling_msl_m(&self) -> Option<f64> {
+        let c = &self.config;
+        let density = DensityModel::Isa.profile(c.conditions);
+        let mass = c.airframe.total_mass_kg(c.payload_kg).ok()?;
+        CeilingQuery {
+            airframe: &c.airframe,
+            mass_kg: mass,
+            control_voltage_v: c.battery_v.min(c.airframe.motor.max_voltage_v),
+            field_elevation_m: c.field_elevation_m,
+            density: &density,
+            service_margin: aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN,
+        }
+        .solve()
+        .absolute()
+        .and_then(|l| l.msl_m())
+    }
+}
+
+/// The failsafe names of [`FlightReport::failsafes`].
+pub const FAILSAFES: [&str; 3] = ["link_lost", "baro_fault", "battery_critical"];
+
+/// One judged criterion.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Criterion {
+    /// What is judged.
+    pub name: String,
+    /// The requirement, as text.
+    pub limit: String,
+    /// What was measured, as text.
+    pub measured: String,
+    /// Whether it passed.
+    pub pass: bool,
+}
+
+/// A scenario's verdict.
+#[derive(Clone, Debug)]
+pub struct Verdict {
+    /// The scenario's name.
+    pub name: String,
+    /// Its file.
+    pub path: PathBuf,
+    /// Each criterion.
+    pub criteria: Vec<Criterion>,
+    /// An error that stopped the flight (a link failure, a refused parameter).
+    pub error: Option<String>,
+    /// Wall-clock time, s.
+    pub wall_time_s: f64,
+}
+
+impl Verdict {
+    /// Whether every criterion passed and nothing went wrong.
+    pub fn pass(&self) -> bool {
+        self.error.is_none() && self.criteria.iter().all(|c| c.pass)
+    }
+}
+
+fn fmt_opt(x: Option<f64>, unit: &str) -> String {
+    x.map_or("none".into(), |v| format!("{v:.3} {unit}"))
+}
+
+fn at_most(name: &str, limit: f64, got: Option<f64>, unit: &str) -> Criterion {
+    Criterion {
+        name: name.into(),
+        limit: format!("<= {limit} {unit}"),
+        measured: fmt_opt(got, unit),
+        pass: got.is_some_and(|g| g <= limit),
+    }
+}
+
+/// Flies a scenario over a link and judges it.
+pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
+    let start = std::time::Instant::now();
+    let mut verdict = Verdict {
+        name: scenario.name.clone(),
+        path: scenario.path.clone(),
+        criteria: Vec::new(),
+        error: None,
+        wall_time_s: 0.0,
+    };
+    let mut sim = match Sim::new(scenario.config) {
+        Ok(s) => s,
+        Err(e) => {
+            verdict.error = Some(e.to_string());
+            return verdict;
+        }
+    };
+    sim.set_timeline(scenario.timeline.clone());
+    let field = scenario.config.field_elevation_m;
+    let bands = &scenario.expect.bands;
+    let mut band_worst: Vec<Option<(f64, f64)>> = vec![None; bands.len()];
+    let mut last_ceiling = None;
+    let outcome = fly_observed(&mut sim, link, &scenario.plan, None, &mut |sim, act| {
+        let t = sim.time_s();
+        let agl = sim.altitude_agl_m();
+        for (b, worst) in bands.iter().zip(band_worst.iter_mut()) {
+            if t >= b.from_s && t < b.to_s {
+                let (lo, hi) = worst.get_or_insert((agl, agl));
+                *lo = lo.min(agl);
+                *hi = hi.max(agl);
+            }
+        }
+        if let Some(a) = act {
+            if a.status.has(Status::CEILING_VALID) {
+                last_ceiling = Some(f64::from(a.ceiling_msl_m));
+            }
+        }
+    });
+    let e = &scenario.expect;
+    let report: FlightReport = match outcome {
+        Ok(r) => r,
+        Err(Error::Refused {
+            command: "arm",
+            reason,
+        }) => {
+            let got = format!("{reason:?}");
+            verdict.criteria.push(Criterion {
+                name: "arm_refused".into(),
+                limit: e
+                    .arm_refused
+                    .clone()
+                    .unwrap_or_else(|| "arming accepted".into()),
+                measured: got.clone(),
+                pass: e.arm_refused.as_deref() == Some(got.as_str()),
+            });
+            verdict.wall_time_s = start.elapsed().as_secs_f64();
+            return verdict;
+        }
+        Err(err) => {
+            verdict.error = Some(err.to_string());
+            verdict.wall_time_s = start.elapsed().as_secs_f64();
+            return verdict;
+        }
+    };
+    let c = &mut verdict.criteria;
+    if let Some(want) = &e.arm_refused {
+        c.push(Criterion {
+            name: "arm_refused".into(),
+            limit: want.clone(),
+            measured: "arming accepted".into(),
+            pass: false,
+        });
+    }
+    if let Some(l) = e.max_overshoot_m {
+        c.push(at_most("overshoot", l, Some(report.overshoot_m), "m"));
+    }
+    if let Some(l) = e.max_settling_s {
+        c.push(at_most("settling", l, report.settling_time_s, "s"));
+    }
+    if let Some(l) = e.max_rms_hold_m {
+        c.push(at_most("rms_hold", l, report.rms_hold_error_m, "m"));
+    }
+    if let Some(l) = e.max_touchdown_m_s {
+        c.push(at_most("touchdown", l, report.touchdown_speed_m_s, "m/s"));
+    }
+    if let Some(want) = e.landed {
+        c.push(Criterion {
+            name: "landed".into(),
+            limit: want.to_string(),
+            measured: format!("{} ({})", report.landed, report.final_mode),
+            pass: report.landed == want,
+        });
+    }
+    if let Some(l) = e.landed_by_s {
+        c.push(at_most("landed_by", l, report.landed_at_s, "s"));
+    }
+    let max_rejected = e.max_frames_rejected.unwrap_or(0);
+    c.push(Criterion {
+        name: "frames_rejected".into(),
+        limit: format!("<= {max_rejected}"),
+        measured: format!(
+            "{} of {} sent, {} received",
+            report.frames_rejected, report.frames_sent, report.frames_received
+        ),
+        pass: report.frames_rejected <= max_rejected,
+    });
+    if e.never_above_ceiling == Some(true) {
+        c.push(Criterion {
+            name: "never_above_ceiling".into(),
+            limit: "ceiling estimate - altitude >= 0 m".into(),
+            measured: fmt_opt(report.min_ceiling_margin_m, "m"),
+            pass: report.min_ceiling_margin_m.is_some_and(|m| m >= 0.0),
+        });
+    }
+    if let Some(want) = &e.failsafes {
+        let mut want = want.clone();
+        want.sort();
+        let mut got: Vec<String> = report.failsafes.iter().map(|s| s.to_string()).collect();
+        got.sort();
+        c.push(Criterion {
+            name: "failsafes".into(),
+            limit: format!("[{}]", want.join(", ")),
+            measured: format!("[{}]", got.join(", ")),
+            pass: got == want,
+        });
+    }
+    for (i, (b, worst)) in bands.iter().zip(&band_worst).enumerate() {
+        c.push(Criterion {
+            name: format!("band[{i}] {}..{} s", b.from_s, b.to_s),
+            limit: format!("{} to {} m AGL", b.min_agl_m, b.max_agl_m),
+            measured: worst.map_or("not flown".into(), |(lo, hi)| {
+                format!("{lo:.3} to {hi:.3} m")
+            }),
+            pass: worst.is_some_and(|(lo, hi)| lo >= b.min_agl_m && hi <= b.max_agl_m),
+        });
+    }
+    if let Some(l) = e.max_altitude_agl_m {
+        c.push(at_most(
+            "max_altitude_agl",
+            l,
+            Some(report.max_altitude_m - field),
+            "m",
+        ));
+    }
+    if let Some(want) = e.setpoint_clamped {
+        let got = report.status_seen & Status::SETPOINT_CLAMPED != 0;
+        c.push(Criterion {
+            name: "setpoint_clamped".into(),
+            limit: want.to_string(),
+            measured: got.to_string(),
+            pass: got == want,
+        });
+    }
+    if let Some(pct) = e.ceiling_within_pct {
+        let truth = scenario.true_ceiling_msl_m();
+        let err = match (last_ceiling, truth) {
+            (Some(est), Some(t)) => Some(100.0 * (est - t).abs() / t),
+            _ => None,
+        };
+        c.push(Criterion {
+            name: "ceiling_estimate".into(),
+            limit: format!("within {pct} % of {}", fmt_opt(truth, "m")),
+            measured: match (last_ceiling, err) {
+                (Some(est), Some(err)) => format!("{est:.1} m ({err:.2} %)"),
+                _ => "none".into(),
+            },
+            pass: err.is_some_and(|e| e <= pct),
+        });
+    }
+    verdict.wall_time_s = start.elapsed().as_secs_f64();
+    verdict
+}
+
+fn xml(s: &str) -> String {
+    quick_xml::escape::escape(s).into_owned()
+}
+
+/// The verdicts as a JUnit XML report (one test case per scenario, a failure naming each
+/// failed criterion with its limit and measured figure).
+pub fn junit(suite: &str, verdicts: &[Verdict]) -> String {
+    let failures = verdicts.iter().filter(|v| !v.pass()).count();
+    let time: f64 = verdicts.iter().map(|v| v.wall_time_s).sum();
+    let mut out = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    out.push_str(&format!(
+        "<testsuites name=\"{}\" tests=\"{}\" failures=\"{failures}\" time=\"{time:.3}\">\n",
+        xml(suite),
+        verdicts.len()
+    ));
+    out.push_str(&format!(
+        "  <testsuite name=\"{}\" tests=\"{}\" failures=\"{failures}\" errors=\"0\" time=\"{time:.3}\">\n",
+        xml(suite),
+        verdicts.len()
+    ));
+    for v in verdicts {
+        out.push_str(&format!(
+            "    <testcase classname=\"{}\" name=\"{}\" file=\"{}\" time=\"{:.3}\"",
+            xml(suite),
+            xml(&v.name),
+            xml(&v.path.display().to_string()),
+            v.wall_time_s
+        ));
+        if v.pass() {
+            out.push_str("/>\n");
+            continue;
+        }
+        out.push_str(">\n");
+        let mut text = String::new();
+        if let Some(e) = &v.error {
+            text.push_str(&format!("error: {e}\n"));
+        }
+        for c in v.criteria.iter().filter(|c| !c.pass) {
+            text.push_str(&format!(
+                "{}: wanted {}, measured {}\n",
+                c.name, c.limit, c.measured
+            ));
+        }
+        let first = text.lines().next().unwrap_or("failed").to_string();
+        out.push_str(&format!(
+            "      <failure message=\"{}\" type=\"scenario\">{}</failure>\n",
+            xml(&first),
+            xml(&text)
+        ));
+        out.push_str("    </testcase>\n");
+    }
+    out.push_str("  </testsuite>\n</testsuites>\n");
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::InProcess;
+
+    const GOOD: &str = r#"
+name = "short hop"
+events = ["link-loss@4..4.8"]
+
+[world]
+payload_kg = 0.1
+
+[flight]
+target_alt_m = 3.0
+hold_s = 4.0
+
+[expect]
+landed = true
+max_touchdown_m_s = 0.6
+failsafes = ["link_lost"]
+bands = [{ from_s = 3.5, to_s = 4.0, min_agl_m = 2.7, max_agl_m = 3.3 }]
+never_above_ceiling = true
+"#;
+
+    #[test]
+    fn a_scenario_flies_and_every_criterion_is_judged() {
+        let s = Scenario::parse(GOOD, Path::new("good.toml")).unwrap();
+        let v = run(&s, &mut InProcess::new());
+        assert!(v.pass(), "{v:#?}");
+        let names: Vec<&str> = v.criteria.iter().map(|c| c.name.as_str()).collect();
+        assert!(
+            names.contains(&"failsafes") && names.contains(&"touchdown"),
+            "{names:?}"
+        );
+        assert!(names.iter().any(|n| n.starts_with("band[0]")));
+        let report = junit("aloft", &[v]);
+        assert!(report.contains("tests=\"1\" failures=\"0\""), "{report}");
+    }
+
+    #[test]
+    fn a_failed_criterion_says_what_was_wanted_and_measured() {
+        let text = GOOD.replace("failsafes = [\"link_lost\"]", "failsafes = []");
+        let s = Scenario::parse(&text, Path::new("bad.toml")).unwrap();
+        let v = run(&s, &mut InProcess::new());
+        assert!(!v.pass());
+        let report = junit("aloft", &[v]);
+        assert!(
+            report.contains("failsafes: wanted [], measured [link_lost]"),
+            "{report}"
+        );
+    }
+
+    #[test]
+    fn bad_files_name_the_file_line_and_field() {
+        let cases = [
+            (
+                GOOD.replace("payload_kg = 0.1", "payload_kg = -3"),
+                6,
+                "world.payload_kg",
+                "outside",
+            ),
+            (
+                GOOD.replace("hold_s = 4.0", "hold_s = \"long\""),
+                0,
+                "(syntax)",
+                "invalid type",
+            ),
+            (
+                GOOD.replace("[expect]", "[expect]\nwobble = 1"),
+                0,
+                "(syntax)",
+                "unknown field",
+            ),
+            (
+                GOOD.replace("link-loss@4..4.8", "link-loss@5..4"),
+                3,
+                "events",
+                "ends before",
+            ),
+            (
+                format!("{GOOD}\n[params]\nwarp = 9\n"),
+                0,
+                "params.warp",
+                "not a parameter",
+            ),
+            (
+                format!("{GOOD}\n[params]\nclimb_p = 900\n"),
+                0,
+                "params.climb_p",
+                "outside 0.1 to 30",
+            ),
+            (
+                GOOD.replace("[\"link_lost\"]", "[\"gremlins\"]"),
+                0,
+                "expect.failsafes",
+                "not a failsafe",
+            ),
+        ];
+        for (text, line, field, says) in cases {
+            let e = Scenario::parse(&text, Path::new("s.toml")).unwrap_err();
+            let msg = e.to_string();
+            assert!(msg.starts_with("s.toml:"), "{msg}");
+            assert!(msg.contains(field) && msg.contains(says), "{msg}");
+            if line > 0 {
+                assert!(msg.starts_with(&format!("s.toml:{line}:")), "{msg}");
+            } else {
+                assert!(
+                    !msg.starts_with("s.toml:0:") || field.starts_with("params"),
+                    "{msg}"
+                );
+            }
+        }
+    }
+}
