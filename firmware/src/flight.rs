@@ -54,6 +54,15 @@ pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
 pub const BATTERY_LOW_S: f32 = 1.0;
 /// Time constant of the battery-voltage filter, s.
 const BATTERY_FILTER_S: f32 = 0.5;
+/// Share of the hover thrust of a descent without barometer: in descent the rotors' inflow
+/// adds thrust, so the machine settles at a few decimetres per second.
+pub const BLIND_DESCENT_SHARE: f32 = 0.95;
+/// Time the thrust takes to ramp to idle once a blind descent finds the ground, s.
+const BLIND_RAMP_S: f32 = 1.0;
+/// Upward jolt of the vertical acceleration that marks a touchdown, m/s^2.
+const BLIND_JOLT_M_S2: f32 = 3.0;
+/// Downward acceleration during the ramp that means it was not the ground, m/s^2.
+const BLIND_FALL_M_S2: f32 = 1.5;
 /// Interval of the in-flight ceiling refinement, s.
 const REFINE_EVERY_S: f32 = 0.1;
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
@@ -107,6 +116,27 @@ struct BaroHealth {
     failed: bool,
 }
 
+/// State of a descent without barometer (see [`FlightController::detect_blind_landing`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct BlindDescent {
+    descending_s: f32,
+    still_s: f32,
+    touched: bool,
+    /// Share of the descent thrust still applied (1 until the ground is found, then to 0).
+    ramp: f32,
+}
+
+impl Default for BlindDescent {
+    fn default() -> Self {
+        Self {
+            descending_s: 0.0,
+            still_s: 0.0,
+            touched: false,
+            ramp: 1.0,
+        }
+    }
+}
+
 /// The whole flight controller.
 #[derive(Clone, Debug)]
 pub struct FlightController {
@@ -125,6 +155,7 @@ pub struct FlightController {
     /// the day the ceiling estimator inferred.
     baro_table: AtmosphereTable,
     baro: BaroHealth,
+    blind: BlindDescent,
     last_time_us: Option<u64>,
     home_msl_m: f32,
     requested_agl_m: f32,
@@ -141,6 +172,8 @@ pub struct FlightController {
     /// the motor time constant), for the hover-thrust estimator.
     motor_model: [f32; 4],
     collective_n: f32,
+    /// Vertical acceleration (specific force up, gravity removed), m/s^2.
+    accel_up_m_s2: f32,
     /// Counters.
     pub counters: Counters,
 }
@@ -170,6 +203,7 @@ impl FlightController {
                 isa_dev_k: 0.0,
             }),
             baro: BaroHealth::default(),
+            blind: BlindDescent::default(),
             last_time_us: None,
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
@@ -184,6 +218,7 @@ impl FlightController {
             motor: [0.0; 4],
             motor_model: [0.0; 4],
             collective_n: 0.0,
+            accel_up_m_s2: 0.0,
             counters: Counters::default(),
         }
     }
@@ -343,6 +378,7 @@ impl FlightController {
     fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
         self.attitude.update(s.gyro_rad_s, s.accel_m_s2, dt);
         let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
+        self.accel_up_m_s2 = accel_up;
         self.altitude.predict(accel_up, dt);
         self.track_baro_freeze(s, baro_ok, accel_up, dt);
         let usable = baro_ok && !self.baro.failed && {
@@ -489,11 +525,7 @@ impl FlightController {
     }
 
     fn descent_rate(&self) -> f32 {
-        let mut agl = self.altitude.altitude_m() - self.home_msl_m;
-        if self.baro.failed {
-            // The inertial altitude drifts: come down as if the ground were nearer.
-            agl -= 2.0;
-        }
+        let agl = self.altitude.altitude_m() - self.home_msl_m;
         clamp(
             0.5 * agl,
             TOUCHDOWN_RATE_M_S,
@@ -528,7 +560,11 @@ impl FlightController {
         gains.climb_i = p.climb_i;
         let mass = self.flying_mass_kg();
         let inflow = self.inflow_factor(mass);
-        let out = self.altitude_ctl.update(
+        let blind = self.mode == FlightMode::Failsafe
+            && self.baro.failed
+            && !matches!(target, VerticalTarget::Altitude(_));
+        let tilt = clamp(self.attitude.tilt_cosine(), 0.5, 1.0);
+        let mut out = self.altitude_ctl.update(
             target,
             self.altitude.altitude_m(),
             self.altitude.climb_rate_m_s(),
@@ -543,6 +579,13 @@ impl FlightController {
             },
             dt,
         );
+        if blind {
+            // No barometer: the inertial climb rate drifts by its bias error, so the descent is
+            // flown on thrust, a share of the measured hover thrust; the rotors' inflow in
+            // descent makes it settle at a gentle rate. Ramped to idle once landed.
+            let share = BLIND_DESCENT_SHARE * self.blind.ramp;
+            out.thrust_n = clamp(mass * G0 * share / tilt, 4.0 * rotor_min, 4.0 * rotor_max);
+        }
         self.collective_n = out.thrust_n * inflow;
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
         let airborne_now = !self.status.has(Status::ON_GROUND)
@@ -574,25 +617,57 @@ impl FlightController {
             {
                 self.mode = FlightMode::Hold;
             }
+            FlightMode::Failsafe if blind => self.detect_blind_landing(dt),
             FlightMode::Land | FlightMode::Failsafe
                 if !matches!(target, VerticalTarget::Altitude(_)) =>
             {
-                self.detect_landing(mass, dt);
+                self.detect_landing(dt);
             }
             _ => {}
         }
     }
 
-    /// Disarms once the machine has stopped on the ground: no vertical motion, low enough (or,
-    /// with the barometer failed, the thrust far below the weight: the ground carries it).
-    fn detect_landing(&mut self, mass_kg: f32, dt: f32) {
+    /// The blind descent's land detector. Descending steadily on thrust, the vertical
+    /// acceleration reads zero; the touchdown is a jolt upward (the legs stopping it), and on the
+    /// ground it reads zero again while the ground carries what the rotors do not. So a jolt (or
+    /// a long stillness of the inertial climb rate) starts a ramp of the thrust to idle; a fall
+    /// during the ramp (it was not the ground) restores the descent thrust.
+    fn detect_blind_landing(&mut self, dt: f32) {
+        let a = self.accel_up_m_s2;
+        let b = &mut self.blind;
+        b.descending_s += dt;
+        if b.descending_s > 1.0 && a > BLIND_JOLT_M_S2 {
+            b.touched = true;
+        }
+        if self.altitude.climb_rate_m_s().abs() < 0.1 && b.descending_s > 2.0 {
+            b.still_s += dt;
+            if b.still_s > 1.0 {
+                b.touched = true;
+            }
+        } else {
+            b.still_s = 0.0;
+        }
+        if b.touched {
+            if a < -BLIND_FALL_M_S2 {
+                b.touched = false;
+                b.still_s = 0.0;
+                b.ramp = 1.0;
+            } else {
+                b.ramp = (b.ramp - dt / BLIND_RAMP_S).max(0.0);
+            }
+        }
+        if b.ramp <= 0.0 {
+            self.mode = FlightMode::Disarmed;
+            self.motor = [0.0; 4];
+            self.status.set(Status::ON_GROUND, true);
+        }
+    }
+
+    /// Disarms once the machine has stopped on the ground: no vertical motion, low enough.
+    fn detect_landing(&mut self, dt: f32) {
         let agl = self.altitude.altitude_m() - self.home_msl_m;
         let still = self.altitude.climb_rate_m_s().abs() < 0.15;
-        let low = if self.baro.failed {
-            self.collective_n < 0.5 * mass_kg * G0
-        } else {
-            agl < 1.5
-        };
+        let low = agl < 1.5;
         if still && low {
             self.landed_s += dt;
         } else {
@@ -719,6 +794,7 @@ impl FlightController {
                 self.hover.reset(self.params.total_mass_kg());
                 self.failsafe = None;
                 self.baro = BaroHealth::default();
+                self.blind = BlindDescent::default();
                 self.battery_low_s = 0.0;
                 self.set_failsafe_status();
                 Ok(())

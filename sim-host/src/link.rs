@@ -135,6 +135,11 @@ impl Qemu {
             .args(["-M", "netduinoplus2", "-display", "none", "-monitor", "none"])
             .args(["-chardev", "stdio,id=uart,signal=off", "-serial", "chardev:uart"])
             .args(["-semihosting-config", "enable=on,target=native"])
+            .args(
+                std::env::var("ALOFT_QEMU_ARGS")
+                    .unwrap_or_default()
+                    .split_whitespace(),
+            )
             .arg("-kernel")
             .arg(elf)
             .stdin(Stdio::piped())

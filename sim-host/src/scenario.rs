@@ -16,6 +16,7 @@
 //! wind_m_s = [3.0, 0.0, 0.0]
 //! noise = "typical"             # or "none"
 //! seed = 1
+//! rate_hz = 1000.0              # control rate: one sensor frame per step
 //!
 //! [flight]
 //! target_alt_m = 10.0
@@ -75,6 +76,13 @@ pub struct World {
     /// Noise seed.
     #[serde(default = "one")]
     pub seed: u64,
+    /// Control (and simulation) rate, Hz: every step is one sensor frame and one answer.
+    #[serde(default = "kilohertz")]
+    pub rate_hz: f64,
+}
+
+fn kilohertz() -> f64 {
+    1_000.0
 }
 
 fn standard_qnh() -> f64 {
@@ -98,6 +106,7 @@ impl Default for World {
             wind_m_s: [0.0; 3],
             noise: typical(),
             seed: 1,
+            rate_hz: kilohertz(),
         }
     }
 }
@@ -314,6 +323,7 @@ impl Scenario {
             }
         };
         config.seed = w.seed;
+        config.dt_s = 1.0 / check("world.rate_hz", "rate_hz", w.rate_hz, 50.0, 10_000.0)?;
         Sim::new(config).map_err(|e| fail("world", "[world]", e.to_string()))?;
 
         let f = &raw.flight;

@@ -107,9 +107,9 @@ pub struct Sim {
     voltages: [f64; 4],
     timeline: Timeline,
     frozen_pa: Option<f64>,
-    /// Landing-gear contact after a touchdown: time left and the deceleration it gives, s and
+    /// Landing-gear contact after a touchdown: samples left and the deceleration they read,
     /// m/s^2 (the plant stops the machine within one step; the legs take `CONTACT_S`).
-    contact: Option<(f64, f64)>,
+    contact: Option<(u32, f64)>,
 }
 
 /// How long the landing gear takes to stop a touchdown, s: the accelerometer feels the stop
@@ -296,11 +296,13 @@ impl Sim {
             .plant
             .step(&mut self.state, &self.voltages, self.config.dt_s);
         self.step += 1;
+        // The stop, spread over whole samples so that they add up to the touchdown speed.
         self.contact = match (report.touchdown_speed_m_s, self.contact) {
-            (Some(v), _) => Some((CONTACT_S, v / CONTACT_S)),
-            (None, Some((left, decel))) if left > self.config.dt_s * 1.5 => {
-                Some((left - self.config.dt_s, decel))
+            (Some(v), _) => {
+                let n = (CONTACT_S / self.config.dt_s).round().max(1.0);
+                Some((n as u32, v / (n * self.config.dt_s)))
             }
+            (None, Some((left, decel))) if left > 1 => Some((left - 1, decel)),
             _ => None,
         };
         report

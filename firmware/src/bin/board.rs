@@ -43,11 +43,21 @@ mod usart1 {
         write(CR1, CR1_UE | CR1_TE | CR1_RE);
     }
 
-    /// Waits for and returns the next received byte.
+    /// Waits for and returns the next received byte. Between polls of the status register it
+    /// spins without touching a device: under QEMU every register access takes the emulator's
+    /// global lock, and a tight poll starves the thread that delivers the bytes.
     pub fn read_byte() -> u8 {
-        while read(SR) & SR_RXNE == 0 {}
+        while read(SR) & SR_RXNE == 0 {
+            for _ in 0..POLL_SPIN {
+                cortex_m::asm::nop();
+            }
+        }
         (read(DR) & 0xFF) as u8
     }
+
+    /// Idle instructions between status polls (a few microseconds on the real chip, far less
+    /// than one byte time at 921,600 baud: 10.9 us).
+    const POLL_SPIN: u32 = 64;
 
     /// Sends bytes, waiting for the transmit register each time.
     pub fn write_all(bytes: &[u8]) {
