@@ -291,6 +291,21 @@ mod tests {
     }
 
     #[test]
+    fn a_firmware_that_exits_at_once_is_a_clear_error() {
+        // Any ELF that is not the board binary: QEMU runs it, it never says Ready.
+        let bogus = std::env::temp_dir().join(format!("aloft-not-an-elf-{}", std::process::id()));
+        std::fs::write(&bogus, b"not an ELF at all").unwrap();
+        match Qemu::spawn(&bogus) {
+            Ok(_) => panic!("a bogus kernel booted"),
+            Err(e) => {
+                let e = e.to_string();
+                assert!(e.contains("QEMU") || e.contains("qemu-system-arm"), "{e}");
+            }
+        }
+        std::fs::remove_file(&bogus).ok();
+    }
+
+    #[test]
     fn missing_elf_says_how_to_build_it() {
         let e = Qemu::spawn(Path::new("/nonexistent/aloft-board"))
             .err()

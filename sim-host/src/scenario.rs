@@ -766,6 +766,46 @@ never_above_ceiling = true
         );
     }
 
+    /// A link that goes silent after some frames, as a board that hangs does.
+    struct Silent {
+        inner: InProcess,
+        left: u32,
+    }
+
+    impl Link for Silent {
+        fn exchange(
+            &mut self,
+            m: &aloft_shared::protocol::HostMessage,
+        ) -> Result<aloft_shared::protocol::FirmwareMessage> {
+            if self.left == 0 {
+                return Err(Error::Link("the board did not answer within 5 s".into()));
+            }
+            self.left -= 1;
+            self.inner.exchange(m)
+        }
+        fn stats(&self) -> crate::link::LinkStats {
+            self.inner.stats()
+        }
+    }
+
+    #[test]
+    fn a_link_that_goes_silent_fails_the_scenario_with_the_reason() {
+        let s = Scenario::parse(GOOD, Path::new("good.toml")).unwrap();
+        let mut link = Silent {
+            inner: InProcess::new(),
+            left: 3_000,
+        };
+        let v = run(&s, &mut link);
+        assert!(!v.pass());
+        assert!(
+            v.error
+                .as_deref()
+                .is_some_and(|e| e.contains("did not answer")),
+            "{v:?}"
+        );
+        assert!(junit("aloft", &[v]).contains("error: link: the board did not answer"));
+    }
+
     #[test]
     fn bad_files_name_the_file_line_and_field() {
         let cases = [

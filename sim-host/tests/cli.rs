@@ -190,9 +190,78 @@ fn bad_airframe_file_names_file_field_and_range() {
 
 #[test]
 fn every_subcommand_has_help() {
-    for sub in ["ara", "fly", "atmosphere"] {
+    for sub in ["ara", "fly", "atmosphere", "estimate", "scenario"] {
         let o = sim_host(&[sub, "--help"]);
         assert!(o.status.success());
         assert!(stdout(&o).contains("--format"), "{sub}");
     }
+}
+
+#[test]
+fn estimate_json_has_the_spec_keys() {
+    let o = sim_host(&[
+        "estimate",
+        "--payload",
+        "0.3",
+        "--field-elevation",
+        "1000",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    for key in [
+        "can_lift",
+        "ceiling_msl_m",
+        "ceiling_agl_m",
+        "service_ceiling_msl_m",
+        "service_ceiling_agl_m",
+        "hover_throttle",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}: {v}");
+    }
+    let o = sim_host(&["estimate", "--battery-voltage", "400"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--battery-voltage") && stderr(&o).contains("0 to 100"));
+}
+
+#[test]
+fn scenario_exits_one_on_a_failure_and_writes_junit() {
+    let dir = std::env::temp_dir().join(format!("aloft-cli-scenario-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("hop.toml");
+    std::fs::write(
+        &file,
+        "[world]\nrate_hz = 250.0\n[flight]\ntarget_alt_m = 3.0\nhold_s = 3.0\n[expect]\nlanded = true\nmax_settling_s = 4.0\n",
+    )
+    .unwrap();
+    let junit = dir.join("report.xml");
+    let f = file.to_str().unwrap();
+    let j = junit.to_str().unwrap();
+    let ok = sim_host(&["scenario", f, "--junit", j]);
+    assert!(ok.status.success(), "{}{}", stdout(&ok), stderr(&ok));
+    assert!(stdout(&ok).contains("1 of 1 scenarios passed"));
+    assert!(std::fs::read_to_string(&junit)
+        .unwrap()
+        .contains("failures=\"0\""));
+    // A broken gain: the same scenario must fail, exit 1, and say why.
+    let bad = sim_host(&["scenario", f, "--junit", j, "--param", "climb_p=0.2"]);
+    assert_eq!(bad.status.code(), Some(1), "{}", stdout(&bad));
+    assert!(stdout(&bad).contains("FAIL"), "{}", stdout(&bad));
+    assert!(std::fs::read_to_string(&junit)
+        .unwrap()
+        .contains("<failure"));
+    // Bad input: exit 2 with the file, line and field.
+    std::fs::write(&file, "[flight]\ntarget_alt_m = -4.0\nhold_s = 3.0\n").unwrap();
+    let o = sim_host(&["scenario", f]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains("hop.toml:2: flight.target_alt_m") && e.contains("outside"),
+        "{e}"
+    );
+    let o = sim_host(&["scenario", f, "--param", "warp=9"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("not a parameter"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -45,7 +45,8 @@ mod usart1 {
 
     /// Waits for and returns the next received byte. Between polls of the status register it
     /// spins without touching a device: under QEMU every register access takes the emulator's
-    /// global lock, and a tight poll starves the thread that delivers the bytes.
+    /// global lock, which the thread that delivers the bytes also needs. (Measured: no clear
+    /// gain over a tight poll; run-to-run spread of the QEMU link is larger than the effect.)
     pub fn read_byte() -> u8 {
         while read(SR) & SR_RXNE == 0 {
             for _ in 0..POLL_SPIN {
@@ -55,8 +56,8 @@ mod usart1 {
         (read(DR) & 0xFF) as u8
     }
 
-    /// Idle instructions between status polls (a few microseconds on the real chip, far less
-    /// than one byte time at 921,600 baud: 10.9 us).
+    /// Idle passes between status polls (under a microsecond on the real chip, far less than
+    /// one byte time at 921,600 baud: 10.9 us).
     const POLL_SPIN: u32 = 64;
 
     /// Sends bytes, waiting for the transmit register each time.
