@@ -70,6 +70,16 @@ struct ScenarioArgs {
 
 #[derive(Args)]
 struct EstimateArgs {
+    #[command(flatten)]
+    machine: MachineArgs,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+/// The machine on its field on its day: what `fly` and `estimate` share.
+#[derive(Args)]
+struct MachineArgs {
     /// Airframe preset name or TOML file.
     #[arg(long, default_value = "f450-3s")]
     airframe: String,
@@ -88,9 +98,6 @@ struct EstimateArgs {
     /// Battery voltage, V (default: the airframe's nominal voltage).
     #[arg(long = "battery-voltage", allow_negative_numbers = true)]
     battery_voltage: Option<f64>,
-    /// Output format.
-    #[arg(long, value_enum, default_value_t = Format::Table)]
-    format: Format,
 }
 
 #[derive(Args)]
@@ -153,6 +160,8 @@ struct AraArgs {
 
 #[derive(Args)]
 struct FlyArgs {
+    #[command(flatten)]
+    machine: MachineArgs,
     /// Link to the firmware: in-process or qemu.
     #[arg(long, default_value = "in-process")]
     link: String,
@@ -166,21 +175,6 @@ struct FlyArgs {
     /// Time from take-off to the land command, s.
     #[arg(long, default_value_t = 15.0, allow_negative_numbers = true)]
     duration: f64,
-    /// Payload, kg.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
-    payload: f64,
-    /// Field elevation, m above mean sea level.
-    #[arg(
-        long = "field-elevation",
-        default_value_t = 0.0,
-        allow_negative_numbers = true
-    )]
-    field_elevation: f64,
-    #[command(flatten)]
-    day: Day,
-    /// Airframe preset name or TOML file.
-    #[arg(long, default_value = "f450-3s")]
-    airframe: String,
     /// Noise seed.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -201,9 +195,6 @@ struct FlyArgs {
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_negative_numbers = true)]
     told_payload: Option<f64>,
-    /// Battery voltage at take-off, V (default: the airframe's nominal voltage).
-    #[arg(long = "battery-voltage", allow_negative_numbers = true)]
-    battery_voltage: Option<f64>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -281,7 +272,8 @@ fn run_ara(a: AraArgs) -> Result<String> {
 }
 
 fn run_fly(a: FlyArgs) -> Result<String> {
-    let frame = airframes::resolve(&a.airframe)?;
+    let m = &a.machine;
+    let frame = airframes::resolve(&m.airframe)?;
     if !(0.5..=20_000.0).contains(&a.target_alt) {
         return Err(Error::Option {
             option: "target-alt",
@@ -295,14 +287,14 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         });
     }
     let mut cfg = SimConfig::new(frame.airframe);
-    cfg.payload_kg = a.payload;
-    cfg.field_elevation_m = a.field_elevation;
-    cfg.conditions = a.day.conditions()?;
+    cfg.payload_kg = m.payload;
+    cfg.field_elevation_m = m.field_elevation;
+    cfg.conditions = m.day.conditions()?;
     cfg.seed = a.seed;
     if a.no_noise {
         cfg.noise = SensorNoise::NONE;
     }
-    if let Some(v) = a.battery_voltage {
+    if let Some(v) = m.battery_voltage {
         cfg.battery_v = battery_voltage(v)?;
     }
     let mut sim = Sim::new(cfg)?;
@@ -542,14 +534,15 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
 }
 
 fn run_estimate(a: EstimateArgs) -> Result<String> {
-    let frame = airframes::resolve(&a.airframe)?;
+    let m = &a.machine;
+    let frame = airframes::resolve(&m.airframe)?;
     let q = EstimateQuery {
         airframe: frame.airframe,
-        payload_kg: a.payload,
-        field_elevation_m: a.field_elevation,
-        conditions: a.day.conditions()?,
+        payload_kg: m.payload,
+        field_elevation_m: m.field_elevation,
+        conditions: m.day.conditions()?,
         battery_v: battery_voltage(
-            a.battery_voltage
+            m.battery_voltage
                 .unwrap_or(frame.airframe.motor.max_voltage_v),
         )?,
     };
