@@ -140,26 +140,22 @@ mod tests {
         }
         assert!(roll.abs() < 1e-3, "roll {roll}");
         assert!((c.integrals()[0] * inertia + disturbance).abs() < 1e-3);
-        // Frozen: a huge error does not wind it up.
-        let before = c.integrals();
-        c.torques(
-            [1.0, 1.0, 0.0],
-            [0.0; 2],
-            [0.0, 0.0, 5.0],
-            [inertia; 3],
-            dt,
-            false,
-        );
-        assert_eq!(c.integrals(), before);
-        for _ in 0..100_000 {
+        // Frozen: a huge error does not wind it up; let loose, it stays bounded.
+        let push = |c: &mut AttitudeController, integrate: bool| {
             c.torques(
                 [1.0, 1.0, 0.0],
                 [0.0; 2],
                 [0.0, 0.0, 5.0],
                 [inertia; 3],
                 dt,
-                true,
-            );
+                integrate,
+            )
+        };
+        let before = c.integrals();
+        push(&mut c, false);
+        assert_eq!(c.integrals(), before);
+        for _ in 0..100_000 {
+            push(&mut c, true);
         }
         assert!(c.integrals().iter().all(|i| i.abs() <= 25.0));
     }
