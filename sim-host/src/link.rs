@@ -3,7 +3,7 @@
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
 use std::time::Duration;
 
@@ -107,6 +107,55 @@ pub fn default_firmware_elf() -> PathBuf {
         .join(REL)
 }
 
+/// A link as `--link` names it: `in-process`, `qemu`, or `serial:PATH[@BAUD]`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum LinkSpec {
+    /// The firmware library in this process.
+    InProcess,
+    /// The board binary under QEMU.
+    Qemu(PathBuf),
+    /// A board on a serial port.
+    Serial(String, u32),
+}
+
+impl LinkSpec {
+    /// Parses `--link`; `firmware` is the ELF for `qemu` (default: the workspace's).
+    pub fn parse(spec: &str, firmware: Option<&Path>) -> Result<Self> {
+        match spec {
+            "in-process" => Ok(Self::InProcess),
+            "qemu" => Ok(Self::Qemu(
+                firmware.map_or_else(default_firmware_elf, Path::to_path_buf),
+            )),
+            _ => match spec.strip_prefix("serial:") {
+                Some(rest) => {
+                    let (path, baud) = Serial::parse_spec(rest)?;
+                    Ok(Self::Serial(path, baud))
+                }
+                None => Err(Error::Option {
+                    option: "link",
+                    reason: format!(
+                        "'{spec}' is not a link (in-process, qemu, serial:PATH[@BAUD])"
+                    ),
+                }),
+            },
+        }
+    }
+
+    /// Opens a fresh link.
+    pub fn open(&self) -> Result<Box<dyn Link + Send>> {
+        Ok(match self {
+            Self::InProcess => Box::new(InProcess::new()),
+            Self::Qemu(elf) => Box::new(Qemu::spawn(elf)?),
+            Self::Serial(path, baud) => Box::new(Serial::open(path, *baud)?),
+        })
+    }
+
+    /// How many flights can share it at once (a serial port has one board behind it).
+    pub fn parallel(&self) -> bool {
+        !matches!(self, Self::Serial(..))
+    }
+}
+
 /// The command that builds the board binary.
 pub const BUILD_FIRMWARE: &str =
     "cargo build --release -p aloft-firmware --features board --target thumbv7em-none-eabihf";
@@ -115,11 +164,103 @@ pub const BUILD_FIRMWARE: &str =
 /// the emulator's standard input and output.
 pub struct Qemu {
     child: Child,
-    stdin: ChildStdin,
+    stream: ByteStream,
+}
+
+/// Why a byte stream failed.
+#[derive(Debug, PartialEq, Eq)]
+enum StreamError {
+    /// Writing failed (the other end is gone).
+    Write,
+    /// No answer within the timeout.
+    Timeout,
+    /// The other end closed its output.
+    Closed,
+}
+
+/// Frames over a byte stream: a writer, and a reader thread that splits what comes back into
+/// frames. Shared by the QEMU and serial links.
+struct ByteStream {
+    writer: Box<dyn Write + Send>,
     frames: Receiver<std::result::Result<FirmwareMessage, ()>>,
+    bytes_rx: Receiver<u64>,
     stats: LinkStats,
-    stats_rx: Receiver<u64>,
     timeout: Duration,
+}
+
+impl ByteStream {
+    fn new(
+        writer: Box<dyn Write + Send>,
+        mut reader: Box<dyn Read + Send>,
+        timeout: Duration,
+    ) -> Self {
+        let (tx, frames) = mpsc::channel();
+        let (bytes_tx, bytes_rx) = mpsc::channel();
+        std::thread::spawn(move || {
+            let mut decoder = StreamDecoder::new();
+            let mut buf = [0u8; 4096];
+            loop {
+                let n = match reader.read(&mut buf) {
+                    Ok(0) => break,
+                    Ok(n) => n,
+                    // A serial port's read timeout: nothing yet, keep waiting.
+                    Err(e) if e.kind() == std::io::ErrorKind::TimedOut => continue,
+                    Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                    Err(_) => break,
+                };
+                let _ = bytes_tx.send(n as u64);
+                for &b in &buf[..n] {
+                    if let Some(r) = decoder.push::<FirmwareMessage>(b) {
+                        if tx.send(r.map_err(|_| ())).is_err() {
+                            return;
+                        }
+                    }
+                }
+            }
+        });
+        Self {
+            writer,
+            frames,
+            bytes_rx,
+            stats: LinkStats::default(),
+            timeout,
+        }
+    }
+
+    /// The next valid frame within `timeout`; corrupt frames are counted and skipped.
+    fn next_frame(
+        &mut self,
+        timeout: Duration,
+    ) -> std::result::Result<FirmwareMessage, StreamError> {
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            match self.frames.recv_timeout(left) {
+                Ok(Ok(m)) => {
+                    self.stats.frames_received += 1;
+                    self.stats.bytes_received += self.bytes_rx.try_iter().sum::<u64>();
+                    return Ok(m);
+                }
+                Ok(Err(())) => self.stats.frames_rejected += 1,
+                Err(RecvTimeoutError::Timeout) => return Err(StreamError::Timeout),
+                Err(RecvTimeoutError::Disconnected) => return Err(StreamError::Closed),
+            }
+        }
+    }
+
+    fn exchange(
+        &mut self,
+        message: &HostMessage,
+    ) -> std::result::Result<FirmwareMessage, StreamError> {
+        let (buf, n) = encode_frame(message).map_err(|_| StreamError::Write)?;
+        self.writer
+            .write_all(&buf[..n])
+            .and_then(|_| self.writer.flush())
+            .map_err(|_| StreamError::Write)?;
+        self.stats.frames_sent += 1;
+        self.stats.bytes_sent += n as u64;
+        self.next_frame(self.timeout)
+    }
 }
 
 impl Qemu {
@@ -156,49 +297,25 @@ impl Qemu {
                     Error::Link(format!("cannot start qemu-system-arm: {e}"))
                 }
             })?;
-        let stdin = child
-            .stdin
-            .take()
-            .ok_or_else(|| Error::Link("no stdin".into()))?;
-        let mut stdout = child
-            .stdout
-            .take()
-            .ok_or_else(|| Error::Link("no stdout".into()))?;
-        let (tx, frames) = mpsc::channel();
-        let (stats_tx, stats_rx) = mpsc::channel();
-        std::thread::spawn(move || {
-            let mut decoder = StreamDecoder::new();
-            let mut buf = [0u8; 4096];
-            loop {
-                let n = match stdout.read(&mut buf) {
-                    Ok(0) | Err(_) => break,
-                    Ok(n) => n,
-                };
-                let _ = stats_tx.send(n as u64);
-                for &b in &buf[..n] {
-                    if let Some(r) = decoder.push::<FirmwareMessage>(b) {
-                        if tx.send(r.map_err(|_| ())).is_err() {
-                            return;
-                        }
-                    }
-                }
-            }
-        });
+        let (Some(stdin), Some(stdout)) = (child.stdin.take(), child.stdout.take()) else {
+            let _ = child.kill();
+            return Err(Error::Link(
+                "QEMU started without its standard streams".into(),
+            ));
+        };
         let mut link = Self {
             child,
-            stdin,
-            frames,
-            stats: LinkStats::default(),
-            stats_rx,
-            timeout: Duration::from_secs(5),
+            stream: ByteStream::new(Box::new(stdin), Box::new(stdout), Duration::from_secs(5)),
         };
         // The board announces itself once its UART is up; bytes sent earlier could be lost.
-        match link.frames.recv_timeout(Duration::from_secs(20)) {
-            Ok(Ok(FirmwareMessage::Ready)) => Ok(link),
-            Ok(Ok(other)) => Err(Error::Link(format!(
+        match link.stream.next_frame(Duration::from_secs(20)) {
+            Ok(FirmwareMessage::Ready) => {
+                link.stream.stats = LinkStats::default();
+                Ok(link)
+            }
+            Ok(other) => Err(Error::Link(format!(
                 "expected the board's Ready frame, got {other:?}"
             ))),
-            Ok(Err(())) => Err(link.died("sent a corrupt first frame")),
             Err(_) => Err(link.died("did not boot (no Ready frame within 20 s)")),
         }
     }
@@ -223,35 +340,123 @@ impl Qemu {
 
 impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
-        let (buf, n) = encode_frame(message)?;
-        if self
-            .stdin
-            .write_all(&buf[..n])
-            .and_then(|_| self.stdin.flush())
-            .is_err()
-        {
-            return Err(self.died("stopped reading"));
-        }
-        self.stats.frames_sent += 1;
-        self.stats.bytes_sent += n as u64;
-        loop {
-            match self.frames.recv_timeout(self.timeout) {
-                Ok(Ok(m)) => {
-                    self.stats.frames_received += 1;
-                    self.stats.bytes_received += self.stats_rx.try_iter().sum::<u64>();
-                    return Ok(m);
-                }
-                Ok(Err(())) => self.stats.frames_rejected += 1,
-                Err(RecvTimeoutError::Timeout) => {
-                    return Err(self.died("did not answer within 5 s"))
-                }
-                Err(RecvTimeoutError::Disconnected) => return Err(self.died("closed its output")),
-            }
-        }
+        self.stream.exchange(message).map_err(|e| match e {
+            StreamError::Write => self.died("stopped reading"),
+            StreamError::Timeout => self.died("did not answer within 5 s"),
+            StreamError::Closed => self.died("closed its output"),
+        })
     }
 
     fn stats(&self) -> LinkStats {
-        self.stats
+        self.stream.stats
+    }
+}
+
+/// A real board (or anything that speaks the protocol) on a serial port, `--link
+/// serial:PATH[@BAUD]`: the same frames as the other links. The board may have sent its Ready
+/// frame before the port was opened, so the link pings it first (a `Disarm`, which changes
+/// nothing on the ground and is refused in flight) and waits for the reply.
+pub struct Serial {
+    path: String,
+    stream: ByteStream,
+}
+
+/// Default baud rate of the serial link.
+pub const DEFAULT_BAUD: u32 = 921_600;
+
+impl Serial {
+    /// Parses `PATH[@BAUD]`.
+    pub fn parse_spec(spec: &str) -> Result<(String, u32)> {
+        let (path, baud) = match spec.rsplit_once('@') {
+            Some((p, b)) => {
+                let baud: u32 = b.parse().map_err(|_| Error::Option {
+                    option: "link",
+                    reason: format!("serial:{spec}: baud '{b}' is not a number"),
+                })?;
+                if !(1_200..=12_000_000).contains(&baud) {
+                    return Err(Error::Option {
+                        option: "link",
+                        reason: format!("serial:{spec}: baud {baud} is outside 1200 to 12000000"),
+                    });
+                }
+                (p, baud)
+            }
+            None => (spec, DEFAULT_BAUD),
+        };
+        if path.is_empty() {
+            return Err(Error::Option {
+                option: "link",
+                reason: "serial: needs a port, e.g. serial:/dev/ttyACM0@921600".into(),
+            });
+        }
+        Ok((path.to_string(), baud))
+    }
+
+    /// Opens the port and pings the board.
+    pub fn open(path: &str, baud: u32) -> Result<Self> {
+        let port = serialport::new(path, baud)
+            .timeout(Duration::from_millis(200))
+            .open()
+            .map_err(|e| Error::Link(format!("serial port {path}: {e}")))?;
+        let reader = port
+            .try_clone()
+            .map_err(|e| Error::Link(format!("serial port {path}: {e}")))?;
+        let mut link = Self {
+            path: path.to_string(),
+            stream: ByteStream::new(Box::new(port), Box::new(reader), Duration::from_secs(5)),
+        };
+        let ping = HostMessage::Command(aloft_shared::protocol::CommandFrame {
+            seq: 0xFFFF,
+            command: aloft_shared::protocol::Command::Disarm,
+        });
+        // A leading delimiter ends whatever half frame the board may hold.
+        let _ = link.stream.writer.write_all(&[0]);
+        for _ in 0..3 {
+            match link.stream.exchange(&ping) {
+                Ok(FirmwareMessage::Reply(r)) if r.seq == 0xFFFF => {
+                    link.stream.stats = LinkStats::default();
+                    return Ok(link);
+                }
+                // A Ready frame from a board that just started: wait for the reply too.
+                Ok(FirmwareMessage::Ready) => {
+                    if let Ok(FirmwareMessage::Reply(r)) =
+                        link.stream.next_frame(Duration::from_secs(2))
+                    {
+                        if r.seq == 0xFFFF {
+                            link.stream.stats = LinkStats::default();
+                            return Ok(link);
+                        }
+                    }
+                }
+                Ok(_) | Err(StreamError::Timeout) => continue,
+                Err(e) => return Err(link.fail(e)),
+            }
+        }
+        Err(Error::Link(format!(
+            "serial port {path}: no aloft firmware answered (3 pings of 5 s); is the board running it at {baud} baud?"
+        )))
+    }
+
+    fn fail(&self, e: StreamError) -> Error {
+        Error::Link(format!(
+            "serial port {}: {}",
+            self.path,
+            match e {
+                StreamError::Write => "write failed (unplugged?)",
+                StreamError::Timeout => "the board did not answer within 5 s",
+                StreamError::Closed => "the port closed",
+            }
+        ))
+    }
+}
+
+impl Link for Serial {
+    fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
+        self.stream.exchange(message).map_err(|e| self.fail(e))
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.stream.stats
     }
 }
 

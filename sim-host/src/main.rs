@@ -13,7 +13,7 @@ use sim_host::error::{Error, Result};
 use sim_host::estimate::{self, EstimateQuery};
 use sim_host::events::{Event, Timeline};
 use sim_host::fly::{fly, FlightPlan};
-use sim_host::link::{default_firmware_elf, InProcess, Link, Qemu};
+use sim_host::link::LinkSpec;
 use sim_host::output::{Cell, Format, Table};
 use sim_host::scenario::{self, Scenario, Verdict};
 use sim_host::sim::{SensorNoise, Sim, SimConfig};
@@ -48,7 +48,8 @@ struct ScenarioArgs {
     /// Scenario files (TOML).
     #[arg(required = true)]
     files: Vec<PathBuf>,
-    /// Link to the firmware: in-process or qemu (one emulator per scenario, in parallel).
+    /// Link to the firmware: in-process, qemu (one emulator per scenario, in parallel), or
+    /// serial:PATH[@BAUD] (one board: the scenarios run one after another).
     #[arg(long, default_value = "in-process")]
     link: String,
     /// Firmware ELF for the qemu link (default: the workspace's release board binary).
@@ -162,7 +163,8 @@ struct AraArgs {
 struct FlyArgs {
     #[command(flatten)]
     machine: MachineArgs,
-    /// Link to the firmware: in-process or qemu.
+    /// Link to the firmware: in-process, qemu, or serial:PATH[@BAUD] (a real board; 921600 baud
+    /// by default).
     #[arg(long, default_value = "in-process")]
     link: String,
     /// Target altitude above the field, m.
@@ -304,18 +306,7 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .map(|e| Event::parse(e))
         .collect::<Result<Vec<_>>>()?;
     sim.set_timeline(Timeline::new(events));
-    let mut link: Box<dyn Link> = match a.link.as_str() {
-        "in-process" => Box::new(InProcess::new()),
-        "qemu" => Box::new(Qemu::spawn(
-            &a.firmware.clone().unwrap_or_else(default_firmware_elf),
-        )?),
-        other => {
-            return Err(Error::Option {
-                option: "link",
-                reason: format!("'{other}' is not a link (in-process, qemu)"),
-            })
-        }
-    };
+    let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
     let mut log_file = match &a.log {
         Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
             |source| Error::Io {
@@ -440,22 +431,15 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     for s in &mut scenarios {
         s.plan.params.extend(extra.iter().copied());
     }
-    let elf = match a.link.as_str() {
-        "in-process" => None,
-        "qemu" => {
-            let elf = a.firmware.clone().unwrap_or_else(default_firmware_elf);
-            // Fail early, once, with the message that says how to get it.
-            drop(Qemu::spawn(&elf)?);
-            Some(elf)
-        }
-        other => {
-            return Err(Error::Option {
-                option: "link",
-                reason: format!("'{other}' is not a link (in-process, qemu)"),
-            })
-        }
+    let spec = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
+    // Fail early, once, with the message that says how to get QEMU or the ELF, or what is wrong
+    // with the port.
+    drop(spec.open()?);
+    let jobs = if spec.parallel() {
+        a.jobs.unwrap_or(0)
+    } else {
+        1
     };
-    let jobs = a.jobs.unwrap_or(0);
     if a.jobs == Some(0) {
         return Err(Error::Option {
             option: "jobs",
@@ -472,17 +456,14 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     let verdicts: Vec<Verdict> = pool.install(|| {
         scenarios
             .par_iter()
-            .map(|s| match &elf {
-                None => scenario::run(s, &mut InProcess::new()),
-                Some(elf) => match Qemu::spawn(elf) {
-                    Ok(mut q) => scenario::run(s, &mut q),
-                    Err(e) => Verdict {
-                        name: s.name.clone(),
-                        path: s.path.clone(),
-                        criteria: Vec::new(),
-                        error: Some(e.to_string()),
-                        wall_time_s: 0.0,
-                    },
+            .map(|s| match spec.open() {
+                Ok(mut link) => scenario::run(s, link.as_mut()),
+                Err(e) => Verdict {
+                    name: s.name.clone(),
+                    path: s.path.clone(),
+                    criteria: Vec::new(),
+                    error: Some(e.to_string()),
+                    wall_time_s: 0.0,
                 },
             })
             .collect()

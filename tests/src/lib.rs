@@ -60,3 +60,59 @@ pub fn board_elf() -> Option<PathBuf> {
         missing(&format!("the board binary is not at {}", elf.display()))
     }
 }
+
+/// QEMU running `elf` with USART1 on a new pseudo-terminal, and the terminal's path (what a real
+/// board on a USB serial adapter looks like to the host). The child is killed on drop.
+pub struct QemuOnPty {
+    child: std::process::Child,
+    /// The pseudo-terminal, e.g. `/dev/pts/3`.
+    pub path: String,
+}
+
+impl QemuOnPty {
+    /// Starts QEMU and reads the terminal's path from its first line.
+    pub fn spawn(elf: &Path) -> Self {
+        use std::io::BufRead;
+        let mut child = Command::new("qemu-system-arm")
+            .args([
+                "-M",
+                "netduinoplus2",
+                "-display",
+                "none",
+                "-monitor",
+                "none",
+            ])
+            .args([
+                "-serial",
+                "pty",
+                "-semihosting-config",
+                "enable=on,target=native",
+            ])
+            .arg("-kernel")
+            .arg(elf)
+            .stdin(std::process::Stdio::null())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::inherit())
+            .spawn()
+            .expect("qemu-system-arm starts");
+        let stdout = child.stdout.take().expect("piped stdout");
+        let mut line = String::new();
+        std::io::BufReader::new(stdout)
+            .read_line(&mut line)
+            .expect("QEMU names its pty");
+        // "char device redirected to /dev/pts/3 (label serial0)"
+        let path = line
+            .split_whitespace()
+            .find(|w| w.starts_with("/dev/"))
+            .unwrap_or_else(|| panic!("no pty in QEMU's line: {line}"))
+            .to_string();
+        Self { child, path }
+    }
+}
+
+impl Drop for QemuOnPty {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
