@@ -657,10 +657,15 @@ impl FlightController {
             }
         }
         if b.ramp <= 0.0 {
-            self.mode = FlightMode::Disarmed;
-            self.motor = [0.0; 4];
-            self.status.set(Status::ON_GROUND, true);
+            self.disarm_landed();
         }
+    }
+
+    /// A landing is over: motors off, on the ground.
+    fn disarm_landed(&mut self) {
+        self.mode = FlightMode::Disarmed;
+        self.motor = [0.0; 4];
+        self.status.set(Status::ON_GROUND, true);
     }
 
     /// Disarms once the machine has stopped on the ground: no vertical motion, low enough.
@@ -674,9 +679,7 @@ impl FlightController {
             self.landed_s = 0.0;
         }
         if self.landed_s >= LANDED_DWELL_S {
-            self.mode = FlightMode::Disarmed;
-            self.motor = [0.0; 4];
-            self.status.set(Status::ON_GROUND, true);
+            self.disarm_landed();
         }
     }
 
