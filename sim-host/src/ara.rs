@@ -9,6 +9,8 @@ use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::output::{Cell, Table};
+use crate::plot::{Chart, Series};
+use crate::progress::Progress;
 
 /// The ARA columns (SPEC section 5).
 pub const COLUMNS: [&str; 8] = [
@@ -233,6 +235,7 @@ impl AraGrid {
                 }
             }
         }
+        let progress = Progress::new(jobs.len(), "cells");
         jobs.par_iter()
             .map(|&(dev, profile, field, payload, mass, v)| {
                 let (ceiling, peak_msl_m) = match method {
@@ -252,6 +255,7 @@ impl AraGrid {
                         dynamic_cell(airframe, mass, v, field, profile, self.service_margin)?
                     }
                 };
+                progress.tick();
                 Ok(AraCell {
                     voltage: v,
                     payload_kg: payload,
@@ -304,6 +308,60 @@ pub fn table(cells: &[AraCell]) -> Table {
     t
 }
 
+/// The ARA chart (like the paper's Fig. 7): attainable altitude above the field (the absolute
+/// ceiling less the field elevation) against the control voltage, one curve per payload, field and day; cells that cannot lift leave a gap.
+/// The legend names only what varies across the grid.
+pub fn chart(cells: &[AraCell], airframe_name: &str) -> Chart {
+    let varies = |f: fn(&AraCell) -> f64| {
+        cells
+            .iter()
+            .any(|c| cells.first().is_some_and(|a| f(a) != f(c)))
+    };
+    let (by_payload, by_field, by_dev) = (
+        varies(|c| c.payload_kg),
+        varies(|c| c.field_elevation_m),
+        varies(|c| c.isa_dev_k),
+    );
+    let mut series: Vec<Series> = Vec::new();
+    let mut keys: Vec<(f64, f64, f64)> = Vec::new();
+    for c in cells {
+        let key = (c.payload_kg, c.field_elevation_m, c.isa_dev_k);
+        let i = match keys.iter().position(|k| *k == key) {
+            Some(i) => i,
+            None => {
+                let mut name = Vec::new();
+                if by_payload || !(by_field || by_dev) {
+                    name.push(format!("payload {} kg", c.payload_kg));
+                }
+                if by_field {
+                    name.push(format!("field {} m", c.field_elevation_m));
+                }
+                if by_dev {
+                    name.push(format!("ISA{:+} K", c.isa_dev_k));
+                }
+                keys.push(key);
+                series.push(Series {
+                    markers: true,
+                    ..Series::line(name.join(", "), Vec::new())
+                });
+                keys.len() - 1
+            }
+        };
+        let h = match c.ceiling.absolute() {
+            Some(Limit::Msl(h)) => h,
+            Some(Limit::AboveModelTop) => aloft_shared::atmosphere::MAX_ALTITUDE_M,
+            None => f64::NAN,
+        } - c.field_elevation_m;
+        series[i].points.push((c.voltage, h));
+    }
+    Chart {
+        title: format!("Altitude-Range-Analysis: {airframe_name}"),
+        x_label: "control voltage, V".into(),
+        y_label: "attainable altitude above the field, m".into(),
+        series,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -350,5 +408,15 @@ mod tests {
         let mut lines = csv.lines();
         assert_eq!(lines.next().unwrap(), COLUMNS.join(","));
         assert!(lines.next().unwrap().ends_with(",,,,false"));
+        let chart = chart(&cells, "paper-lab");
+        assert_eq!(chart.series.len(), 2, "one curve per field");
+        assert_eq!(chart.series[1].name, "field 1000 m");
+        assert!(chart.series[0].points[0].1.is_nan(), "cannot lift is a gap");
+        assert!(chart.series[1].points[1].1 > 1_000.0);
+        let agl = |c: &AraCell| match c.ceiling.absolute() {
+            Some(Limit::Msl(h)) => h - c.field_elevation_m,
+            _ => f64::NAN,
+        };
+        assert_eq!(chart.series[1].points[1].1, agl(&cells[3]));
     }
 }

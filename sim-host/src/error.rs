@@ -40,6 +40,9 @@ pub enum Error {
         /// The firmware's reason code.
         reason: aloft_shared::protocol::RejectReason,
     },
+    /// A plot could not be drawn.
+    #[error("plot: {0}")]
+    Plot(String),
     /// A scenario file is invalid.
     #[error("{file}:{line}: {field}: {reason}")]
     Scenario {

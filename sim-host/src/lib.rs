@@ -9,5 +9,7 @@ pub mod events;
 pub mod fly;
 pub mod link;
 pub mod output;
+pub mod plot;
+pub mod progress;
 pub mod scenario;
 pub mod sim;

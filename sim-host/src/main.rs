@@ -154,6 +154,10 @@ struct AraArgs {
     /// field, the command held until the climb stops).
     #[arg(long, default_value = "static")]
     method: String,
+    /// Also draw the ARA chart (ceiling against voltage, like the paper's Fig. 7) into this
+    /// .svg or .png file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -269,7 +273,13 @@ fn run_ara(a: AraArgs) -> Result<String> {
         density: density_model(&a.density)?,
         service_margin: a.service_margin,
     };
+    if let Some(p) = &a.plot {
+        sim_host::plot::PlotKind::of("plot", p)?;
+    }
     let cells = grid.solve(&frame.airframe, method)?;
+    if let Some(p) = &a.plot {
+        sim_host::plot::write("plot", p, &[ara::chart(&cells, &a.airframe)])?;
+    }
     Ok(ara::table(&cells).render(a.format, false))
 }
 

@@ -12,6 +12,8 @@ pub enum Format {
     Csv,
     /// A JSON array of objects (one object for single-record commands).
     Json,
+    /// A GitHub-flavoured Markdown table (for reports and docs).
+    Markdown,
 }
 
 /// One cell.
@@ -134,6 +136,28 @@ impl Table {
                 s.push('\n');
                 s
             }
+            Format::Markdown => {
+                let row = |cells: Vec<String>| format!("| {} |\n", cells.join(" | "));
+                let mut out = row(self.columns.iter().map(|c| format!("`{c}`")).collect());
+                let numeric = |i: usize| {
+                    self.rows
+                        .iter()
+                        .any(|r| matches!(r.get(i), Some(Cell::Num(..) | Cell::Int(_))))
+                };
+                out.push_str(&row((0..self.columns.len())
+                    .map(|i| if numeric(i) { "---:" } else { "---" }.to_string())
+                    .collect()));
+                for r in &self.rows {
+                    out.push_str(&row(r
+                        .iter()
+                        .map(|c| match c {
+                            Cell::Empty => "-----".to_string(),
+                            other => other.plain().replace('|', "\\|"),
+                        })
+                        .collect()));
+                }
+                out
+            }
             Format::Table => {
                 let text: Vec<Vec<String>> = self
                     .rows
@@ -209,6 +233,16 @@ mod tests {
         let one: serde_json::Value =
             serde_json::from_str(&sample().render(Format::Json, true)).unwrap();
         assert_eq!(one["c"], true);
+    }
+
+    #[test]
+    fn markdown_is_a_pipe_table_with_numbers_right_aligned() {
+        let s = sample().render(Format::Markdown, false);
+        let lines: Vec<&str> = s.lines().collect();
+        assert_eq!(lines[0], "| `a` | `b` | `c` |");
+        assert_eq!(lines[1], "| ---: | --- | --- |");
+        assert_eq!(lines[2], "| 1.23 | ----- | true |");
+        assert_eq!(lines[3], "| 7 | x,y | false |");
     }
 
     #[test]
