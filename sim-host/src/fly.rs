@@ -12,6 +12,7 @@ use aloft_shared::protocol::{
 
 use crate::error::{Error, Result};
 use crate::link::Link;
+use crate::plot::{Chart, Series};
 use crate::sim::Sim;
 
 /// What to fly.
@@ -99,7 +100,103 @@ pub struct FlightReport {
 pub type Observer<'a> = &'a mut dyn FnMut(&Sim, Option<&ActuatorFrame>);
 
 /// The CSV columns of `--log`.
-pub const LOG_COLUMNS: &str = "time_s,altitude_msl_m,altitude_agl_m,climb_rate_m_s,roll_rad,pitch_rad,yaw_rad,baro_pressure_pa,accel_z_m_s2,est_altitude_msl_m,est_climb_rate_m_s,motor1,motor2,motor3,motor4,mode,status";
+/// True state (altitude, climb rate, attitude, total rotor thrust), sensors (barometer,
+/// vertical specific force, battery), the firmware's estimates and commands, its mode and
+/// status flags.
+pub const LOG_COLUMNS: &str = "time_s,altitude_msl_m,altitude_agl_m,climb_rate_m_s,roll_rad,pitch_rad,yaw_rad,thrust_n,baro_pressure_pa,baro_temperature_k,accel_z_m_s2,battery_v,est_altitude_msl_m,est_climb_rate_m_s,ceiling_estimate_msl_m,motor1,motor2,motor3,motor4,mode,status";
+
+/// A flight's history for its plot: true and estimated altitude and climb rate, and thrust,
+/// at most [`FlightTrace::MAX_POINTS`] samples (evenly decimated).
+#[derive(Clone, Debug, Default)]
+pub struct FlightTrace {
+    /// `(time_s, true altitude msl, estimated altitude msl, true climb, estimated climb,
+    /// thrust N, weight N)`.
+    samples: Vec<[f64; 7]>,
+    every: u64,
+    seen: u64,
+}
+
+impl FlightTrace {
+    /// Samples kept at most.
+    pub const MAX_POINTS: usize = 4_000;
+
+    /// An empty trace.
+    pub fn new() -> Self {
+        Self {
+            every: 1,
+            ..Self::default()
+        }
+    }
+
+    /// Records the step just flown (steps with the link down are skipped).
+    pub fn record(&mut self, sim: &Sim, act: Option<&ActuatorFrame>) {
+        let Some(a) = act else { return };
+        self.seen += 1;
+        if !self.seen.is_multiple_of(self.every) {
+            return;
+        }
+        if self.samples.len() >= Self::MAX_POINTS {
+            // Keep every other sample and sample half as often from now on.
+            let mut i = 0;
+            self.samples.retain(|_| {
+                i += 1;
+                i % 2 == 0
+            });
+            self.every *= 2;
+        }
+        let thrust: f64 = sim.plant.rotor_thrusts_n(&sim.state).iter().sum();
+        let weight = sim.mass_kg() * aloft_shared::gravity_m_s2(sim.altitude_msl_m());
+        self.samples.push([
+            sim.time_s(),
+            sim.altitude_msl_m(),
+            f64::from(a.altitude_msl_m),
+            sim.state.velocity_m_s[2],
+            f64::from(a.climb_rate_m_s),
+            thrust,
+            weight,
+        ]);
+    }
+
+    /// Samples kept.
+    pub fn len(&self) -> usize {
+        self.samples.len()
+    }
+
+    /// Whether nothing was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.samples.is_empty()
+    }
+
+    /// Altitude, climb rate and thrust against time, true and estimated.
+    pub fn charts(&self, title: &str) -> [Chart; 3] {
+        let col =
+            |k: usize| -> Vec<(f64, f64)> { self.samples.iter().map(|s| (s[0], s[k])).collect() };
+        let estimate = |name: &str, k: usize| Series {
+            dashed: true,
+            ..Series::line(name, col(k))
+        };
+        [
+            Chart {
+                title: format!("{title}: altitude"),
+                x_label: "time, s".into(),
+                y_label: "altitude, m above mean sea level".into(),
+                series: vec![Series::line("true", col(1)), estimate("estimated", 2)],
+            },
+            Chart {
+                title: "climb rate".into(),
+                x_label: "time, s".into(),
+                y_label: "climb rate, m/s".into(),
+                series: vec![Series::line("true", col(3)), estimate("estimated", 4)],
+            },
+            Chart {
+                title: "thrust".into(),
+                x_label: "time, s".into(),
+                y_label: "total rotor thrust, N".into(),
+                series: vec![Series::line("thrust", col(5)), estimate("weight", 6)],
+            },
+        ]
+    }
+}
 
 /// Runs the flight and returns its figures; writes one CSV row per step to `log` if given.
 pub fn fly(
@@ -264,11 +361,13 @@ pub fn fly_observed(
         observer(sim, act.as_ref());
         if let (Some(w), Some(act)) = (log.as_deref_mut(), act.as_ref()) {
             let s = &sim.state;
+            let thrust: f64 = sim.plant.rotor_thrusts_n(s).iter().sum();
             writeln!(
                 w,
-                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.2},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{:.4},{},{}",
+                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.2},{:.2},{:.4},{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4},{:.4},{},{}",
                 sim.time_s(), z, z - field, s.velocity_m_s[2], s.attitude_rad[0], s.attitude_rad[1], s.attitude_rad[2],
-                sensors.baro_pressure_pa, sensors.accel_m_s2[2], act.altitude_msl_m, act.climb_rate_m_s,
+                thrust, sensors.baro_pressure_pa, sensors.baro_temperature_k, sensors.accel_m_s2[2], sensors.battery_v,
+                act.altitude_msl_m, act.climb_rate_m_s, act.ceiling_msl_m,
                 act.motor[0], act.motor[1], act.motor[2], act.motor[3], act.mode.name(), act.status.0
             )
             .map_err(|e| Error::Link(format!("log: {e}")))?;

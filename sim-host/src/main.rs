@@ -12,7 +12,7 @@ use sim_host::ara::{self, AraGrid, Method};
 use sim_host::error::{Error, Result};
 use sim_host::estimate::{self, EstimateQuery};
 use sim_host::events::{Event, Timeline};
-use sim_host::fly::{fly, FlightPlan};
+use sim_host::fly::{fly_observed, FlightPlan, FlightTrace};
 use sim_host::link::LinkSpec;
 use sim_host::output::{Cell, Format, Table};
 use sim_host::scenario::{self, Scenario, Verdict};
@@ -190,6 +190,10 @@ struct FlyArgs {
     /// Write every step to this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,
+    /// Draw altitude, climb rate and thrust against time (true and estimated) into this .svg
+    /// or .png file.
+    #[arg(long)]
+    plot: Option<PathBuf>,
     /// Firmware ELF for the qemu link (default: the workspace's release board binary).
     #[arg(long)]
     firmware: Option<PathBuf>,
@@ -339,12 +343,25 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         }
         plan.told_payload_kg = Some(p);
     }
-    let report = fly(
+    if let Some(p) = &a.plot {
+        sim_host::plot::PlotKind::of("plot", p)?;
+    }
+    let mut trace = FlightTrace::new();
+    let report = fly_observed(
         &mut sim,
         link.as_mut(),
         &plan,
         log_file.as_mut().map(|w| w as &mut dyn Write),
+        &mut |sim, act| {
+            if a.plot.is_some() {
+                trace.record(sim, act);
+            }
+        },
     )?;
+    if let Some(p) = &a.plot {
+        let title = format!("{} to {} m", m.airframe, a.target_alt);
+        sim_host::plot::write("plot", p, &trace.charts(&title))?;
+    }
     if let (Some(w), Some(p)) = (log_file.as_mut(), &a.log) {
         w.flush().map_err(|source| Error::Io {
             path: p.clone(),

@@ -193,7 +193,9 @@ where
             let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
             for &p in &s.points {
                 if p.0.is_finite() && p.1.is_finite() {
-                    runs.last_mut().map(|r| r.push(p));
+                    if let Some(r) = runs.last_mut() {
+                        r.push(p);
+                    }
                 } else if runs.last().is_some_and(|r| !r.is_empty()) {
                     runs.push(Vec::new());
                 }

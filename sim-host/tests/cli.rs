@@ -265,3 +265,97 @@ fn scenario_exits_one_on_a_failure_and_writes_junit() {
     assert!(stderr(&o).contains("not a parameter"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("aloft-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// An SVG that parses as XML with an `<svg>` root, and a PNG whose signature and IHDR chunk
+/// are right, with the size asked for.
+fn assert_valid_plots(svg: &std::path::Path, png: &std::path::Path, words: &[&str]) {
+    let text = std::fs::read_to_string(svg).unwrap();
+    let mut reader = quick_xml::Reader::from_str(&text);
+    let mut root = None;
+    loop {
+        match reader.read_event() {
+            Ok(quick_xml::events::Event::Start(e)) if root.is_none() => {
+                root = Some(e.name().into_inner().to_string())
+            }
+            Ok(quick_xml::events::Event::Eof) => break,
+            Ok(_) => {}
+            Err(e) => panic!("{}: not well-formed XML: {e}", svg.display()),
+        }
+    }
+    assert_eq!(root.as_deref(), Some("svg"));
+    for w in words {
+        assert!(text.contains(w), "{} lacks '{w}'", svg.display());
+    }
+    let bytes = std::fs::read(png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{}", png.display());
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    assert_eq!(width, 960);
+}
+
+#[test]
+fn ara_plot_writes_valid_svg_and_png() {
+    let dir = scratch("ara-plot");
+    let (svg, png) = (dir.join("ara.svg"), dir.join("ara.png"));
+    for p in [&svg, &png] {
+        let o = sim_host(&["ara", "--plot", p.to_str().unwrap(), "--format", "csv"]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(stdout(&o).lines().count(), 16, "the table is still printed");
+    }
+    assert_valid_plots(&svg, &png, &["control voltage, V", "payload 0.5 kg"]);
+    let o = sim_host(&["ara", "--plot", "/tmp/x.gif"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--plot") && stderr(&o).contains(".svg or .png"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn fly_plot_and_log_record_the_flight() {
+    let dir = scratch("fly-plot");
+    let (svg, png, log) = (dir.join("f.svg"), dir.join("f.png"), dir.join("f.csv"));
+    for p in [&svg, &png] {
+        let o = sim_host(&[
+            "fly",
+            "--target-alt",
+            "3",
+            "--duration",
+            "3",
+            "--plot",
+            p.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    assert_valid_plots(
+        &svg,
+        &png,
+        &["climb rate, m/s", "total rotor thrust, N", "estimated"],
+    );
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()));
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let alt = |r: &Vec<&str>| r[col("altitude_agl_m")].parse::<f64>().unwrap();
+    let peak = rows.iter().map(alt).fold(0.0, f64::max);
+    assert!((peak - 3.0).abs() < 0.2, "peak {peak}");
+    assert!(rows.iter().any(|r| r[col("mode")] == "hold"));
+    assert_eq!(rows.last().unwrap()[col("mode")], "disarmed");
+    let t: Vec<f64> = rows
+        .iter()
+        .map(|r| r[col("time_s")].parse().unwrap())
+        .collect();
+    assert!(
+        t.windows(2).all(|w| w[1] > w[0]),
+        "one row per step, in order"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
