@@ -3,6 +3,7 @@
 
 pub mod airframes;
 pub mod ara;
+pub mod calibrate;
 pub mod error;
 pub mod estimate;
 pub mod events;

@@ -41,6 +41,43 @@ enum Cmd {
     Scenario(ScenarioArgs),
     /// The atmosphere as the firmware computes it (or the exact model).
     Atmosphere(AtmosphereArgs),
+    /// Fit unknown model parameters (motor gain, mass, normalization, field elevations) to
+    /// measured ceilings in a CSV file; print them with standard errors and residuals.
+    Calibrate(CalibrateArgs),
+}
+
+#[derive(Args)]
+struct CalibrateArgs {
+    /// Measured points (CSV): voltage, payload_kg, and one of altitude_pct, ceiling_agl_m,
+    /// ceiling_msl_m (empty where the machine cannot lift); optional location, table,
+    /// field_elevation_m, isa_dev_k. Lines starting with # are comments.
+    #[arg(long)]
+    points: PathBuf,
+    /// Airframe preset name or TOML file (its gain and mass are the starting values).
+    #[arg(long, default_value = "paper-lab")]
+    airframe: String,
+    /// Density models to fit, comma-separated, or `all`.
+    #[arg(long, default_value = "isa")]
+    density: String,
+    /// Parameters to fit, comma-separated: speed_per_volt, mass_kg, norm_m, field:LOCATION
+    /// (default: speed_per_volt, norm_m for percentages, and the field of every location after
+    /// the first).
+    #[arg(long)]
+    fit: Option<String>,
+    /// Hold a parameter at a value (NAME=VALUE, repeatable); the first location's field is 0
+    /// unless set.
+    #[arg(long = "set")]
+    set: Vec<String>,
+    /// Reject the worst point while it lies beyond this many robust standard deviations
+    /// (0: keep all).
+    #[arg(long, default_value_t = 4.0)]
+    reject: f64,
+    /// Sea-level pressure (QNH), Pa.
+    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    qnh_pa: f64,
+    /// Output format (csv: the summary, parameter and residual tables, separated by a blank line).
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
 }
 
 #[derive(Args)]
@@ -236,6 +273,120 @@ fn density_model(name: &str) -> Result<DensityModel> {
         option: "density",
         reason: format!("'{name}' is not a density model (fixed, linear, exponential, isa)"),
     })
+}
+
+fn run_calibrate(a: CalibrateArgs) -> Result<String> {
+    use sim_host::calibrate::{self, Param, Setup};
+    let frame = airframes::resolve(&a.airframe)?;
+    let set = calibrate::read_points(&a.points)?;
+    let densities = if a.density == "all" {
+        DensityModel::ALL.to_vec()
+    } else {
+        a.density
+            .split(',')
+            .map(|d| density_model(d.trim()))
+            .collect::<Result<Vec<_>>>()?
+    };
+    let free = a
+        .fit
+        .as_deref()
+        .map(|s| s.split(',').map(Param::parse).collect::<Result<Vec<_>>>())
+        .transpose()?;
+    let mut fixed = Vec::new();
+    for spec in &a.set {
+        let bad = |reason: String| Error::Option {
+            option: "set",
+            reason: format!("'{spec}': {reason}"),
+        };
+        let (name, value) = spec
+            .split_once('=')
+            .ok_or_else(|| bad("expected NAME=VALUE".into()))?;
+        let value: f64 = value
+            .trim()
+            .parse()
+            .map_err(|_| bad(format!("'{value}' is not a number")))?;
+        if !value.is_finite() {
+            return Err(bad("not a finite number".into()));
+        }
+        fixed.push((Param::parse(name)?, value));
+    }
+    if let Some(first) = set.locations.first() {
+        let datum = Param::Field(first.clone());
+        let named = |p: &Param| {
+            fixed.iter().any(|(f, _)| f == p) || free.as_ref().is_some_and(|f| f.contains(p))
+        };
+        if !named(&datum) && set.points.iter().any(|p| p.field_m.is_none()) {
+            fixed.push((datum, 0.0));
+        }
+    }
+    if !(0.0..=100.0).contains(&a.reject) {
+        return Err(Error::Option {
+            option: "reject",
+            reason: format!("{} is outside 0 to 100", a.reject),
+        });
+    }
+    let fits = densities
+        .iter()
+        .map(|&density| {
+            calibrate::fit(
+                &set,
+                &Setup {
+                    airframe: frame.airframe,
+                    density,
+                    qnh_pa: a.qnh_pa,
+                    free: free.clone(),
+                    fixed: fixed.clone(),
+                    reject_sigma: a.reject,
+                },
+            )
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let tables = [
+        ("Fits", calibrate::summary_table(&set, &fits)),
+        ("Parameters", calibrate::params_table(&fits)),
+        (
+            "Residuals (measured - model)",
+            calibrate::residuals_table(&set, &fits),
+        ),
+    ];
+    Ok(render_sections(&tables, a.format))
+}
+
+/// Several tables as one output: headed sections for people, blank-line separated CSV, one
+/// JSON object keyed by the section names in snake case.
+fn render_sections(tables: &[(&str, Table)], format: Format) -> String {
+    match format {
+        Format::Json => {
+            let mut map = serde_json::Map::new();
+            for (name, t) in tables {
+                let key = name.split(' ').next().unwrap_or(name).to_ascii_lowercase();
+                let value: serde_json::Value =
+                    serde_json::from_str(&t.render(Format::Json, false)).unwrap_or_default();
+                map.insert(key, value);
+            }
+            let mut s =
+                serde_json::to_string_pretty(&serde_json::Value::Object(map)).unwrap_or_default();
+            s.push('\n');
+            s
+        }
+        Format::Csv => tables
+            .iter()
+            .map(|(_, t)| t.render(Format::Csv, false))
+            .collect::<Vec<_>>()
+            .join("\n"),
+        Format::Table | Format::Markdown => tables
+            .iter()
+            .map(|(name, t)| {
+                let head = if format == Format::Markdown {
+                    format!("### {name}\n\n")
+                } else {
+                    format!("{name}\n")
+                };
+                format!("{head}{}", t.render(format, false))
+            })
+            .collect::<Vec<_>>()
+            .join("\n"),
+    }
 }
 
 fn run_ara(a: AraArgs) -> Result<String> {
@@ -620,6 +771,7 @@ fn main() -> ExitCode {
         Cmd::Estimate(a) => run_estimate(a).map(|t| (t, true)),
         Cmd::Scenario(a) => run_scenarios(a),
         Cmd::Atmosphere(a) => run_atmosphere(a).map(|t| (t, true)),
+        Cmd::Calibrate(a) => run_calibrate(a).map(|t| (t, true)),
     };
     match result {
         Ok((text, all_passed)) => {

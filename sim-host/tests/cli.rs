@@ -359,3 +359,108 @@ fn fly_plot_and_log_record_the_flight() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+fn paper_tables() -> String {
+    format!(
+        "{}/../docs/data/paper-tables.csv",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+#[test]
+fn calibrate_finds_the_linear_density_law_behind_the_papers_tables() {
+    let o = sim_host(&[
+        "calibrate",
+        "--points",
+        &paper_tables(),
+        "--density",
+        "all",
+        "--fit",
+        "speed_per_volt,norm_m,field:2,mass_kg",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let fits = v["fits"].as_array().unwrap();
+    let rms = |d: &str| {
+        fits.iter().find(|f| f["density"] == d).unwrap()["rms_residual"]
+            .as_f64()
+            .unwrap()
+    };
+    // The linear law fits to a quarter of a percentage point; the others are ten times worse.
+    assert!(rms("linear") < 0.3, "{}", rms("linear"));
+    for other in ["exponential", "isa"] {
+        assert!(rms(other) > 10.0 * rms("linear"), "{other}: {}", rms(other));
+    }
+    let param = |name: &str| {
+        v["parameters"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["density"] == "linear" && p["parameter"] == name)
+            .map(|p| (p["value"].as_f64().unwrap(), p["std_error"].as_f64()))
+            .unwrap()
+    };
+    // 100 % is where the linear density reaches zero; the mass is Table 1's 1.2 kg.
+    let (norm, norm_se) = param("norm_m");
+    assert!((norm - 15_676.0).abs() < 3.0 * norm_se.unwrap(), "{norm}");
+    let (mass, mass_se) = param("mass_kg");
+    assert!((mass - 1.2).abs() < 2.0 * mass_se.unwrap(), "{mass}");
+    // The two cells that contradict the rest of Table 2 are the ones rejected.
+    let rejected: Vec<(f64, f64)> = v["residuals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["density"] == "linear" && r["status"] == "rejected")
+        .map(|r| {
+            (
+                r["voltage"].as_f64().unwrap(),
+                r["payload_kg"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(rejected, vec![(4.0, 1.0), (5.0, 1.0)]);
+    // Location 2's "-----" cells: the fitted machine cannot lift there either.
+    let agree = v["residuals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| r["density"] == "linear" && r["status"] == "cannot-lift-agrees")
+        .count();
+    assert_eq!(agree, 3);
+}
+
+#[test]
+fn calibrate_errors_name_the_file_line_and_option() {
+    let dir = scratch("calibrate-bad");
+    let bad = dir.join("bad.csv");
+    std::fs::write(
+        &bad,
+        "voltage,payload_kg,altitude_pct\n1,0.5,20\n2,zero,40\n",
+    )
+    .unwrap();
+    let o = sim_host(&["calibrate", "--points", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("bad.csv:3: payload_kg: 'zero' is not a number"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&["calibrate", "--points", &paper_tables(), "--fit", "thrust"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--fit: 'thrust' is not a parameter"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&[
+        "calibrate",
+        "--points",
+        &paper_tables(),
+        "--set",
+        "norm_m=abc",
+    ]);
+    assert!(stderr(&o).contains("--set: 'norm_m=abc'"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
