@@ -10,6 +10,7 @@ pub mod events;
 pub mod fly;
 pub mod link;
 pub mod output;
+pub mod paper;
 pub mod plot;
 pub mod progress;
 pub mod scenario;

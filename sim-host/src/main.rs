@@ -44,6 +44,26 @@ enum Cmd {
     /// Fit unknown model parameters (motor gain, mass, normalization, field elevations) to
     /// measured ceilings in a CSV file; print them with standard errors and residuals.
     Calibrate(CalibrateArgs),
+    /// Reproduce the paper: Tables 2 and 3 from the simulator's physics with each cell's
+    /// difference from the published one, Figs. 5, 6 and 7.
+    Paper(PaperArgs),
+}
+
+#[derive(Args)]
+struct PaperArgs {
+    /// Density model the paper's unknowns are calibrated under (linear is what the tables imply,
+    /// see docs/paper.md).
+    #[arg(long, default_value = "linear")]
+    density: String,
+    /// How each cell is solved: static (the ceiling solver) or dynamic (the full plant).
+    #[arg(long, default_value = "static")]
+    method: String,
+    /// Write tables.csv, calibration.csv and Figs. 5-7 (SVG and PNG) into this directory.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
 }
 
 #[derive(Args)]
@@ -273,6 +293,70 @@ fn density_model(name: &str) -> Result<DensityModel> {
         option: "density",
         reason: format!("'{name}' is not a density model (fixed, linear, exponential, isa)"),
     })
+}
+
+fn run_paper(a: PaperArgs) -> Result<String> {
+    use sim_host::paper;
+    let density = density_model(&a.density)?;
+    let method = Method::parse(&a.method)?;
+    let cal = paper::calibrate(density)?;
+    let cells = paper::tables(&cal, method)?;
+    let table = paper::table(&cells);
+    if let Some(dir) = &a.out {
+        let io = |path: PathBuf| move |source| Error::Io { path, source };
+        std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
+        let csv = dir.join("tables.csv");
+        std::fs::write(&csv, table.render(Format::Csv, false)).map_err(io(csv.clone()))?;
+        let cal_csv = dir.join("calibration.csv");
+        let fits = [cal.fit.clone()];
+        let text = [
+            sim_host::calibrate::params_table(&fits),
+            sim_host::calibrate::residuals_table(&cal.published, &fits),
+        ]
+        .map(|t| t.render(Format::Csv, false))
+        .join("\n");
+        std::fs::write(&cal_csv, text).map_err(io(cal_csv.clone()))?;
+        let figures = [
+            ("fig5", paper::fig5(&cal)),
+            ("fig6", paper::fig6(&cal)),
+            ("fig7", paper::fig7(&cal, &cells)?),
+        ];
+        for (name, chart) in &figures {
+            for ext in ["svg", "png"] {
+                let path = dir.join(format!("{name}.{ext}"));
+                sim_host::plot::write("out", &path, std::slice::from_ref(chart))?;
+            }
+        }
+    }
+    let mut text = table.render(a.format, false);
+    if matches!(a.format, Format::Table | Format::Markdown) {
+        let [(max, median), (max_ok, median_ok)] = paper::differences(&cells);
+        let p = |n: &str| cal.fit.params.iter().find(|x| x.param.name() == n);
+        let show = |n: &str, unit: &str| {
+            p(n).map_or(String::new(), |x| match x.std_error {
+                Some(se) => format!("{n} = {:.3} +- {se:.3} {unit}", x.value),
+                None => format!("{n} = {:.3} {unit}", x.value),
+            })
+        };
+        text.push_str(&format!(
+            "\ncalibrated under the {} density model: {}, {}, {} (location 1 is the datum)\n\
+             published - simulated: largest {max:.2}, median {median:.2} points; without the flagged cells: largest {max_ok:.2}, median {median_ok:.2}\n\
+             flagged: {}\n",
+            density.name(),
+            show("speed_per_volt", "rad/s per V"),
+            show("norm_m", "m"),
+            show("field:2", "m"),
+            {
+                let f: Vec<String> = cells
+                    .iter()
+                    .filter(|c| c.flag.is_some())
+                    .map(|c| format!("Table {} {} V {} kg", c.table, c.voltage, c.payload_kg))
+                    .collect();
+                if f.is_empty() { "none".to_string() } else { f.join(", ") }
+            }
+        ));
+    }
+    Ok(text)
 }
 
 fn run_calibrate(a: CalibrateArgs) -> Result<String> {
@@ -772,6 +856,7 @@ fn main() -> ExitCode {
         Cmd::Scenario(a) => run_scenarios(a),
         Cmd::Atmosphere(a) => run_atmosphere(a).map(|t| (t, true)),
         Cmd::Calibrate(a) => run_calibrate(a).map(|t| (t, true)),
+        Cmd::Paper(a) => run_paper(a).map(|t| (t, true)),
     };
     match result {
         Ok((text, all_passed)) => {

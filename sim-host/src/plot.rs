@@ -20,6 +20,8 @@ pub struct Series {
     pub markers: bool,
     /// Dashed line (for reference curves: published values, limits).
     pub dashed: bool,
+    /// Palette index, to pair curves (default: the series' position).
+    pub colour: Option<usize>,
 }
 
 impl Series {
@@ -30,6 +32,7 @@ impl Series {
             points,
             markers: false,
             dashed: false,
+            colour: None,
         }
     }
 }
@@ -185,9 +188,10 @@ where
             .draw()
             .map_err(err)?;
         for (i, s) in chart.series.iter().enumerate() {
-            let colour = PALETTE[i % PALETTE.len()];
+            let k = s.colour.unwrap_or(i);
+            let colour = PALETTE[k % PALETTE.len()];
             // Past the palette, the colours repeat dashed.
-            let dashed = s.dashed || (i / PALETTE.len()) % 2 == 1;
+            let dashed = s.dashed || (k / PALETTE.len()) % 2 == 1;
             let style = colour.stroke_width(2);
             // Each run of finite points is one polyline.
             let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];

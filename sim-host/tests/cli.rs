@@ -464,3 +464,59 @@ fn calibrate_errors_name_the_file_line_and_option() {
     assert!(stderr(&o).contains("--set: 'norm_m=abc'"), "{}", stderr(&o));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn paper_prints_every_cell_of_tables_2_and_3_and_writes_the_figures() {
+    let dir = scratch("paper");
+    let o = sim_host(&["paper", "--format", "csv", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = stdout(&o);
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    assert!(
+        header.starts_with("table,location,voltage,payload_kg,altitude_pct,"),
+        "{header}"
+    );
+    let rows: Vec<Vec<String>> = lines
+        .map(|l| {
+            // The reason column is quoted and may hold commas; split outside quotes.
+            let mut out = vec![String::new()];
+            let mut quoted = false;
+            for ch in l.chars() {
+                match ch {
+                    '"' => quoted = !quoted,
+                    ',' if !quoted => out.push(String::new()),
+                    c => out.last_mut().unwrap().push(c),
+                }
+            }
+            out
+        })
+        .collect();
+    assert_eq!(rows.len(), 30);
+    assert_eq!(rows.iter().filter(|r| r[0] == "2").count(), 15);
+    assert_eq!(rows.iter().filter(|r| r[0] == "3").count(), 15);
+    for r in &rows {
+        let cannot = r[1] == "2" && r[2] == "1";
+        assert_eq!(r[4].is_empty(), cannot, "{r:?}");
+        if !cannot {
+            let sim: f64 = r[4].parse().unwrap();
+            let published: f64 = r[5].parse().unwrap();
+            let diff: f64 = r[6].parse().unwrap();
+            assert!((published - sim - diff).abs() < 0.011, "{r:?}");
+            if r[7] == "false" {
+                assert!(diff.abs() < 0.5, "{r:?}");
+            }
+        }
+    }
+    for f in ["tables.csv", "calibration.csv"] {
+        assert!(std::fs::metadata(dir.join(f)).unwrap().len() > 100, "{f}");
+    }
+    for fig in ["fig5", "fig6", "fig7"] {
+        assert_valid_plots(
+            &dir.join(format!("{fig}.svg")),
+            &dir.join(format!("{fig}.png")),
+            &["Fig."],
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
