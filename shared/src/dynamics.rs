@@ -372,8 +372,15 @@ pub fn climb_to_ceiling(
                 return DynamicCeiling::CannotLift;
             }
             if rate.abs() < rate_tol_m_s && accel.abs() < 0.01 * rate_tol_m_s {
+                // The last of an overdamped approach, `v = gap / tau` with `a = -v / tau`, is
+                // still `v^2 / |a|` away: add it rather than creep for another hour.
+                let rest = if rate * accel < 0.0 {
+                    rate * rate / accel.abs()
+                } else {
+                    0.0
+                };
                 return DynamicCeiling::Reached {
-                    steady_msl_m: z,
+                    steady_msl_m: z + rest.copysign(rate),
                     peak_msl_m: peak,
                     time_s: t,
                 };
