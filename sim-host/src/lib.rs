@@ -3,6 +3,7 @@
 
 pub mod airframes;
 pub mod ara;
+pub mod battery;
 pub mod calibrate;
 pub mod error;
 pub mod estimate;

@@ -259,6 +259,16 @@ struct FlyArgs {
     /// baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], motor-weak@T:MOTOR:FACTOR.
     #[arg(long = "event")]
     events: Vec<String>,
+    /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
+    /// against charge, sag under load); without it the battery holds --battery-voltage.
+    #[arg(long = "battery-capacity-ah")]
+    battery_capacity_ah: Option<f64>,
+    /// Internal resistance of that battery, ohm.
+    #[arg(long = "battery-resistance-ohm", default_value_t = 0.02)]
+    battery_resistance_ohm: f64,
+    /// Its state of charge at take-off, 0 to 1.
+    #[arg(long = "battery-charge", default_value_t = 1.0)]
+    battery_charge: f64,
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_negative_numbers = true)]
     told_payload: Option<f64>,
@@ -547,6 +557,15 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     }
     if let Some(v) = m.battery_voltage {
         cfg.battery_v = battery_voltage(v)?;
+    }
+    if let Some(capacity) = a.battery_capacity_ah {
+        let mut spec = sim_host::battery::BatterySpec::for_nominal_voltage(
+            frame.airframe.motor.max_voltage_v,
+            capacity,
+            a.battery_resistance_ohm,
+        );
+        spec.initial_charge = a.battery_charge;
+        cfg.battery = Some(spec);
     }
     let mut sim = Sim::new(cfg)?;
     let events = a

@@ -9,6 +9,7 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use crate::battery::{Battery, BatterySpec, DRIVE_EFFICIENCY};
 use crate::error::{Error, Result};
 use crate::events::Timeline;
 
@@ -72,6 +73,9 @@ pub struct SimConfig {
     pub inflow: bool,
     /// Steady wind, m/s (east, north, up).
     pub wind_m_s: [f64; 3],
+    /// A battery that the motors drain, with its sag under load; `None`: the constant
+    /// `battery_v` (closed-form tests use that).
+    pub battery: Option<BatterySpec>,
 }
 
 impl SimConfig {
@@ -89,6 +93,7 @@ impl SimConfig {
             battery_v: airframe.motor.max_voltage_v,
             inflow: true,
             wind_m_s: [0.0; 3],
+            battery: None,
         }
     }
 }
@@ -110,6 +115,7 @@ pub struct Sim {
     /// Landing-gear contact after a touchdown: samples left and the deceleration they read,
     /// m/s^2 (the plant stops the machine within one step; the legs take `CONTACT_S`).
     contact: Option<(u32, f64)>,
+    battery: Option<Battery>,
 }
 
 /// How long the landing gear takes to stop a touchdown, s: the accelerometer feels the stop
@@ -149,6 +155,9 @@ impl Sim {
                 reason: format!("step {} s must be in (0, 0.02] s", config.dt_s),
             });
         }
+        if let Some(b) = &config.battery {
+            b.validate()?;
+        }
         let density = config.density_model.profile(config.conditions);
         Ok(Self {
             plant: Plant {
@@ -170,6 +179,7 @@ impl Sim {
             timeline: Timeline::default(),
             frozen_pa: None,
             contact: None,
+            battery: config.battery.map(Battery::new),
         })
     }
 
@@ -190,8 +200,16 @@ impl Sim {
 
     /// The battery voltage now, V.
     pub fn battery_v(&self) -> f64 {
-        self.timeline
-            .battery_v(self.time_s(), self.config.battery_v)
+        let base = self
+            .battery
+            .as_ref()
+            .map_or(self.config.battery_v, Battery::terminal_v);
+        self.timeline.battery_v(self.time_s(), base)
+    }
+
+    /// The battery model, if the world has one.
+    pub fn battery(&self) -> Option<&Battery> {
+        self.battery.as_ref()
     }
 
     /// Mass now (payload drops included), kg.
@@ -296,6 +314,17 @@ impl Sim {
             .plant
             .step(&mut self.state, &self.voltages, self.config.dt_s);
         self.step += 1;
+        if let Some(b) = self.battery.as_mut() {
+            let rho = self.density.density_kg_m3(self.state.position_m[2]);
+            let rotor = self.config.airframe.rotor;
+            let shaft_w: f64 = self
+                .state
+                .rotor_speed_rad_s
+                .iter()
+                .map(|&w| rotor.torque_nm(rho, w) * w.abs())
+                .sum();
+            b.draw(shaft_w / DRIVE_EFFICIENCY, self.config.dt_s);
+        }
         // The stop, spread over whole samples so that they add up to the touchdown speed.
         self.contact = match (report.touchdown_speed_m_s, self.contact) {
             (Some(v), _) => {

@@ -520,3 +520,44 @@ fn paper_prints_every_cell_of_tables_2_and_3_and_writes_the_figures() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_draining_battery_sags_and_brings_the_machine_down_on_its_failsafe() {
+    let dir = scratch("battery");
+    let log = dir.join("b.csv");
+    let o = sim_host(&[
+        "fly",
+        "--battery-capacity-ah",
+        "0.5",
+        "--battery-charge",
+        "0.15",
+        "--duration",
+        "120",
+        "--log",
+        log.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    assert_eq!(v["failsafes"], "battery_critical", "{v}");
+    assert_eq!(v["landed"], true);
+    assert!(v["touchdown_speed_m_s"].as_f64().unwrap() < 0.6);
+    let text = std::fs::read_to_string(&log).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "battery_v").unwrap();
+    let volts: Vec<f64> = lines
+        .map(|l| l.split(',').nth(col).unwrap().parse().unwrap())
+        .collect();
+    // Sags from the 3S pack's 15 % charge (about 11.1 V at rest) below the 9.4 V critical level.
+    assert!(volts[0] > 11.0 && volts.iter().cloned().fold(f64::MAX, f64::min) < 9.4);
+    let o = sim_host(&["fly", "--battery-capacity-ah", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("--battery-capacity-ah"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
