@@ -39,6 +39,12 @@ const TAKEOFF_DONE_M: f32 = 0.2;
 const TOUCHDOWN_RATE_M_S: f32 = 0.4;
 /// Time with no vertical motion at the end of a landing before disarming, s.
 const LANDED_DWELL_S: f32 = 0.3;
+/// Once still and low, the landing is probed: the thrust ramps to idle over this time. On the
+/// ground nothing moves and it disarms; held still in the air (an updraft) it starts to fall.
+const LAND_PROBE_RAMP_S: f32 = 0.5;
+/// A fall faster than this during the probe means it was not the ground: the probe ends and the
+/// descent goes on, m/s.
+const LAND_PROBE_FALL_M_S: f32 = 0.3;
 /// Margin kept below the service ceiling by the ceiling guard, m.
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
@@ -166,6 +172,8 @@ pub struct FlightController {
     battery_low_s: f32,
     refine_s: f32,
     landed_s: f32,
+    /// The landing probe's thrust share (1: no probe).
+    land_ramp: f32,
     status: Status,
     motor: [f32; 4],
     /// The motors' speed as a share of full speed by the thrust model (the command lagged by
@@ -214,6 +222,7 @@ impl FlightController {
             battery_low_s: 0.0,
             refine_s: 0.0,
             landed_s: 0.0,
+            land_ramp: 1.0,
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
             motor_model: [0.0; 4],
@@ -503,6 +512,7 @@ impl FlightController {
             };
             self.setpoint_msl_m = self.altitude.altitude_m();
             self.landed_s = 0.0;
+            self.land_ramp = 1.0;
             self.mode = FlightMode::Failsafe;
         }
         if cause == FailsafeCause::Battery {
@@ -579,6 +589,9 @@ impl FlightController {
             },
             dt,
         );
+        if self.land_ramp < 1.0 {
+            out.thrust_n = (out.thrust_n * self.land_ramp).max(4.0 * rotor_min);
+        }
         if blind {
             // No barometer: the inertial climb rate drifts by its bias error, so the descent is
             // flown on thrust, a share of the measured hover thrust; the rotors' inflow in
@@ -668,18 +681,32 @@ impl FlightController {
         self.status.set(Status::ON_GROUND, true);
     }
 
-    /// Disarms once the machine has stopped on the ground: no vertical motion, low enough.
+    /// Disarms once the machine has stopped on the ground. Still and low for a moment, it probes:
+    /// the thrust ramps to idle; a fall means it was held in the air (an updraft, a wrong height)
+    /// and the descent resumes; nothing moving at idle means the ground carries it.
     fn detect_landing(&mut self, dt: f32) {
+        let climb = self.altitude.climb_rate_m_s();
+        if self.land_ramp < 1.0 {
+            if climb < -LAND_PROBE_FALL_M_S {
+                self.land_ramp = 1.0;
+                self.landed_s = 0.0;
+            } else {
+                self.land_ramp = (self.land_ramp - dt / LAND_PROBE_RAMP_S).max(0.0);
+                if self.land_ramp <= 0.0 {
+                    self.land_ramp = 1.0;
+                    self.disarm_landed();
+                }
+            }
+            return;
+        }
         let agl = self.altitude.altitude_m() - self.home_msl_m;
-        let still = self.altitude.climb_rate_m_s().abs() < 0.15;
-        let low = agl < 1.5;
-        if still && low {
+        if climb.abs() < 0.15 && agl < 1.5 {
             self.landed_s += dt;
         } else {
             self.landed_s = 0.0;
         }
         if self.landed_s >= LANDED_DWELL_S {
-            self.disarm_landed();
+            self.land_ramp = 1.0 - dt / LAND_PROBE_RAMP_S;
         }
     }
 
@@ -839,6 +866,7 @@ impl FlightController {
                 self.mode = M::Takeoff;
                 self.status.set(Status::ON_GROUND, false);
                 self.landed_s = 0.0;
+                self.land_ramp = 1.0;
                 self.refine_s = 0.0;
                 Ok(())
             }
@@ -857,6 +885,7 @@ impl FlightController {
             (Command::Land, M::Takeoff | M::Hold) => {
                 self.mode = M::Land;
                 self.landed_s = 0.0;
+                self.land_ramp = 1.0;
                 Ok(())
             }
             (Command::Land, M::Land) => Ok(()),

@@ -65,7 +65,7 @@ pub struct FlightReport {
     pub rms_hold_error_m: Option<f64>,
     /// On the ground and disarmed at the end.
     pub landed: bool,
-    /// Vertical speed at the landing touchdown, m/s.
+    /// Vertical speed of the hardest touchdown after take-off, m/s (a gust can bounce it).
     pub touchdown_speed_m_s: Option<f64>,
     /// The controller's last ceiling estimate, m above mean sea level.
     pub ceiling_estimate_msl_m: Option<f64>,
@@ -355,7 +355,8 @@ pub fn fly_observed(
                 hold_errors.push((sim.time_s(), z - target_msl));
             }
             if let Some(v) = report.touchdown_speed_m_s {
-                touchdown = Some(v);
+                // The hardest of the touchdowns (a gust can bounce it).
+                touchdown = Some(touchdown.map_or(v, |t: f64| t.max(v)));
             }
         }
         observer(sim, act.as_ref());

@@ -15,4 +15,6 @@ pub mod paper;
 pub mod plot;
 pub mod progress;
 pub mod scenario;
+pub mod sensors;
 pub mod sim;
+pub mod turbulence;

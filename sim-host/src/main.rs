@@ -244,6 +244,15 @@ struct FlyArgs {
     /// Switch all sensor noise off.
     #[arg(long = "no-noise")]
     no_noise: bool,
+    /// Sensor bias, lag and quantization: none or typical (datasheet values, sim-host/src/sensors.rs).
+    #[arg(long = "sensor-errors", default_value = "none")]
+    sensor_errors: String,
+    /// Steady wind, m/s: EAST,NORTH,UP.
+    #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
+    wind: String,
+    /// Dryden gusts of this intensity, m/s of wind at 20 ft (7.7 light, 15.4 moderate, 23.2 severe).
+    #[arg(long)]
+    gusts: Option<f64>,
     /// Write every step to this CSV file.
     #[arg(long)]
     log: Option<PathBuf>,
@@ -555,6 +564,24 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     if a.no_noise {
         cfg.noise = SensorNoise::NONE;
     }
+    cfg.sensor_errors =
+        sim_host::sensors::SensorErrors::from_name(&a.sensor_errors).ok_or_else(|| {
+            Error::Option {
+                option: "sensor-errors",
+                reason: format!("'{}' is not a level (none, typical)", a.sensor_errors),
+            }
+        })?;
+    let wind = ara::parse_list("wind", &a.wind, (-50.0, 50.0))?;
+    cfg.wind_m_s = match wind.as_slice() {
+        [e, n, u] => [*e, *n, *u],
+        _ => {
+            return Err(Error::Option {
+                option: "wind",
+                reason: format!("'{}': give three components EAST,NORTH,UP", a.wind),
+            })
+        }
+    };
+    cfg.gusts_m_s = a.gusts;
     if let Some(v) = m.battery_voltage {
         cfg.battery_v = battery_voltage(v)?;
     }

@@ -14,7 +14,9 @@
 //! qnh_pa = 101325.0
 //! battery_v = 11.1
 //! wind_m_s = [3.0, 0.0, 0.0]
+//! gusts_m_s = 15.4              # Dryden gusts: wind at 20 ft, m/s (default: none)
 //! noise = "typical"             # or "none"
+//! sensor_errors = "typical"     # bias, lag, quantization; or "none" (default)
 //! seed = 1
 //! rate_hz = 1000.0              # control rate: one sensor frame per step
 //!
@@ -70,9 +72,14 @@ pub struct World {
     /// Steady wind, m/s.
     #[serde(default)]
     pub wind_m_s: [f64; 3],
+    /// Dryden gust intensity (wind at 20 ft), m/s.
+    pub gusts_m_s: Option<f64>,
     /// `typical` or `none`.
     #[serde(default = "typical")]
     pub noise: String,
+    /// Sensor bias, lag and quantization: `typical` or `none`.
+    #[serde(default = "none")]
+    pub sensor_errors: String,
     /// Noise seed.
     #[serde(default = "one")]
     pub seed: u64,
@@ -91,6 +98,9 @@ fn standard_qnh() -> f64 {
 fn typical() -> String {
     "typical".into()
 }
+fn none() -> String {
+    "none".into()
+}
 fn one() -> u64 {
     1
 }
@@ -104,7 +114,9 @@ impl Default for World {
             qnh_pa: standard_qnh(),
             battery_v: None,
             wind_m_s: [0.0; 3],
+            gusts_m_s: None,
             noise: typical(),
+            sensor_errors: none(),
             seed: 1,
             rate_hz: kilohertz(),
         }
@@ -322,6 +334,17 @@ impl Scenario {
                 ))
             }
         };
+        if let Some(g) = w.gusts_m_s {
+            config.gusts_m_s = Some(check("world.gusts_m_s", "gusts_m_s", g, 0.0, 40.0)?);
+        }
+        config.sensor_errors = crate::sensors::SensorErrors::from_name(&w.sensor_errors)
+            .ok_or_else(|| {
+                fail(
+                    "world.sensor_errors",
+                    "sensor_errors",
+                    format!("'{}' is not a level (typical, none)", w.sensor_errors),
+                )
+            })?;
         config.seed = w.seed;
         config.dt_s = 1.0 / check("world.rate_hz", "rate_hz", w.rate_hz, 50.0, 10_000.0)?;
         Sim::new(config).map_err(|e| fail("world", "[world]", e.to_string()))?;

@@ -12,6 +12,8 @@ use rand_distr::{Distribution, StandardNormal};
 use crate::battery::{Battery, BatterySpec, DRIVE_EFFICIENCY};
 use crate::error::{Error, Result};
 use crate::events::Timeline;
+use crate::sensors::{quantize, Lag, SensorErrors};
+use crate::turbulence::Dryden;
 
 /// Standard deviations of the sensor noise (zero switches a sensor's noise off).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -76,6 +78,11 @@ pub struct SimConfig {
     /// A battery that the motors drain, with its sag under load; `None`: the constant
     /// `battery_v` (closed-form tests use that).
     pub battery: Option<BatterySpec>,
+    /// Dryden gusts of this intensity (wind speed at 20 ft, m/s) on top of the steady wind;
+    /// `None`: steady wind only.
+    pub gusts_m_s: Option<f64>,
+    /// Sensor bias, lag and quantization (noise is `noise`).
+    pub sensor_errors: SensorErrors,
 }
 
 impl SimConfig {
@@ -94,6 +101,8 @@ impl SimConfig {
             inflow: true,
             wind_m_s: [0.0; 3],
             battery: None,
+            gusts_m_s: None,
+            sensor_errors: SensorErrors::NONE,
         }
     }
 }
@@ -116,6 +125,9 @@ pub struct Sim {
     /// m/s^2 (the plant stops the machine within one step; the legs take `CONTACT_S`).
     contact: Option<(u32, f64)>,
     battery: Option<Battery>,
+    gusts: Option<Dryden>,
+    baro_lag: Lag,
+    battery_lag: Lag,
 }
 
 /// How long the landing gear takes to stop a touchdown, s: the accelerometer feels the stop
@@ -158,6 +170,14 @@ impl Sim {
         if let Some(b) = &config.battery {
             b.validate()?;
         }
+        if let Some(g) = config.gusts_m_s {
+            if !(0.0..=40.0).contains(&g) {
+                return Err(Error::Option {
+                    option: "gusts",
+                    reason: format!("{g} m/s is outside 0 to 40 m/s"),
+                });
+            }
+        }
         let density = config.density_model.profile(config.conditions);
         Ok(Self {
             plant: Plant {
@@ -180,6 +200,9 @@ impl Sim {
             frozen_pa: None,
             contact: None,
             battery: config.battery.map(Battery::new),
+            gusts: config.gusts_m_s.map(|w| Dryden::new(w, config.seed)),
+            baro_lag: Lag::default(),
+            battery_lag: Lag::default(),
         })
     }
 
@@ -265,29 +288,40 @@ impl Sim {
         }
         let w = self.state.body_rate_rad_s;
         let t = self.time_s();
-        let mut pressure = air.pressure_pa + self.gauss(n.baro_pa);
+        let e = self.config.sensor_errors;
+        let dt = self.config.dt_s;
+        let lagged = self.baro_lag.step(air.pressure_pa, e.baro_lag_s, dt);
+        let mut pressure = lagged + e.baro_bias_pa + self.gauss(n.baro_pa);
         pressure += self.timeline.baro_error_pa(t, self.step, self.config.dt_s);
+        pressure = quantize(pressure, e.baro_lsb_pa);
         if self.timeline.baro_frozen_since(t).is_some() {
             pressure = *self.frozen_pa.get_or_insert(pressure);
         } else {
             self.frozen_pa = None;
         }
-        let battery = self.battery_v();
+        let battery = self.battery_lag.step(self.battery_v(), e.battery_lag_s, dt);
+        // The noise is drawn in the same order whatever the errors, so runs stay comparable.
+        let temperature = air.temperature_k + self.gauss(n.baro_temperature_k);
+        let mut accel = [0.0f32; 3];
+        for (i, a) in accel.iter_mut().enumerate() {
+            let x = f[i] + e.accel_bias_m_s2[i] + self.gauss(n.accel_m_s2);
+            *a = quantize(x, e.accel_lsb_m_s2) as f32;
+        }
+        let mut gyro = [0.0f32; 3];
+        for (i, g) in gyro.iter_mut().enumerate() {
+            let x = w[i] + e.gyro_bias_rad_s[i] + self.gauss(n.gyro_rad_s);
+            *g = quantize(x, e.gyro_lsb_rad_s) as f32;
+        }
         SensorFrame {
             time_us: self.time_us(),
             baro_pressure_pa: pressure as f32,
-            baro_temperature_k: (air.temperature_k + self.gauss(n.baro_temperature_k)) as f32,
-            accel_m_s2: [
-                (f[0] + self.gauss(n.accel_m_s2)) as f32,
-                (f[1] + self.gauss(n.accel_m_s2)) as f32,
-                (f[2] + self.gauss(n.accel_m_s2)) as f32,
-            ],
-            gyro_rad_s: [
-                (w[0] + self.gauss(n.gyro_rad_s)) as f32,
-                (w[1] + self.gauss(n.gyro_rad_s)) as f32,
-                (w[2] + self.gauss(n.gyro_rad_s)) as f32,
-            ],
-            battery_v: (battery + self.gauss(n.battery_v)) as f32,
+            baro_temperature_k: temperature as f32,
+            accel_m_s2: accel,
+            gyro_rad_s: gyro,
+            battery_v: quantize(
+                battery + e.battery_bias_v + self.gauss(n.battery_v),
+                e.battery_lsb_v,
+            ) as f32,
         }
     }
 
@@ -310,6 +344,16 @@ impl Sim {
         let floor = self.config.airframe.mass_kg;
         let configured = self.config.airframe.mass_kg + self.config.payload_kg;
         self.plant.mass_kg = (configured - timeline.dropped_kg(t)).max(floor);
+        if let Some(g) = self.gusts.as_mut() {
+            let mean = self.config.wind_m_s;
+            let v = self.state.velocity_m_s;
+            let airspeed =
+                ((v[0] - mean[0]).powi(2) + (v[1] - mean[1]).powi(2) + (v[2] - mean[2]).powi(2))
+                    .sqrt();
+            let height = self.state.position_m[2] - self.config.field_elevation_m;
+            let gust = g.step(self.config.dt_s, height, airspeed, mean);
+            self.plant.air.wind_m_s = [mean[0] + gust[0], mean[1] + gust[1], mean[2] + gust[2]];
+        }
         let report = self
             .plant
             .step(&mut self.state, &self.voltages, self.config.dt_s);

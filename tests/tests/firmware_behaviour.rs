@@ -280,3 +280,38 @@ fn a_fault_flight_on_qemu_gives_the_same_frames_as_in_process() {
         "frames differ:\n{on_target:?}\n{host:?}"
     );
 }
+
+/// Gusts near the ground can hold the machine still in the air on part of its thrust, which a
+/// land detector that only looks for stillness takes for the ground (it disarmed at 1.2 m and
+/// dropped the machine at 4 m/s before the landing probe). Every seed must land softly.
+#[test]
+fn an_updraft_near_the_ground_is_not_taken_for_the_ground() {
+    for seed in 1..=8 {
+        let mut cfg = SimConfig::new(F450_3S);
+        cfg.payload_kg = 0.2;
+        cfg.wind_m_s = [5.0, 0.0, 0.0];
+        cfg.gusts_m_s = Some(15.4);
+        cfg.sensor_errors = sim_host::sensors::SensorErrors::TYPICAL;
+        cfg.seed = seed;
+        let mut sim = Sim::new(cfg).expect("valid configuration");
+        let mut disarmed_above_m: Option<f64> = None;
+        let r = fly_observed(
+            &mut sim,
+            &mut InProcess::new(),
+            &FlightPlan::new(10.0, 8.0),
+            None,
+            &mut |sim, act| {
+                if act.is_some_and(|a| a.mode == FlightMode::Disarmed)
+                    && sim.time_s() > TAKEOFF_AT_S + 1.0
+                    && disarmed_above_m.is_none()
+                {
+                    disarmed_above_m = Some(sim.altitude_agl_m());
+                }
+            },
+        )
+        .expect("flight completes");
+        assert_safe(&r, 1.0);
+        let h = disarmed_above_m.expect("disarmed at the end");
+        assert!(h < 0.05, "seed {seed}: disarmed {h} m above the ground");
+    }
+}
