@@ -75,6 +75,10 @@ pub struct FlightReport {
     pub frames_received: u64,
     /// Frames that failed to decode plus commands the firmware refused.
     pub frames_rejected: u64,
+    /// Sensor frames sent again for want of an answer (a lossy serial line).
+    pub frames_lost: u64,
+    /// Answers discarded because they came after their frame had been sent again.
+    pub frames_late: u64,
     /// Simulation steps.
     pub sim_steps: u64,
     /// Wall-clock time of the flight, s.
@@ -437,6 +441,8 @@ pub fn fly_observed(
         frames_sent: stats.frames_sent,
         frames_received: stats.frames_received,
         frames_rejected: stats.frames_rejected + rejected,
+        frames_lost: stats.frames_lost,
+        frames_late: stats.frames_late,
         sim_steps: sim.steps(),
         wall_time_s: start.elapsed().as_secs_f64(),
         frame_digest: format!("{:016x}", digest.0),

@@ -22,6 +22,10 @@ pub struct LinkStats {
     pub frames_received: u64,
     /// Received frames that failed to decode (CRC, COBS, version, body).
     pub frames_rejected: u64,
+    /// Sensor frames that got no answer in time and were sent again (serial link).
+    pub frames_lost: u64,
+    /// Answers that came after their frame had been given up and sent again, discarded.
+    pub frames_late: u64,
     /// Bytes sent.
     pub bytes_sent: u64,
     /// Bytes received.
@@ -186,6 +190,18 @@ struct ByteStream {
     bytes_rx: Receiver<u64>,
     stats: LinkStats,
     timeout: Duration,
+    resend: Option<Resend>,
+}
+
+/// How a lossy link recovers a sensor frame that got no answer: it sends the same frame again
+/// (the firmware takes a repeated `time_us` as a step of zero length) and takes only the answer
+/// that echoes that `time_us`. Commands are not resent: they need not be idempotent.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Resend {
+    /// Wait this long for an answer before sending again.
+    after: Duration,
+    /// Sends at most, the first included.
+    attempts: u32,
 }
 
 impl ByteStream {
@@ -224,6 +240,7 @@ impl ByteStream {
             bytes_rx,
             stats: LinkStats::default(),
             timeout,
+            resend: None,
         }
     }
 
@@ -248,18 +265,43 @@ impl ByteStream {
         }
     }
 
+    fn send(&mut self, frame: &[u8]) -> std::result::Result<(), StreamError> {
+        self.writer
+            .write_all(frame)
+            .and_then(|_| self.writer.flush())
+            .map_err(|_| StreamError::Write)?;
+        self.stats.frames_sent += 1;
+        self.stats.bytes_sent += frame.len() as u64;
+        Ok(())
+    }
+
     fn exchange(
         &mut self,
         message: &HostMessage,
     ) -> std::result::Result<FirmwareMessage, StreamError> {
         let (buf, n) = encode_frame(message).map_err(|_| StreamError::Write)?;
-        self.writer
-            .write_all(&buf[..n])
-            .and_then(|_| self.writer.flush())
-            .map_err(|_| StreamError::Write)?;
-        self.stats.frames_sent += 1;
-        self.stats.bytes_sent += n as u64;
-        self.next_frame(self.timeout)
+        let (HostMessage::Sensor(sensor), Some(resend)) = (message, self.resend) else {
+            self.send(&buf[..n])?;
+            return self.next_frame(self.timeout);
+        };
+        for _ in 0..resend.attempts.max(1) {
+            self.send(&buf[..n])?;
+            let deadline = std::time::Instant::now() + resend.after;
+            loop {
+                let left = deadline.saturating_duration_since(std::time::Instant::now());
+                match self.next_frame(left) {
+                    Ok(FirmwareMessage::Actuator(a)) if a.time_us == sensor.time_us => {
+                        return Ok(FirmwareMessage::Actuator(a));
+                    }
+                    // The answer to an earlier frame, given up on: not this one's.
+                    Ok(_) => self.stats.frames_late += 1,
+                    Err(StreamError::Timeout) => break,
+                    Err(e) => return Err(e),
+                }
+            }
+            self.stats.frames_lost += 1;
+        }
+        Err(StreamError::Timeout)
     }
 }
 
@@ -361,6 +403,13 @@ pub struct Serial {
     stream: ByteStream,
 }
 
+/// A serial line can lose or corrupt a frame: a sensor frame without an answer in 50 ms (a
+/// round trip takes about 1 ms at 921,600 baud) is sent again, up to 5 times in all.
+const SERIAL_RESEND: Resend = Resend {
+    after: Duration::from_millis(50),
+    attempts: 5,
+};
+
 /// Default baud rate of the serial link.
 pub const DEFAULT_BAUD: u32 = 921_600;
 
@@ -401,9 +450,11 @@ impl Serial {
         let reader = port
             .try_clone()
             .map_err(|e| Error::Link(format!("serial port {path}: {e}")))?;
+        let mut stream = ByteStream::new(Box::new(port), Box::new(reader), Duration::from_secs(5));
+        stream.resend = Some(SERIAL_RESEND);
         let mut link = Self {
             path: path.to_string(),
-            stream: ByteStream::new(Box::new(port), Box::new(reader), Duration::from_secs(5)),
+            stream,
         };
         let ping = HostMessage::Command(aloft_shared::protocol::CommandFrame {
             seq: 0xFFFF,
@@ -443,7 +494,7 @@ impl Serial {
             self.path,
             match e {
                 StreamError::Write => "write failed (unplugged?)",
-                StreamError::Timeout => "the board did not answer within 5 s",
+                StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 50 ms apart, or 5 s for a command)",
                 StreamError::Closed => "the port closed",
             }
         ))
@@ -471,6 +522,95 @@ impl Drop for Qemu {
 mod tests {
     use super::*;
     use aloft_shared::protocol::{Command as Cmd, CommandFrame, Outcome, RejectReason};
+
+    /// A board on a lossy line: answers every sensor frame with its `time_us`, but drops the
+    /// answers to some and answers others late.
+    fn lossy_board(drop_every: u64, late_every: u64) -> ByteStream {
+        use aloft_shared::protocol::{ActuatorFrame, FlightMode, Status, StreamDecoder};
+        use std::os::unix::net::UnixStream;
+        let (host, mut board) = UnixStream::pair().unwrap();
+        let mut board_tx = board.try_clone().unwrap();
+        std::thread::spawn(move || {
+            let mut decoder = StreamDecoder::new();
+            let mut seen = 0u64;
+            let mut byte = [0u8; 1];
+            while board.read_exact(&mut byte).is_ok() {
+                let Some(Ok(HostMessage::Sensor(s))) = decoder.push::<HostMessage>(byte[0]) else {
+                    continue;
+                };
+                seen += 1;
+                if seen.is_multiple_of(drop_every) {
+                    continue;
+                }
+                if seen.is_multiple_of(late_every) {
+                    std::thread::sleep(Duration::from_millis(80));
+                }
+                let reply = FirmwareMessage::Actuator(ActuatorFrame {
+                    time_us: s.time_us,
+                    motor: [0.5; 4],
+                    mode: FlightMode::Hold,
+                    altitude_msl_m: 0.0,
+                    climb_rate_m_s: 0.0,
+                    ceiling_msl_m: 0.0,
+                    status: Status::default(),
+                });
+                let mut buf = [0u8; MAX_FRAME_LEN];
+                let n = encode(&reply, &mut buf).unwrap();
+                if board_tx.write_all(&buf[..n]).is_err() {
+                    return;
+                }
+            }
+        });
+        let mut stream = ByteStream::new(
+            Box::new(host.try_clone().unwrap()),
+            Box::new(host),
+            Duration::from_secs(5),
+        );
+        stream.resend = Some(Resend {
+            after: Duration::from_millis(30),
+            attempts: 5,
+        });
+        stream
+    }
+
+    fn sensor(time_us: u64) -> HostMessage {
+        HostMessage::Sensor(aloft_shared::protocol::SensorFrame {
+            time_us,
+            baro_pressure_pa: 101_325.0,
+            baro_temperature_k: 288.15,
+            accel_m_s2: [0.0, 0.0, 9.8],
+            gyro_rad_s: [0.0; 3],
+            battery_v: 11.1,
+        })
+    }
+
+    #[test]
+    fn a_lossy_serial_line_resends_counts_and_never_takes_a_stale_answer() {
+        let mut stream = lossy_board(7, 11);
+        for k in 1..=200u64 {
+            match stream.exchange(&sensor(k * 1_000)).unwrap() {
+                FirmwareMessage::Actuator(a) => assert_eq!(a.time_us, k * 1_000),
+                other => panic!("{other:?}"),
+            }
+        }
+        let s = stream.stats;
+        // Every dropped or late answer cost one resend; the late ones arrive and are discarded.
+        assert!(s.frames_lost >= 200 / 7, "{s:?}");
+        assert!(s.frames_late >= 1, "{s:?}");
+        assert_eq!(s.frames_sent, 200 + s.frames_lost, "{s:?}");
+        assert_eq!(s.frames_received, 200 + s.frames_late, "{s:?}");
+    }
+
+    #[test]
+    fn a_line_that_loses_everything_fails_after_five_sends() {
+        let mut stream = lossy_board(1, u64::MAX);
+        assert_eq!(
+            stream.exchange(&sensor(1)).unwrap_err(),
+            StreamError::Timeout
+        );
+        assert_eq!(stream.stats.frames_lost, 5);
+        assert_eq!(stream.stats.frames_sent, 5);
+    }
 
     #[test]
     fn in_process_answers_every_frame() {

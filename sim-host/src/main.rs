@@ -666,6 +666,8 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         "frame_digest",
         "failsafes",
         "final_mode",
+        "frames_lost",
+        "frames_late",
     ]);
     t.push(vec![
         Cell::Num(report.max_altitude_m, 3),
@@ -684,6 +686,8 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         Cell::Text(report.frame_digest.clone()),
         Cell::Text(report.failsafes.join(" ")),
         Cell::Text(report.final_mode.to_string()),
+        Cell::Int(report.frames_lost as i64),
+        Cell::Int(report.frames_late as i64),
     ]);
     Ok(t.render(a.format, true))
 }

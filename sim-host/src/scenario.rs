@@ -610,8 +610,12 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
         name: "frames_rejected".into(),
         limit: format!("<= {max_rejected}"),
         measured: format!(
-            "{} of {} sent, {} received",
-            report.frames_rejected, report.frames_sent, report.frames_received
+            "{} of {} sent, {} received, {} resent, {} late",
+            report.frames_rejected,
+            report.frames_sent,
+            report.frames_received,
+            report.frames_lost,
+            report.frames_late
         ),
         pass: report.frames_rejected <= max_rejected,
     });
