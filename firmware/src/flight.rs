@@ -335,7 +335,14 @@ impl FlightController {
     }
 
     /// One control step on a sensor frame.
+    ///
+    /// A frame with the same `time_us` as the last one is a resend (the host got no answer on a
+    /// lossy line): it is answered with the same actuator frame and changes nothing, so a resend
+    /// is invisible to the flight.
     pub fn on_sensor(&mut self, s: &SensorFrame) -> ActuatorFrame {
+        if self.last_time_us == Some(s.time_us) {
+            return self.actuator_frame(s.time_us);
+        }
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
         let gap_s = match self.last_time_us {
             Some(t) if s.time_us > t => (s.time_us - t) as f32 * 1e-6,
@@ -976,6 +983,41 @@ mod tests {
             Outcome::Rejected(RejectReason::NotOnGround)
         );
         assert_eq!(fc.mode(), FlightMode::Takeoff);
+    }
+
+    #[test]
+    fn a_resent_sensor_frame_gets_the_same_answer_and_changes_nothing() {
+        let mut once = FlightController::default();
+        let mut twice = FlightController::default();
+        let frame = |k: u64| {
+            let mut m = at_rest(k * 4_000);
+            if let HostMessage::Sensor(s) = &mut m {
+                // A climb and some vibration, so that every step changes the state.
+                s.baro_pressure_pa -= 0.5 * k.saturating_sub(300) as f32;
+                s.accel_m_s2[2] += 0.2 * ((k % 7) as f32 - 3.0);
+            }
+            m
+        };
+        for k in 0..800u64 {
+            if k == 250 {
+                for fc in [&mut once, &mut twice] {
+                    assert_eq!(cmd(fc, Command::Arm), Outcome::Accepted);
+                    let takeoff = Command::TakeOff {
+                        altitude_agl_m: 5.0,
+                    };
+                    assert_eq!(cmd(fc, takeoff), Outcome::Accepted);
+                }
+            }
+            let a = once.handle(&frame(k));
+            let b = twice.handle(&frame(k));
+            let again = twice.handle(&frame(k));
+            assert_eq!(a, b, "step {k}");
+            assert_eq!(b, again, "step {k}: the resend's answer");
+        }
+        assert!(matches!(
+            once.mode(),
+            FlightMode::Takeoff | FlightMode::Hold
+        ));
     }
 
     #[test]

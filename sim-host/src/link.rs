@@ -194,7 +194,7 @@ struct ByteStream {
 }
 
 /// How a lossy link recovers a sensor frame that got no answer: it sends the same frame again
-/// (the firmware takes a repeated `time_us` as a step of zero length) and takes only the answer
+/// (the firmware answers a repeated `time_us` with the answer it gave, and does nothing else) and takes only the answer
 /// that echoes that `time_us`. Commands are not resent: they need not be idempotent.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 struct Resend {
@@ -403,10 +403,12 @@ pub struct Serial {
     stream: ByteStream,
 }
 
-/// A serial line can lose or corrupt a frame: a sensor frame without an answer in 50 ms (a
-/// round trip takes about 1 ms at 921,600 baud) is sent again, up to 5 times in all.
+/// A serial line can lose or corrupt a frame: a sensor frame without an answer in 200 ms (a
+/// round trip takes about 1 ms at 921,600 baud on a board; QEMU on a pty can pause for tens of
+/// milliseconds) is sent again, up to 5 times in all. The firmware answers a resend with the
+/// answer it gave, without another step, so resends do not change the flight.
 const SERIAL_RESEND: Resend = Resend {
-    after: Duration::from_millis(50),
+    after: Duration::from_millis(200),
     attempts: 5,
 };
 
@@ -494,7 +496,7 @@ impl Serial {
             self.path,
             match e {
                 StreamError::Write => "write failed (unplugged?)",
-                StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 50 ms apart, or 5 s for a command)",
+                StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 200 ms apart, or 5 s for a command)",
                 StreamError::Closed => "the port closed",
             }
         ))
