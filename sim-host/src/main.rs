@@ -185,6 +185,9 @@ struct AraArgs {
     /// Control voltages, V: a,b,c or start:stop:step (default: 1:5:1 for paper-lab, else 20..100 % of the motors' maximum).
     #[arg(long, allow_hyphen_values = true)]
     voltages: Option<String>,
+    /// Throttles instead of voltages: shares 0 to 1 of the motors' maximum voltage.
+    #[arg(long, allow_hyphen_values = true, conflicts_with = "voltages")]
+    throttles: Option<String>,
     /// Payloads, kg.
     #[arg(long, default_value = "0.5,0.75,1.0", allow_hyphen_values = true)]
     payloads: String,
@@ -496,10 +499,14 @@ fn run_ara(a: AraArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
     let method = Method::parse(&a.method)?;
     let vmax = frame.airframe.motor.max_voltage_v;
-    let voltages = match &a.voltages {
-        Some(s) => ara::parse_list("voltages", s, (0.0, vmax))?,
-        None if a.airframe == "paper-lab" => vec![1.0, 2.0, 3.0, 4.0, 5.0],
-        None => (1..=5).map(|k| vmax * 0.2 * k as f64).collect(),
+    let voltages = match (&a.voltages, &a.throttles) {
+        (_, Some(t)) => ara::parse_list("throttles", t, (0.0, 1.0))?
+            .into_iter()
+            .map(|x| x * vmax)
+            .collect(),
+        (Some(s), None) => ara::parse_list("voltages", s, (0.0, vmax))?,
+        (None, None) if a.airframe == "paper-lab" => vec![1.0, 2.0, 3.0, 4.0, 5.0],
+        (None, None) => (1..=5).map(|k| vmax * 0.2 * k as f64).collect(),
     };
     if !(1.0..=3.0).contains(&a.service_margin) || a.service_margin == 1.0 {
         return Err(Error::Option {

@@ -15,6 +15,8 @@ pub struct SensorErrors {
     pub accel_bias_m_s2: [f64; 3],
     /// Accelerometer resolution, m/s^2.
     pub accel_lsb_m_s2: f64,
+    /// Accelerometer and gyro lag (the IMU's digital low-pass filter), s.
+    pub imu_lag_s: f64,
     /// Gyro bias per body axis, rad/s.
     pub gyro_bias_rad_s: [f64; 3],
     /// Gyro resolution, rad/s.
@@ -35,6 +37,7 @@ impl SensorErrors {
         baro_lag_s: 0.0,
         accel_bias_m_s2: [0.0; 3],
         accel_lsb_m_s2: 0.0,
+        imu_lag_s: 0.0,
         gyro_bias_rad_s: [0.0; 3],
         gyro_lsb_rad_s: 0.0,
         battery_bias_v: 0.0,
@@ -45,7 +48,8 @@ impl SensorErrors {
     /// A flight controller's sensors as their datasheets give them: an MS5611 barometer at
     /// OSR 4096 (1.2 Pa resolution, some 9 ms conversion: 20 ms lag with its filter, 30 Pa, 2.5 m,
     /// of offset after soldering), a 16-bit IMU at +-16 g and +-2000 deg/s (4.8 mm/s^2 and
-    /// 1.07 mrad/s per count) with turn-on biases of a few hundredths of m/s^2 and a few mrad/s,
+    /// 1.07 mrad/s per count, a 188 Hz low-pass filter: 1 ms lag) with turn-on biases of a few
+    /// hundredths of m/s^2 and a few mrad/s,
     /// a 12-bit ADC over 0-25 V on the battery (6 mV) behind a 0.1 s RC filter, 50 mV off.
     pub const TYPICAL: Self = Self {
         baro_bias_pa: 30.0,
@@ -53,6 +57,7 @@ impl SensorErrors {
         baro_lag_s: 0.02,
         accel_bias_m_s2: [0.04, -0.03, 0.06],
         accel_lsb_m_s2: 0.0048,
+        imu_lag_s: 0.001,
         gyro_bias_rad_s: [0.002, -0.0015, 0.001],
         gyro_lsb_rad_s: 0.001_07,
         battery_bias_v: 0.05,

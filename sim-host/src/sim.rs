@@ -128,6 +128,8 @@ pub struct Sim {
     gusts: Option<Dryden>,
     baro_lag: Lag,
     battery_lag: Lag,
+    accel_lag: [Lag; 3],
+    gyro_lag: [Lag; 3],
 }
 
 /// How long the landing gear takes to stop a touchdown, s: the accelerometer feels the stop
@@ -203,6 +205,8 @@ impl Sim {
             gusts: config.gusts_m_s.map(|w| Dryden::new(w, config.seed)),
             baro_lag: Lag::default(),
             battery_lag: Lag::default(),
+            accel_lag: [Lag::default(); 3],
+            gyro_lag: [Lag::default(); 3],
         })
     }
 
@@ -304,12 +308,14 @@ impl Sim {
         let temperature = air.temperature_k + self.gauss(n.baro_temperature_k);
         let mut accel = [0.0f32; 3];
         for (i, a) in accel.iter_mut().enumerate() {
-            let x = f[i] + e.accel_bias_m_s2[i] + self.gauss(n.accel_m_s2);
+            let lagged = self.accel_lag[i].step(f[i], e.imu_lag_s, dt);
+            let x = lagged + e.accel_bias_m_s2[i] + self.gauss(n.accel_m_s2);
             *a = quantize(x, e.accel_lsb_m_s2) as f32;
         }
         let mut gyro = [0.0f32; 3];
         for (i, g) in gyro.iter_mut().enumerate() {
-            let x = w[i] + e.gyro_bias_rad_s[i] + self.gauss(n.gyro_rad_s);
+            let lagged = self.gyro_lag[i].step(w[i], e.imu_lag_s, dt);
+            let x = lagged + e.gyro_bias_rad_s[i] + self.gauss(n.gyro_rad_s);
             *g = quantize(x, e.gyro_lsb_rad_s) as f32;
         }
         SensorFrame {

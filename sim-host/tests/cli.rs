@@ -561,3 +561,30 @@ fn a_draining_battery_sags_and_brings_the_machine_down_on_its_failsafe() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn ara_takes_throttles_as_shares_of_the_maximum_voltage() {
+    let by_throttle = sim_host(&[
+        "ara",
+        "--airframe",
+        "f450-3s",
+        "--throttles",
+        "0.9,1",
+        "--format",
+        "csv",
+    ]);
+    let by_voltage = sim_host(&[
+        "ara",
+        "--airframe",
+        "f450-3s",
+        "--voltages",
+        "9.99,11.1",
+        "--format",
+        "csv",
+    ]);
+    assert!(by_throttle.status.success(), "{}", stderr(&by_throttle));
+    assert_eq!(stdout(&by_throttle), stdout(&by_voltage));
+    let o = sim_host(&["ara", "--throttles", "1.5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--throttles: 1.5 is outside the allowed range 0 to 1"));
+}
