@@ -35,8 +35,21 @@ impl Link {
     /// Feeds one received byte; when it completes a message, the controller handles it and the
     /// encoded answer (delimiter included) is returned for sending.
     pub fn push(&mut self, fc: &mut FlightController, byte: u8) -> Option<&[u8]> {
-        match self.decoder.push::<HostMessage>(byte)? {
-            Ok(message) => {
+        self.push_bytes(fc, &[byte]).1
+    }
+
+    /// Feeds received bytes up to the end of the first frame among them: returns how many were
+    /// taken and, when they completed a message, the answer to send ([`Link::push`] for many
+    /// bytes at once).
+    pub fn push_bytes(
+        &mut self,
+        fc: &mut FlightController,
+        bytes: &[u8],
+    ) -> (usize, Option<&[u8]>) {
+        let (used, result) = self.decoder.push_until_frame::<HostMessage>(bytes);
+        let answer = match result {
+            None => None,
+            Some(Ok(message)) => {
                 let answer = fc.handle(&message);
                 match encode(&answer, &mut self.out) {
                     Ok(n) => self.out.get(..n),
@@ -46,11 +59,12 @@ impl Link {
                     }
                 }
             }
-            Err(e) => {
+            Some(Err(e)) => {
                 self.frames_rejected = self.frames_rejected.wrapping_add(1);
                 self.last_error = Some(e);
                 None
             }
-        }
+        };
+        (used, answer)
     }
 }

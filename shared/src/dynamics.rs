@@ -64,6 +64,31 @@ impl State {
     }
 }
 
+/// Sines and cosines of roll, pitch and yaw: computed once per derivative, shared by the
+/// rotation and the Euler-angle kinematics.
+#[derive(Clone, Copy, Debug)]
+struct Trig {
+    sf: f64,
+    cf: f64,
+    st: f64,
+    ct: f64,
+    sp: f64,
+    cp: f64,
+}
+
+impl Trig {
+    fn of([phi, theta, psi]: [f64; 3]) -> Self {
+        Self {
+            sf: libm::sin(phi),
+            cf: libm::cos(phi),
+            st: libm::sin(theta),
+            ct: libm::cos(theta),
+            sp: libm::sin(psi),
+            cp: libm::cos(psi),
+        }
+    }
+}
+
 /// A rotation matrix, row-major: `v_inertial = M v_body`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rotation(pub [[f64; 3]; 3]);
@@ -71,10 +96,20 @@ pub struct Rotation(pub [[f64; 3]; 3]);
 impl Rotation {
     /// `R = Rz(psi) Ry(theta) Rx(phi)`, eq. (1) with the (2,3) entry corrected to
     /// `s(psi) s(theta) c(phi) - c(psi) s(phi)`.
-    pub fn from_euler([phi, theta, psi]: [f64; 3]) -> Self {
-        let (sf, cf) = (libm::sin(phi), libm::cos(phi));
-        let (st, ct) = (libm::sin(theta), libm::cos(theta));
-        let (sp, cp) = (libm::sin(psi), libm::cos(psi));
+    pub fn from_euler(euler: [f64; 3]) -> Self {
+        Self::from_trig(&Trig::of(euler))
+    }
+
+    /// Eq. (1) from the angles' sines and cosines.
+    fn from_trig(t: &Trig) -> Self {
+        let Trig {
+            sf,
+            cf,
+            st,
+            ct,
+            sp,
+            cp,
+        } = *t;
         Self([
             [cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
             [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf],
@@ -176,15 +211,15 @@ pub struct StepReport {
 
 /// Euler angle rates from body rates; `cos(theta)` is kept away from zero (the model is for a
 /// multirotor that never flies at 90 degrees of pitch).
-fn euler_rates([phi, theta, _]: [f64; 3], [p, q, r]: [f64; 3]) -> [f64; 3] {
-    let (sf, cf) = (libm::sin(phi), libm::cos(phi));
-    let ct = libm::cos(theta);
+fn euler_rates(t: &Trig, [p, q, r]: [f64; 3]) -> [f64; 3] {
+    let (sf, cf) = (t.sf, t.cf);
+    let ct = t.ct;
     let ct = if ct.abs() < 1e-6 {
         1e-6f64.copysign(ct)
     } else {
         ct
     };
-    let tt = libm::sin(theta) / ct;
+    let tt = t.st / ct;
     [
         p + (q * sf + r * cf) * tt,
         q * cf - r * sf,
@@ -207,10 +242,16 @@ impl Plant {
 
     /// The time derivative of a state under constant control voltages (eq. 3 and 4, corrected).
     pub fn derivative(&self, s: &State, control_v: &[f64; 4]) -> State {
+        let rho = self.density.density_kg_m3(s.position_m[2]);
+        self.derivative_at(s, control_v, rho)
+    }
+
+    /// [`Plant::derivative`] with the density at the state's altitude given.
+    fn derivative_at(&self, s: &State, control_v: &[f64; 4], rho: f64) -> State {
         let a = &self.airframe;
         let z = s.position_m[2];
-        let rho = self.density.density_kg_m3(z);
-        let rot = s.rotation();
+        let trig = Trig::of(s.attitude_rad);
+        let rot = Rotation::from_trig(&trig);
         let v_air = [
             s.velocity_m_s[0] - self.air.wind_m_s[0],
             s.velocity_m_s[1] - self.air.wind_m_s[1],
@@ -251,7 +292,7 @@ impl Plant {
         ];
 
         let mut vel = s.velocity_m_s;
-        let mut att_rates = euler_rates(s.attitude_rad, s.body_rate_rad_s);
+        let mut att_rates = euler_rates(&trig, s.body_rate_rad_s);
         if self.on_ground(s) && accel[2] <= 0.0 {
             // Resting on the legs: the ground carries the weight, friction holds it in place.
             accel = [0.0; 3];
@@ -275,16 +316,21 @@ impl Plant {
     /// contact: a state that ends below the ground is put on it, level and at rest.
     pub fn step(&self, s: &mut State, control_v: &[f64; 4], dt_s: f64) -> StepReport {
         let x0 = s.to_array();
-        let k1 = self.derivative(s, control_v).to_array();
-        let k2 = self
-            .derivative(&State::from_array(&axpy(&x0, &k1, dt_s / 2.0)), control_v)
-            .to_array();
-        let k3 = self
-            .derivative(&State::from_array(&axpy(&x0, &k2, dt_s / 2.0)), control_v)
-            .to_array();
-        let k4 = self
-            .derivative(&State::from_array(&axpy(&x0, &k3, dt_s)), control_v)
-            .to_array();
+        // The density at the stages from its secant over the next metre: the exact law costs a
+        // `pow` per call (a third of the step's time), and within a step the error of the
+        // secant is below 1e-10 of the density.
+        let z0 = s.position_m[2];
+        let rho0 = self.density.density_kg_m3(z0);
+        let slope = self.density.density_kg_m3(z0 + 1.0) - rho0;
+        let stage = |x: &[f64; N_STATE]| -> [f64; N_STATE] {
+            let st = State::from_array(x);
+            let rho = (rho0 + slope * (st.position_m[2] - z0)).max(0.0);
+            self.derivative_at(&st, control_v, rho).to_array()
+        };
+        let k1 = stage(&x0);
+        let k2 = stage(&axpy(&x0, &k1, dt_s / 2.0));
+        let k3 = stage(&axpy(&x0, &k2, dt_s / 2.0));
+        let k4 = stage(&axpy(&x0, &k3, dt_s));
         let mut x = x0;
         for i in 0..N_STATE {
             x[i] += dt_s / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);

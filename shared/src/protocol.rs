@@ -463,23 +463,38 @@ impl StreamDecoder {
 
     /// Feeds one byte; at a delimiter, returns the frame's message or error.
     pub fn push<T: DeserializeOwned>(&mut self, byte: u8) -> Option<Result<T, WireError>> {
-        if byte == 0 {
-            let result = if self.overflowed {
-                Some(Err(WireError::Overflow))
-            } else if self.buf.is_empty() {
-                None
-            } else {
-                Some(decode(&self.buf))
-            };
-            self.buf.clear();
-            self.overflowed = false;
-            return result;
-        }
-        if !self.overflowed && self.buf.push(byte).is_err() {
+        self.push_until_frame(&[byte]).1
+    }
+
+    /// Feeds bytes up to and including the first delimiter among them: returns how many were
+    /// taken and, if a delimiter ended a frame, its message or error. The same as [`push`] byte
+    /// by byte, for callers that have many bytes at once (a link in the same process, a DMA
+    /// buffer).
+    ///
+    /// [`push`]: StreamDecoder::push
+    pub fn push_until_frame<T: DeserializeOwned>(
+        &mut self,
+        bytes: &[u8],
+    ) -> (usize, Option<Result<T, WireError>>) {
+        let end = bytes.iter().position(|&b| b == 0);
+        let body = bytes.get(..end.unwrap_or(bytes.len())).unwrap_or(&[]);
+        if !self.overflowed && self.buf.extend_from_slice(body).is_err() {
             self.overflowed = true;
             self.buf.clear();
         }
-        None
+        let Some(end) = end else {
+            return (bytes.len(), None);
+        };
+        let result = if self.overflowed {
+            Some(Err(WireError::Overflow))
+        } else if self.buf.is_empty() {
+            None
+        } else {
+            Some(decode(&self.buf))
+        };
+        self.buf.clear();
+        self.overflowed = false;
+        (end + 1, result)
     }
 
     /// Bytes waiting for a delimiter.

@@ -123,6 +123,37 @@ fn same_bits<T: serde::Serialize>(a: &T, b: &T) -> bool {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(2_000))]
 
+    /// Feeding many bytes at once gives exactly what feeding them one by one gives, on any
+    /// bytes split anywhere (valid frames mixed with garbage).
+    #[test]
+    fn decoding_in_chunks_equals_decoding_byte_by_byte(
+        m in host_message(),
+        garbage in proptest::collection::vec(any::<u8>(), 0..400),
+        cut in any::<proptest::sample::Index>(),
+    ) {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode(&m, &mut buf).unwrap();
+        let mut stream = garbage.clone();
+        stream.extend_from_slice(&buf[..n]);
+        stream.extend_from_slice(&garbage);
+        stream.extend_from_slice(&buf[..n]);
+        let mut one = StreamDecoder::new();
+        let by_byte: Vec<_> = stream.iter().filter_map(|&b| one.push::<HostMessage>(b)).collect();
+        let mut many = StreamDecoder::new();
+        let mut by_chunk = Vec::new();
+        let split = cut.index(stream.len() + 1);
+        for part in [&stream[..split], &stream[split..]] {
+            let mut rest = part;
+            while !rest.is_empty() {
+                let (used, r) = many.push_until_frame::<HostMessage>(rest);
+                prop_assert!(used > 0);
+                rest = &rest[used..];
+                by_chunk.extend(r);
+            }
+        }
+        prop_assert_eq!(by_byte, by_chunk);
+    }
+
     #[test]
     fn every_host_message_round_trips(m in host_message()) {
         let mut buf = [0u8; MAX_FRAME_LEN];

@@ -69,18 +69,22 @@ impl Link for InProcess {
         self.stats.frames_sent += 1;
         self.stats.bytes_sent += n as u64;
         let mut answer = None;
-        for &b in &buf[..n] {
-            if let Some(bytes) = self.firmware_link.push(&mut self.fc, b) {
-                self.stats.bytes_received += bytes.len() as u64;
-                for &c in bytes {
-                    match self.decoder.push::<FirmwareMessage>(c) {
-                        Some(Ok(m)) => {
-                            self.stats.frames_received += 1;
-                            answer = Some(m);
-                        }
-                        Some(Err(_)) => self.stats.frames_rejected += 1,
-                        None => {}
+        let mut sent = &buf[..n];
+        while !sent.is_empty() {
+            let (used, reply) = self.firmware_link.push_bytes(&mut self.fc, sent);
+            sent = sent.get(used..).unwrap_or(&[]);
+            let Some(mut bytes) = reply else { continue };
+            self.stats.bytes_received += bytes.len() as u64;
+            while !bytes.is_empty() {
+                let (took, frame) = self.decoder.push_until_frame::<FirmwareMessage>(bytes);
+                bytes = bytes.get(took..).unwrap_or(&[]);
+                match frame {
+                    Some(Ok(m)) => {
+                        self.stats.frames_received += 1;
+                        answer = Some(m);
                     }
+                    Some(Err(_)) => self.stats.frames_rejected += 1,
+                    None => {}
                 }
             }
         }
