@@ -147,21 +147,20 @@ fn frames(c: &mut Criterion) {
 fn flights(c: &mut Criterion) {
     let mut g = c.benchmark_group("flight");
     g.sample_size(10);
-    for hold_s in [10.0, 30.0, 60.0] {
-        // Take-off at 1.5 s, the hold, then the landing: about hold + 12 s of flight at 1 kHz.
+    // Flights of about 15, 30 and 60 s at 1 kHz: 1.5 s to the take-off command, the hold, and
+    // about 10 s of landing from 10 m (named by the flight's simulated length, s).
+    for flight_s in [15u32, 30, 60] {
+        let plan = FlightPlan::new(10.0, f64::from(flight_s) - 11.5);
+        let mut sim = Sim::new(SimConfig::new(F450_3S)).unwrap();
+        let r = fly(&mut sim, &mut InProcess::new(), &plan, None).unwrap();
+        let length_s = (r.sim_steps as f64 / 1_000.0).round() as u32;
         g.bench_with_input(
-            BenchmarkId::new("in_process_1khz", hold_s),
-            &hold_s,
-            |b, &h| {
+            BenchmarkId::new("in_process_1khz_s", length_s),
+            &plan,
+            |b, p| {
                 b.iter(|| {
                     let mut sim = Sim::new(SimConfig::new(F450_3S)).unwrap();
-                    fly(
-                        &mut sim,
-                        &mut InProcess::new(),
-                        &FlightPlan::new(10.0, h),
-                        None,
-                    )
-                    .unwrap()
+                    fly(&mut sim, &mut InProcess::new(), p, None).unwrap()
                 })
             },
         );

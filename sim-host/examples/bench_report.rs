@@ -70,15 +70,20 @@ fn main() {
         }
     }
     println!();
-    println!("| flight (hold) | wall time, s | simulated s per wall s |");
+    println!("| flight at 1 kHz | wall time, s | simulated s per wall s |");
     println!("| ---: | ---: | ---: |");
+    let mut lengths: Vec<u32> = std::fs::read_dir(root.join("flight/in_process_1khz_s"))
+        .map(|d| {
+            d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
+                .collect()
+        })
+        .unwrap_or_default();
+    lengths.sort_unstable();
     let mut flights = Vec::new();
-    for hold in ["10", "30", "60"] {
-        if let Some(t) = median_s(&root, "flight", "in_process_1khz", hold) {
-            // Take-off at 1.5 s, 0.5 s to the take-off command, the hold, about 10 s of landing.
-            let simulated = hold.parse::<f64>().unwrap_or(0.0) + 12.0;
-            println!("| {hold} s | {t:.3} | {:.0} |", simulated / t);
-            flights.push((simulated, t));
+    for s in lengths {
+        if let Some(t) = median_s(&root, "flight", "in_process_1khz_s", &s.to_string()) {
+            println!("| {s} s | {t:.3} | {:.0} |", f64::from(s) / t);
+            flights.push((f64::from(s), t));
         }
     }
     let charts = [
@@ -90,7 +95,7 @@ fn main() {
         },
         Chart {
             title: "Flight time against flight length (in-process, 1 kHz)".into(),
-            x_label: "simulated flight, s (approximate)".into(),
+            x_label: "simulated flight, s".into(),
             y_label: "wall time, s".into(),
             series: vec![Series {
                 markers: true,
