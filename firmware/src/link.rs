@@ -35,7 +35,8 @@ impl Link {
     /// Feeds one received byte; when it completes a message, the controller handles it and the
     /// encoded answer (delimiter included) is returned for sending.
     pub fn push(&mut self, fc: &mut FlightController, byte: u8) -> Option<&[u8]> {
-        self.push_bytes(fc, &[byte]).1
+        let result = self.decoder.push::<HostMessage>(byte);
+        self.answer(fc, result)
     }
 
     /// Feeds received bytes up to the end of the first frame among them: returns how many were
@@ -47,9 +48,19 @@ impl Link {
         bytes: &[u8],
     ) -> (usize, Option<&[u8]>) {
         let (used, result) = self.decoder.push_until_frame::<HostMessage>(bytes);
-        let answer = match result {
-            None => None,
-            Some(Ok(message)) => {
+        let answer = self.answer(fc, result);
+        (used, answer)
+    }
+
+    /// Handles what the decoder made of a frame: the encoded answer to a message, nothing (and
+    /// a count) for a refused frame.
+    fn answer(
+        &mut self,
+        fc: &mut FlightController,
+        result: Option<Result<HostMessage, WireError>>,
+    ) -> Option<&[u8]> {
+        match result? {
+            Ok(message) => {
                 let answer = fc.handle(&message);
                 match encode(&answer, &mut self.out) {
                     Ok(n) => self.out.get(..n),
@@ -59,12 +70,11 @@ impl Link {
                     }
                 }
             }
-            Some(Err(e)) => {
+            Err(e) => {
                 self.frames_rejected = self.frames_rejected.wrapping_add(1);
                 self.last_error = Some(e);
                 None
             }
-        };
-        (used, answer)
+        }
     }
 }
