@@ -22,16 +22,22 @@ fn median_s(root: &Path, group: &str, id: &str, param: &str) -> Option<f64> {
     Some(v["median"]["point_estimate"].as_f64()? * 1e-9)
 }
 
-fn main() {
-    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let root = workspace.join("target/criterion");
-    let mut cells: Vec<usize> = std::fs::read_dir(root.join("ara_scaling/static_1_threads"))
+/// The parameters a benchmark was run with (criterion's directory names), in order.
+fn params(root: &Path, dir: &str) -> Vec<u64> {
+    let mut v: Vec<u64> = std::fs::read_dir(root.join(dir))
         .map(|d| {
             d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
                 .collect()
         })
         .unwrap_or_default();
-    cells.sort_unstable();
+    v.sort_unstable();
+    v
+}
+
+fn main() {
+    let workspace = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = workspace.join("target/criterion");
+    let cells = params(&root, "ara_scaling/static_1_threads");
     println!("| cells | 1 thread, s | 2 threads, s | cells/s, 1 thread | cells/s, 2 threads | speed-up |");
     println!("| ---: | ---: | ---: | ---: | ---: | ---: |");
     let mut series = vec![
@@ -57,12 +63,7 @@ fn main() {
         series[0].points.push(((n as f64).log10(), one.log10()));
         series[1].points.push(((n as f64).log10(), two.log10()));
     }
-    let dynamic: Vec<usize> = std::fs::read_dir(root.join("ara_scaling/dynamic_2_threads"))
-        .map(|d| {
-            d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
-                .collect()
-        })
-        .unwrap_or_default();
+    let dynamic = params(&root, "ara_scaling/dynamic_2_threads");
     for n in dynamic {
         if let Some(t) = median_s(&root, "ara_scaling", "dynamic_2_threads", &n.to_string()) {
             println!("| {n} (dynamic) | | {t:.3} | | {:.1} | |", n as f64 / t);
@@ -72,18 +73,12 @@ fn main() {
     println!();
     println!("| flight at 1 kHz | wall time, s | simulated s per wall s |");
     println!("| ---: | ---: | ---: |");
-    let mut lengths: Vec<u32> = std::fs::read_dir(root.join("flight/in_process_1khz_s"))
-        .map(|d| {
-            d.filter_map(|e| e.ok()?.file_name().to_str()?.parse().ok())
-                .collect()
-        })
-        .unwrap_or_default();
-    lengths.sort_unstable();
+    let lengths = params(&root, "flight/in_process_1khz_s");
     let mut flights = Vec::new();
     for s in lengths {
         if let Some(t) = median_s(&root, "flight", "in_process_1khz_s", &s.to_string()) {
-            println!("| {s} s | {t:.3} | {:.0} |", f64::from(s) / t);
-            flights.push((f64::from(s), t));
+            println!("| {s} s | {t:.3} | {:.0} |", s as f64 / t);
+            flights.push((s as f64, t));
         }
     }
     let charts = [

@@ -404,9 +404,7 @@ fn run_calibrate(a: CalibrateArgs) -> Result<String> {
             option: "set",
             reason: format!("'{spec}': {reason}"),
         };
-        let (name, value) = spec
-            .split_once('=')
-            .ok_or_else(|| bad("expected NAME=VALUE".into()))?;
+        let (name, value) = split_assignment("set", spec)?;
         let value: f64 = value
             .trim()
             .parse()
@@ -709,14 +707,20 @@ fn battery_voltage(v: f64) -> Result<f64> {
     Ok(v)
 }
 
+/// Splits `NAME=VALUE`; the error names the option and the text.
+fn split_assignment<'a>(option: &'static str, spec: &'a str) -> Result<(&'a str, &'a str)> {
+    spec.split_once('=').ok_or_else(|| Error::Option {
+        option,
+        reason: format!("'{spec}': expected NAME=VALUE"),
+    })
+}
+
 fn parse_param(spec: &str) -> Result<(ParamId, f32)> {
     let bad = |reason: String| Error::Option {
         option: "param",
         reason: format!("'{spec}': {reason}"),
     };
-    let (name, value) = spec
-        .split_once('=')
-        .ok_or_else(|| bad("expected NAME=VALUE".into()))?;
+    let (name, value) = split_assignment("param", spec)?;
     let id = ParamId::from_name(name.trim()).ok_or_else(|| {
         bad(format!(
             "not a parameter; the parameters are {}",
