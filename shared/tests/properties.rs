@@ -151,7 +151,14 @@ proptest! {
                 by_chunk.extend(r);
             }
         }
-        prop_assert_eq!(by_byte, by_chunk);
+        // Bit for bit (a NaN decoded from the same bytes is the same NaN, never `==` to itself).
+        prop_assert_eq!(by_byte.len(), by_chunk.len());
+        for (a, b) in by_byte.iter().zip(&by_chunk) {
+            match (a, b) {
+                (Ok(x), Ok(y)) => prop_assert!(same_bits(x, y), "{:?} != {:?}", x, y),
+                _ => prop_assert_eq!(a, b),
+            }
+        }
     }
 
     #[test]
