@@ -9,7 +9,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// Protocol version carried in every frame; a frame of another version is refused.
-pub const PROTOCOL_VERSION: u8 = 1;
+pub const PROTOCOL_VERSION: u8 = 2;
 /// Largest postcard body of any message, bytes.
 pub const MAX_BODY_LEN: usize = 64;
 /// Largest unencoded frame: version, body, CRC.
@@ -61,7 +61,15 @@ impl core::fmt::Display for WireError {
 }
 
 /// Sensor readings of one control period, host to flight controller.
+///
+/// The fields are SI; on the wire they travel as the counts of typical flight-controller
+/// sensors ([`counts`]), which postcard writes as varints: 25 to 27 bytes a frame instead of 46
+/// to 48 as `f32`. So a decoded frame holds each reading rounded to its sensor's resolution
+/// (an IMU at +-16 g and +-2000 deg/s, a barometer at 1/16 Pa and 0.01 K, millivolts), readings
+/// beyond a sensor's range arrive at its full scale, and a NaN (a reading the host marks
+/// invalid) arrives as NaN.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(from = "SensorCounts", into = "SensorCounts")]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct SensorFrame {
     /// Time of the readings since boot, microseconds.
@@ -76,6 +84,108 @@ pub struct SensorFrame {
     pub gyro_rad_s: [f32; 3],
     /// Battery voltage, V.
     pub battery_v: f32,
+}
+
+/// The resolution of each reading of a [`SensorFrame`] on the wire: the value of one count.
+pub mod counts {
+    /// Barometric pressure, Pa per count (unsigned; 5 mm of altitude at sea level).
+    pub const PRESSURE_PA: f32 = 1.0 / 16.0;
+    /// Barometer temperature, K per count, counted from [`TEMPERATURE_ZERO_K`] (signed).
+    pub const TEMPERATURE_K: f32 = 0.01;
+    /// The temperature of count 0 (0 degC), K.
+    pub const TEMPERATURE_ZERO_K: f32 = 273.15;
+    /// Accelerometer, m/s^2 per count: 1/2048 g, an MPU-6000-class IMU at +-16 g.
+    pub const ACCEL_M_S2: f32 = 9.806_65 / 2048.0;
+    /// Gyro, rad/s per count: 1/16.4 deg/s, the same IMU at +-2000 deg/s.
+    pub const GYRO_RAD_S: f32 = core::f32::consts::PI / 180.0 / 16.4;
+    /// Battery voltage, V per count (millivolts, unsigned).
+    pub const BATTERY_V: f32 = 0.001;
+}
+
+/// A [`SensorFrame`] as it travels: counts, each the reading over its [`counts`] resolution,
+/// rounded to nearest and held at the type's range; the largest value of each unsigned count
+/// and the smallest of each signed one mean "invalid" (NaN).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+struct SensorCounts {
+    time_us: u64,
+    pressure: u32,
+    temperature: i16,
+    accel: [i16; 3],
+    gyro: [i16; 3],
+    battery: u16,
+}
+
+fn signed_count(value: f32, lsb: f32) -> i16 {
+    if value.is_nan() {
+        return i16::MIN;
+    }
+    // `as` saturates (infinities included); i16::MIN stays reserved for NaN.
+    (libm::roundf(value / lsb) as i16).max(-i16::MAX)
+}
+
+fn signed_value(count: i16, lsb: f32) -> f32 {
+    if count == i16::MIN {
+        f32::NAN
+    } else {
+        f32::from(count) * lsb
+    }
+}
+
+fn unsigned_count(value: f32, lsb: f32, invalid: u32) -> u32 {
+    if value.is_nan() {
+        return invalid;
+    }
+    (libm::roundf(value / lsb) as u32).min(invalid - 1)
+}
+
+fn unsigned_value(count: u32, lsb: f32, invalid: u32) -> f32 {
+    if count == invalid {
+        f32::NAN
+    } else {
+        // Exact for every count below 2^24; pressure counts stay below 2^21 up to 131 kPa.
+        count as f32 * lsb
+    }
+}
+
+impl From<SensorFrame> for SensorCounts {
+    fn from(f: SensorFrame) -> Self {
+        let [ax, ay, az] = f.accel_m_s2.map(|a| signed_count(a, counts::ACCEL_M_S2));
+        let [gx, gy, gz] = f.gyro_rad_s.map(|g| signed_count(g, counts::GYRO_RAD_S));
+        let battery = unsigned_count(f.battery_v, counts::BATTERY_V, u32::from(u16::MAX));
+        Self {
+            time_us: f.time_us,
+            pressure: unsigned_count(f.baro_pressure_pa, counts::PRESSURE_PA, u32::MAX),
+            temperature: signed_count(
+                f.baro_temperature_k - counts::TEMPERATURE_ZERO_K,
+                counts::TEMPERATURE_K,
+            ),
+            accel: [ax, ay, az],
+            gyro: [gx, gy, gz],
+            // Held below u16::MAX by `unsigned_count`, so the conversion never saturates.
+            battery: u16::try_from(battery).unwrap_or(u16::MAX),
+        }
+    }
+}
+
+impl From<SensorCounts> for SensorFrame {
+    fn from(c: SensorCounts) -> Self {
+        Self {
+            time_us: c.time_us,
+            baro_pressure_pa: unsigned_value(c.pressure, counts::PRESSURE_PA, u32::MAX),
+            baro_temperature_k: counts::TEMPERATURE_ZERO_K
+                + signed_value(c.temperature, counts::TEMPERATURE_K),
+            accel_m_s2: c.accel.map(|a| signed_value(a, counts::ACCEL_M_S2)),
+            gyro_rad_s: c.gyro.map(|g| signed_value(g, counts::GYRO_RAD_S)),
+            battery_v: unsigned_value(u32::from(c.battery), counts::BATTERY_V, u32::from(u16::MAX)),
+        }
+    }
+}
+
+impl SensorFrame {
+    /// The frame as the other end decodes it: every reading at its sensor's resolution.
+    pub fn quantized(self) -> Self {
+        SensorCounts::from(self).into()
+    }
 }
 
 /// A flight-controller parameter that commands can set.
@@ -621,12 +731,11 @@ mod tests {
         assert_eq!(reply, GOLDEN_REPLY);
     }
 
-    const GOLDEN_ARM: &[u8] = &[4, 1, 1, 7, 5, 137, 68, 123, 215, 0];
+    const GOLDEN_ARM: &[u8] = &[4, 2, 1, 7, 5, 103, 235, 206, 197, 0];
     const GOLDEN_SENSOR: &[u8] = &[
-        2, 1, 11, 232, 7, 128, 230, 197, 71, 51, 19, 144, 67, 1, 1, 1, 1, 1, 1, 1, 5, 10, 232, 28,
-        65, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 1, 9, 154, 153, 49, 65, 22, 23, 157, 7, 0,
+        2, 2, 8, 232, 7, 208, 249, 98, 184, 23, 1, 3, 128, 32, 1, 1, 7, 220, 86, 58, 69, 126, 18, 0,
     ];
-    const GOLDEN_REPLY: &[u8] = &[11, 1, 1, 172, 2, 1, 4, 61, 220, 177, 93, 0];
+    const GOLDEN_REPLY: &[u8] = &[11, 2, 1, 172, 2, 1, 4, 147, 174, 37, 219, 0];
 
     #[test]
     fn corruption_is_detected() {

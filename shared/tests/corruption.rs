@@ -44,14 +44,18 @@ fn host(rng: &mut Rng) -> HostMessage {
             },
         })
     } else {
-        HostMessage::Sensor(SensorFrame {
-            time_us: rng.next() % 10_000_000_000,
-            baro_pressure_pa: rng.f32(50_000.0, 105_000.0),
-            baro_temperature_k: rng.f32(230.0, 320.0),
-            accel_m_s2: [rng.f32(-2.0, 2.0), rng.f32(-2.0, 2.0), rng.f32(8.0, 12.0)],
-            gyro_rad_s: [rng.f32(-1.0, 1.0), rng.f32(-1.0, 1.0), rng.f32(-1.0, 1.0)],
-            battery_v: rng.f32(9.0, 12.6),
-        })
+        HostMessage::Sensor(
+            SensorFrame {
+                time_us: rng.next() % 10_000_000_000,
+                baro_pressure_pa: rng.f32(50_000.0, 105_000.0),
+                baro_temperature_k: rng.f32(230.0, 320.0),
+                accel_m_s2: [rng.f32(-2.0, 2.0), rng.f32(-2.0, 2.0), rng.f32(8.0, 12.0)],
+                gyro_rad_s: [rng.f32(-1.0, 1.0), rng.f32(-1.0, 1.0), rng.f32(-1.0, 1.0)],
+                battery_v: rng.f32(9.0, 12.6),
+            }
+            // At the sensors' resolution, as every decoded frame is.
+            .quantized(),
+        )
     }
 }
 

@@ -14,7 +14,7 @@ use aloft_shared::protocol::{
 use proptest::prelude::*;
 
 fn any_f32() -> impl Strategy<Value = f32> {
-    // Every bit pattern, NaN and infinities included: the wire must carry them all.
+    // Every bit pattern, NaN and infinities included: the wire must take them all.
     any::<u32>().prop_map(f32::from_bits)
 }
 
@@ -161,6 +161,49 @@ proptest! {
         }
     }
 
+    /// Sensor readings travel as counts: within half a count where the sensor's range holds
+    /// them, at full scale beyond it, NaN as NaN; and a decoded frame encodes to the same bytes.
+    #[test]
+    fn sensor_readings_arrive_within_half_a_count(s in sensor()) {
+        use aloft_shared::protocol::counts;
+        let q = s.quantized();
+        prop_assert!(same_bits(&q.quantized(), &q));
+        // `slack`: what the f32 arithmetic of the conversion may add to half a count.
+        let check = |sent: f32, got: f32, lsb: f32, (lo, hi): (f32, f32), slack: f32| {
+            if sent.is_nan() {
+                got.is_nan()
+            } else if sent >= hi {
+                (got - hi).abs() <= lsb
+            } else if sent <= lo {
+                (got - lo).abs() <= lsb
+            } else {
+                (got - sent).abs() <= 0.5 * lsb + sent.abs() * 2.0 * f32::EPSILON + slack
+            }
+        };
+        let signed = |lsb: f32| (-32_767.0 * lsb, 32_767.0 * lsb);
+        for i in 0..3 {
+            let (a, qa) = (s.accel_m_s2[i], q.accel_m_s2[i]);
+            prop_assert!(check(a, qa, counts::ACCEL_M_S2, signed(counts::ACCEL_M_S2), 0.0), "accel {a} -> {qa}");
+            let (g, qg) = (s.gyro_rad_s[i], q.gyro_rad_s[i]);
+            prop_assert!(check(g, qg, counts::GYRO_RAD_S, signed(counts::GYRO_RAD_S), 0.0), "gyro {g} -> {qg}");
+        }
+        let (v, qv) = (s.battery_v, q.battery_v);
+        prop_assert!(check(v, qv, counts::BATTERY_V, (0.0, 65.534), 0.0), "battery {v} -> {qv}");
+        // Pressure: exact in f32 only below 2^24 counts (1,048 kPa, far above any atmosphere).
+        let (p, qp) = (s.baro_pressure_pa, q.baro_pressure_pa);
+        if p.is_nan() || p < 1.0e6 {
+            prop_assert!(check(p, qp, counts::PRESSURE_PA, (0.0, 1.0e6), 0.0), "pressure {p} -> {qp}");
+        }
+        // Temperature is counted from 0 degC: the offset costs f32 ulps of the kelvins.
+        let t0 = counts::TEMPERATURE_ZERO_K;
+        let (t, qt) = (s.baro_temperature_k, q.baro_temperature_k);
+        let slack = 4.0 * f32::EPSILON * (t.abs() + t0);
+        prop_assert!(check(t - t0, qt - t0, counts::TEMPERATURE_K, signed(counts::TEMPERATURE_K), slack),
+            "temperature {t} -> {qt}");
+    }
+
+    /// Every message decodes to what was sent (a sensor frame at its sensors' resolution),
+    /// bit for bit through the encoding, on every f32 bit pattern.
     #[test]
     fn every_host_message_round_trips(m in host_message()) {
         let mut buf = [0u8; MAX_FRAME_LEN];

@@ -10,7 +10,12 @@ use aloft_shared::protocol::{encode, FirmwareMessage, MAX_FRAME_LEN};
 use cortex_m_rt::entry;
 
 mod usart1 {
-    //! A polled driver for USART1 of the STM32F4 (reference manual RM0090, section 30.6).
+    //! A driver for USART1 of the STM32F4 (reference manual RM0090, section 30.6) that sleeps
+    //! between received bytes: the receive interrupt is enabled in the USART and the NVIC but
+    //! masked by PRIMASK, so it is never taken and only wakes the core from WFI (a pending
+    //! interrupt ends WFI whatever PRIMASK says, in ARMv7-M and in QEMU). Under QEMU a sleeping
+    //! vCPU stops polling the status register, which took the emulator's global lock on every
+    //! read and a host core with it.
 
     const RCC_APB2ENR: *mut u32 = 0x4002_3844 as *mut u32;
     const RCC_APB2ENR_USART1EN: u32 = 1 << 4;
@@ -24,9 +29,15 @@ mod usart1 {
     const CR1_UE: u32 = 1 << 13;
     const CR1_TE: u32 = 1 << 3;
     const CR1_RE: u32 = 1 << 2;
+    const CR1_RXNEIE: u32 = 1 << 5;
+    /// NVIC set-enable and clear-pending registers for interrupts 32 to 63; USART1 is 37.
+    const NVIC_ISER1: *mut u32 = 0xE000_E104 as *mut u32;
+    const NVIC_ICPR1: *mut u32 = 0xE000_E284 as *mut u32;
+    const USART1_IRQ: u32 = 1 << (37 - 32);
 
     fn read(reg: *mut u32) -> u32 {
-        // SAFETY: `reg` is one of the USART1/RCC registers above, always mapped on the STM32F405.
+        // SAFETY: `reg` is one of the USART1/RCC/NVIC registers above, always mapped on the
+        // STM32F405.
         unsafe { core::ptr::read_volatile(reg) }
     }
 
@@ -40,25 +51,23 @@ mod usart1 {
         write(RCC_APB2ENR, read(RCC_APB2ENR) | RCC_APB2ENR_USART1EN);
         // 84 MHz / (16 * 921600) = 5.697: mantissa 5, fraction 11/16.
         write(BRR, (5 << 4) | 11);
-        write(CR1, CR1_UE | CR1_TE | CR1_RE);
+        cortex_m::interrupt::disable();
+        write(CR1, CR1_UE | CR1_TE | CR1_RE | CR1_RXNEIE);
+        write(NVIC_ISER1, USART1_IRQ);
     }
 
-    /// Waits for and returns the next received byte. Between polls of the status register it
-    /// spins without touching a device: under QEMU every register access takes the emulator's
-    /// global lock, which the thread that delivers the bytes also needs. (Measured: no clear
-    /// gain over a tight poll; run-to-run spread of the QEMU link is larger than the effect.)
+    /// Waits for and returns the next received byte, asleep in between. The pending bit is
+    /// cleared before the status is read, so a byte that arrives after the read sets it again
+    /// and WFI returns at once: no byte is slept through.
     pub fn read_byte() -> u8 {
-        while read(SR) & SR_RXNE == 0 {
-            for _ in 0..POLL_SPIN {
-                cortex_m::asm::nop();
+        loop {
+            write(NVIC_ICPR1, USART1_IRQ);
+            if read(SR) & SR_RXNE != 0 {
+                return (read(DR) & 0xFF) as u8;
             }
+            cortex_m::asm::wfi();
         }
-        (read(DR) & 0xFF) as u8
     }
-
-    /// Idle passes between status polls (under a microsecond on the real chip, far less than
-    /// one byte time at 921,600 baud: 10.9 us).
-    const POLL_SPIN: u32 = 64;
 
     /// Sends bytes, waiting for the transmit register each time.
     pub fn write_all(bytes: &[u8]) {
