@@ -78,13 +78,16 @@ struct Trig {
 
 impl Trig {
     fn of([phi, theta, psi]: [f64; 3]) -> Self {
+        // One argument reduction for both of each pair.
+        let ((sf, cf), (st, ct), (sp, cp)) =
+            (libm::sincos(phi), libm::sincos(theta), libm::sincos(psi));
         Self {
-            sf: libm::sin(phi),
-            cf: libm::cos(phi),
-            st: libm::sin(theta),
-            ct: libm::cos(theta),
-            sp: libm::sin(psi),
-            cp: libm::cos(psi),
+            sf,
+            cf,
+            st,
+            ct,
+            sp,
+            cp,
         }
     }
 }
