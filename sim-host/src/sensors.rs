@@ -2,6 +2,8 @@
 //! converter's resolution, per sensor. Applied as a real sensor does: the true value is lagged,
 //! biased, noised, then quantized.
 
+use aloft_shared::protocol::counts;
+
 /// Bias, lag and resolution of each sensor (zero switches an effect off).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SensorErrors {
@@ -51,15 +53,17 @@ impl SensorErrors {
     /// 1.07 mrad/s per count, a 188 Hz low-pass filter: 1 ms lag) with turn-on biases of a few
     /// hundredths of m/s^2 and a few mrad/s,
     /// a 12-bit ADC over 0-25 V on the battery (6 mV) behind a 0.1 s RC filter, 50 mV off.
+    /// The IMU's counts are those the wire carries (`protocol::counts`), so the wire adds no
+    /// second rounding to them.
     pub const TYPICAL: Self = Self {
         baro_bias_pa: 30.0,
         baro_lsb_pa: 1.2,
         baro_lag_s: 0.02,
         accel_bias_m_s2: [0.04, -0.03, 0.06],
-        accel_lsb_m_s2: 0.0048,
+        accel_lsb_m_s2: counts::ACCEL_M_S2 as f64,
         imu_lag_s: 0.001,
         gyro_bias_rad_s: [0.002, -0.0015, 0.001],
-        gyro_lsb_rad_s: 0.001_07,
+        gyro_lsb_rad_s: counts::GYRO_RAD_S as f64,
         battery_bias_v: 0.05,
         battery_lsb_v: 0.0061,
         battery_lag_s: 0.1,
