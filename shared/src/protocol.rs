@@ -737,6 +737,47 @@ mod tests {
     ];
     const GOLDEN_REPLY: &[u8] = &[11, 2, 1, 172, 2, 1, 4, 147, 174, 37, 219, 0];
 
+    /// The link budget of `BENCHMARKS.md`: the widest frames of a flight under 9.5 hours (every
+    /// count at full scale, the `time_us` varint at 5 bytes, every status bit) make a lockstep
+    /// round trip that still fits 1 ms at 921,600 baud with the firmware's 50 us; a hovering
+    /// frame is far smaller.
+    #[test]
+    fn a_lockstep_round_trip_fits_a_1khz_loop_at_921600_baud() {
+        let late = 34_000_000_000; // 9.4 h: below 2^35 us, a 5-byte varint
+        let widest = HostMessage::Sensor(SensorFrame {
+            time_us: late,
+            baro_pressure_pa: f32::NAN,
+            baro_temperature_k: 400.0,
+            accel_m_s2: [-160.0, 160.0, -160.0],
+            gyro_rad_s: [-35.0, 35.0, -35.0],
+            battery_v: 25.2,
+        });
+        let answer = FirmwareMessage::Actuator(ActuatorFrame {
+            time_us: late,
+            motor: [0.93, 0.87, 0.91, 0.89],
+            mode: FlightMode::Failsafe,
+            altitude_msl_m: 4_321.5,
+            climb_rate_m_s: -1.25,
+            ceiling_msl_m: 5_678.9,
+            status: Status(0x3FF),
+        });
+        let (up, down) = (frame_of(&widest).len(), frame_of(&answer).len());
+        assert!(up <= 42 && down <= 44, "{up} and {down} bytes");
+        // 8N1: ten bit times a byte.
+        let round_trip_s = (up + down) as f64 * 10.0 / 921_600.0 + 50e-6;
+        assert!(round_trip_s < 1e-3, "{round_trip_s} s");
+        let hover = HostMessage::Sensor(SensorFrame {
+            time_us: 120_000_000,
+            baro_pressure_pa: 89_874.6,
+            baro_temperature_k: 281.65,
+            accel_m_s2: [0.12, -0.08, 9.83],
+            gyro_rad_s: [0.01, -0.02, 0.003],
+            battery_v: 11.4,
+        });
+        let n = frame_of(&hover).len();
+        assert!(n <= 28, "a hovering sensor frame is {n} bytes");
+    }
+
     #[test]
     fn corruption_is_detected() {
         let good = frame_of(&HostMessage::Sensor(sensor()));
