@@ -17,7 +17,13 @@ pub const MAX_RAW_LEN: usize = 1 + MAX_BODY_LEN + 4;
 /// Largest encoded frame on the wire, including the delimiter.
 pub const MAX_FRAME_LEN: usize = MAX_RAW_LEN + MAX_RAW_LEN / 254 + 2;
 
+/// The CRC engine. The same CRC either way: on the board the byte-wise table (1 KiB, flash
+/// counts), on the host slice-by-16 (16 KiB; the in-process loop checks four frames a step).
+#[cfg(target_os = "none")]
 const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+#[cfg(not(target_os = "none"))]
+const CRC: crc::Crc<u32, crc::Table<16>> =
+    crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_ISO_HDLC);
 
 /// Why bytes were not a message.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
