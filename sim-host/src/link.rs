@@ -9,7 +9,9 @@ use std::time::Duration;
 
 use aloft_firmware::link::Link as FirmwareLink;
 use aloft_firmware::FlightController;
-use aloft_shared::protocol::{encode, FirmwareMessage, HostMessage, StreamDecoder, MAX_FRAME_LEN};
+use aloft_shared::protocol::{
+    encode, FirmwareMessage, HostMessage, StreamDecoder, WireError, MAX_FRAME_LEN, PROTOCOL_VERSION,
+};
 
 use crate::error::{Error, Result};
 
@@ -176,7 +178,7 @@ pub struct Qemu {
 }
 
 /// Why a byte stream failed.
-#[derive(Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum StreamError {
     /// Writing failed (the other end is gone).
     Write,
@@ -184,13 +186,24 @@ enum StreamError {
     Timeout,
     /// The other end closed its output.
     Closed,
+    /// A frame of another protocol version came (a valid CRC: not noise, another firmware).
+    Version(u8),
+}
+
+impl StreamError {
+    /// What to tell the user of a firmware that speaks protocol version `v`.
+    fn version_message(v: u8) -> String {
+        format!(
+            "runs a firmware of another wire protocol: it speaks version {v}, this sim-host version {PROTOCOL_VERSION}; rebuild it (`{BUILD_FIRMWARE}`) and flash it or pass it again"
+        )
+    }
 }
 
 /// Frames over a byte stream: a writer, and a reader thread that splits what comes back into
 /// frames. Shared by the QEMU and serial links.
 struct ByteStream {
     writer: Box<dyn Write + Send>,
-    frames: Receiver<std::result::Result<FirmwareMessage, ()>>,
+    frames: Receiver<std::result::Result<FirmwareMessage, WireError>>,
     bytes_rx: Receiver<u64>,
     stats: LinkStats,
     timeout: Duration,
@@ -231,7 +244,7 @@ impl ByteStream {
                 let _ = bytes_tx.send(n as u64);
                 for &b in &buf[..n] {
                     if let Some(r) = decoder.push::<FirmwareMessage>(b) {
-                        if tx.send(r.map_err(|_| ())).is_err() {
+                        if tx.send(r).is_err() {
                             return;
                         }
                     }
@@ -262,7 +275,12 @@ impl ByteStream {
                     self.stats.bytes_received += self.bytes_rx.try_iter().sum::<u64>();
                     return Ok(m);
                 }
-                Ok(Err(())) => self.stats.frames_rejected += 1,
+                Ok(Err(e)) => {
+                    self.stats.frames_rejected += 1;
+                    if let WireError::Version(v) = e {
+                        return Err(StreamError::Version(v));
+                    }
+                }
                 Err(RecvTimeoutError::Timeout) => return Err(StreamError::Timeout),
                 Err(RecvTimeoutError::Disconnected) => return Err(StreamError::Closed),
             }
@@ -362,6 +380,7 @@ impl Qemu {
             Ok(other) => Err(Error::Link(format!(
                 "expected the board's Ready frame, got {other:?}"
             ))),
+            Err(StreamError::Version(v)) => Err(link.died(&StreamError::version_message(v))),
             Err(_) => Err(link.died("did not boot (no Ready frame within 20 s)")),
         }
     }
@@ -389,6 +408,7 @@ impl Link for Qemu {
         self.stream.exchange(message).map_err(|e| match e {
             StreamError::Write => self.died("stopped reading"),
             StreamError::Timeout => self.died("did not answer within 5 s"),
+            StreamError::Version(v) => self.died(&StreamError::version_message(v)),
             StreamError::Closed => self.died("closed its output"),
         })
     }
@@ -495,13 +515,17 @@ impl Serial {
     }
 
     fn fail(&self, e: StreamError) -> Error {
+        if let StreamError::Version(v) = e {
+            let why = StreamError::version_message(v);
+            return Error::Link(format!("serial port {}: the board {why}", self.path));
+        }
         Error::Link(format!(
             "serial port {}: {}",
             self.path,
             match e {
                 StreamError::Write => "write failed (unplugged?)",
                 StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 200 ms apart, or 5 s for a command)",
-                StreamError::Closed => "the port closed",
+                StreamError::Closed | StreamError::Version(_) => "the port closed",
             }
         ))
     }
@@ -577,6 +601,42 @@ mod tests {
             attempts: 5,
         });
         stream
+    }
+
+    /// A board flashed with protocol version 1 answers everything with a version-1 frame:
+    /// the link says so, instead of only "no answer".
+    #[test]
+    fn a_board_of_another_protocol_version_is_named_as_such() {
+        use std::os::unix::net::UnixStream;
+        // Reply { seq: 300, outcome: Rejected(CannotLift) } in protocol version 1.
+        const V1_REPLY: &[u8] = &[11, 1, 1, 172, 2, 1, 4, 61, 220, 177, 93, 0];
+        let (host, mut board) = UnixStream::pair().unwrap();
+        let mut board_tx = board.try_clone().unwrap();
+        std::thread::spawn(move || {
+            let mut byte = [0u8; 1];
+            while board.read_exact(&mut byte).is_ok() {
+                if byte[0] == 0 && board_tx.write_all(V1_REPLY).is_err() {
+                    return;
+                }
+            }
+        });
+        let mut stream = ByteStream::new(
+            Box::new(host.try_clone().unwrap()),
+            Box::new(host),
+            Duration::from_secs(30),
+        );
+        // At the first such frame, not after the timeout (which would be `Timeout`): a valid
+        // frame of another version is no accident.
+        assert_eq!(
+            stream.exchange(&sensor(1_000)),
+            Err(StreamError::Version(1))
+        );
+        assert_eq!(stream.stats.frames_rejected, 1);
+        let hint = StreamError::version_message(1);
+        assert!(
+            hint.contains("speaks version 1") && hint.contains("sim-host version 2"),
+            "{hint}"
+        );
     }
 
     fn sensor(time_us: u64) -> HostMessage {
