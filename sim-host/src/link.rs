@@ -515,19 +515,13 @@ impl Serial {
     }
 
     fn fail(&self, e: StreamError) -> Error {
-        if let StreamError::Version(v) = e {
-            let why = StreamError::version_message(v);
-            return Error::Link(format!("serial port {}: the board {why}", self.path));
-        }
-        Error::Link(format!(
-            "serial port {}: {}",
-            self.path,
-            match e {
-                StreamError::Write => "write failed (unplugged?)",
-                StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 200 ms apart, or 5 s for a command)",
-                StreamError::Closed | StreamError::Version(_) => "the port closed",
-            }
-        ))
+        let why = match e {
+            StreamError::Write => "write failed (unplugged?)".to_string(),
+            StreamError::Timeout => "the board did not answer (5 sends of a sensor frame 200 ms apart, or 5 s for a command)".to_string(),
+            StreamError::Closed => "the port closed".to_string(),
+            StreamError::Version(v) => format!("the board {}", StreamError::version_message(v)),
+        };
+        Error::Link(format!("serial port {}: {why}", self.path))
     }
 }
 
