@@ -106,10 +106,18 @@ pub enum BaroUpdate {
 
 /// Altitude, climb rate and accelerometer bias: a three-state Kalman filter driven by the
 /// vertical acceleration and corrected by the barometric altitude.
+///
+/// The altitude state is kept relative to a whole-metre origin near the machine, never as an
+/// absolute height: an `f32` altitude above 8,192 m has a resolution of 1 mm, so at 1 kHz a
+/// climb rate below 0.49 m/s moved it by less than half a step and was lost; the filter then
+/// held a climb rate of up to half a metre per second while still (it never landed from a field
+/// at 8,200 m). Relative to an origin within 16 m, the resolution is 2 um.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AltitudeEstimator {
-    /// `[altitude m, climb rate m/s, accelerometer bias m/s^2]`.
+    /// `[altitude above the origin m, climb rate m/s, accelerometer bias m/s^2]`.
     pub x: [f32; 3],
+    /// Whole metres above mean sea level that `x[0]` is measured from.
+    origin_m: f32,
     p: [[f32; 3]; 3],
     tuning: AltitudeFilterTuning,
     initialised: bool,
@@ -121,6 +129,7 @@ impl AltitudeEstimator {
     pub fn new(tuning: AltitudeFilterTuning) -> Self {
         Self {
             x: [0.0; 3],
+            origin_m: 0.0,
             p: [[0.0; 3]; 3],
             tuning,
             initialised: false,
@@ -134,7 +143,8 @@ impl AltitudeEstimator {
     }
 
     fn init(&mut self, altitude_m: f32) {
-        self.x = [altitude_m, 0.0, self.x[2]];
+        self.origin_m = libm::roundf(altitude_m);
+        self.x = [altitude_m - self.origin_m, 0.0, self.x[2]];
         let b = self.tuning.baro_noise_m;
         self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
         self.initialised = true;
@@ -172,6 +182,17 @@ impl AltitudeEstimator {
         p[1][1] += q * dt * dt;
         p[2][2] += self.tuning.bias_walk * self.tuning.bias_walk * dt;
         self.p = p;
+        self.recentre();
+    }
+
+    /// Moves whole metres from the relative altitude into the origin (both exact), keeping the
+    /// relative altitude within 16 m.
+    fn recentre(&mut self) {
+        if self.x[0].abs() > 16.0 && self.x[0].is_finite() {
+            let whole = libm::roundf(self.x[0]);
+            self.origin_m += whole;
+            self.x[0] -= whole;
+        }
     }
 
     /// Correction with a barometric altitude, m.
@@ -182,7 +203,7 @@ impl AltitudeEstimator {
             return BaroUpdate::Accepted;
         }
         let r = self.tuning.baro_noise_m * self.tuning.baro_noise_m;
-        let y = altitude_m - self.x[0];
+        let y = (altitude_m - self.origin_m) - self.x[0];
         let s = self.p[0][0] + r;
         let gate = self.tuning.gate_sigma;
         if y * y > gate * gate * s {
@@ -219,6 +240,7 @@ impl AltitudeEstimator {
     pub fn shift(&mut self, dh_m: f32) {
         if dh_m.is_finite() {
             self.x[0] += dh_m;
+            self.recentre();
         }
     }
 
@@ -227,7 +249,8 @@ impl AltitudeEstimator {
     /// bias took up the motion the frozen reading hid).
     pub fn set_state(&mut self, altitude_m: f32, climb_rate_m_s: f32, bias_m_s2: f32) {
         if altitude_m.is_finite() && climb_rate_m_s.is_finite() && bias_m_s2.is_finite() {
-            self.x = [altitude_m, climb_rate_m_s, bias_m_s2];
+            self.x = [altitude_m - self.origin_m, climb_rate_m_s, bias_m_s2];
+            self.recentre();
         }
     }
 
@@ -236,9 +259,9 @@ impl AltitudeEstimator {
         self.x[2]
     }
 
-    /// Altitude, m.
+    /// Altitude above mean sea level, m.
     pub fn altitude_m(&self) -> f32 {
-        self.x[0]
+        self.origin_m + self.x[0]
     }
 
     /// Climb rate, m/s.
@@ -295,6 +318,35 @@ mod tests {
             est.climb_rate_m_s()
         );
         assert!((est.x[2] - bias).abs() < 0.05, "bias {}", est.x[2]);
+    }
+
+    /// At 8,200 m an absolute `f32` altitude could not move by less than 0.49 mm a step, so at
+    /// 1 kHz a slow drift of the climb-rate estimate went unseen by the barometer correction and
+    /// the filter read -0.4 m/s while still (the machine never landed). Still at any height, it
+    /// must read still.
+    #[test]
+    fn a_still_machine_reads_still_at_any_height() {
+        for h in [0.0f32, 2_000.0, 8_200.0, 15_000.0, 19_990.0] {
+            let mut est = AltitudeEstimator::new(AltitudeFilterTuning::default());
+            let mut noise = Noise(777);
+            let mut worst = 0.0f32;
+            for k in 0..60_000 {
+                est.predict(0.02 + 0.05 * noise.next(), 0.001);
+                est.update_baro(h + 0.3 * noise.next());
+                if k > 20_000 {
+                    worst = worst.max(est.climb_rate_m_s().abs());
+                }
+            }
+            assert!(
+                worst < 0.1,
+                "{h} m: climb rate up to {worst} m/s while still"
+            );
+            assert!(
+                (est.altitude_m() - h).abs() < 0.5,
+                "{h} m: {}",
+                est.altitude_m()
+            );
+        }
     }
 
     #[test]

@@ -25,6 +25,7 @@ use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
 use crate::hover::{HoverThrustEstimator, HoverTuning};
+use crate::land::{LandDetector, LandInput};
 use crate::math::clamp;
 use crate::mixer::{command_for_thrust, Mixer};
 use crate::params::Params;
@@ -37,14 +38,16 @@ pub const MAX_STEP_S: f32 = 0.02;
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
 const TOUCHDOWN_RATE_M_S: f32 = 0.4;
-/// Time with no vertical motion at the end of a landing before disarming, s.
-const LANDED_DWELL_S: f32 = 0.3;
-/// Once still and low, the landing is probed: the thrust ramps to idle over this time. On the
-/// ground nothing moves and it disarms; held still in the air (an updraft) it starts to fall.
-const LAND_PROBE_RAMP_S: f32 = 0.5;
-/// A fall faster than this during the probe means it was not the ground: the probe ends and the
-/// descent goes on, m/s.
-const LAND_PROBE_FALL_M_S: f32 = 0.3;
+/// Highest battery voltage the controller arms on, as a share of `battery_nominal_v` (a full
+/// LiPo cell is 4.2 V against 3.7 V nominal, 1.135): above it the pack is not the airframe's
+/// (more cells) or the reading is wrong, and the thrust would be beyond the model.
+pub const BATTERY_MAX_SHARE: f32 = 1.2;
+/// Lowest battery share the thrust model uses (below it the battery failsafe has long acted).
+const BATTERY_MIN_SHARE: f32 = 0.2;
+/// Consecutive sensor frames older than the last accepted one after which the controller takes
+/// the host's clock as restarted: it follows the new clock and, in flight, enters the link-loss
+/// failsafe (it lost track of how long it flew open loop).
+pub const TIME_RESYNC_FRAMES: u32 = 5;
 /// Margin kept below the service ceiling by the ceiling guard, m.
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
@@ -63,12 +66,6 @@ const BATTERY_FILTER_S: f32 = 0.5;
 /// Share of the hover thrust of a descent without barometer: in descent the rotors' inflow
 /// adds thrust, so the machine settles at a few decimetres per second.
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
-/// Time the thrust takes to ramp to idle once a blind descent finds the ground, s.
-const BLIND_RAMP_S: f32 = 1.0;
-/// Upward jolt of the vertical acceleration that marks a touchdown, m/s^2.
-const BLIND_JOLT_M_S2: f32 = 3.0;
-/// Downward acceleration during the ramp that means it was not the ground, m/s^2.
-const BLIND_FALL_M_S2: f32 = 1.5;
 /// Interval of the in-flight ceiling refinement, s.
 const REFINE_EVERY_S: f32 = 0.1;
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
@@ -112,35 +109,15 @@ struct BaroHealth {
     /// Bits of the last pressure reading and how long it has not changed, s.
     last_bits: u32,
     same_s: f32,
-    /// Inertial-only altitude and climb rate since the reading last changed, m and m/s.
-    inertial_m: f32,
+    /// Inertial-only height above `frozen_at_m` and climb rate since the reading last changed,
+    /// m and m/s (relative, so that its small steps are not lost at high altitude).
+    departure_m: f32,
     inertial_rate_m_s: f32,
     /// Altitude estimate and accelerometer bias when the reading last changed, m and m/s^2.
     frozen_at_m: f32,
     bias_at_change_m_s2: f32,
     /// Latched failure.
     failed: bool,
-}
-
-/// State of a descent without barometer (see [`FlightController::detect_blind_landing`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct BlindDescent {
-    descending_s: f32,
-    still_s: f32,
-    touched: bool,
-    /// Share of the descent thrust still applied (1 until the ground is found, then to 0).
-    ramp: f32,
-}
-
-impl Default for BlindDescent {
-    fn default() -> Self {
-        Self {
-            descending_s: 0.0,
-            still_s: 0.0,
-            touched: false,
-            ramp: 1.0,
-        }
-    }
 }
 
 /// The whole flight controller.
@@ -161,8 +138,10 @@ pub struct FlightController {
     /// the day the ceiling estimator inferred.
     baro_table: AtmosphereTable,
     baro: BaroHealth,
-    blind: BlindDescent,
+    land: LandDetector,
     last_time_us: Option<u64>,
+    /// Consecutive frames refused for a `time_us` older than `last_time_us`.
+    stale_frames: u32,
     home_msl_m: f32,
     requested_agl_m: f32,
     setpoint_msl_m: f32,
@@ -171,15 +150,11 @@ pub struct FlightController {
     battery_v: Option<f32>,
     battery_low_s: f32,
     refine_s: f32,
-    landed_s: f32,
-    /// The landing probe's thrust share (1: no probe).
-    land_ramp: f32,
     status: Status,
     motor: [f32; 4],
     /// The motors' speed as a share of full speed by the thrust model (the command lagged by
     /// the motor time constant), for the hover-thrust estimator.
     motor_model: [f32; 4],
-    collective_n: f32,
     /// Vertical acceleration (specific force up, gravity removed), m/s^2.
     accel_up_m_s2: f32,
     /// Counters.
@@ -211,8 +186,9 @@ impl FlightController {
                 isa_dev_k: 0.0,
             }),
             baro: BaroHealth::default(),
-            blind: BlindDescent::default(),
+            land: LandDetector::default(),
             last_time_us: None,
+            stale_frames: 0,
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
             setpoint_msl_m: 0.0,
@@ -221,12 +197,9 @@ impl FlightController {
             battery_v: None,
             battery_low_s: 0.0,
             refine_s: 0.0,
-            landed_s: 0.0,
-            land_ramp: 1.0,
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
             motor_model: [0.0; 4],
-            collective_n: 0.0,
             accel_up_m_s2: 0.0,
             counters: Counters::default(),
         }
@@ -302,7 +275,11 @@ impl FlightController {
     /// Battery voltage over its nominal, limited to what the model can use.
     fn battery_factor(&self) -> f32 {
         match self.battery_v {
-            Some(v) => clamp(v / self.params.battery_nominal_v, 0.2, 1.5),
+            Some(v) => clamp(
+                v / self.params.battery_nominal_v,
+                BATTERY_MIN_SHARE,
+                BATTERY_MAX_SHARE,
+            ),
             None => 1.0,
         }
     }
@@ -343,11 +320,24 @@ impl FlightController {
         if self.last_time_us == Some(s.time_us) {
             return self.actuator_frame(s.time_us);
         }
-        self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
         let gap_s = match self.last_time_us {
             Some(t) if s.time_us > t => (s.time_us - t) as f32 * 1e-6,
-            _ => 0.0,
+            Some(_) => {
+                // Older than the last frame: refused, and nothing changes, unless the clock
+                // keeps going back, which is a restarted host clock.
+                self.stale_frames = self.stale_frames.saturating_add(1);
+                if self.stale_frames < TIME_RESYNC_FRAMES {
+                    let mut answer = self.actuator_frame(s.time_us);
+                    answer.status.set(Status::TIME_REJECTED, true);
+                    return answer;
+                }
+                // Resynchronise on the new clock: a gap of unknown length.
+                f32::INFINITY
+            }
+            None => 0.0,
         };
+        self.stale_frames = 0;
+        self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
         self.last_time_us = Some(s.time_us);
         if gap_s > self.params.link_timeout_s {
@@ -434,13 +424,13 @@ impl FlightController {
             b.same_s = 0.0;
             b.frozen_at_m = h;
             b.bias_at_change_m_s2 = bias;
-            b.inertial_m = h;
+            b.departure_m = 0.0;
             b.inertial_rate_m_s = v;
             return;
         }
         b.same_s += dt;
         let a = accel_up - b.bias_at_change_m_s2;
-        b.inertial_m += b.inertial_rate_m_s * dt + 0.5 * a * dt * dt;
+        b.departure_m += b.inertial_rate_m_s * dt + 0.5 * a * dt * dt;
         b.inertial_rate_m_s += a * dt;
     }
 
@@ -473,13 +463,13 @@ impl FlightController {
             return;
         }
         let frozen = self.baro.same_s > BARO_FROZEN_S
-            && (self.baro.inertial_m - self.baro.frozen_at_m).abs() > BARO_FROZEN_DEPARTURE_M;
+            && self.baro.departure_m.abs() > BARO_FROZEN_DEPARTURE_M;
         if !self.baro.failed && (self.baro.unusable_s > BARO_FAULT_S || frozen) {
             self.baro.failed = true;
             if frozen {
                 // The filter followed the frozen reading; the inertial solution did not.
                 self.altitude.set_state(
-                    self.baro.inertial_m,
+                    self.baro.frozen_at_m + self.baro.departure_m,
                     self.baro.inertial_rate_m_s,
                     self.baro.bias_at_change_m_s2,
                 );
@@ -518,8 +508,7 @@ impl FlightController {
                 self.params.failsafe_hold_s
             };
             self.setpoint_msl_m = self.altitude.altitude_m();
-            self.landed_s = 0.0;
-            self.land_ramp = 1.0;
+            self.land.reset();
             self.mode = FlightMode::Failsafe;
         }
         if cause == FailsafeCause::Battery {
@@ -596,17 +585,21 @@ impl FlightController {
             },
             dt,
         );
-        if self.land_ramp < 1.0 {
-            out.thrust_n = (out.thrust_n * self.land_ramp).max(4.0 * rotor_min);
-        }
+        let landing = !matches!(target, VerticalTarget::Altitude(_));
+        let share = if landing {
+            self.land.thrust_share()
+        } else {
+            1.0
+        };
         if blind {
             // No barometer: the inertial climb rate drifts by its bias error, so the descent is
             // flown on thrust, a share of the measured hover thrust; the rotors' inflow in
-            // descent makes it settle at a gentle rate. Ramped to idle once landed.
-            let share = BLIND_DESCENT_SHARE * self.blind.ramp;
-            out.thrust_n = clamp(mass * G0 * share / tilt, 4.0 * rotor_min, 4.0 * rotor_max);
+            // descent makes it settle at a gentle rate. The land detector's probe ramps it.
+            out.thrust_n = mass * G0 * BLIND_DESCENT_SHARE / tilt;
         }
-        self.collective_n = out.thrust_n * inflow;
+        if share < 1.0 || blind {
+            out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
+        }
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
         let airborne_now = !self.status.has(Status::ON_GROUND)
             && self.altitude.altitude_m() - self.home_msl_m > 0.3;
@@ -637,47 +630,19 @@ impl FlightController {
             {
                 self.mode = FlightMode::Hold;
             }
-            FlightMode::Failsafe if blind => self.detect_blind_landing(dt),
-            FlightMode::Land | FlightMode::Failsafe
-                if !matches!(target, VerticalTarget::Altitude(_)) =>
-            {
-                self.detect_landing(dt);
+            FlightMode::Land | FlightMode::Failsafe if landing => {
+                let input = LandInput {
+                    climb_rate_m_s: self.altitude.climb_rate_m_s(),
+                    agl_m: self.altitude.altitude_m() - self.home_msl_m,
+                    accel_up_m_s2: self.accel_up_m_s2,
+                    blind,
+                    dt_s: dt,
+                };
+                if self.land.update(&input) {
+                    self.disarm_landed();
+                }
             }
             _ => {}
-        }
-    }
-
-    /// The blind descent's land detector. Descending steadily on thrust, the vertical
-    /// acceleration reads zero; the touchdown is a jolt upward (the legs stopping it), and on the
-    /// ground it reads zero again while the ground carries what the rotors do not. So a jolt (or
-    /// a long stillness of the inertial climb rate) starts a ramp of the thrust to idle; a fall
-    /// during the ramp (it was not the ground) restores the descent thrust.
-    fn detect_blind_landing(&mut self, dt: f32) {
-        let a = self.accel_up_m_s2;
-        let b = &mut self.blind;
-        b.descending_s += dt;
-        if b.descending_s > 1.0 && a > BLIND_JOLT_M_S2 {
-            b.touched = true;
-        }
-        if self.altitude.climb_rate_m_s().abs() < 0.1 && b.descending_s > 2.0 {
-            b.still_s += dt;
-            if b.still_s > 1.0 {
-                b.touched = true;
-            }
-        } else {
-            b.still_s = 0.0;
-        }
-        if b.touched {
-            if a < -BLIND_FALL_M_S2 {
-                b.touched = false;
-                b.still_s = 0.0;
-                b.ramp = 1.0;
-            } else {
-                b.ramp = (b.ramp - dt / BLIND_RAMP_S).max(0.0);
-            }
-        }
-        if b.ramp <= 0.0 {
-            self.disarm_landed();
         }
     }
 
@@ -686,35 +651,6 @@ impl FlightController {
         self.mode = FlightMode::Disarmed;
         self.motor = [0.0; 4];
         self.status.set(Status::ON_GROUND, true);
-    }
-
-    /// Disarms once the machine has stopped on the ground. Still and low for a moment, it probes:
-    /// the thrust ramps to idle; a fall means it was held in the air (an updraft, a wrong height)
-    /// and the descent resumes; nothing moving at idle means the ground carries it.
-    fn detect_landing(&mut self, dt: f32) {
-        let climb = self.altitude.climb_rate_m_s();
-        if self.land_ramp < 1.0 {
-            if climb < -LAND_PROBE_FALL_M_S {
-                self.land_ramp = 1.0;
-                self.landed_s = 0.0;
-            } else {
-                self.land_ramp = (self.land_ramp - dt / LAND_PROBE_RAMP_S).max(0.0);
-                if self.land_ramp <= 0.0 {
-                    self.land_ramp = 1.0;
-                    self.disarm_landed();
-                }
-            }
-            return;
-        }
-        let agl = self.altitude.altitude_m() - self.home_msl_m;
-        if climb.abs() < 0.15 && agl < 1.5 {
-            self.landed_s += dt;
-        } else {
-            self.landed_s = 0.0;
-        }
-        if self.landed_s >= LANDED_DWELL_S {
-            self.land_ramp = 1.0 - dt / LAND_PROBE_RAMP_S;
-        }
     }
 
     fn actuator_frame(&self, time_us: u64) -> ActuatorFrame {
@@ -805,11 +741,14 @@ impl FlightController {
         }
         // The estimate comes first: a refused arming still tells how high it could go.
         let estimate = self.refresh_ceiling();
-        if self
-            .battery_v
-            .is_some_and(|v| v < self.params.battery_critical_v)
-        {
+        let Some(battery_v) = self.battery_v else {
+            return Err(RejectReason::SensorsNotReady);
+        };
+        if battery_v < self.params.battery_critical_v {
             return Err(RejectReason::BatteryLow);
+        }
+        if battery_v > BATTERY_MAX_SHARE * self.params.battery_nominal_v {
+            return Err(RejectReason::BatteryHigh);
         }
         match estimate {
             CeilingEstimate::CannotLift { .. } => Err(RejectReason::CannotLift),
@@ -831,7 +770,7 @@ impl FlightController {
                 self.hover.reset(self.params.total_mass_kg());
                 self.failsafe = None;
                 self.baro = BaroHealth::default();
-                self.blind = BlindDescent::default();
+                self.land.reset();
                 self.battery_low_s = 0.0;
                 self.set_failsafe_status();
                 Ok(())
@@ -842,6 +781,13 @@ impl FlightController {
     fn command(&mut self, command: &Command) -> Result<(), RejectReason> {
         use FlightMode as M;
         match (*command, self.mode) {
+            (Command::SetParam { param, .. }, mode)
+                if mode != M::Disarmed && !Params::settable_in_flight(param) =>
+            {
+                // The vehicle model and the altimeter datum are set before arming: in the air
+                // they would change the thrust or the altitude the loop sees in one step.
+                Err(RejectReason::NotOnGround)
+            }
             (Command::SetParam { param, value }, _) => {
                 self.params.set(param, value)?;
                 match param {
@@ -872,8 +818,7 @@ impl FlightController {
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
                 self.mode = M::Takeoff;
                 self.status.set(Status::ON_GROUND, false);
-                self.landed_s = 0.0;
-                self.land_ramp = 1.0;
+                self.land.reset();
                 self.refine_s = 0.0;
                 Ok(())
             }
@@ -891,8 +836,7 @@ impl FlightController {
             (Command::SetAltitude { .. }, _) => Err(RejectReason::NotFlying),
             (Command::Land, M::Takeoff | M::Hold) => {
                 self.mode = M::Land;
-                self.landed_s = 0.0;
-                self.land_ramp = 1.0;
+                self.land.reset();
                 Ok(())
             }
             (Command::Land, M::Land) => Ok(()),
@@ -923,7 +867,7 @@ mod tests {
             baro_temperature_k: 288.15,
             accel_m_s2: [0.0, 0.0, G0],
             gyro_rad_s: [0.0; 3],
-            battery_v: 11.1,
+            battery_v: 5.0,
         })
     }
 

@@ -11,6 +11,7 @@ pub mod ceiling;
 pub mod estimator;
 pub mod flight;
 pub mod hover;
+pub mod land;
 pub mod link;
 pub mod math;
 pub mod mixer;

@@ -78,38 +78,25 @@ impl Params {
         self.mass_kg + self.payload_kg
     }
 
-    /// The allowed range of a parameter.
+    /// The allowed range of a parameter (from its declaration in [`PARAMS`]).
     pub fn range(id: ParamId) -> (f32, f32) {
-        match id {
-            ParamId::MassKg => (0.05, 200.0),
-            ParamId::PayloadKg => (0.0, 100.0),
-            ParamId::ThrustGain => (1e-3, 1e5),
-            ParamId::ArmLengthM => (0.02, 5.0),
-            ParamId::InertiaXx | ParamId::InertiaYy | ParamId::InertiaZz => (1e-6, 100.0),
-            ParamId::YawArmM => (1e-5, 1.0),
-            ParamId::MotorTimeConstantS => (1e-3, 2.0),
-            ParamId::ServiceMargin => (1.01, 3.0),
-            ParamId::QnhPa => (85_000.0, 110_000.0),
-            ParamId::MaxClimbRate => (0.2, 20.0),
-            ParamId::MaxDescentRate => (0.2, 10.0),
-            ParamId::BatteryNominalV => (1.0, 100.0),
-            ParamId::BatteryCriticalV => (0.0, 100.0),
-            ParamId::LinkTimeoutS => (0.01, 10.0),
-            ParamId::FailsafeHoldS => (0.0, 60.0),
-            ParamId::AltitudeP => (0.05, 10.0),
-            ParamId::ClimbP => (0.1, 30.0),
-            ParamId::ClimbI => (0.0, 30.0),
-            ParamId::DiskAreaM2 => (0.0, 10.0),
-        }
+        let spec = id.spec();
+        (spec.min, spec.max)
     }
 
-    /// Sets a parameter if the value is in range.
-    pub fn set(&mut self, id: ParamId, value: f32) -> Result<(), RejectReason> {
-        let (lo, hi) = Self::range(id);
-        if !(lo..=hi).contains(&value) {
-            return Err(RejectReason::OutOfRange);
-        }
-        let slot = match id {
+    /// Whether a parameter may change in flight (from its declaration in [`PARAMS`]).
+    pub fn settable_in_flight(id: ParamId) -> bool {
+        id.spec().in_flight
+    }
+
+    /// A parameter's value.
+    pub fn get(&self, id: ParamId) -> f32 {
+        let mut copy = *self;
+        *copy.slot(id)
+    }
+
+    fn slot(&mut self, id: ParamId) -> &mut f32 {
+        match id {
             ParamId::MassKg => &mut self.mass_kg,
             ParamId::PayloadKg => &mut self.payload_kg,
             ParamId::ThrustGain => &mut self.thrust_gain,
@@ -131,7 +118,16 @@ impl Params {
             ParamId::ClimbP => &mut self.climb_p,
             ParamId::ClimbI => &mut self.climb_i,
             ParamId::DiskAreaM2 => &mut self.disk_area_m2,
-        };
+        }
+    }
+
+    /// Sets a parameter if the value is in range.
+    pub fn set(&mut self, id: ParamId, value: f32) -> Result<(), RejectReason> {
+        let (lo, hi) = Self::range(id);
+        if !(lo..=hi).contains(&value) {
+            return Err(RejectReason::OutOfRange);
+        }
+        let slot = self.slot(id);
         *slot = value;
         Ok(())
     }
@@ -165,6 +161,7 @@ impl Default for Params {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     #[test]
@@ -182,6 +179,64 @@ mod tests {
         assert_eq!(p.payload_kg, before);
         assert_eq!(p.set(ParamId::PayloadKg, 0.5), Ok(()));
         assert_eq!(p.payload_kg, 0.5);
+    }
+
+    #[test]
+    fn the_declaration_table_is_in_wire_order_and_every_default_is_in_range() {
+        for (i, (spec, id)) in aloft_shared::protocol::PARAMS
+            .iter()
+            .zip(ParamId::ALL)
+            .enumerate()
+        {
+            assert_eq!(spec.id, id, "row {i}");
+            assert_eq!(id as usize, i);
+            assert_eq!(ParamId::from_name(spec.name), Some(id));
+            assert!(spec.min < spec.max, "{}", spec.name);
+        }
+        for a in [
+            aloft_shared::airframe::PAPER_LAB,
+            aloft_shared::airframe::F450_3S,
+        ] {
+            let defaults = Params::for_airframe(&a);
+            let mut p = defaults;
+            for id in ParamId::ALL {
+                let v = defaults.get(id);
+                assert_eq!(p.set(id, v), Ok(()), "{} = {v}", id.name());
+            }
+        }
+    }
+
+    /// The parameter table of `docs/wire-format.md`, as the declarations give it.
+    fn table_rows() -> std::string::String {
+        use std::fmt::Write;
+        let mut out = std::string::String::new();
+        for (i, p) in aloft_shared::protocol::PARAMS.iter().enumerate() {
+            let flight = if p.in_flight { "yes" } else { "no" };
+            let _ = writeln!(
+                out,
+                "| {i} | `{}` | {} | {} | {} | {flight} | {} |",
+                p.name, p.unit, p.min, p.max, p.doc
+            );
+        }
+        out
+    }
+
+    #[test]
+    fn the_wire_format_document_lists_the_declared_parameters() {
+        let doc = include_str!("../../docs/wire-format.md");
+        let begin = "| --- | --- | --- | --- | --- | --- | --- |\n";
+        let start = doc
+            .find("<!-- params:begin -->")
+            .expect("params:begin marker");
+        let end = doc.find("<!-- params:end -->").expect("params:end marker");
+        let section = &doc[start..end];
+        let rows = section.split_once(begin).map_or("", |(_, r)| r);
+        assert_eq!(
+            rows,
+            table_rows(),
+            "docs/wire-format.md's parameter table differs from PARAMS; it should read:\n{}",
+            table_rows()
+        );
     }
 
     #[test]

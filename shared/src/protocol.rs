@@ -9,7 +9,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// Protocol version carried in every frame; a frame of another version is refused.
-pub const PROTOCOL_VERSION: u8 = 2;
+pub const PROTOCOL_VERSION: u8 = 3;
 /// Largest postcard body of any message, bytes.
 pub const MAX_BODY_LEN: usize = 64;
 /// Largest unencoded frame: version, body, CRC.
@@ -268,31 +268,17 @@ impl ParamId {
         ParamId::DiskAreaM2,
     ];
 
+    /// The parameter's row of [`PARAMS`].
+    pub fn spec(self) -> &'static ParamSpec {
+        match PARAMS.get(self as usize) {
+            Some(spec) => spec,
+            None => &PARAMS[0],
+        }
+    }
+
     /// The parameter's name in `snake_case` (as scenario files and `--param` spell it).
     pub fn name(self) -> &'static str {
-        match self {
-            ParamId::MassKg => "mass_kg",
-            ParamId::PayloadKg => "payload_kg",
-            ParamId::ThrustGain => "thrust_gain",
-            ParamId::ArmLengthM => "arm_length_m",
-            ParamId::InertiaXx => "inertia_xx",
-            ParamId::InertiaYy => "inertia_yy",
-            ParamId::InertiaZz => "inertia_zz",
-            ParamId::YawArmM => "yaw_arm_m",
-            ParamId::MotorTimeConstantS => "motor_time_constant_s",
-            ParamId::ServiceMargin => "service_margin",
-            ParamId::QnhPa => "qnh_pa",
-            ParamId::MaxClimbRate => "max_climb_rate",
-            ParamId::MaxDescentRate => "max_descent_rate",
-            ParamId::BatteryNominalV => "battery_nominal_v",
-            ParamId::BatteryCriticalV => "battery_critical_v",
-            ParamId::LinkTimeoutS => "link_timeout_s",
-            ParamId::FailsafeHoldS => "failsafe_hold_s",
-            ParamId::AltitudeP => "altitude_p",
-            ParamId::ClimbP => "climb_p",
-            ParamId::ClimbI => "climb_i",
-            ParamId::DiskAreaM2 => "disk_area_m2",
-        }
+        self.spec().name
     }
 
     /// The parameter with a [`ParamId::name`].
@@ -300,6 +286,222 @@ impl ParamId {
         Self::ALL.iter().copied().find(|p| p.name() == name)
     }
 }
+
+/// One parameter's declaration: its name, unit, allowed range, whether it may change in
+/// flight, and what it is. [`PARAMS`] is the only place these are written; the firmware's
+/// `Params`, the host's scenario files and `--param`, and the table in `docs/wire-format.md`
+/// read them from here (a test checks the document against it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParamSpec {
+    /// The parameter.
+    pub id: ParamId,
+    /// Its name in `snake_case`.
+    pub name: &'static str,
+    /// Its unit.
+    pub unit: &'static str,
+    /// Smallest allowed value.
+    pub min: f32,
+    /// Largest allowed value.
+    pub max: f32,
+    /// Whether it may change while the machine is armed and flying. Those that may not (the
+    /// vehicle model, the altimeter datum) are refused in flight with `NotOnGround`: a new mass,
+    /// thrust gain or QNH in the air would change the thrust or the altitude the loop sees in
+    /// one step. The ranges of those that may are ranges the loop stays stable over.
+    pub in_flight: bool,
+    /// What it is.
+    pub doc: &'static str,
+}
+
+const fn param(
+    id: ParamId,
+    name: &'static str,
+    unit: &'static str,
+    range: (f32, f32),
+    in_flight: bool,
+    doc: &'static str,
+) -> ParamSpec {
+    ParamSpec {
+        id,
+        name,
+        unit,
+        min: range.0,
+        max: range.1,
+        in_flight,
+        doc,
+    }
+}
+
+/// Every parameter, in wire order (the index is the `ParamId` variant).
+pub const PARAMS: [ParamSpec; 21] = [
+    param(
+        ParamId::MassKg,
+        "mass_kg",
+        "kg",
+        (0.05, 200.0),
+        false,
+        "mass without payload",
+    ),
+    param(
+        ParamId::PayloadKg,
+        "payload_kg",
+        "kg",
+        (0.0, 100.0),
+        false,
+        "payload mass",
+    ),
+    param(
+        ParamId::ThrustGain,
+        "thrust_gain",
+        "N/(kg/m^3)",
+        (1e-3, 1e5),
+        false,
+        "thrust of one rotor at full command per unit air density",
+    ),
+    param(
+        ParamId::ArmLengthM,
+        "arm_length_m",
+        "m",
+        (0.02, 5.0),
+        false,
+        "arm length, centre to rotor axis",
+    ),
+    param(
+        ParamId::InertiaXx,
+        "inertia_xx",
+        "kg m^2",
+        (1e-6, 100.0),
+        false,
+        "moment of inertia about body x",
+    ),
+    param(
+        ParamId::InertiaYy,
+        "inertia_yy",
+        "kg m^2",
+        (1e-6, 100.0),
+        false,
+        "moment of inertia about body y",
+    ),
+    param(
+        ParamId::InertiaZz,
+        "inertia_zz",
+        "kg m^2",
+        (1e-6, 100.0),
+        false,
+        "moment of inertia about body z",
+    ),
+    param(
+        ParamId::YawArmM,
+        "yaw_arm_m",
+        "m",
+        (1e-5, 1.0),
+        false,
+        "rotor reaction torque per unit thrust",
+    ),
+    param(
+        ParamId::MotorTimeConstantS,
+        "motor_time_constant_s",
+        "s",
+        (1e-3, 2.0),
+        false,
+        "motor speed time constant",
+    ),
+    param(
+        ParamId::ServiceMargin,
+        "service_margin",
+        "",
+        (1.01, 3.0),
+        true,
+        "thrust/weight that defines the service ceiling",
+    ),
+    param(
+        ParamId::QnhPa,
+        "qnh_pa",
+        "Pa",
+        (85_000.0, 110_000.0),
+        false,
+        "altimeter setting (sea-level pressure)",
+    ),
+    param(
+        ParamId::MaxClimbRate,
+        "max_climb_rate",
+        "m/s",
+        (0.2, 20.0),
+        true,
+        "largest climb rate",
+    ),
+    param(
+        ParamId::MaxDescentRate,
+        "max_descent_rate",
+        "m/s",
+        (0.2, 10.0),
+        true,
+        "largest descent rate (the final descent is slower)",
+    ),
+    param(
+        ParamId::BatteryNominalV,
+        "battery_nominal_v",
+        "V",
+        (1.0, 100.0),
+        false,
+        "battery voltage at which full command gives the rated thrust",
+    ),
+    param(
+        ParamId::BatteryCriticalV,
+        "battery_critical_v",
+        "V",
+        (0.0, 100.0),
+        true,
+        "voltage below which the machine lands and will not arm",
+    ),
+    param(
+        ParamId::LinkTimeoutS,
+        "link_timeout_s",
+        "s",
+        (0.05, 10.0),
+        true,
+        "silence on the link after which the link counts as lost",
+    ),
+    param(
+        ParamId::FailsafeHoldS,
+        "failsafe_hold_s",
+        "s",
+        (0.0, 60.0),
+        true,
+        "how long a link-loss or barometer failsafe holds before landing",
+    ),
+    param(
+        ParamId::AltitudeP,
+        "altitude_p",
+        "1/s",
+        (0.05, 10.0),
+        true,
+        "altitude error to climb-rate gain",
+    ),
+    param(
+        ParamId::ClimbP,
+        "climb_p",
+        "1/s",
+        (0.1, 30.0),
+        true,
+        "climb-rate error to acceleration gain",
+    ),
+    param(
+        ParamId::ClimbI,
+        "climb_i",
+        "1/s^2",
+        (0.0, 30.0),
+        true,
+        "climb-rate error integral gain",
+    ),
+    param(
+        ParamId::DiskAreaM2,
+        "disk_area_m2",
+        "m^2",
+        (0.0, 10.0),
+        false,
+        "disk area of one rotor, for the inflow compensation (0: off)",
+    ),
+];
 
 /// A command, host to flight controller.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -408,6 +610,8 @@ impl Status {
     pub const BARO_FAULT: u16 = 1 << 8;
     /// The battery is critically low.
     pub const BATTERY_CRITICAL: u16 = 1 << 9;
+    /// The sensor frame's `time_us` was older than the last one: the frame was refused.
+    pub const TIME_REJECTED: u16 = 1 << 10;
 
     /// Whether every bit of `flag` is set.
     pub fn has(&self, flag: u16) -> bool {
@@ -467,6 +671,9 @@ pub enum RejectReason {
     FailsafeActive,
     /// The battery is too low.
     BatteryLow,
+    /// The battery voltage is above the airframe's range (a pack of more cells than the
+    /// airframe's, or a wrong reading): the thrust would be beyond what the controller models.
+    BatteryHigh,
 }
 
 /// Accepted or refused.
@@ -737,11 +944,12 @@ mod tests {
         assert_eq!(reply, GOLDEN_REPLY);
     }
 
-    const GOLDEN_ARM: &[u8] = &[4, 2, 1, 7, 5, 103, 235, 206, 197, 0];
+    const GOLDEN_ARM: &[u8] = &[4, 3, 1, 7, 5, 2, 140, 114, 125, 0];
     const GOLDEN_SENSOR: &[u8] = &[
-        2, 2, 8, 232, 7, 208, 249, 98, 184, 23, 1, 3, 128, 32, 1, 1, 7, 220, 86, 58, 69, 126, 18, 0,
+        2, 3, 8, 232, 7, 208, 249, 98, 184, 23, 1, 3, 128, 32, 1, 1, 7, 220, 86, 219, 243, 44, 253,
+        0,
     ];
-    const GOLDEN_REPLY: &[u8] = &[11, 2, 1, 172, 2, 1, 4, 147, 174, 37, 219, 0];
+    const GOLDEN_REPLY: &[u8] = &[11, 3, 1, 172, 2, 1, 4, 54, 125, 121, 16, 0];
 
     /// The link budget of `BENCHMARKS.md`: the widest frames of a flight under 9.5 hours (every
     /// count at full scale, the `time_us` varint at 5 bytes, every status bit) make a lockstep

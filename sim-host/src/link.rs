@@ -628,7 +628,7 @@ mod tests {
         assert_eq!(stream.stats.frames_rejected, 1);
         let hint = StreamError::version_message(1);
         assert!(
-            hint.contains("speaks version 1") && hint.contains("sim-host version 2"),
+            hint.contains("speaks version 1") && hint.contains("sim-host version 3"),
             "{hint}"
         );
     }

@@ -87,7 +87,7 @@ fn sensor(k: u32) -> SensorFrame {
         baro_temperature_k: 288.15,
         accel_m_s2: [0.01 * wobble, -0.01 * wobble, G0 + 0.05 * wobble],
         gyro_rad_s: [0.001 * wobble, 0.0, -0.001 * wobble],
-        battery_v: 11.1,
+        battery_v: 5.0, // the paper-lab airframe's nominal
     }
 }
 

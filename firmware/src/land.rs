@@ -1,0 +1,238 @@
+//! The land detector: when a descent has reached the ground, for the normal landing (on the
+//! barometer's altitude and climb rate) and for the blind descent of a barometer failsafe (on
+//! the accelerometer alone).
+//!
+//! It never disarms on one sign alone. Either kind of landing first suspects the ground (still
+//! and low; or, blind, a touchdown jolt or a long stillness), then probes it: the thrust ramps to
+//! idle, and the motors stay at idle for [`CONFIRM_S`]. In the air at idle the machine falls at
+//! nearly `g`, which the accelerometer reads as a large downward acceleration within a few
+//! milliseconds; on the ground the ground carries it and the accelerometer reads 1 g. Any fall
+//! during the probe or the confirmation means it was not the ground: the descent resumes and the
+//! detector starts again. So disarming needs the machine to have been carried by something other
+//! than its rotors, at idle, for `CONFIRM_S` (PX4's land detector also needs its "maybe landed"
+//! and "ground contact" stages to hold for a time before "landed").
+
+use crate::math::clamp;
+
+/// Still (|climb rate| below this, m/s) and low makes a normal landing suspect the ground.
+const STILL_RATE_M_S: f32 = 0.15;
+/// Height above the take-off point under which a still machine may be on the ground, m.
+const STILL_BELOW_AGL_M: f32 = 1.5;
+/// Time still and low before the probe starts, s.
+const STILL_S: f32 = 0.3;
+/// Time the thrust takes to ramp to idle in a normal landing's probe, s.
+const PROBE_RAMP_S: f32 = 0.5;
+/// Time the thrust takes to ramp to idle once a blind descent suspects the ground, s.
+const BLIND_RAMP_S: f32 = 1.0;
+/// Time at idle without a fall that confirms the ground, s.
+pub const CONFIRM_S: f32 = 0.3;
+/// A sinking faster than this during the probe means it was not the ground, m/s.
+const PROBE_SINK_M_S: f32 = 0.3;
+/// A downward acceleration larger than this during the probe means it was not the ground (at
+/// 85 % of the hover thrust the machine accelerates down at 0.15 g), m/s^2.
+pub const FALL_M_S2: f32 = 1.5;
+/// Upward jolt of the vertical acceleration that marks a touchdown in a blind descent, m/s^2.
+pub const BLIND_JOLT_M_S2: f32 = 3.0;
+/// Time into a blind descent before a jolt counts (the thrust change at its start is none), s.
+const BLIND_JOLT_AFTER_S: f32 = 1.0;
+/// Stillness of the inertial climb rate (m/s) that, held for [`BLIND_STILL_S`] after
+/// [`BLIND_STILL_AFTER_S`] of descent, also makes a blind descent suspect the ground.
+const BLIND_STILL_RATE_M_S: f32 = 0.1;
+const BLIND_STILL_S: f32 = 1.0;
+const BLIND_STILL_AFTER_S: f32 = 2.0;
+
+/// What the detector reads each step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LandInput {
+    /// Estimated climb rate, m/s (inertial only in a blind descent).
+    pub climb_rate_m_s: f32,
+    /// Estimated height above the take-off point, m.
+    pub agl_m: f32,
+    /// Vertical acceleration, gravity removed, m/s^2.
+    pub accel_up_m_s2: f32,
+    /// A descent without the barometer.
+    pub blind: bool,
+    /// Step, s.
+    pub dt_s: f32,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    /// Descending; the time the ground has been suspected so far (still and low, s).
+    Descending { still_s: f32 },
+    /// The thrust ramps to idle; the share left.
+    Probing { share: f32 },
+    /// At idle; the time without a fall so far, s.
+    Confirming { idle_s: f32 },
+}
+
+/// The land detector's state. [`LandDetector::reset`] starts it afresh, at the start of every
+/// descent.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LandDetector {
+    phase: Phase,
+    /// Time since the descent began, s (the blind detector's jolt and stillness wait for it).
+    descending_s: f32,
+    /// Time the inertial climb rate has been still in a blind descent, s.
+    blind_still_s: f32,
+}
+
+impl Default for LandDetector {
+    fn default() -> Self {
+        Self {
+            phase: Phase::Descending { still_s: 0.0 },
+            descending_s: 0.0,
+            blind_still_s: 0.0,
+        }
+    }
+}
+
+impl LandDetector {
+    /// Forgets everything: a new descent.
+    pub fn reset(&mut self) {
+        *self = Self::default();
+    }
+
+    /// The share of the descent thrust to apply now: 1 while descending, ramping to 0 while
+    /// probing, 0 (idle) while confirming.
+    pub fn thrust_share(&self) -> f32 {
+        match self.phase {
+            Phase::Descending { .. } => 1.0,
+            Phase::Probing { share } => share,
+            Phase::Confirming { .. } => 0.0,
+        }
+    }
+
+    /// Whether the detector is probing or confirming the ground.
+    pub fn suspects_ground(&self) -> bool {
+        !matches!(self.phase, Phase::Descending { .. })
+    }
+
+    fn falling(i: &LandInput) -> bool {
+        i.accel_up_m_s2 < -FALL_M_S2 || (!i.blind && i.climb_rate_m_s < -PROBE_SINK_M_S)
+    }
+
+    /// One step; true once the ground is confirmed (disarm now).
+    pub fn update(&mut self, i: &LandInput) -> bool {
+        let dt = clamp(i.dt_s, 0.0, 1.0);
+        self.descending_s += dt;
+        match self.phase {
+            Phase::Descending { still_s } => {
+                let suspect = if i.blind {
+                    self.blind_suspects(i, dt)
+                } else {
+                    let still =
+                        i.climb_rate_m_s.abs() < STILL_RATE_M_S && i.agl_m < STILL_BELOW_AGL_M;
+                    let still_s = if still { still_s + dt } else { 0.0 };
+                    self.phase = Phase::Descending { still_s };
+                    still_s >= STILL_S
+                };
+                if suspect {
+                    self.phase = Phase::Probing { share: 1.0 };
+                }
+            }
+            Phase::Probing { share } => {
+                if Self::falling(i) {
+                    self.resume();
+                } else {
+                    let ramp = if i.blind { BLIND_RAMP_S } else { PROBE_RAMP_S };
+                    let share = share - dt / ramp;
+                    self.phase = if share <= 0.0 {
+                        Phase::Confirming { idle_s: 0.0 }
+                    } else {
+                        Phase::Probing { share }
+                    };
+                }
+            }
+            Phase::Confirming { idle_s } => {
+                if Self::falling(i) {
+                    self.resume();
+                } else {
+                    let idle_s = idle_s + dt;
+                    self.phase = Phase::Confirming { idle_s };
+                    if idle_s >= CONFIRM_S {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Not the ground after all: the descent goes on.
+    fn resume(&mut self) {
+        self.phase = Phase::Descending { still_s: 0.0 };
+        self.blind_still_s = 0.0;
+    }
+
+    /// A blind descent suspects the ground on a touchdown jolt, or on a long stillness of the
+    /// inertial climb rate.
+    fn blind_suspects(&mut self, i: &LandInput, dt: f32) -> bool {
+        if self.descending_s > BLIND_JOLT_AFTER_S && i.accel_up_m_s2 > BLIND_JOLT_M_S2 {
+            return true;
+        }
+        if i.climb_rate_m_s.abs() < BLIND_STILL_RATE_M_S && self.descending_s > BLIND_STILL_AFTER_S
+        {
+            self.blind_still_s += dt;
+        } else {
+            self.blind_still_s = 0.0;
+        }
+        self.blind_still_s > BLIND_STILL_S
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(climb: f32, agl: f32, accel: f32, blind: bool) -> LandInput {
+        LandInput {
+            climb_rate_m_s: climb,
+            agl_m: agl,
+            accel_up_m_s2: accel,
+            blind,
+            dt_s: 0.004,
+        }
+    }
+
+    /// On the ground (still, accelerometer at 1 g) either kind of descent disarms, after the
+    /// probe and the confirmation and not before.
+    #[test]
+    fn on_the_ground_it_lands_after_probe_and_confirmation() {
+        for blind in [false, true] {
+            let mut d = LandDetector::default();
+            let mut t = 0.0;
+            let landed_at = loop {
+                t += 0.004;
+                if d.update(&input(0.0, 0.0, 0.0, blind)) {
+                    break t;
+                }
+                assert!(t < 10.0, "blind {blind}: never landed");
+            };
+            let least = if blind {
+                3.0 + 1.0 + CONFIRM_S
+            } else {
+                0.3 + 0.5 + CONFIRM_S
+            };
+            assert!(landed_at >= least - 0.05, "blind {blind}: {landed_at} s");
+        }
+    }
+
+    /// Held still in the air (an updraft, a wrong height, a climb mistaken for a jolt): once the
+    /// thrust drops the machine accelerates down, and the detector never disarms.
+    #[test]
+    fn in_the_air_the_probe_finds_the_fall_and_never_disarms() {
+        for blind in [false, true] {
+            let mut d = LandDetector::default();
+            for k in 0..20_000 {
+                // The air carries the machine in proportion to the thrust it is given.
+                let accel = -9.8 * (1.0 - d.thrust_share());
+                let jolt = if k % 500 == 300 { 4.0 } else { 0.0 };
+                assert!(
+                    !d.update(&input(0.0, 0.5, accel + jolt, blind)),
+                    "blind {blind}: disarmed in the air at step {k}"
+                );
+            }
+        }
+    }
+}
