@@ -57,7 +57,7 @@ impl Default for AltitudeGains {
             climb_i: 1.5,
             max_accel_up_m_s2: 6.0,
             max_accel_down_m_s2: 5.0,
-            max_integral_m_s2: 4.0,
+            max_integral_m_s2: 0.9 * G0,
         }
     }
 }
@@ -185,13 +185,17 @@ impl AltitudeController {
         // thrust through the inflow.
         let inflow = clamp(limits.inflow_factor, 0.05, 2.0);
         let thrust_for = |a: f32| mass_kg * (G0 + a) / (tilt * inflow);
-        let unsat = g.climb_p * err + self.integral_m_s2 + a_ff;
-        let a_sp = clamp(unsat, -g.max_accel_down_m_s2, g.max_accel_up_m_s2);
+        // The acceleration limits shape the manoeuvre (the proportional and feedforward terms);
+        // the integral is outside them: it carries the error of the mass and thrust model (a
+        // payload told 100 % wrong, a dropped payload), which may need up to a g either way.
+        let shaped = g.climb_p * err + a_ff;
+        let pd = clamp(shaped, -g.max_accel_down_m_s2, g.max_accel_up_m_s2);
+        let a_sp = pd + self.integral_m_s2;
         let raw = thrust_for(a_sp);
         let thrust = clamp(raw, limits.min_n, limits.max_n);
         // Anti-windup: integrate only when the output is not pinned in the error's direction.
-        let pinned_up = (raw >= limits.max_n || unsat > g.max_accel_up_m_s2) && err > 0.0;
-        let pinned_down = (raw <= limits.min_n || unsat < -g.max_accel_down_m_s2) && err < 0.0;
+        let pinned_up = (raw >= limits.max_n || shaped > g.max_accel_up_m_s2) && err > 0.0;
+        let pinned_down = (raw <= limits.min_n || shaped < -g.max_accel_down_m_s2) && err < 0.0;
         if !(pinned_up || pinned_down) {
             self.integral_m_s2 = clamp(
                 self.integral_m_s2 + g.climb_i * err * dt_s,

@@ -26,7 +26,7 @@ use crate::estimator::{
 };
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
-use crate::math::clamp;
+use crate::math::{clamp, sqrt};
 use crate::mixer::{command_for_thrust, Mixer};
 use crate::params::Params;
 
@@ -37,7 +37,7 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// Altitude error under which take-off becomes hold, m.
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
-const TOUCHDOWN_RATE_M_S: f32 = 0.4;
+const TOUCHDOWN_RATE_M_S: f32 = 0.3;
 /// Highest battery voltage the controller arms on, as a share of `battery_nominal_v` (a full
 /// LiPo cell is 4.2 V against 3.7 V nominal, 1.135): above it the pack is not the airframe's
 /// (more cells) or the reading is wrong, and the thrust would be beyond the model.
@@ -284,10 +284,24 @@ impl FlightController {
         }
     }
 
+    /// The thrust model's gain for commands now: a command `u` gives `rho k bf^2 u^2` per rotor
+    /// (the motor's voltage is `u` times the battery's), N per kg/m^3.
+    fn command_gain(&self) -> f32 {
+        let bf = self.battery_factor();
+        self.params.thrust_gain * bf * bf
+    }
+
+    /// The battery factor as far as it adds thrust: the motor driver clips the voltage at the
+    /// rated one (`battery_nominal_v`), so a fuller pack reaches full thrust at a lower command
+    /// but no more thrust than the rated.
+    fn thrust_factor(&self) -> f32 {
+        self.battery_factor().min(1.0)
+    }
+
     /// Thrust of one rotor at full command now, N: density and battery compensated.
     fn rotor_max_n(&self) -> f32 {
-        let bf = self.battery_factor();
-        self.density_kg_m3 * self.params.thrust_gain * bf * bf
+        let tf = self.thrust_factor();
+        self.density_kg_m3 * self.params.thrust_gain * tf * tf
     }
 
     /// The mass the controller flies with: measured once the hover estimator has learnt it.
@@ -437,11 +451,12 @@ impl FlightController {
     /// Feeds the hover-thrust estimator in steady, slow flight.
     fn learn_hover(&mut self, specific_force_z: f32, dt: f32) {
         let rotor_max = self.rotor_max_n();
+        let per_command = self.density_kg_m3 * self.command_gain();
         let alpha = clamp(dt / self.params.motor_time_constant_s, 0.0, 1.0);
         let mut thrust_model = 0.0;
         for (w, u) in self.motor_model.iter_mut().zip(self.motor.iter()) {
             *w += (*u - *w) * alpha;
-            thrust_model += rotor_max * *w * *w;
+            thrust_model += (per_command * *w * *w).min(rotor_max);
         }
         thrust_model *= self.inflow_factor(self.flying_mass_kg());
         let steady = matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
@@ -485,9 +500,9 @@ impl FlightController {
         self.refine_s += dt;
         if self.refine_s >= REFINE_EVERY_S {
             self.refine_s = 0.0;
-            let bf = self.battery_factor();
+            let tf = self.thrust_factor();
             let mass = self.flying_mass_kg();
-            self.ceiling.refine(&self.params, mass, bf);
+            self.ceiling.refine(&self.params, mass, tf);
             if matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold) {
                 self.setpoint_msl_m = self.guarded_setpoint(self.requested_agl_m);
             }
@@ -530,13 +545,19 @@ impl FlightController {
         );
     }
 
+    /// The descent rate of a landing: half the height a second, never faster than the machine
+    /// can brake to the final rate with half its thrust margin (a heavy machine near its ceiling
+    /// cannot stop a fast descent), nor than `max_descent_rate`, nor slower than the final rate.
     fn descent_rate(&self) -> f32 {
-        let agl = self.altitude.altitude_m() - self.home_msl_m;
-        clamp(
-            0.5 * agl,
-            TOUCHDOWN_RATE_M_S,
-            self.params.max_descent_rate_m_s,
-        )
+        let agl = (self.altitude.altitude_m() - self.home_msl_m).max(0.0);
+        let mass = self.flying_mass_kg();
+        let margin = 4.0 * self.rotor_max_n() / (mass * G0) - 1.0;
+        let brake = clamp(0.5 * G0 * margin, 0.3, 5.0);
+        let braking = sqrt(TOUCHDOWN_RATE_M_S * TOUCHDOWN_RATE_M_S + 2.0 * brake * agl);
+        let rate = (0.5 * agl)
+            .min(braking)
+            .min(self.params.max_descent_rate_m_s);
+        rate.max(TOUCHDOWN_RATE_M_S)
     }
 
     fn control(&mut self, dt: f32) {
@@ -620,8 +641,7 @@ impl FlightController {
         let saturated = mixed.saturated || out.thrust_n >= 4.0 * rotor_max;
         self.status.set(Status::THRUST_SATURATED, saturated);
         // Density and battery compensation: the command that gives this thrust now.
-        let bf = self.battery_factor();
-        let (rho, k) = (self.density_kg_m3, self.params.thrust_gain * bf * bf);
+        let (rho, k) = (self.density_kg_m3, self.command_gain());
         self.motor = mixed.thrust_n.map(|t| command_for_thrust(t, rho, k));
 
         match self.mode {
@@ -689,11 +709,11 @@ impl FlightController {
     /// Re-estimates the ceiling from the latest field reading, the battery and the configured
     /// mass.
     fn refresh_ceiling(&mut self) -> CeilingEstimate {
-        let bf = self.battery_factor();
+        let tf = self.thrust_factor();
         match self.last_sensor {
             Some(s) if Self::baro_plausible(&s) => {
                 self.ceiling
-                    .preflight(&self.params, s.baro_pressure_pa, s.baro_temperature_k, bf)
+                    .preflight(&self.params, s.baro_pressure_pa, s.baro_temperature_k, tf)
             }
             _ => CeilingEstimate::Unknown,
         }
@@ -751,7 +771,13 @@ impl FlightController {
             return Err(RejectReason::BatteryHigh);
         }
         match estimate {
-            CeilingEstimate::CannotLift { .. } => Err(RejectReason::CannotLift),
+            // Without the service margin at the field it could hover but not manoeuvre, nor
+            // hold against a downdraft: refused as well (lower `service_margin` to fly so).
+            CeilingEstimate::CannotLift { .. }
+            | CeilingEstimate::Reached {
+                service_msl_m: None,
+                ..
+            } => Err(RejectReason::CannotLift),
             CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
             CeilingEstimate::Reached { .. } => {
                 self.mode = FlightMode::Preflight;

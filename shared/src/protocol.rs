@@ -433,9 +433,9 @@ pub const PARAMS: [ParamSpec; 21] = [
         ParamId::MaxDescentRate,
         "max_descent_rate",
         "m/s",
-        (0.2, 10.0),
+        (0.5, 10.0),
         true,
-        "largest descent rate (the final descent is slower)",
+        "largest descent rate (slower near the ground; at least the 0.5 m/s a landing is budgeted)",
     ),
     param(
         ParamId::BatteryNominalV,

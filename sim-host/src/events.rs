@@ -67,12 +67,63 @@ pub enum Event {
         /// Share of the voltage it still gets, 0 to 1.
         factor: f64,
     },
+    /// From `at_s` on the sensor frames' `time_us` is off by `by_s` (negative: the host's clock
+    /// went back; positive: it jumped forward).
+    TimeShift {
+        /// When, s.
+        at_s: f64,
+        /// Shift, s.
+        by_s: f64,
+    },
+    /// At `at_s` the sensor frame is sent `count` more times (what a lossy line's resends do).
+    Resend {
+        /// When, s.
+        at_s: f64,
+        /// Extra sends, 1 to 5.
+        count: u32,
+    },
+    /// In the window the sensor frames carry implausible readings of `part` (NaN or beyond
+    /// any sensor's range: a failed driver, a corrupted sample).
+    SensorGlitch {
+        /// Start, s.
+        from_s: f64,
+        /// End, s.
+        to_s: f64,
+        /// Which readings.
+        part: GlitchPart,
+    },
+}
+
+/// The readings a [`Event::SensorGlitch`] spoils.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GlitchPart {
+    /// Barometer pressure and temperature.
+    Baro,
+    /// Accelerometer and gyro.
+    Imu,
+    /// Battery voltage.
+    Battery,
+    /// Everything.
+    All,
+}
+
+impl GlitchPart {
+    /// Its name in the `--event` grammar.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Baro => "baro",
+            Self::Imu => "imu",
+            Self::Battery => "battery",
+            Self::All => "all",
+        }
+    }
 }
 
 /// The forms `--event` accepts.
 pub const FORMS: &str = "payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, \
 baro-offset@T1..T2:PA, baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], \
-motor-weak@T:MOTOR:FACTOR";
+motor-weak@T:MOTOR:FACTOR, time-shift@T:SECONDS, resend@T:COUNT, \
+sensor-glitch@T1..T2:baro|imu|battery|all";
 
 fn in_window(t: f64, from: f64, to: f64) -> bool {
     t >= from && t < to
@@ -182,9 +233,76 @@ impl Event {
                     factor: num("factor", args[1], 0.0, 1.0)?,
                 }
             }
+            "time-shift" => {
+                arity(1, 1)?;
+                Event::TimeShift {
+                    at_s: time(when)?,
+                    by_s: num("shift", args[0], -1e4, 1e4)?,
+                }
+            }
+            "resend" => {
+                arity(1, 1)?;
+                let count = num("count", args[0], 1.0, 5.0)?;
+                if count.fract() != 0.0 {
+                    return Err(bad(format!("count {count} is not a whole number")));
+                }
+                Event::Resend {
+                    at_s: time(when)?,
+                    count: count as u32,
+                }
+            }
+            "sensor-glitch" => {
+                arity(1, 1)?;
+                let (from_s, to_s) = window()?;
+                let part = match args[0].trim() {
+                    "baro" => GlitchPart::Baro,
+                    "imu" => GlitchPart::Imu,
+                    "battery" => GlitchPart::Battery,
+                    "all" => GlitchPart::All,
+                    other => {
+                        return Err(bad(format!(
+                            "'{other}' is not a sensor (baro, imu, battery, all)"
+                        )))
+                    }
+                };
+                Event::SensorGlitch { from_s, to_s, part }
+            }
             other => return Err(bad(format!("'{other}' is not an event"))),
         };
         Ok(event)
+    }
+}
+
+impl std::fmt::Display for Event {
+    /// The event in the `--event` grammar ([`Event::parse`] reads it back exactly).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Event::PayloadDrop { at_s, kg } => write!(f, "payload-drop@{at_s}:{kg}"),
+            Event::LinkLoss { from_s, to_s } => write!(f, "link-loss@{from_s}..{to_s}"),
+            Event::BaroFreeze { from_s, to_s } => write!(f, "baro-freeze@{from_s}..{to_s}"),
+            Event::BaroOffset { from_s, to_s, pa } => {
+                write!(f, "baro-offset@{from_s}..{to_s}:{pa}")
+            }
+            Event::BaroSpikes {
+                from_s,
+                to_s,
+                pa,
+                every_s,
+            } => write!(f, "baro-spikes@{from_s}..{to_s}:{pa}:{every_s}"),
+            Event::BatterySag { at_s, to_v, over_s } => {
+                write!(f, "battery-sag@{at_s}:{to_v}:{over_s}")
+            }
+            Event::MotorWeak {
+                at_s,
+                motor,
+                factor,
+            } => write!(f, "motor-weak@{at_s}:{motor}:{factor}"),
+            Event::TimeShift { at_s, by_s } => write!(f, "time-shift@{at_s}:{by_s}"),
+            Event::Resend { at_s, count } => write!(f, "resend@{at_s}:{count}"),
+            Event::SensorGlitch { from_s, to_s, part } => {
+                write!(f, "sensor-glitch@{from_s}..{to_s}:{}", part.name())
+            }
+        }
     }
 }
 
@@ -254,6 +372,44 @@ impl Timeline {
                 _ => None,
             })
             .sum()
+    }
+
+    /// How far the sensor frames' clock is off at `t`, s.
+    pub fn time_shift_s(&self, t: f64) -> f64 {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::TimeShift { at_s, by_s } if t >= at_s => Some(by_s),
+                _ => None,
+            })
+            .sum()
+    }
+
+    /// Extra sends of the sensor frame of the step that starts at `t` (step `dt`).
+    pub fn resends(&self, t: f64, dt: f64) -> u32 {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::Resend { at_s, count } if at_s >= t && at_s < t + dt => Some(count),
+                _ => None,
+            })
+            .sum()
+    }
+
+    /// The readings spoilt at `t`: (baro, imu, battery).
+    pub fn glitch(&self, t: f64) -> (bool, bool, bool) {
+        let mut g = (false, false, false);
+        for e in &self.events {
+            if let Event::SensorGlitch { from_s, to_s, part } = *e {
+                if in_window(t, from_s, to_s) {
+                    let all = part == GlitchPart::All;
+                    g.0 |= all || part == GlitchPart::Baro;
+                    g.1 |= all || part == GlitchPart::Imu;
+                    g.2 |= all || part == GlitchPart::Battery;
+                }
+            }
+        }
+        g
     }
 
     /// Whether the barometer is frozen at `t`, and since when.
@@ -326,7 +482,19 @@ mod tests {
             Event::parse("motor-weak@4:2:0.7").unwrap(),
             Event::MotorWeak { motor: 2, .. }
         ));
+        for spec in [
+            "time-shift@3:-0.5",
+            "resend@4.25:3",
+            "sensor-glitch@2..2.5:imu",
+            "link-loss@5..6.5",
+            "battery-sag@3:9.5:2",
+        ] {
+            let e = Event::parse(spec).unwrap();
+            assert_eq!(Event::parse(&e.to_string()).unwrap(), e, "{spec}");
+        }
         for (spec, says) in [
+            ("resend@1:2.5", "not a whole number"),
+            ("sensor-glitch@1..2:gps", "not a sensor"),
             ("payload-drop", "no '@'"),
             ("gremlins@3", "'gremlins' is not an event"),
             ("link-loss@6..5", "ends before it starts"),

@@ -5,11 +5,13 @@ use std::io::Write;
 use std::time::Instant;
 
 use aloft_firmware::params::Params;
+use aloft_shared::dynamics::StepReport;
 use aloft_shared::protocol::{
     ActuatorFrame, Command, CommandFrame, FirmwareMessage, FlightMode, HostMessage, Outcome,
-    ParamId, Status,
+    ParamId, SensorFrame, Status,
 };
 
+use crate::commands::TimedCommand;
 use crate::error::{Error, Result};
 use crate::link::Link;
 use crate::plot::{Chart, Series};
@@ -33,6 +35,8 @@ pub struct FlightPlan {
     pub told_payload_kg: Option<f64>,
     /// Parameters set after the vehicle's (gains, limits, margins), in order.
     pub params: Vec<(ParamId, f32)>,
+    /// Commands sent at given times besides the plan's own (sorted by time on use).
+    pub commands: Vec<TimedCommand>,
 }
 
 impl FlightPlan {
@@ -46,6 +50,7 @@ impl FlightPlan {
             settle_band_m: 0.1,
             told_payload_kg: None,
             params: Vec::new(),
+            commands: Vec::new(),
         }
     }
 }
@@ -102,6 +107,60 @@ pub struct FlightReport {
 /// Called after every step with the world and the firmware's answer (`None` while the link is
 /// down): what tests use to watch a flight.
 pub type Observer<'a> = &'a mut dyn FnMut(&Sim, Option<&ActuatorFrame>);
+
+/// Everything a flight shows a watcher (the safety monitor): each command with its outcome,
+/// each step with the frame sent and the answer, each resend with its answer.
+pub trait Watch {
+    /// A command was answered (the world as it was when it was sent).
+    fn command(&mut self, _sim: &Sim, _command: &Command, _outcome: Outcome) {}
+    /// A step was flown: the sensor frame sent, the answer (`None` while the link is down) and
+    /// what the plant reported.
+    fn step(
+        &mut self,
+        _sim: &Sim,
+        _sent: &SensorFrame,
+        _answer: Option<&ActuatorFrame>,
+        _report: &StepReport,
+    ) {
+    }
+    /// A sensor frame was sent again; `first` answered it the first time.
+    fn resend(&mut self, _sim: &Sim, _first: &ActuatorFrame, _again: &ActuatorFrame) {}
+}
+
+struct StepObserver<'a, 'b>(Observer<'a>, std::marker::PhantomData<&'b ()>);
+
+impl Watch for StepObserver<'_, '_> {
+    fn step(&mut self, sim: &Sim, _: &SensorFrame, answer: Option<&ActuatorFrame>, _: &StepReport) {
+        (self.0)(sim, answer);
+    }
+}
+
+/// Sends commands with their sequence numbers and shows each outcome to the watcher.
+struct Commander {
+    seq: u16,
+}
+
+impl Commander {
+    fn send(
+        &mut self,
+        link: &mut dyn Link,
+        watch: &mut dyn Watch,
+        sim: &Sim,
+        c: Command,
+    ) -> Result<Outcome> {
+        self.seq = self.seq.wrapping_add(1);
+        let seq = self.seq;
+        match link.exchange(&HostMessage::Command(CommandFrame { seq, command: c }))? {
+            FirmwareMessage::Reply(r) if r.seq == seq => {
+                watch.command(sim, &c, r.outcome);
+                Ok(r.outcome)
+            }
+            other => Err(Error::Link(format!(
+                "expected the reply to command {seq}, got {other:?}"
+            ))),
+        }
+    }
+}
 
 /// The CSV columns of `--log`.
 /// True state (altitude, climb rate, attitude, total rotor thrust), sensors (barometer,
@@ -217,33 +276,49 @@ pub fn fly_observed(
     sim: &mut Sim,
     link: &mut dyn Link,
     plan: &FlightPlan,
-    mut log: Option<&mut dyn Write>,
+    log: Option<&mut dyn Write>,
     observer: Observer<'_>,
+) -> Result<FlightReport> {
+    fly_watched(
+        sim,
+        link,
+        plan,
+        log,
+        &mut StepObserver(observer, std::marker::PhantomData),
+    )
+}
+
+/// [`fly`] with a watcher shown every command, step and resend.
+pub fn fly_watched(
+    sim: &mut Sim,
+    link: &mut dyn Link,
+    plan: &FlightPlan,
+    mut log: Option<&mut dyn Write>,
+    watch: &mut dyn Watch,
 ) -> Result<FlightReport> {
     let start = Instant::now();
     let mut rejected = 0u64;
-    let mut seq = 0u16;
-    let mut command = |link: &mut dyn Link, c: Command| -> Result<Outcome> {
-        seq = seq.wrapping_add(1);
-        match link.exchange(&HostMessage::Command(CommandFrame { seq, command: c }))? {
-            FirmwareMessage::Reply(r) if r.seq == seq => Ok(r.outcome),
-            other => Err(Error::Link(format!(
-                "expected the reply to command {seq}, got {other:?}"
-            ))),
-        }
+    let mut commander = Commander { seq: 0 };
+    let mut command = |link: &mut dyn Link, watch: &mut dyn Watch, sim: &Sim, c: Command| {
+        commander.send(link, watch, sim, c)
     };
+    let mut extra = plan.commands.clone();
+    extra.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+    let mut next_extra = 0usize;
     let field = sim.config().field_elevation_m;
     let vehicle = sim.config().airframe;
     let told = plan.told_payload_kg.unwrap_or(sim.config().payload_kg);
     for (id, value) in Params::upload_list(&vehicle, told as f32) {
-        if command(link, Command::SetParam { param: id, value })? != Outcome::Accepted {
+        if command(link, watch, sim, Command::SetParam { param: id, value })? != Outcome::Accepted {
             return Err(Error::Link(format!(
                 "the firmware refused parameter {id:?} = {value}"
             )));
         }
     }
     for &(id, value) in &plan.params {
-        if let Outcome::Rejected(reason) = command(link, Command::SetParam { param: id, value })? {
+        if let Outcome::Rejected(reason) =
+            command(link, watch, sim, Command::SetParam { param: id, value })?
+        {
             return Err(Error::Option {
                 option: "param",
                 reason: format!(
@@ -257,6 +332,8 @@ pub fn fly_observed(
     let qnh = sim.config().conditions.qnh_pa as f32;
     if command(
         link,
+        watch,
+        sim,
         Command::SetParam {
             param: ParamId::QnhPa,
             value: qnh,
@@ -293,7 +370,7 @@ pub fn fly_observed(
         let ended_early = last.is_some_and(|a| a.mode == FlightMode::Disarmed) && took_off;
         if link_up {
             if !armed && t >= arm_at {
-                if let Outcome::Rejected(reason) = command(link, Command::Arm)? {
+                if let Outcome::Rejected(reason) = command(link, watch, sim, Command::Arm)? {
                     return Err(Error::Refused {
                         command: "arm",
                         reason,
@@ -304,24 +381,35 @@ pub fn fly_observed(
             if armed && !took_off && t >= takeoff_at {
                 let o = command(
                     link,
+                    watch,
+                    sim,
                     Command::TakeOff {
                         altitude_agl_m: plan.target_alt_agl_m as f32,
                     },
                 )?;
-                if let Outcome::Rejected(reason) = o {
-                    return Err(Error::Refused {
-                        command: "take off",
-                        reason,
-                    });
+                match o {
+                    // The extra commands came first (a take-off, a disarm): the plan flies on.
+                    Outcome::Rejected(_) if !plan.commands.is_empty() => {}
+                    Outcome::Rejected(reason) => {
+                        return Err(Error::Refused {
+                            command: "take off",
+                            reason,
+                        })
+                    }
+                    Outcome::Accepted => {}
                 }
                 took_off = true;
             }
             if took_off && !landing && t >= land_at {
                 // A failsafe may have landed it already: then there is nothing to command.
-                if !ended_early && command(link, Command::Land)? != Outcome::Accepted {
+                if !ended_early && command(link, watch, sim, Command::Land)? != Outcome::Accepted {
                     rejected += 1;
                 }
                 landing = true;
+            }
+            while let Some(c) = extra.get(next_extra).filter(|c| c.at_s <= t) {
+                command(link, watch, sim, c.command)?;
+                next_extra += 1;
             }
         }
 
@@ -346,6 +434,18 @@ pub fn fly_observed(
         } else {
             None
         };
+        if let Some(first) = act.as_ref() {
+            for _ in 0..sim.timeline().resends(t, sim.config().dt_s) {
+                match link.exchange(&HostMessage::Sensor(sensors))? {
+                    FirmwareMessage::Actuator(again) => watch.resend(sim, first, &again),
+                    other => {
+                        return Err(Error::Link(format!(
+                            "expected an actuator frame for a resend, got {other:?}"
+                        )))
+                    }
+                }
+            }
+        }
         // With the link down the motors hold their last command.
         let motor = act.or(last).map(|a| a.motor).unwrap_or([0.0; 4]);
         let report = sim.advance(motor);
@@ -363,7 +463,7 @@ pub fn fly_observed(
                 touchdown = Some(touchdown.map_or(v, |t: f64| t.max(v)));
             }
         }
-        observer(sim, act.as_ref());
+        watch.step(sim, &sensors, act.as_ref(), &report);
         if let (Some(w), Some(act)) = (log.as_deref_mut(), act.as_ref()) {
             let s = &sim.state;
             let thrust: f64 = sim.plant.rotor_thrusts_n(s).iter().sum();

@@ -47,6 +47,10 @@ enum Cmd {
     /// Reproduce the paper: Tables 2 and 3 from the simulator's physics with each cell's
     /// difference from the published one, Figs. 5, 6 and 7.
     Paper(PaperArgs),
+    /// A seeded campaign of randomized closed-loop flights over the whole envelope, each watched
+    /// for the safety invariants I1-I8 (docs/safety.md); failing flights are shrunk and saved as
+    /// scenario files; exit status 1 on any violation.
+    Verify(VerifyArgs),
 }
 
 #[derive(Args)]
@@ -121,6 +125,38 @@ struct ScenarioArgs {
     /// Scenarios flown at once (default: one per core).
     #[arg(long)]
     jobs: Option<usize>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Args)]
+struct VerifyArgs {
+    /// Flights to fly (1 to 1,000,000).
+    #[arg(long, default_value_t = 1000)]
+    flights: u64,
+    /// Seed of the campaign: the same seed flies the same flights.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Fly only this airframe (preset or file); default: both presets and randomized airframes.
+    #[arg(long)]
+    airframe: Option<String>,
+    /// Link: in-process, or qemu (each flight also flown in-process; their frames must be equal
+    /// bit for bit).
+    #[arg(long, default_value = "in-process")]
+    link: String,
+    /// Firmware ELF for the qemu link (default: the workspace's release board binary).
+    #[arg(long)]
+    firmware: Option<PathBuf>,
+    /// Flights at once (default: one per core; at most 256).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
+    #[arg(long)]
+    junit: Option<PathBuf>,
+    /// Save each failing flight here, shrunk, as a scenario file.
+    #[arg(long)]
+    save_failures: Option<PathBuf>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -315,6 +351,200 @@ fn density_model(name: &str) -> Result<DensityModel> {
         option: "density",
         reason: format!("'{name}' is not a density model (fixed, linear, exponential, isa)"),
     })
+}
+
+/// Runs the safety campaign; the report and whether no flight failed.
+fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
+    use sim_host::monitor::Invariant;
+    use sim_host::verify::{self, Campaign};
+    if !(1..=1_000_000).contains(&a.flights) {
+        return Err(Error::Option {
+            option: "flights",
+            reason: format!("{} flights: 1 to 1,000,000", a.flights),
+        });
+    }
+    let jobs = match a.jobs {
+        Some(j) if !(1..=256).contains(&j) => {
+            return Err(Error::Option {
+                option: "jobs",
+                reason: format!("{j} flights at once: 1 to 256"),
+            })
+        }
+        Some(j) => j,
+        None => std::thread::available_parallelism().map_or(1, |n| n.get()),
+    };
+    let link = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
+    if matches!(link, LinkSpec::Serial(..)) {
+        return Err(Error::Option {
+            option: "link",
+            reason: "verify flies in-process or on QEMU (a serial board cannot be reset between flights)".into(),
+        });
+    }
+    let airframe = match &a.airframe {
+        Some(spec) => {
+            let named = airframes::resolve(spec)?;
+            // A file is written into each saved flight, so the saved files stand alone.
+            let name = if airframes::is_preset(spec) {
+                named.name.clone()
+            } else {
+                String::new()
+            };
+            Some((name, named.airframe))
+        }
+        None => None,
+    };
+    let campaign = Campaign {
+        flights: a.flights,
+        seed: a.seed,
+        airframe,
+        link,
+        jobs,
+        save_failures: a.save_failures.clone(),
+    };
+    let bar = sim_host::progress::Progress::new(a.flights as usize, "flights");
+    let started = std::time::Instant::now();
+    let results = verify::run(&campaign, &|| bar.tick())?;
+    drop(bar);
+    let wall = started.elapsed().as_secs_f64();
+    let mut per = [0usize; 8];
+    let mut flights_per = [0usize; 8];
+    for r in &results {
+        for (i, n) in r.verdict.violation_counts.iter().enumerate() {
+            per[i] += n;
+            flights_per[i] += usize::from(*n > 0);
+        }
+    }
+    let refused = results
+        .iter()
+        .filter(|r| r.verdict.criteria.iter().any(|c| c.name == "arm" && c.pass))
+        .count();
+    let errors = results.iter().filter(|r| r.verdict.error.is_some()).count();
+    let unequal = results
+        .iter()
+        .filter(|r| r.board.as_ref().is_some_and(|(_, same)| !same))
+        .count();
+    let failed: Vec<_> = results.iter().filter(|r| r.failed()).collect();
+    let mut summary = Table::new(&["invariant", "what", "flights_failing", "violations"]);
+    for inv in Invariant::ALL {
+        summary.push(vec![
+            Cell::Text(inv.id().into()),
+            Cell::Text(inv.title().into()),
+            Cell::Int(flights_per[inv as usize] as i64),
+            Cell::Int(per[inv as usize] as i64),
+        ]);
+    }
+    let mut failures = Table::new(&["flight", "invariants", "first_violation", "saved"]);
+    for r in &failed {
+        let v = r.shrunk.as_ref().map_or(&r.verdict, |(_, v)| v);
+        let ids: Vec<&str> = Invariant::ALL
+            .into_iter()
+            .filter(|i| v.violation_counts[*i as usize] > 0)
+            .map(|i| i.id())
+            .collect();
+        let first = v
+            .violations
+            .first()
+            .map(|x| x.to_string())
+            .or_else(|| r.verdict.error.clone())
+            .or_else(|| {
+                r.board.as_ref().map(|(b, same)| {
+                    b.error.clone().unwrap_or_else(|| {
+                        format!("the board's frames differ from in-process: {same}")
+                    })
+                })
+            })
+            .unwrap_or_default();
+        failures.push(vec![
+            Cell::Int(r.case.index as i64),
+            Cell::Text(ids.join(" ")),
+            Cell::Text(first),
+            Cell::Text(
+                r.saved
+                    .as_ref()
+                    .map_or(String::new(), |p| p.display().to_string()),
+            ),
+        ]);
+    }
+    let rate = results.len() as f64 / wall.max(1e-9);
+    if let Some(path) = &a.junit {
+        let verdicts: Vec<scenario::Verdict> = failed
+            .iter()
+            .map(|r| {
+                r.shrunk
+                    .as_ref()
+                    .map_or(r.verdict.clone(), |(_, v)| v.clone())
+            })
+            .collect();
+        let mut all = verdicts;
+        for inv in Invariant::ALL {
+            all.push(scenario::Verdict {
+                name: format!("{} {}", inv.id(), inv.title()),
+                path: PathBuf::from("verify"),
+                criteria: vec![scenario::Criterion {
+                    name: "flights failing".into(),
+                    limit: format!("0 of {}", results.len()),
+                    measured: flights_per[inv as usize].to_string(),
+                    pass: flights_per[inv as usize] == 0,
+                }],
+                error: None,
+                wall_time_s: 0.0,
+                violations: Vec::new(),
+                violation_counts: [0; 8],
+                digest: None,
+            });
+        }
+        std::fs::write(
+            path,
+            scenario::junit(&format!("aloft verify (seed {})", a.seed), &all),
+        )
+        .map_err(|source| Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+    }
+    let ok = failed.is_empty();
+    let text = match a.format {
+        Format::Json => {
+            let doc = serde_json::json!({
+                "flights": results.len(),
+                "seed": a.seed,
+                "link": a.link,
+                "refused_to_arm": refused,
+                "errors": errors,
+                "board_differs": unequal,
+                "wall_time_s": wall,
+                "flights_per_s": rate,
+                "invariants": serde_json::from_str::<serde_json::Value>(&summary.render(Format::Json, false)).unwrap_or_default(),
+                "failures": serde_json::from_str::<serde_json::Value>(&failures.render(Format::Json, false)).unwrap_or_default(),
+            });
+            format!("{doc:#}\n")
+        }
+        Format::Csv => format!(
+            "{}\n{}",
+            summary.render(Format::Csv, false),
+            failures.render(Format::Csv, false)
+        ),
+        f => {
+            let mut t = format!(
+                "{} flights (seed {}, {} link): {} refused to arm with a reason, {} errors, {} failing; {:.1} s, {:.0} flights/s\n\n",
+                results.len(),
+                a.seed,
+                a.link,
+                refused,
+                errors,
+                failed.len(),
+                wall,
+                rate
+            );
+            t.push_str(&summary.render(f, false));
+            if !failed.is_empty() {
+                t.push('\n');
+                t.push_str(&failures.render(f, false));
+            }
+            t
+        }
+    };
+    Ok((text, ok))
 }
 
 fn run_paper(a: PaperArgs) -> Result<String> {
@@ -787,6 +1017,9 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
                     criteria: Vec::new(),
                     error: Some(e.to_string()),
                     wall_time_s: 0.0,
+                    violations: Vec::new(),
+                    violation_counts: [0; 8],
+                    digest: None,
                 },
             })
             .collect()
@@ -918,6 +1151,7 @@ fn main() -> ExitCode {
         Cmd::Atmosphere(a) => run_atmosphere(a).map(|t| (t, true)),
         Cmd::Calibrate(a) => run_calibrate(a).map(|t| (t, true)),
         Cmd::Paper(a) => run_paper(a).map(|t| (t, true)),
+        Cmd::Verify(a) => run_verify(a),
     };
     match result {
         Ok((text, all_passed)) => {

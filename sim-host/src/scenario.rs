@@ -6,6 +6,7 @@
 //! name = "link lost for a second in the hover"
 //! airframe = "f450-3s"          # preset or file (relative to the scenario file)
 //! events = ["link-loss@8..9"]   # the grammar of `fly --event`
+//! commands = ["set-altitude@12:20", "param@14:climb_p=3.5"]  # sent at those times
 //!
 //! [world]                       # all optional
 //! payload_kg = 0.2
@@ -33,7 +34,11 @@
 //! max_touchdown_m_s = 0.5
 //! failsafes = ["link_lost"]
 //! bands = [{ from_s = 5.5, to_s = 8.0, min_agl_m = 9.8, max_agl_m = 10.2 }]
+//! invariants = true             # the safety monitor's invariants I1-I8 (docs/safety.md)
 //! ```
+//!
+//! Instead of `airframe`, a `[vehicle]` table may give the airframe itself, with the fields of
+//! an airframe file (`sim-host verify` saves its randomized airframes so).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -47,9 +52,12 @@ use serde::Deserialize;
 use crate::airframes;
 use crate::error::{Error, Result};
 use crate::events::{Event, Timeline};
-use crate::fly::{fly_observed, FlightPlan, FlightReport};
+use crate::fly::{fly_observed, fly_watched, FlightPlan, FlightReport, Watch};
 use crate::link::Link;
+use crate::monitor::{Invariant, Monitor};
 use crate::sim::{SensorNoise, Sim, SimConfig};
+use aloft_shared::dynamics::StepReport;
+use aloft_shared::protocol::{ActuatorFrame, Command, Outcome, SensorFrame};
 
 /// The world of a scenario.
 #[derive(Clone, Debug, Deserialize)]
@@ -189,6 +197,8 @@ pub struct Expect {
     pub setpoint_clamped: Option<bool>,
     /// The firmware's final ceiling estimate within this many percent of the true ceiling.
     pub ceiling_within_pct: Option<f64>,
+    /// Every safety invariant of `docs/safety.md` holds (the monitor of `sim-host verify`).
+    pub invariants: Option<bool>,
 }
 
 /// A scenario file.
@@ -202,6 +212,8 @@ pub struct ScenarioFile {
     /// Airframe preset or file.
     #[serde(default = "default_airframe")]
     pub airframe: String,
+    /// The airframe itself (instead of `airframe`).
+    pub vehicle: Option<aloft_shared::airframe::Airframe>,
     /// The world.
     #[serde(default)]
     pub world: World,
@@ -210,6 +222,9 @@ pub struct ScenarioFile {
     /// Events, in the grammar of `fly --event`.
     #[serde(default)]
     pub events: Vec<String>,
+    /// Commands sent at given times (`crate::commands::FORMS`).
+    #[serde(default)]
+    pub commands: Vec<String>,
     /// Firmware parameters by name.
     #[serde(default)]
     pub params: BTreeMap<String, f64>,
@@ -295,9 +310,18 @@ impl Scenario {
         } else {
             base.join(&raw.airframe).display().to_string()
         };
-        let frame = airframes::resolve(&frame_spec)
-            .map_err(|e| fail("airframe", "airframe", e.to_string()))?;
-        let a = frame.airframe;
+        let a = match raw.vehicle {
+            Some(v) => {
+                v.validate()
+                    .map_err(|e| fail("vehicle", "[vehicle]", e.to_string()))?;
+                v
+            }
+            None => {
+                airframes::resolve(&frame_spec)
+                    .map_err(|e| fail("airframe", "airframe", e.to_string()))?
+                    .airframe
+            }
+        };
         let w = &raw.world;
         let mut config = SimConfig::new(a);
         config.payload_kg = check(
@@ -387,22 +411,30 @@ impl Scenario {
                     ),
                 )
             })?;
-            // The f32 bounds as they read (0.1, not 0.100000001).
+            // Judged as the firmware will see it, in f32 (1.01 is 1.00999999 in f32).
             let (lo, hi) = Params::range(id);
-            let widen = |x: f32| x.to_string().parse::<f64>().unwrap_or(f64::from(x));
-            let v = check(
-                &format!("params.{name}"),
-                name,
-                *value,
-                widen(lo),
-                widen(hi),
-            )?;
-            plan.params.push((id, v as f32));
+            let v = *value as f32;
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(fail(
+                    &format!("params.{name}"),
+                    name,
+                    format!("{value} is outside {lo} to {hi}"),
+                ));
+            }
+            plan.params.push((id, v));
         }
         let events = raw
             .events
             .iter()
             .map(|e| Event::parse(e).map_err(|err| fail("events", "events", err.to_string())))
+            .collect::<Result<Vec<_>>>()?;
+        plan.commands = raw
+            .commands
+            .iter()
+            .map(|c| {
+                crate::commands::TimedCommand::parse(c)
+                    .map_err(|err| fail("commands", "commands", err.to_string()))
+            })
             .collect::<Result<Vec<_>>>()?;
         if let Some(list) = &raw.expect.failsafes {
             for f in list {
@@ -487,6 +519,12 @@ pub struct Verdict {
     pub error: Option<String>,
     /// Wall-clock time, s.
     pub wall_time_s: f64,
+    /// The safety monitor's findings (with `expect.invariants`): the first few of each.
+    pub violations: Vec<crate::monitor::Violation>,
+    /// Violations per invariant, `I1` first.
+    pub violation_counts: [usize; 8],
+    /// The flight's frame digest, when it flew.
+    pub digest: Option<String>,
 }
 
 impl Verdict {
@@ -518,6 +556,9 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
         criteria: Vec::new(),
         error: None,
         wall_time_s: 0.0,
+        violations: Vec::new(),
+        violation_counts: [0; 8],
+        digest: None,
     };
     let mut sim = match Sim::new(scenario.config) {
         Ok(s) => s,
@@ -531,7 +572,8 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
     let bands = &scenario.expect.bands;
     let mut band_worst: Vec<Option<(f64, f64)>> = vec![None; bands.len()];
     let mut last_ceiling = None;
-    let outcome = fly_observed(&mut sim, link, &scenario.plan, None, &mut |sim, act| {
+    let mut monitor = Monitor::new(&scenario.config, &scenario.plan, scenario.timeline.events());
+    let mut observe = |sim: &Sim, act: Option<&ActuatorFrame>| {
         let t = sim.time_s();
         let agl = sim.altitude_agl_m();
         for (b, worst) in bands.iter().zip(band_worst.iter_mut()) {
@@ -546,10 +588,44 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
                 last_ceiling = Some(f64::from(a.ceiling_msl_m));
             }
         }
-    });
+    };
     let e = &scenario.expect;
+    let watch_invariants = e.invariants == Some(true);
+    let outcome = if watch_invariants {
+        let mut watch = Both(&mut monitor, &mut observe);
+        fly_watched(&mut sim, link, &scenario.plan, None, &mut watch)
+    } else {
+        fly_observed(&mut sim, link, &scenario.plan, None, &mut observe)
+    };
+    if watch_invariants {
+        if let Err(Error::Link(m)) = &outcome {
+            if m.contains("expected the reply") {
+                monitor.report(Invariant::I4, sim.time_s(), m.clone());
+            }
+        }
+        judge_invariants(&monitor, &mut verdict.criteria);
+        verdict.violations = monitor.violations();
+        verdict.violation_counts = monitor.counts();
+    }
+    if let Ok(r) = &outcome {
+        verdict.digest = Some(r.frame_digest.clone());
+    }
     let report: FlightReport = match outcome {
         Ok(r) => r,
+        Err(Error::Refused {
+            command: "arm",
+            reason,
+        }) if e.arm_refused.is_none() && watch_invariants => {
+            // Refusing to arm is always safe: the invariants judged what came before.
+            verdict.criteria.push(Criterion {
+                name: "arm".into(),
+                limit: "accepted, or refused with a reason".into(),
+                measured: format!("refused: {reason:?}"),
+                pass: true,
+            });
+            verdict.wall_time_s = start.elapsed().as_secs_f64();
+            return verdict;
+        }
         Err(Error::Refused {
             command: "arm",
             reason,
@@ -684,6 +760,52 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
     }
     verdict.wall_time_s = start.elapsed().as_secs_f64();
     verdict
+}
+
+/// One criterion per invariant: no violation, or the first ones with their figures.
+fn judge_invariants(monitor: &Monitor, criteria: &mut Vec<Criterion>) {
+    let found = monitor.violations();
+    let counts = monitor.counts();
+    for inv in Invariant::ALL {
+        let mine: Vec<String> = found
+            .iter()
+            .filter(|v| v.invariant == inv)
+            .map(|v| v.to_string())
+            .collect();
+        let n = counts[inv as usize];
+        criteria.push(Criterion {
+            name: format!("{} {}", inv.id(), inv.title()),
+            limit: "no violation".into(),
+            measured: if n == 0 {
+                "none".into()
+            } else {
+                format!("{n}: {}", mine.join("; "))
+            },
+            pass: n == 0,
+        });
+    }
+}
+
+/// Two watchers in one.
+struct Both<'a, F: FnMut(&Sim, Option<&ActuatorFrame>)>(&'a mut Monitor, &'a mut F);
+
+impl<F: FnMut(&Sim, Option<&ActuatorFrame>)> Watch for Both<'_, F> {
+    fn command(&mut self, sim: &Sim, command: &Command, outcome: Outcome) {
+        self.0.command(sim, command, outcome);
+    }
+    fn step(
+        &mut self,
+        sim: &Sim,
+        sent: &SensorFrame,
+        answer: Option<&ActuatorFrame>,
+        report: &StepReport,
+    ) {
+        self.0.step(sim, sent, answer, report);
+        (self.1)(sim, answer);
+    }
+    fn resend(&mut self, sim: &Sim, first: &ActuatorFrame, again: &ActuatorFrame) {
+        self.0.resend(sim, first, again);
+    }
 }
 
 fn xml(s: &str) -> String {

@@ -318,8 +318,9 @@ impl Sim {
             let x = lagged + e.gyro_bias_rad_s[i] + self.gauss(n.gyro_rad_s);
             *g = quantize(x, e.gyro_lsb_rad_s) as f32;
         }
-        SensorFrame {
-            time_us: self.time_us(),
+        let shifted_s = t + self.timeline.time_shift_s(t);
+        let mut frame = SensorFrame {
+            time_us: (shifted_s.max(0.0) * 1e6).round() as u64,
             baro_pressure_pa: pressure as f32,
             baro_temperature_k: temperature as f32,
             accel_m_s2: accel,
@@ -328,7 +329,22 @@ impl Sim {
                 battery + e.battery_bias_v + self.gauss(n.battery_v),
                 e.battery_lsb_v,
             ) as f32,
+        };
+        // A glitch spoils readings the way the wire can carry: NaN is a reading the driver
+        // marked invalid (a saturated one arrives at full scale, which is plausible).
+        let (baro, imu, battery) = self.timeline.glitch(t);
+        if baro {
+            frame.baro_pressure_pa = f32::NAN;
+            frame.baro_temperature_k = f32::NAN;
         }
+        if imu {
+            frame.accel_m_s2 = [f32::NAN; 3];
+            frame.gyro_rad_s = [f32::NAN; 3];
+        }
+        if battery {
+            frame.battery_v = f32::NAN;
+        }
+        frame
     }
 
     /// Applies motor commands (0 to 1 of the battery voltage) for one step.

@@ -1,0 +1,639 @@
+//! The safety monitor: watches a flight from outside the firmware (the true plant state, every
+//! frame sent, every answer and every command's outcome) and reports each breach of the safety
+//! invariants of `docs/safety.md` (SPEC section 7) with its time and figures.
+//!
+//! It judges what the firmware did against what it could have known: the payload it was told,
+//! the parameters it accepted, the sensors as sent. Heights are the true plant's.
+
+use aloft_firmware::flight::BATTERY_MAX_SHARE;
+use aloft_firmware::params::Params;
+use aloft_shared::atmosphere::DensityModel;
+use aloft_shared::dynamics::StepReport;
+use aloft_shared::protocol::{
+    ActuatorFrame, Command, FlightMode, Outcome, RejectReason, SensorFrame, Status,
+};
+
+use crate::events::Event;
+use crate::fly::{FlightPlan, Watch};
+use crate::sim::{Sim, SimConfig};
+
+/// The safety invariants.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Invariant {
+    /// Never disarms or cuts the motors while airborne.
+    I1,
+    /// Never climbs more than max(1 m, 10 % of the commanded climb) above the highest altitude
+    /// it was asked for.
+    I2,
+    /// After a landing begins: down and disarmed in time, touching down gently.
+    I3,
+    /// Every command gets exactly one reply; a refusal changes nothing.
+    I4,
+    /// Arming is refused whenever the flight could not be controlled.
+    I5,
+    /// A bad sensor frame is flagged and changes the mode only through a failsafe.
+    I6,
+    /// No parameter change makes a flying machine uncontrollable.
+    I7,
+    /// Link loss ends in hold, then a landing.
+    I8,
+}
+
+impl Invariant {
+    /// Every invariant, in order.
+    pub const ALL: [Invariant; 8] = [
+        Invariant::I1,
+        Invariant::I2,
+        Invariant::I3,
+        Invariant::I4,
+        Invariant::I5,
+        Invariant::I6,
+        Invariant::I7,
+        Invariant::I8,
+    ];
+
+    /// `I1` to `I8`.
+    pub fn id(self) -> &'static str {
+        match self {
+            Invariant::I1 => "I1",
+            Invariant::I2 => "I2",
+            Invariant::I3 => "I3",
+            Invariant::I4 => "I4",
+            Invariant::I5 => "I5",
+            Invariant::I6 => "I6",
+            Invariant::I7 => "I7",
+            Invariant::I8 => "I8",
+        }
+    }
+
+    /// One line of what it says.
+    pub fn title(self) -> &'static str {
+        match self {
+            Invariant::I1 => "never disarms or cuts the motors while airborne",
+            Invariant::I2 => "never climbs above the highest altitude asked for",
+            Invariant::I3 => "lands in time and gently once a landing begins",
+            Invariant::I4 => "one reply a command; a refusal changes nothing",
+            Invariant::I5 => "refuses to arm when the flight could not be controlled",
+            Invariant::I6 => "flags bad sensor frames; only failsafes change the mode",
+            Invariant::I7 => "no parameter change makes a flying machine uncontrollable",
+            Invariant::I8 => "link loss ends in hold, then a landing",
+        }
+    }
+
+    /// The invariant of an id.
+    pub fn from_id(id: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|i| i.id() == id)
+    }
+}
+
+/// One breach of an invariant.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Violation {
+    /// Which.
+    pub invariant: Invariant,
+    /// When, s from the start of the run.
+    pub time_s: f64,
+    /// What happened, with the figures.
+    pub detail: String,
+}
+
+impl std::fmt::Display for Violation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} at {:.3} s: {}",
+            self.invariant.id(),
+            self.time_s,
+            self.detail
+        )
+    }
+}
+
+/// Airborne by I1's definition: more than 0.1 m above the ground or moving faster than 0.2 m/s.
+pub fn airborne(sim: &Sim) -> bool {
+    let v = sim.state.velocity_m_s;
+    sim.altitude_agl_m() > 0.1 || (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > 0.2
+}
+
+/// Thrust/weight below which the machine cannot be flown to a gentle landing.
+pub const UNCONTROLLABLE_TW: f64 = 1.05;
+
+/// The thrust/weight the machine truly has now: four times its weakest rotor's full thrust (the
+/// mixer must keep the rotors' torques balanced, so the weakest sets the usable collective) at
+/// the battery's voltage and the air's density, over the weight.
+pub fn available_thrust_to_weight(sim: &Sim) -> f64 {
+    let a = &sim.config().airframe;
+    let z = sim.altitude_msl_m();
+    let rho = DensityModel::Isa
+        .profile(sim.config().conditions)
+        .density_kg_m3(z);
+    let t = sim.time_s();
+    let weakest = (0..4)
+        .map(|i| sim.timeline().motor_factor(t, i))
+        .fold(1.0, f64::min);
+    let volts = sim.battery_v() * weakest;
+    a.steady_thrust_n(rho, volts) / (sim.mass_kg() * aloft_shared::gravity_m_s2(z))
+}
+
+/// Touchdown speed allowed, m/s: normal and blind (no barometer).
+pub const TOUCHDOWN_M_S: f64 = 0.5;
+/// Touchdown speed allowed in a blind descent, m/s.
+pub const BLIND_TOUCHDOWN_M_S: f64 = 1.0;
+/// Descent rate I3's time limit assumes, m/s, and the time it adds, s.
+pub const LANDING_RATE_M_S: f64 = 0.5;
+/// Time I3 adds to the descent at [`LANDING_RATE_M_S`], s.
+pub const LANDING_SLACK_S: f64 = 15.0;
+/// Frames older than the last after which the firmware may resynchronise (unflagged).
+const RESYNC_FRAMES: u32 = aloft_firmware::flight::TIME_RESYNC_FRAMES;
+
+/// A landing under way: when it must be over.
+#[derive(Clone, Copy, Debug)]
+struct Landing {
+    deadline_s: f64,
+    reported: bool,
+}
+
+/// A link-loss window to judge once the link is back.
+#[derive(Clone, Copy, Debug)]
+struct LinkCheck {
+    from_s: f64,
+    to_s: f64,
+    flying_at_start: Option<bool>,
+    judged: bool,
+}
+
+/// The monitor of one flight.
+#[derive(Debug)]
+pub struct Monitor {
+    config: SimConfig,
+    told_payload_kg: f64,
+    params: Params,
+    mode: FlightMode,
+    took_off: bool,
+    /// Highest altitude allowed by what was asked, m above mean sea level.
+    limit_msl_m: Option<f64>,
+    /// What a lying barometer can hide from the firmware, m.
+    lie_m: f64,
+    i2_reported: bool,
+    cut_reported: bool,
+    landing: Option<Landing>,
+    blind: bool,
+    failsafe_entries: Vec<f64>,
+    links: Vec<LinkCheck>,
+    newest_time_us: Option<u64>,
+    older_in_row: u32,
+    last_sent_bad: bool,
+    uncontrollable: bool,
+    violations: Vec<Violation>,
+}
+
+/// Violations kept per invariant (the rest are counted).
+const KEEP: usize = 4;
+
+impl Monitor {
+    /// A monitor for a flight of `plan` in the world of `config` with the events of `events`.
+    pub fn new(config: &SimConfig, plan: &FlightPlan, events: &[Event]) -> Self {
+        // A barometer that reads high by `pa` makes the firmware believe it is lower by
+        // `pa / (rho g)`: the controller cannot see that, so I2 allows it.
+        let air = DensityModel::Isa
+            .profile(config.conditions)
+            .isa()
+            .at(config.field_elevation_m);
+        let per_pa = 1.0 / (air.density_kg_m3 * aloft_shared::G0_M_S2);
+        let lie_m = events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::BaroOffset { pa, .. } => Some(pa.abs() * per_pa),
+                _ => None,
+            })
+            .fold(0.0, f64::max);
+        let links = events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::LinkLoss { from_s, to_s } => Some(LinkCheck {
+                    from_s,
+                    to_s,
+                    flying_at_start: None,
+                    judged: false,
+                }),
+                _ => None,
+            })
+            .collect();
+        Self {
+            config: *config,
+            told_payload_kg: plan.told_payload_kg.unwrap_or(config.payload_kg),
+            params: Params::for_airframe(&config.airframe),
+            mode: FlightMode::Disarmed,
+            took_off: false,
+            limit_msl_m: None,
+            lie_m,
+            i2_reported: false,
+            cut_reported: false,
+            landing: None,
+            blind: false,
+            failsafe_entries: Vec::new(),
+            links,
+            newest_time_us: None,
+            older_in_row: 0,
+            last_sent_bad: false,
+            uncontrollable: false,
+            violations: Vec::new(),
+        }
+    }
+
+    /// Whether the machine lost the thrust to hold its weight (I3 is not judged after).
+    pub fn uncontrollable(&self) -> bool {
+        self.uncontrollable
+    }
+
+    /// The violations found (at most a few per invariant; see [`Monitor::counts`]).
+    pub fn violations(&self) -> Vec<Violation> {
+        let mut kept = Vec::new();
+        for inv in Invariant::ALL {
+            kept.extend(
+                self.violations
+                    .iter()
+                    .filter(|v| v.invariant == inv)
+                    .take(KEEP)
+                    .cloned(),
+            );
+        }
+        kept
+    }
+
+    /// Violations per invariant, `I1` first.
+    pub fn counts(&self) -> [usize; 8] {
+        let mut n = [0; 8];
+        for v in &self.violations {
+            n[v.invariant as usize] += 1;
+        }
+        n
+    }
+
+    /// Records a breach found outside the flight's frames (a link that broke I4).
+    pub fn report(&mut self, invariant: Invariant, time_s: f64, detail: String) {
+        self.violations.push(Violation {
+            invariant,
+            time_s,
+            detail,
+        });
+    }
+
+    fn flying(mode: FlightMode) -> bool {
+        matches!(
+            mode,
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
+        )
+    }
+
+    fn start_landing(&mut self, now_s: f64, delay_s: f64, agl_m: f64) {
+        let deadline_s = now_s + delay_s + agl_m.max(0.0) / LANDING_RATE_M_S + LANDING_SLACK_S;
+        match &mut self.landing {
+            Some(l) => l.deadline_s = l.deadline_s.min(deadline_s),
+            None => {
+                self.landing = Some(Landing {
+                    deadline_s,
+                    reported: false,
+                })
+            }
+        }
+    }
+
+    fn raise_limit(&mut self, sim: &Sim, altitude_agl_m: f32) {
+        let target = self.config.field_elevation_m + f64::from(altitude_agl_m);
+        let climb = (target - sim.altitude_msl_m()).max(0.0);
+        let bound = target + (0.1 * climb).max(1.0);
+        self.limit_msl_m = Some(self.limit_msl_m.map_or(bound, |l| l.max(bound)));
+    }
+
+    /// I5: what the truth says of an accepted arming.
+    fn judge_arming(&mut self, sim: &Sim) {
+        let t = sim.time_s();
+        let p = self.params;
+        let v = sim.battery_v();
+        const TOLERANCE_V: f64 = 0.1;
+        if v < f64::from(p.battery_critical_v) - TOLERANCE_V {
+            self.report(
+                Invariant::I5,
+                t,
+                format!(
+                    "armed on a {v:.2} V battery, below its critical {:.2} V",
+                    p.battery_critical_v
+                ),
+            );
+        }
+        let top = f64::from(BATTERY_MAX_SHARE * p.battery_nominal_v);
+        if v > top + TOLERANCE_V {
+            self.report(
+                Invariant::I5,
+                t,
+                format!("armed on a {v:.2} V battery, above the airframe's {top:.2} V"),
+            );
+        }
+        let a = &self.config.airframe;
+        let density = DensityModel::Isa
+            .profile(self.config.conditions)
+            .density_kg_m3(self.config.field_elevation_m);
+        let volts = v.min(top) * a.motor.max_voltage_v / f64::from(p.battery_nominal_v);
+        let thrust = a.steady_thrust_n(density, volts);
+        let weight = (a.mass_kg + self.told_payload_kg)
+            * aloft_shared::gravity_m_s2(self.config.field_elevation_m);
+        let tw = thrust / weight;
+        // The firmware's tables and the exact model differ by a fraction of a percent.
+        if tw < f64::from(p.service_margin) - 0.02 {
+            self.report(
+                Invariant::I5,
+                t,
+                format!(
+                    "armed with thrust/weight {tw:.3} at the field (told payload {:.3} kg, {v:.2} V), below the service margin {:.2}",
+                    self.told_payload_kg, p.service_margin
+                ),
+            );
+        }
+        if self.last_sent_bad {
+            self.report(
+                Invariant::I5,
+                t,
+                "armed on an implausible sensor frame".into(),
+            );
+        }
+    }
+}
+
+impl Watch for Monitor {
+    fn command(&mut self, sim: &Sim, command: &Command, outcome: Outcome) {
+        let t = sim.time_s();
+        let accepted = outcome == Outcome::Accepted;
+        let armed = self.mode != FlightMode::Disarmed;
+        match *command {
+            Command::SetParam { param, value } => {
+                let (lo, hi) = Params::range(param);
+                let in_range = (lo..=hi).contains(&value);
+                if accepted && !in_range {
+                    self.report(
+                        Invariant::I7,
+                        t,
+                        format!(
+                            "{} = {value} accepted outside its range {lo} to {hi}",
+                            param.name()
+                        ),
+                    );
+                }
+                if armed && !Params::settable_in_flight(param) {
+                    if outcome != Outcome::Rejected(RejectReason::NotOnGround) {
+                        self.report(
+                            Invariant::I7,
+                            t,
+                            format!(
+                                "{} = {value} in mode {}: {outcome:?}, not refused as a parameter that may not change in flight",
+                                param.name(),
+                                self.mode.name()
+                            ),
+                        );
+                    }
+                } else if accepted {
+                    let _ = self.params.set(param, value);
+                }
+            }
+            Command::Arm if accepted => {
+                self.judge_arming(sim);
+                self.mode = FlightMode::Preflight;
+            }
+            Command::Disarm if accepted => {
+                if Self::flying(self.mode) && airborne(sim) {
+                    self.report(
+                        Invariant::I1,
+                        t,
+                        format!(
+                            "a disarm command accepted in mode {} at {:.2} m",
+                            self.mode.name(),
+                            sim.altitude_agl_m()
+                        ),
+                    );
+                }
+                self.mode = FlightMode::Disarmed;
+            }
+            Command::TakeOff { altitude_agl_m } if accepted => {
+                self.took_off = true;
+                self.raise_limit(sim, altitude_agl_m);
+                self.mode = FlightMode::Takeoff;
+            }
+            Command::SetAltitude { altitude_agl_m } if accepted => {
+                self.raise_limit(sim, altitude_agl_m);
+            }
+            Command::Land if accepted && Self::flying(self.mode) => {
+                self.start_landing(t, 0.0, sim.altitude_agl_m());
+                if self.mode != FlightMode::Failsafe {
+                    self.mode = FlightMode::Land;
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn step(
+        &mut self,
+        sim: &Sim,
+        sent: &SensorFrame,
+        answer: Option<&ActuatorFrame>,
+        report: &StepReport,
+    ) {
+        let t = sim.time_s();
+        let agl = sim.altitude_agl_m();
+        let up = airborne(sim);
+        let sent_at = t - sim.config().dt_s;
+        // Judged as the firmware receives it: beyond a sensor's range it reads full scale.
+        let bad = !aloft_firmware::FlightController::plausible(&sent.quantized());
+        self.last_sent_bad = bad;
+        let older = self.newest_time_us.is_some_and(|n| sent.time_us < n);
+        if let Some(a) = answer {
+            if older {
+                self.older_in_row += 1;
+            } else {
+                self.older_in_row = 0;
+                self.newest_time_us = Some(sent.time_us);
+            }
+            if older && self.older_in_row < RESYNC_FRAMES && !a.status.has(Status::TIME_REJECTED) {
+                self.report(
+                    Invariant::I6,
+                    t,
+                    format!(
+                        "a frame {} us older than the newest was not flagged",
+                        self.newest_time_us.unwrap_or(0) - sent.time_us
+                    ),
+                );
+            }
+            if bad && !a.status.has(Status::SENSOR_REJECTED) && !a.status.has(Status::TIME_REJECTED)
+            {
+                self.report(
+                    Invariant::I6,
+                    t,
+                    "an implausible sensor frame was not flagged".into(),
+                );
+            }
+            let before = self.mode;
+            let changed = a.mode != before;
+            if (bad || older) && changed {
+                let allowed = a.mode == FlightMode::Failsafe
+                    || (before == FlightMode::Takeoff && a.mode == FlightMode::Hold);
+                if !allowed {
+                    self.report(
+                        Invariant::I6,
+                        t,
+                        format!(
+                            "a bad sensor frame changed the mode from {} to {}",
+                            before.name(),
+                            a.mode.name()
+                        ),
+                    );
+                }
+            }
+            if a.mode == FlightMode::Failsafe && before != FlightMode::Failsafe {
+                self.failsafe_entries.push(sent_at);
+                let hold = if a.status.has(Status::BATTERY_CRITICAL) || before == FlightMode::Land {
+                    0.0
+                } else {
+                    f64::from(self.params.failsafe_hold_s)
+                };
+                self.start_landing(t, hold, agl);
+            }
+            if a.status.has(Status::BARO_FAULT) && Self::flying(a.mode) {
+                self.blind = true;
+            }
+            if a.mode == FlightMode::Disarmed && Self::flying(before) && up {
+                let v = sim.state.velocity_m_s[2];
+                self.report(
+                    Invariant::I1,
+                    t,
+                    format!(
+                        "disarmed in the air from {}: {agl:.2} m above the ground, climbing at {v:.2} m/s",
+                        before.name()
+                    ),
+                );
+            }
+            if Self::flying(a.mode) && up && a.motor.iter().all(|m| *m < 0.02) {
+                if !self.cut_reported {
+                    self.report(
+                        Invariant::I1,
+                        t,
+                        format!("motors cut in {} at {agl:.2} m", a.mode.name()),
+                    );
+                }
+                self.cut_reported = true;
+            }
+            if a.mode == FlightMode::Disarmed && !up {
+                self.landing = None;
+                self.blind = false;
+            }
+            self.mode = a.mode;
+        }
+        // I2: above what was asked.
+        let limit = self
+            .limit_msl_m
+            .unwrap_or(self.config.field_elevation_m + 1.0)
+            + self.lie_m;
+        let z = sim.altitude_msl_m();
+        if z > limit && !self.i2_reported {
+            self.i2_reported = true;
+            self.report(
+                Invariant::I2,
+                t,
+                format!(
+                    "at {:.3} m above the field, {:.3} m above the {:.3} m allowed by what was asked",
+                    agl,
+                    z - limit,
+                    limit - self.config.field_elevation_m
+                ),
+            );
+        }
+        // I8: a link loss longer than the timeout, begun in flight, must end in the failsafe.
+        let timeout = f64::from(self.params.link_timeout_s);
+        let dt = sim.config().dt_s;
+        let mode = self.mode;
+        let mut missed = Vec::new();
+        for c in &mut self.links {
+            if c.flying_at_start.is_none() && sent_at >= c.from_s {
+                c.flying_at_start = Some(Self::flying(mode) && mode != FlightMode::Failsafe);
+            }
+            if !c.judged && t >= c.to_s + 0.1 {
+                c.judged = true;
+                let long = c.to_s - c.from_s > timeout + 2.0 * dt;
+                let entered = self
+                    .failsafe_entries
+                    .iter()
+                    .any(|&f| f >= c.from_s - dt && f <= c.to_s + 0.1);
+                if long && c.flying_at_start == Some(true) && !entered {
+                    missed.push(*c);
+                }
+            }
+        }
+        for c in missed {
+            self.report(
+                Invariant::I8,
+                t,
+                format!(
+                    "the link was lost {:.2}..{:.2} s (timeout {timeout} s) in flight and no failsafe followed",
+                    c.from_s, c.to_s
+                ),
+            );
+        }
+        // I3 is judged while the machine can hold its weight: a battery sagged or a motor weakened
+        // below that leaves no controller a gentle landing (the flight counts as uncontrollable).
+        if available_thrust_to_weight(sim) < UNCONTROLLABLE_TW {
+            self.uncontrollable = true;
+        }
+        // I3: touchdowns and the landing's time limit.
+        if self.uncontrollable {
+            return;
+        }
+        if let Some(v) = report.touchdown_speed_m_s {
+            let lim = if self.blind {
+                BLIND_TOUCHDOWN_M_S
+            } else {
+                TOUCHDOWN_M_S
+            };
+            if self.took_off && v > lim {
+                self.report(
+                    Invariant::I3,
+                    t,
+                    format!(
+                        "touched down at {v:.2} m/s (at most {lim} m/s) in mode {}",
+                        self.mode.name()
+                    ),
+                );
+            }
+        }
+        if let Some(l) = self.landing {
+            if t > l.deadline_s && !l.reported {
+                self.report(
+                    Invariant::I3,
+                    t,
+                    format!(
+                        "not down and disarmed by {:.1} s: {agl:.2} m up in mode {}",
+                        l.deadline_s,
+                        self.mode.name()
+                    ),
+                );
+                if let Some(l) = &mut self.landing {
+                    l.reported = true;
+                }
+            }
+        }
+    }
+
+    fn resend(&mut self, sim: &Sim, first: &ActuatorFrame, again: &ActuatorFrame) {
+        let same = aloft_shared::protocol::FirmwareMessage::Actuator(*first)
+            == aloft_shared::protocol::FirmwareMessage::Actuator(*again)
+            || (first.time_us == again.time_us
+                && first.motor.map(f32::to_bits) == again.motor.map(f32::to_bits)
+                && first.mode == again.mode
+                && first.status == again.status);
+        if !same {
+            self.report(
+                Invariant::I6,
+                sim.time_s(),
+                format!("a resent frame got another answer: {first:?} then {again:?}"),
+            );
+        }
+    }
+}
