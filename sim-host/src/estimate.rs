@@ -108,8 +108,9 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
     seq += 1;
     match ask(&mut link, seq, Command::Arm)? {
         Outcome::Accepted | Outcome::Rejected(RejectReason::CannotLift) => {}
-        Outcome::Rejected(RejectReason::BatteryLow) => {
-            // Still an estimate: the firmware computes it before it looks at the battery.
+        Outcome::Rejected(RejectReason::BatteryLow | RejectReason::BatteryHigh) => {
+            // Still an estimate: the firmware computes it before it looks at the battery (a
+            // pack above the rated voltage gives no more thrust than the rated).
         }
         Outcome::Rejected(r) => {
             return Err(Error::Link(format!(

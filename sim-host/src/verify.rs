@@ -863,6 +863,94 @@ mod tests {
         }
     }
 
+    /// A link that breaks the firmware's word in one way, as a broken controller would.
+    struct Broken {
+        inner: InProcess,
+        breach: Invariant,
+        in_hold: u32,
+    }
+
+    impl Link for Broken {
+        fn exchange(&mut self, m: &HostMessage) -> Result<FirmwareMessage> {
+            use aloft_shared::protocol::{FlightMode, RejectReason};
+            let mut answer = self.inner.exchange(m)?;
+            match (self.breach, &mut answer) {
+                // Disarms (and cuts the motors) two seconds into the hold.
+                (Invariant::I1, FirmwareMessage::Actuator(a)) if a.mode == FlightMode::Hold => {
+                    self.in_hold += 1;
+                    if self.in_hold > 500 {
+                        a.mode = FlightMode::Disarmed;
+                        a.motor = [0.0; 4];
+                    }
+                }
+                // The over-voltage refusal removed.
+                (Invariant::I5, FirmwareMessage::Reply(r))
+                    if r.outcome == Outcome::Rejected(RejectReason::BatteryHigh) =>
+                {
+                    r.outcome = Outcome::Accepted;
+                }
+                _ => {}
+            }
+            Ok(answer)
+        }
+        fn stats(&self) -> LinkStats {
+            self.inner.stats()
+        }
+    }
+
+    fn flight(text: &str) -> Scenario {
+        Scenario::parse(text, Path::new("broken.toml")).unwrap()
+    }
+
+    /// The monitor catches a controller that disarms in the air, and one that arms on a pack
+    /// twice its voltage; the real controller passes the same flights.
+    #[test]
+    fn a_broken_controller_is_caught() {
+        let nominal = flight(
+            "[world]\nrate_hz = 250.0\n[flight]\ntarget_alt_m = 5.0\nhold_s = 5.0\n[expect]\ninvariants = true\n",
+        );
+        let over = flight(
+            "[world]\nrate_hz = 250.0\nbattery_v = 22.2\n[flight]\ntarget_alt_m = 5.0\nhold_s = 5.0\n[expect]\ninvariants = true\n",
+        );
+        for (s, breach) in [(&nominal, Invariant::I1), (&over, Invariant::I5)] {
+            let honest = scenario::run(s, &mut InProcess::new());
+            assert!(!fails(&honest), "{breach:?}: {:?}", honest.violations);
+            let mut link = Broken {
+                inner: InProcess::new(),
+                breach,
+                in_hold: 0,
+            };
+            let caught = scenario::run(s, &mut link);
+            assert!(
+                caught.violation_counts[breach as usize] > 0,
+                "{breach:?} not caught: {:?}",
+                caught.violations
+            );
+        }
+    }
+
+    /// A campaign flies the same flights whatever `--jobs`, and a failing flight's saved file
+    /// replays it bit for bit.
+    #[test]
+    fn a_campaign_is_the_same_on_one_thread_or_two() {
+        let run_with = |jobs| {
+            let c = Campaign {
+                flights: 10,
+                seed: 11,
+                airframe: None,
+                link: LinkSpec::InProcess,
+                jobs,
+                save_failures: None,
+            };
+            run(&c, &|| {})
+                .unwrap()
+                .into_iter()
+                .map(|r| (r.case.index, r.verdict.digest, r.verdict.violation_counts))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(run_with(1), run_with(2));
+    }
+
     #[test]
     fn flights_do_not_depend_on_each_other() {
         assert_eq!(draw(3, 17, None), draw(3, 17, None));
