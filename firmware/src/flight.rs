@@ -64,7 +64,9 @@ pub const BATTERY_LOW_S: f32 = 1.0;
 /// Time constant of the battery-voltage filter, s.
 const BATTERY_FILTER_S: f32 = 0.5;
 /// Share of the hover thrust of a descent without barometer: in descent the rotors' inflow
-/// adds thrust, so the machine settles at a few decimetres per second.
+/// adds thrust, so the machine settles at a few decimetres per second. (A descent flown on the
+/// inertial climb rate instead hovered: after a frozen barometer its drift read a descent while
+/// the machine stood still.)
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
 /// Interval of the in-flight ceiling refinement, s.
 const REFINE_EVERY_S: f32 = 0.1;
@@ -159,6 +161,32 @@ pub struct FlightController {
     accel_up_m_s2: f32,
     /// Counters.
     pub counters: Counters,
+}
+
+/// The altitude gains as flown: the parameters, held inside the region where the cascade is
+/// stable whatever values they were given (each in its own range): the climb-rate loop's
+/// proportional gain at most `0.4 / motor_time_constant_s` (the motors' lag), its integral gain
+/// at most half its square (damping of the climb-rate loop at least 0.35), and the altitude gain
+/// at most 0.7 times the climb-rate gain (the outer loop slower than the inner). The defaults
+/// are well inside. A climb gain of 0.1 with the default integral made the climb-rate loop ring
+/// at a damping of 0.04 and touch down at 2.7 m/s.
+pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
+    let lag_limit = 0.4 / p.motor_time_constant_s.max(1e-3);
+    let climb_p = p.climb_p.min(lag_limit);
+    let climb_i = p.climb_i.min(0.5 * climb_p * climb_p);
+    let altitude_p = p.altitude_p.min(0.7 * climb_p);
+    (altitude_p, climb_p, climb_i)
+}
+
+/// Whether the configured inertia is that of a multirotor of the configured mass and arm
+/// length: `I / (m L^2)` is 0.08 (roll) for the paper's machine and 0.23 for an F450; outside
+/// 0.02 to 1 (roll, pitch) or 0.04 to 2 (yaw) the attitude gains, which scale with it, would be
+/// wrong by more than a factor of four and the loop could not hold the attitude.
+pub fn inertia_plausible(p: &Params) -> bool {
+    let ml2 = p.mass_kg * p.arm_length_m * p.arm_length_m;
+    let [ix, iy, iz] = p.inertia_kg_m2.map(|i| i / ml2);
+    let within = |r: f32, lo: f32, hi: f32| (lo..=hi).contains(&r);
+    within(ix, 0.02, 1.0) && within(iy, 0.02, 1.0) && within(iz, 0.04, 2.0)
 }
 
 impl Default for FlightController {
@@ -582,9 +610,10 @@ impl FlightController {
         let rotor_min = rotor_max * IDLE_COMMAND * IDLE_COMMAND;
         let p = &self.params;
         let gains = &mut self.altitude_ctl.gains;
-        gains.altitude_p = p.altitude_p;
-        gains.climb_p = p.climb_p;
-        gains.climb_i = p.climb_i;
+        let (altitude_p, climb_p, climb_i) = stable_gains(p);
+        gains.altitude_p = altitude_p;
+        gains.climb_p = climb_p;
+        gains.climb_i = climb_i;
         let mass = self.flying_mass_kg();
         let inflow = self.inflow_factor(mass);
         let blind = self.mode == FlightMode::Failsafe
@@ -624,7 +653,10 @@ impl FlightController {
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
         let airborne_now = !self.status.has(Status::ON_GROUND)
             && self.altitude.altitude_m() - self.home_msl_m > 0.3;
-        let integrate = airborne_now && !self.status.has(Status::THRUST_SATURATED);
+        // The attitude integrals run while the mixer saturates too (they are bounded): a weak
+        // motor needs them most exactly when its rotor is at full command, and frozen there they
+        // let the machine flip.
+        let integrate = airborne_now;
         let torques = self.attitude_ctl.torques(
             self.attitude.attitude_rad,
             [0.0, 0.0],
@@ -637,7 +669,11 @@ impl FlightController {
             arm_length_m: self.params.arm_length_m,
             yaw_arm_m: self.params.yaw_arm_m,
         };
-        let mixed = mixer.mix(out.thrust_n, torques, rotor_min, rotor_max);
+        // Each rotor may be driven to full command even above the voltage at which a healthy
+        // motor stops gaining thrust (the collective is limited to that): a weak motor still
+        // gains, and the attitude needs it.
+        let command_max = self.density_kg_m3 * self.command_gain();
+        let mixed = mixer.mix(out.thrust_n, torques, rotor_min, command_max.max(rotor_max));
         let saturated = mixed.saturated || out.thrust_n >= 4.0 * rotor_max;
         self.status.set(Status::THRUST_SATURATED, saturated);
         // Density and battery compensation: the command that gives this thrust now.
@@ -761,6 +797,9 @@ impl FlightController {
         }
         // The estimate comes first: a refused arming still tells how high it could go.
         let estimate = self.refresh_ceiling();
+        if !inertia_plausible(&self.params) {
+            return Err(RejectReason::OutOfRange);
+        }
         let Some(battery_v) = self.battery_v else {
             return Err(RejectReason::SensorsNotReady);
         };

@@ -24,21 +24,52 @@ pub struct MixOutput {
 
 impl Mixer {
     /// Rotor thrusts for a collective and torques, each within `min_n..=max_n`. When the
-    /// differential part does not fit, the collective is moved first (attitude authority wins);
-    /// when even that is not enough, each rotor is clipped.
+    /// differential part does not fit the rotors' range, yaw gives way first (scaled down until
+    /// roll and pitch fit: a multirotor that loses yaw keeps flying, one that loses roll or pitch
+    /// does not, as PX4's and ArduPilot's mixers also decide); then the collective is moved
+    /// (attitude authority wins over thrust); when even that is not enough, each rotor is
+    /// clipped.
     pub fn mix(&self, collective_n: f32, torque_nm: [f32; 3], min_n: f32, max_n: f32) -> MixOutput {
         let roll = torque_nm[0] / (2.0 * self.arm_length_m);
         let pitch = torque_nm[1] / (2.0 * self.arm_length_m);
         let yaw = torque_nm[2] / (4.0 * self.yaw_arm_m);
-        let diff = [-pitch + yaw, roll - yaw, pitch + yaw, -roll - yaw];
-        let hi = diff
-            .iter()
-            .fold(f32::MIN, |m, d| if *d > m { *d } else { m });
-        let lo = diff
-            .iter()
-            .fold(f32::MAX, |m, d| if *d < m { *d } else { m });
-        let mut base = collective_n / 4.0;
+        let attitude = [-pitch, roll, pitch, -roll];
+        let yaw_sign = [1.0, -1.0, 1.0, -1.0];
+        let spread = |k: f32| -> (f32, f32) {
+            let mut hi = f32::MIN;
+            let mut lo = f32::MAX;
+            for (a, s) in attitude.iter().zip(yaw_sign) {
+                let d = a + k * s * yaw;
+                hi = if d > hi { d } else { hi };
+                lo = if d < lo { d } else { lo };
+            }
+            (hi, lo)
+        };
+        let room = max_n - min_n;
+        let mut share = 1.0f32;
+        let (hi, lo) = spread(1.0);
         let mut saturated = false;
+        if hi - lo > room {
+            // The spread is convex in the yaw share: bisect for the largest share that fits.
+            let (mut ok, mut bad) = (0.0f32, 1.0f32);
+            for _ in 0..12 {
+                let mid = 0.5 * (ok + bad);
+                let (h, l) = spread(mid);
+                if h - l <= room {
+                    ok = mid;
+                } else {
+                    bad = mid;
+                }
+            }
+            share = ok;
+            saturated = true;
+        }
+        let (hi, lo) = spread(share);
+        let diff = [0, 1, 2, 3].map(|i| match (attitude.get(i), yaw_sign.get(i)) {
+            (Some(a), Some(s)) => a + share * s * yaw,
+            _ => 0.0,
+        });
+        let mut base = collective_n / 4.0;
         if base + hi > max_n {
             base = max_n - hi;
             saturated = true;
@@ -93,6 +124,19 @@ mod tests {
         let w = forward(out.thrust_n.map(f64::from), 0.25, 0.02);
         assert!((w.torque_nm[0] - 0.5).abs() < 1e-5);
         assert!(w.thrust_n < 40.0);
+        assert!(out.thrust_n.iter().all(|t| (0.0..=10.0).contains(t)));
+    }
+
+    /// Roll and pitch that fit the rotors' range are kept whole when yaw does not fit with
+    /// them: yaw gives way.
+    #[test]
+    fn yaw_gives_way_to_roll_and_pitch() {
+        // A pitch demand that uses most of the range, and a large yaw demand.
+        let out = M.mix(20.0, [0.0, 2.0, 0.5], 0.0, 10.0);
+        assert!(out.saturated);
+        let w = forward(out.thrust_n.map(f64::from), 0.25, 0.02);
+        assert!((w.torque_nm[1] - 2.0).abs() < 1e-3, "{w:?}");
+        assert!(w.torque_nm[2] > 0.0 && w.torque_nm[2] < 0.5, "{w:?}");
         assert!(out.thrust_n.iter().all(|t| (0.0..=10.0).contains(t)));
     }
 

@@ -481,7 +481,7 @@ pub const PARAMS: [ParamSpec; 21] = [
         ParamId::ClimbP,
         "climb_p",
         "1/s",
-        (0.1, 30.0),
+        (1.0, 30.0),
         true,
         "climb-rate error to acceleration gain",
     ),

@@ -245,7 +245,7 @@ fn scenario_exits_one_on_a_failure_and_writes_junit() {
         .unwrap()
         .contains("failures=\"0\""));
     // A broken gain: the same scenario must fail, exit 1, and say why.
-    let bad = sim_host(&["scenario", f, "--junit", j, "--param", "climb_p=0.2"]);
+    let bad = sim_host(&["scenario", f, "--junit", j, "--param", "altitude_p=0.05"]);
     assert_eq!(bad.status.code(), Some(1), "{}", stdout(&bad));
     assert!(stdout(&bad).contains("FAIL"), "{}", stdout(&bad));
     assert!(std::fs::read_to_string(&junit)

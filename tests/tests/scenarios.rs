@@ -96,14 +96,14 @@ fn the_suite_passes_against_the_firmware_in_qemu() {
 
 #[test]
 fn a_broken_gain_fails_the_suite_with_a_readable_verdict() {
-    // The climb-rate loop's proportional gain cut from 4 to 0.3 per second: sluggish and
-    // oscillating. The nominal scenarios must catch it.
+    // The altitude loop's gain cut from 2.5 to 0.05 per second (its least): a climb that
+    // takes minutes. The nominal scenarios must catch it.
     let mut failures = Vec::new();
     for mut s in suite()
         .into_iter()
         .filter(|s| s.name.starts_with("nominal") || s.name.starts_with("climb"))
     {
-        s.plan.params.push((ParamId::ClimbP, 0.3));
+        s.plan.params.push((ParamId::AltitudeP, 0.05));
         let v = scenario::run(&s, &mut InProcess::new());
         if !v.pass() {
             failures.push(v);
