@@ -18,7 +18,9 @@ pub struct AttitudeGains {
     pub yaw_rate_gain: f32,
     /// Yaw-rate integral gain, 1/s^2.
     pub yaw_integral: f32,
-    /// Bound of each integral term, rad/s^2 (angular acceleration it may command).
+    /// Bound of each integral term, rad/s^2 (angular acceleration it may command). A motor at
+    /// 75 % of its voltage on an F450 needs about 37 rad/s^2 of steady pitch torque; at 25 the
+    /// rest came from a standing tilt of 0.2 rad, and the machine flew off and fell.
     pub max_integral_rad_s2: f32,
 }
 
@@ -30,7 +32,7 @@ impl Default for AttitudeGains {
             integral_per_s: 1.5,
             yaw_rate_gain: 4.0,
             yaw_integral: 4.0,
-            max_integral_rad_s2: 25.0,
+            max_integral_rad_s2: 80.0,
         }
     }
 }

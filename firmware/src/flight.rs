@@ -68,6 +68,10 @@ const BATTERY_FILTER_S: f32 = 0.5;
 /// inertial climb rate instead hovered: after a frozen barometer its drift read a descent while
 /// the machine stood still.)
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
+/// Time constant of the attitude estimate's accelerometer correction on the ground, s.
+const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
+/// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
+const ATTITUDE_TAU_FLYING_S: f32 = 20.0;
 /// Interval of the in-flight ceiling refinement, s.
 const REFINE_EVERY_S: f32 = 0.1;
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
@@ -263,6 +267,11 @@ impl FlightController {
         self.setpoint_msl_m
     }
 
+    /// Estimated roll, pitch and yaw, rad.
+    pub fn attitude_rad(&self) -> [f32; 3] {
+        self.attitude.attitude_rad
+    }
+
     /// The filtered battery voltage, V, once one was read.
     pub fn battery_v(&self) -> Option<f32> {
         self.battery_v
@@ -424,6 +433,16 @@ impl FlightController {
     }
 
     fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
+        // In flight a multirotor's accelerometer reads its thrust axis whatever its tilt (the
+        // specific force is thrust over mass, along body z, but for drag): it cannot tell a
+        // tilted hover from a level one, so there the gyro leads and the accelerometer corrects
+        // only slowly. With the ground's time constant, a tilt held by a steady torque (a weak
+        // motor) was taken as level within seconds, and the machine flew off tilted and fell.
+        self.attitude.tau_s = if self.airborne() {
+            ATTITUDE_TAU_FLYING_S
+        } else {
+            ATTITUDE_TAU_GROUND_S
+        };
         self.attitude.update(s.gyro_rad_s, s.accel_m_s2, dt);
         let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
         self.accel_up_m_s2 = accel_up;

@@ -465,7 +465,11 @@ impl AtmosphereTable {
         clamp_finite(z, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32)
     }
 
-    /// The geometric altitude where the pressure is `pressure_pa`, clamped to the model's range.
+    /// The geometric altitude where the pressure is `pressure_pa`, clamped to the table's range
+    /// at the bottom (its nodes start 500 m below the model's lowest altitude, so that a field at
+    /// -500 m on a high-pressure day, or under a barometer that reads high, still reads its
+    /// motion: clamped at -500 m the barometric altitude stood still there and the machine climbed
+    /// unseen) and to the model's top.
     pub fn altitude_for_pressure(&self, pressure_pa: f32) -> f32 {
         let x = clamp_finite(
             pressure_pa,
@@ -482,7 +486,9 @@ impl AtmosphereTable {
         } else {
             -R_AIR_F32 * t_i / G0_F32 * ln_p
         };
-        Self::geometric_clamped(Self::node_gp(i) + dh)
+        let h_gp = Self::node_gp(i) + dh;
+        let z = EARTH_RADIUS_F32 * h_gp / (EARTH_RADIUS_F32 - h_gp);
+        clamp_finite(z, TABLE_BASE_GP_M, MAX_ALTITUDE_M as f32)
     }
 
     /// The geometric altitude where the density is `density_kg_m3`, clamped to the model's range.
@@ -514,6 +520,23 @@ impl AtmosphereTable {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Below the model's lowest altitude the barometric altitude keeps following the pressure
+    /// down to the table's bottom (a -500 m field on a high-pressure day reads more than the
+    /// -500 m pressure of a standard one).
+    #[test]
+    fn barometric_altitude_reads_below_the_lowest_field() {
+        let t = AtmosphereTable::new(Conditions::STANDARD);
+        let isa = Isa::new(Conditions::STANDARD);
+        for z in [-500.0f64, -600.0, -800.0, -990.0] {
+            let p = isa.at(z).pressure_pa;
+            let back = f64::from(t.altitude_for_pressure(p as f32));
+            assert!((back - z).abs() < 0.05, "{z} m read as {back} m");
+        }
+        let low = t.altitude_for_pressure(107_478.0);
+        let lower = t.altitude_for_pressure(107_491.0);
+        assert!(lower < low - 1.0, "{lower} against {low}");
+    }
 
     fn rel(a: f64, b: f64) -> f64 {
         ((a - b) / b).abs()
@@ -641,7 +664,7 @@ mod tests {
             let air = table.at(x);
             assert!(air.pressure_pa.is_finite() && air.density_kg_m3.is_finite());
             let z = table.altitude_for_pressure(x);
-            assert!((MIN_ALTITUDE_M as f32..=MAX_ALTITUDE_M as f32).contains(&z));
+            assert!((TABLE_BASE_GP_M..=MAX_ALTITUDE_M as f32).contains(&z));
             let z = table.altitude_for_density(x);
             assert!((MIN_ALTITUDE_M as f32..=MAX_ALTITUDE_M as f32).contains(&z));
         }

@@ -320,6 +320,9 @@ struct FlyArgs {
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_negative_numbers = true)]
     told_payload: Option<f64>,
+    /// Control (and simulation) rate, Hz, 50 to 10,000: one sensor frame a step.
+    #[arg(long = "rate-hz", default_value_t = 1000.0)]
+    rate_hz: f64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -791,7 +794,14 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             reason: format!("{} s is outside 0 to 3600 s", a.duration),
         });
     }
+    if !(a.rate_hz.is_finite() && (50.0..=10_000.0).contains(&a.rate_hz)) {
+        return Err(Error::Option {
+            option: "rate-hz",
+            reason: format!("{} Hz is outside 50 to 10000 Hz", a.rate_hz),
+        });
+    }
     let mut cfg = SimConfig::new(frame.airframe);
+    cfg.dt_s = 1.0 / a.rate_hz;
     cfg.payload_kg = m.payload;
     cfg.field_elevation_m = m.field_elevation;
     cfg.conditions = m.day.conditions()?;

@@ -435,7 +435,7 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
             5 => Event::MotorWeak {
                 at_s: at,
                 motor: d.below(4),
-                factor: Draw::round(d.range(0.8, 1.0), 0.01),
+                factor: Draw::round(d.range(0.7, 1.0), 0.01),
             },
             6 => Event::PayloadDrop {
                 at_s: at,
