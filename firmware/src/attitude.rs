@@ -27,7 +27,7 @@ pub struct AttitudeGains {
 impl Default for AttitudeGains {
     fn default() -> Self {
         Self {
-            natural_frequency_rad_s: 8.0,
+            natural_frequency_rad_s: 12.0,
             damping: 0.9,
             integral_per_s: 1.5,
             yaw_rate_gain: 4.0,

@@ -670,12 +670,12 @@ impl FlightController {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
         }
         let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
-        let airborne_now = !self.status.has(Status::ON_GROUND)
-            && self.altitude.altitude_m() - self.home_msl_m > 0.3;
-        // The attitude integrals run while the mixer saturates too (they are bounded): a weak
-        // motor needs them most exactly when its rotor is at full command, and frozen there they
-        // let the machine flip.
-        let integrate = airborne_now;
+        // The attitude integrals run from the take-off command on, at any height (on the ground
+        // the legs hold the machine level, so they have no error to wind up on) and while the
+        // mixer saturates (they are bounded): a weak motor needs them most as the machine leaves
+        // the ground and when its rotor is at full command; held at zero below 0.3 m, or frozen
+        // at saturation, they let it tip over.
+        let integrate = self.airborne();
         let torques = self.attitude_ctl.torques(
             self.attitude.attitude_rad,
             [0.0, 0.0],

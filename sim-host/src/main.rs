@@ -422,6 +422,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         .filter(|r| r.verdict.criteria.iter().any(|c| c.name == "arm" && c.pass))
         .count();
     let errors = results.iter().filter(|r| r.verdict.error.is_some()).count();
+    let uncontrollable = results.iter().filter(|r| r.verdict.uncontrollable).count();
     let unequal = results
         .iter()
         .filter(|r| r.board.as_ref().is_some_and(|(_, same)| !same))
@@ -494,6 +495,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
                 violations: Vec::new(),
                 violation_counts: [0; 8],
                 digest: None,
+                uncontrollable: false,
             });
         }
         std::fs::write(
@@ -514,6 +516,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
                 "link": a.link,
                 "refused_to_arm": refused,
                 "errors": errors,
+                "uncontrollable": uncontrollable,
                 "board_differs": unequal,
                 "wall_time_s": wall,
                 "flights_per_s": rate,
@@ -529,11 +532,12 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         ),
         f => {
             let mut t = format!(
-                "{} flights (seed {}, {} link): {} refused to arm with a reason, {} errors, {} failing; {:.1} s, {:.0} flights/s\n\n",
+                "{} flights (seed {}, {} link): {} refused to arm with a reason, {} made uncontrollable by a fault (I3 not judged after it), {} errors, {} failing; {:.1} s, {:.0} flights/s\n\n",
                 results.len(),
                 a.seed,
                 a.link,
                 refused,
+                uncontrollable,
                 errors,
                 failed.len(),
                 wall,
@@ -1030,6 +1034,7 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
                     violations: Vec::new(),
                     violation_counts: [0; 8],
                     digest: None,
+                    uncontrollable: false,
                 },
             })
             .collect()

@@ -115,24 +115,32 @@ pub fn airborne(sim: &Sim) -> bool {
     sim.altitude_agl_m() > 0.1 || (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt() > 0.2
 }
 
-/// Thrust/weight below which the machine cannot be flown to a gentle landing.
-pub const UNCONTROLLABLE_TW: f64 = 1.05;
+/// Thrust/weight below which the machine cannot be flown to a gentle landing: the service
+/// margin the firmware requires to arm (1.15). A fault that takes the machine below it (a sagging
+/// battery, a weak motor, which must also be matched by the motor opposite it) leaves the attitude
+/// loop without the headroom a controlled landing needs.
+pub const UNCONTROLLABLE_TW: f64 = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN;
 
 /// The thrust/weight the machine truly has now: four times its weakest rotor's full thrust (the
 /// mixer must keep the rotors' torques balanced, so the weakest sets the usable collective) at
-/// the battery's voltage and the air's density, over the weight.
-pub fn available_thrust_to_weight(sim: &Sim) -> f64 {
+/// the battery's voltage and the air's density, over the weight; with `faults` false, as it
+/// would be without the timeline's battery sags and weak motors.
+pub fn available_thrust_to_weight(sim: &Sim, faults: bool) -> f64 {
     let a = &sim.config().airframe;
     let z = sim.altitude_msl_m();
     let rho = DensityModel::Isa
         .profile(sim.config().conditions)
         .density_kg_m3(z);
     let t = sim.time_s();
-    let weakest = (0..4)
-        .map(|i| sim.timeline().motor_factor(t, i))
-        .fold(1.0, f64::min);
-    let volts = sim.battery_v() * weakest;
-    a.steady_thrust_n(rho, volts) / (sim.mass_kg() * aloft_shared::gravity_m_s2(z))
+    let (weakest, battery) = if faults {
+        let w = (0..4)
+            .map(|i| sim.timeline().motor_factor(t, i))
+            .fold(1.0, f64::min);
+        (w, sim.battery_v())
+    } else {
+        (1.0, sim.config().battery_v)
+    };
+    a.steady_thrust_n(rho, battery * weakest) / (sim.mass_kg() * aloft_shared::gravity_m_s2(z))
 }
 
 /// Touchdown speed allowed, m/s: normal and blind (no barometer).
@@ -577,9 +585,18 @@ impl Watch for Monitor {
                 ),
             );
         }
-        // I3 is judged while the machine can hold its weight: a battery sagged or a motor weakened
-        // below that leaves no controller a gentle landing (the flight counts as uncontrollable).
-        if available_thrust_to_weight(sim) < UNCONTROLLABLE_TW {
+        // I3 is judged while the machine keeps the service margin: a battery sagged or a motor
+        // weakened below it leaves no controller a gentle landing (the flight counts as
+        // uncontrollable from then on).
+        let tw = available_thrust_to_weight(sim, true);
+        if tw < UNCONTROLLABLE_TW && tw < 0.98 * available_thrust_to_weight(sim, false) {
+            self.uncontrollable = true;
+        }
+        // In lockstep the firmware sees nothing during a link silence and the motors hold their
+        // last command (an ESC does): what the machine hits then is not the firmware's doing,
+        // and a flight broken so is not judged further (a firmware on its own clock, issue 11,
+        // would act in the silence).
+        if sim.link_lost() && report.touchdown_speed_m_s.is_some() {
             self.uncontrollable = true;
         }
         // I3: touchdowns and the landing's time limit.

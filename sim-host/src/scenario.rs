@@ -525,6 +525,9 @@ pub struct Verdict {
     pub violation_counts: [usize; 8],
     /// The flight's frame digest, when it flew.
     pub digest: Option<String>,
+    /// The monitor stopped judging I3 part-way: a fault took the machine below its service
+    /// margin, or it touched down during a link silence it could not see.
+    pub uncontrollable: bool,
 }
 
 impl Verdict {
@@ -559,6 +562,7 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
         violations: Vec::new(),
         violation_counts: [0; 8],
         digest: None,
+        uncontrollable: false,
     };
     let mut sim = match Sim::new(scenario.config) {
         Ok(s) => s,
@@ -606,6 +610,7 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
         judge_invariants(&monitor, &mut verdict.criteria);
         verdict.violations = monitor.violations();
         verdict.violation_counts = monitor.counts();
+        verdict.uncontrollable = monitor.uncontrollable();
     }
     if let Ok(r) = &outcome {
         verdict.digest = Some(r.frame_digest.clone());

@@ -619,6 +619,7 @@ pub fn fly_case(case: &Case) -> Verdict {
             violations: Vec::new(),
             violation_counts: [0; 8],
             digest: None,
+            uncontrollable: false,
         },
     };
     verdict
