@@ -159,6 +159,7 @@ mod tests {
         for _ in 0..100_000 {
             push(&mut c, true);
         }
-        assert!(c.integrals().iter().all(|i| i.abs() <= 25.0));
+        let bound = AttitudeGains::default().max_integral_rad_s2;
+        assert!(c.integrals().iter().all(|i| i.abs() <= bound));
     }
 }

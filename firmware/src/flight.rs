@@ -21,14 +21,24 @@ use aloft_shared::protocol::{
 use crate::altitude::{inflow_factor, AltitudeController, ThrustLimits, VerticalTarget};
 use crate::attitude::AttitudeController;
 use crate::ceiling::{CeilingEstimate, CeilingEstimator};
+pub use crate::clock::TIME_RESYNC_FRAMES;
+use crate::clock::{FrameClock, Stamp};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
+use crate::failsafe::{BaroHealth, BatteryMonitor, FilterNow};
+pub use crate::failsafe::{FailsafeCause, BARO_FAULT_S, BATTERY_LOW_S};
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
 use crate::math::{clamp, sqrt};
-use crate::mixer::{command_for_thrust, Mixer};
-use crate::params::Params;
+use crate::mixer::Mixer;
+use crate::modes::{flying, transition, Actions, ModeEvent};
+use crate::params::{stable_gains, Params};
+use crate::preflight;
+pub use crate::telemetry::Counters;
+use crate::telemetry::{self, Snapshot};
+pub use crate::thrust::BATTERY_MAX_SHARE;
+use crate::thrust::{MotorLag, ThrustModel};
 
 /// Motor command while armed on the ground.
 pub const IDLE_COMMAND: f32 = 0.08;
@@ -38,31 +48,10 @@ pub const MAX_STEP_S: f32 = 0.02;
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
 const TOUCHDOWN_RATE_M_S: f32 = 0.3;
-/// Highest battery voltage the controller arms on, as a share of `battery_nominal_v` (a full
-/// LiPo cell is 4.2 V against 3.7 V nominal, 1.135): above it the pack is not the airframe's
-/// (more cells) or the reading is wrong, and the thrust would be beyond the model.
-pub const BATTERY_MAX_SHARE: f32 = 1.2;
-/// Lowest battery share the thrust model uses (below it the battery failsafe has long acted).
-const BATTERY_MIN_SHARE: f32 = 0.2;
-/// Consecutive sensor frames older than the last accepted one after which the controller takes
-/// the host's clock as restarted: it follows the new clock and, in flight, enters the link-loss
-/// failsafe (it lost track of how long it flew open loop).
-pub const TIME_RESYNC_FRAMES: u32 = 5;
 /// Margin kept below the service ceiling by the ceiling guard, m.
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
 pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
-/// Time in flight without a usable barometer sample that makes the barometer failed, s.
-pub const BARO_FAULT_S: f32 = 0.3;
-/// A barometer reading unchanged this long while the inertial solution departs from it by
-/// `BARO_FROZEN_DEPARTURE_M` is taken as frozen, s.
-pub const BARO_FROZEN_S: f32 = 0.5;
-/// Departure of the inertial solution from a frozen barometer that makes it failed, m.
-pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
-/// Time below the critical voltage that makes the battery critical, s.
-pub const BATTERY_LOW_S: f32 = 1.0;
-/// Time constant of the battery-voltage filter, s.
-const BATTERY_FILTER_S: f32 = 0.5;
 /// Share of the hover thrust of a descent without barometer: in descent the rotors' inflow
 /// adds thrust, so the machine settles at a few decimetres per second. (A descent flown on the
 /// inertial climb rate instead hovered: after a frozen barometer its drift read a descent while
@@ -78,53 +67,6 @@ const REFINE_EVERY_S: f32 = 0.1;
 const HOVER_MIN_AGL_M: f32 = 1.0;
 /// Climb rate above which hover samples are not used (drag and inflow), m/s.
 const HOVER_MAX_RATE_M_S: f32 = 0.5;
-
-/// Counters for telemetry and tests.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Counters {
-    /// Sensor frames processed.
-    pub sensor_frames: u32,
-    /// Sensor frames refused as implausible (in part or whole).
-    pub sensor_rejected: u32,
-    /// Barometer samples refused by the innovation gate.
-    pub baro_rejected: u32,
-    /// Commands accepted.
-    pub commands_accepted: u32,
-    /// Commands refused.
-    pub commands_rejected: u32,
-    /// Link gaps longer than the timeout.
-    pub link_losses: u32,
-}
-
-/// Why the controller is in [`FlightMode::Failsafe`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum FailsafeCause {
-    /// Sensor frames stopped for longer than the link timeout.
-    LinkLoss,
-    /// The barometer failed or froze.
-    Baro,
-    /// The battery is critically low.
-    Battery,
-}
-
-/// The barometer's health: what the fault detectors track.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-struct BaroHealth {
-    /// Time since the last usable sample, s.
-    unusable_s: f32,
-    /// Bits of the last pressure reading and how long it has not changed, s.
-    last_bits: u32,
-    same_s: f32,
-    /// Inertial-only height above `frozen_at_m` and climb rate since the reading last changed,
-    /// m and m/s (relative, so that its small steps are not lost at high altitude).
-    departure_m: f32,
-    inertial_rate_m_s: f32,
-    /// Altitude estimate and accelerometer bias when the reading last changed, m and m/s^2.
-    frozen_at_m: f32,
-    bias_at_change_m_s2: f32,
-    /// Latched failure.
-    failed: bool,
-}
 
 /// The whole flight controller.
 #[derive(Clone, Debug)]
@@ -145,52 +87,22 @@ pub struct FlightController {
     baro_table: AtmosphereTable,
     baro: BaroHealth,
     land: LandDetector,
-    last_time_us: Option<u64>,
-    /// Consecutive frames refused for a `time_us` older than `last_time_us`.
-    stale_frames: u32,
+    clock: FrameClock,
     home_msl_m: f32,
     requested_agl_m: f32,
     setpoint_msl_m: f32,
     density_kg_m3: f32,
     last_sensor: Option<SensorFrame>,
-    battery_v: Option<f32>,
-    battery_low_s: f32,
+    battery: BatteryMonitor,
     refine_s: f32,
     status: Status,
     motor: [f32; 4],
-    /// The motors' speed as a share of full speed by the thrust model (the command lagged by
-    /// the motor time constant), for the hover-thrust estimator.
-    motor_model: [f32; 4],
+    /// The motors' commands lagged by their time constant, for the hover-thrust estimator.
+    motor_lag: MotorLag,
     /// Vertical acceleration (specific force up, gravity removed), m/s^2.
     accel_up_m_s2: f32,
     /// Counters.
     pub counters: Counters,
-}
-
-/// The altitude gains as flown: the parameters, held inside the region where the cascade is
-/// stable whatever values they were given (each in its own range): the climb-rate loop's
-/// proportional gain at most `0.4 / motor_time_constant_s` (the motors' lag), its integral gain
-/// at most half its square (damping of the climb-rate loop at least 0.35), and the altitude gain
-/// at most 0.7 times the climb-rate gain (the outer loop slower than the inner). The defaults
-/// are well inside. A climb gain of 0.1 with the default integral made the climb-rate loop ring
-/// at a damping of 0.04 and touch down at 2.7 m/s.
-pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
-    let lag_limit = 0.4 / p.motor_time_constant_s.max(1e-3);
-    let climb_p = p.climb_p.min(lag_limit);
-    let climb_i = p.climb_i.min(0.5 * climb_p * climb_p);
-    let altitude_p = p.altitude_p.min(0.7 * climb_p);
-    (altitude_p, climb_p, climb_i)
-}
-
-/// Whether the configured inertia is that of a multirotor of the configured mass and arm
-/// length: `I / (m L^2)` is 0.08 (roll) for the paper's machine and 0.23 for an F450; outside
-/// 0.02 to 1 (roll, pitch) or 0.04 to 2 (yaw) the attitude gains, which scale with it, would be
-/// wrong by more than a factor of four and the loop could not hold the attitude.
-pub fn inertia_plausible(p: &Params) -> bool {
-    let ml2 = p.mass_kg * p.arm_length_m * p.arm_length_m;
-    let [ix, iy, iz] = p.inertia_kg_m2.map(|i| i / ml2);
-    let within = |r: f32, lo: f32, hi: f32| (lo..=hi).contains(&r);
-    within(ix, 0.02, 1.0) && within(iy, 0.02, 1.0) && within(iz, 0.04, 2.0)
 }
 
 impl Default for FlightController {
@@ -219,19 +131,17 @@ impl FlightController {
             }),
             baro: BaroHealth::default(),
             land: LandDetector::default(),
-            last_time_us: None,
-            stale_frames: 0,
+            clock: FrameClock::default(),
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
             setpoint_msl_m: 0.0,
             density_kg_m3: aloft_shared::atmosphere::RHO0_KG_M3 as f32,
             last_sensor: None,
-            battery_v: None,
-            battery_low_s: 0.0,
+            battery: BatteryMonitor::default(),
             refine_s: 0.0,
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
-            motor_model: [0.0; 4],
+            motor_lag: MotorLag::default(),
             accel_up_m_s2: 0.0,
             counters: Counters::default(),
         }
@@ -274,7 +184,7 @@ impl FlightController {
 
     /// The filtered battery voltage, V, once one was read.
     pub fn battery_v(&self) -> Option<f32> {
-        self.battery_v
+        self.battery.voltage()
     }
 
     /// Handles one message from the host and returns the answer: the lockstep contract.
@@ -303,42 +213,21 @@ impl FlightController {
     }
 
     fn airborne(&self) -> bool {
-        matches!(
-            self.mode,
-            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
+        flying(self.mode)
+    }
+
+    /// The thrust model now (the thrust gain and the battery).
+    fn thrust(&self) -> ThrustModel {
+        ThrustModel::new(
+            self.params.thrust_gain,
+            self.battery.voltage(),
+            self.params.battery_nominal_v,
         )
-    }
-
-    /// Battery voltage over its nominal, limited to what the model can use.
-    fn battery_factor(&self) -> f32 {
-        match self.battery_v {
-            Some(v) => clamp(
-                v / self.params.battery_nominal_v,
-                BATTERY_MIN_SHARE,
-                BATTERY_MAX_SHARE,
-            ),
-            None => 1.0,
-        }
-    }
-
-    /// The thrust model's gain for commands now: a command `u` gives `rho k bf^2 u^2` per rotor
-    /// (the motor's voltage is `u` times the battery's), N per kg/m^3.
-    fn command_gain(&self) -> f32 {
-        let bf = self.battery_factor();
-        self.params.thrust_gain * bf * bf
-    }
-
-    /// The battery factor as far as it adds thrust: the motor driver clips the voltage at the
-    /// rated one (`battery_nominal_v`), so a fuller pack reaches full thrust at a lower command
-    /// but no more thrust than the rated.
-    fn thrust_factor(&self) -> f32 {
-        self.battery_factor().min(1.0)
     }
 
     /// Thrust of one rotor at full command now, N: density and battery compensated.
     fn rotor_max_n(&self) -> f32 {
-        let tf = self.thrust_factor();
-        self.density_kg_m3 * self.params.thrust_gain * tf * tf
+        self.thrust().rotor_max_n(self.density_kg_m3)
     }
 
     /// The mass the controller flies with: measured once the hover estimator has learnt it.
@@ -368,29 +257,17 @@ impl FlightController {
     /// lossy line): it is answered with the same actuator frame and changes nothing, so a resend
     /// is invisible to the flight.
     pub fn on_sensor(&mut self, s: &SensorFrame) -> ActuatorFrame {
-        if self.last_time_us == Some(s.time_us) {
-            return self.actuator_frame(s.time_us);
-        }
-        let gap_s = match self.last_time_us {
-            Some(t) if s.time_us > t => (s.time_us - t) as f32 * 1e-6,
-            Some(_) => {
-                // Older than the last frame: refused, and nothing changes, unless the clock
-                // keeps going back, which is a restarted host clock.
-                self.stale_frames = self.stale_frames.saturating_add(1);
-                if self.stale_frames < TIME_RESYNC_FRAMES {
-                    let mut answer = self.actuator_frame(s.time_us);
-                    answer.status.set(Status::TIME_REJECTED, true);
-                    return answer;
-                }
-                // Resynchronise on the new clock: a gap of unknown length.
-                f32::INFINITY
+        let gap_s = match self.clock.judge(s.time_us) {
+            Stamp::Resend => return self.actuator_frame(s.time_us),
+            Stamp::Stale => {
+                let mut answer = self.actuator_frame(s.time_us);
+                answer.status.set(Status::TIME_REJECTED, true);
+                return answer;
             }
-            None => 0.0,
+            Stamp::Fresh { gap_s } => gap_s,
         };
-        self.stale_frames = 0;
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
-        self.last_time_us = Some(s.time_us);
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
             // The prediction did not run through the gap: start again from the barometer.
@@ -408,7 +285,8 @@ impl FlightController {
             self.counters.sensor_rejected = self.counters.sensor_rejected.wrapping_add(1);
         }
         if battery_ok {
-            self.update_battery(s.battery_v, dt);
+            self.battery
+                .update(s.battery_v, self.params.battery_critical_v, dt);
         }
         if imu_ok {
             self.estimate(s, baro_ok, dt);
@@ -417,19 +295,6 @@ impl FlightController {
         self.supervise(dt);
         self.control(dt);
         self.actuator_frame(s.time_us)
-    }
-
-    fn update_battery(&mut self, v: f32, dt: f32) {
-        let filtered = match self.battery_v {
-            Some(f) => f + (v - f) * clamp(dt / BATTERY_FILTER_S, 0.0, 1.0),
-            None => v,
-        };
-        self.battery_v = Some(filtered);
-        if filtered < self.params.battery_critical_v {
-            self.battery_low_s += dt;
-        } else {
-            self.battery_low_s = 0.0;
-        }
     }
 
     fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
@@ -447,8 +312,21 @@ impl FlightController {
         let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
         self.accel_up_m_s2 = accel_up;
         self.altitude.predict(accel_up, dt);
-        self.track_baro_freeze(s, baro_ok, accel_up, dt);
-        let usable = baro_ok && !self.baro.failed && {
+        let filter = FilterNow {
+            altitude_m: self.altitude.altitude_m(),
+            climb_rate_m_s: self.altitude.climb_rate_m_s(),
+            bias_m_s2: self.altitude.bias_m_s2(),
+        };
+        let airborne = self.airborne();
+        self.baro.track(
+            s.baro_pressure_pa.to_bits(),
+            baro_ok,
+            airborne,
+            filter,
+            accel_up,
+            dt,
+        );
+        let usable = baro_ok && !self.baro.failed() && {
             let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
             match self.altitude.update_baro(baro_alt) {
                 BaroUpdate::Accepted => true,
@@ -459,56 +337,26 @@ impl FlightController {
                 }
             }
         };
+        self.baro.sample(usable, dt);
         if usable {
-            self.baro.unusable_s = 0.0;
             self.density_kg_m3 = clamp(
                 s.baro_pressure_pa / (R_AIR_J_KG_K as f32 * s.baro_temperature_k),
                 0.05,
                 1.6,
             );
-        } else {
-            self.baro.unusable_s += dt;
         }
         self.learn_hover(s.accel_m_s2[2], dt);
     }
 
-    /// Follows an inertial-only solution from the moment the barometer reading last changed,
-    /// so that a frozen barometer shows as a growing departure.
-    fn track_baro_freeze(&mut self, s: &SensorFrame, baro_ok: bool, accel_up: f32, dt: f32) {
-        let airborne = self.airborne();
-        let bias = self.altitude.bias_m_s2();
-        let (h, v) = (self.altitude.altitude_m(), self.altitude.climb_rate_m_s());
-        let b = &mut self.baro;
-        let bits = s.baro_pressure_pa.to_bits();
-        if !baro_ok || bits != b.last_bits || !airborne {
-            b.last_bits = bits;
-            b.same_s = 0.0;
-            b.frozen_at_m = h;
-            b.bias_at_change_m_s2 = bias;
-            b.departure_m = 0.0;
-            b.inertial_rate_m_s = v;
-            return;
-        }
-        b.same_s += dt;
-        let a = accel_up - b.bias_at_change_m_s2;
-        b.departure_m += b.inertial_rate_m_s * dt + 0.5 * a * dt * dt;
-        b.inertial_rate_m_s += a * dt;
-    }
-
     /// Feeds the hover-thrust estimator in steady, slow flight.
     fn learn_hover(&mut self, specific_force_z: f32, dt: f32) {
-        let rotor_max = self.rotor_max_n();
-        let per_command = self.density_kg_m3 * self.command_gain();
-        let alpha = clamp(dt / self.params.motor_time_constant_s, 0.0, 1.0);
-        let mut thrust_model = 0.0;
-        for (w, u) in self.motor_model.iter_mut().zip(self.motor.iter()) {
-            *w += (*u - *w) * alpha;
-            thrust_model += (per_command * *w * *w).min(rotor_max);
-        }
-        thrust_model *= self.inflow_factor(self.flying_mass_kg());
+        self.motor_lag
+            .step(&self.motor, self.params.motor_time_constant_s, dt);
+        let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
+            * self.inflow_factor(self.flying_mass_kg());
         let steady = matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
             && self.failsafe.is_none()
-            && self.baro.same_s < BARO_FROZEN_S
+            && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
             && self.altitude.climb_rate_m_s().abs() < HOVER_MAX_RATE_M_S
             && self.attitude.tilt_cosine() > 0.95
@@ -521,24 +369,17 @@ impl FlightController {
     /// The fault detectors and the in-flight ceiling refinement.
     fn supervise(&mut self, dt: f32) {
         if !self.airborne() {
-            self.baro.unusable_s = 0.0;
+            self.baro.grounded();
             return;
         }
-        let frozen = self.baro.same_s > BARO_FROZEN_S
-            && self.baro.departure_m.abs() > BARO_FROZEN_DEPARTURE_M;
-        if !self.baro.failed && (self.baro.unusable_s > BARO_FAULT_S || frozen) {
-            self.baro.failed = true;
-            if frozen {
+        if let Some(frozen) = self.baro.judge() {
+            if let Some([h, v, bias]) = frozen {
                 // The filter followed the frozen reading; the inertial solution did not.
-                self.altitude.set_state(
-                    self.baro.frozen_at_m + self.baro.departure_m,
-                    self.baro.inertial_rate_m_s,
-                    self.baro.bias_at_change_m_s2,
-                );
+                self.altitude.set_state(h, v, bias);
             }
             self.enter_failsafe(FailsafeCause::Baro);
         }
-        if self.battery_low_s > BATTERY_LOW_S {
+        if self.battery.critical() {
             self.enter_failsafe(FailsafeCause::Battery);
         }
         if self.mode == FlightMode::Failsafe {
@@ -547,7 +388,7 @@ impl FlightController {
         self.refine_s += dt;
         if self.refine_s >= REFINE_EVERY_S {
             self.refine_s = 0.0;
-            let tf = self.thrust_factor();
+            let tf = self.thrust().thrust_factor();
             let mass = self.flying_mass_kg();
             self.ceiling.refine(&self.params, mass, tf);
             if matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold) {
@@ -563,15 +404,14 @@ impl FlightController {
         if self.failsafe == Some(FailsafeCause::Battery) {
             return;
         }
-        if self.mode != FlightMode::Failsafe {
-            self.failsafe_hold_s = if self.mode == FlightMode::Land {
-                0.0
-            } else {
-                self.params.failsafe_hold_s
-            };
-            self.setpoint_msl_m = self.altitude.altitude_m();
-            self.land.reset();
-            self.mode = FlightMode::Failsafe;
+        let entering = self.mode != FlightMode::Failsafe;
+        if let Ok(actions) = self.apply(ModeEvent::Failsafe) {
+            if entering {
+                self.setpoint_msl_m = self.altitude.altitude_m();
+                if actions.hold == Some(false) {
+                    self.failsafe_hold_s = 0.0;
+                }
+            }
         }
         if cause == FailsafeCause::Battery {
             self.failsafe_hold_s = 0.0;
@@ -585,7 +425,7 @@ impl FlightController {
             Status::LINK_LOST,
             self.failsafe == Some(FailsafeCause::LinkLoss),
         );
-        self.status.set(Status::BARO_FAULT, self.baro.failed);
+        self.status.set(Status::BARO_FAULT, self.baro.failed());
         self.status.set(
             Status::BATTERY_CRITICAL,
             self.failsafe == Some(FailsafeCause::Battery),
@@ -636,7 +476,7 @@ impl FlightController {
         let mass = self.flying_mass_kg();
         let inflow = self.inflow_factor(mass);
         let blind = self.mode == FlightMode::Failsafe
-            && self.baro.failed
+            && self.baro.failed()
             && !matches!(target, VerticalTarget::Altitude(_));
         let tilt = clamp(self.attitude.tilt_cosine(), 0.5, 1.0);
         let mut out = self.altitude_ctl.update(
@@ -691,19 +531,20 @@ impl FlightController {
         // Each rotor may be driven to full command even above the voltage at which a healthy
         // motor stops gaining thrust (the collective is limited to that): a weak motor still
         // gains, and the attitude needs it.
-        let command_max = self.density_kg_m3 * self.command_gain();
-        let mixed = mixer.mix(out.thrust_n, torques, rotor_min, command_max.max(rotor_max));
+        let thrust = self.thrust();
+        let command_max = thrust.command_max_n(self.density_kg_m3);
+        let mixed = mixer.mix(out.thrust_n, torques, rotor_min, command_max);
         let saturated = mixed.saturated || out.thrust_n >= 4.0 * rotor_max;
         self.status.set(Status::THRUST_SATURATED, saturated);
         // Density and battery compensation: the command that gives this thrust now.
-        let (rho, k) = (self.density_kg_m3, self.command_gain());
-        self.motor = mixed.thrust_n.map(|t| command_for_thrust(t, rho, k));
+        let rho = self.density_kg_m3;
+        self.motor = mixed.thrust_n.map(|t| thrust.command_for(t, rho));
 
         match self.mode {
             FlightMode::Takeoff
                 if (self.setpoint_msl_m - self.altitude.altitude_m()).abs() < TAKEOFF_DONE_M =>
             {
-                self.mode = FlightMode::Hold;
+                let _ = self.apply(ModeEvent::TakeoffReached);
             }
             FlightMode::Land | FlightMode::Failsafe if landing => {
                 let input = LandInput {
@@ -723,48 +564,52 @@ impl FlightController {
 
     /// A landing is over: motors off, on the ground.
     fn disarm_landed(&mut self) {
-        self.mode = FlightMode::Disarmed;
-        self.motor = [0.0; 4];
-        self.status.set(Status::ON_GROUND, true);
+        if self.apply(ModeEvent::Landed).is_ok() {
+            self.status.set(Status::ON_GROUND, true);
+        }
+    }
+
+    /// Takes a mode event through the mode table and carries out its actions; a refusal
+    /// changes nothing.
+    fn apply(&mut self, event: ModeEvent) -> Result<Actions, RejectReason> {
+        let t = transition(self.mode, event)?;
+        self.mode = t.mode;
+        let a = t.actions;
+        if a.reset_landing {
+            self.land.reset();
+        }
+        if a.leave_ground {
+            self.status.set(Status::ON_GROUND, false);
+        }
+        if a.motors_off {
+            self.motor = [0.0; 4];
+        }
+        match a.hold {
+            Some(true) => self.failsafe_hold_s = self.params.failsafe_hold_s,
+            Some(false) => self.failsafe_hold_s = 0.0,
+            None => {}
+        }
+        Ok(a)
     }
 
     fn actuator_frame(&self, time_us: u64) -> ActuatorFrame {
-        let mut status = self.status;
-        let ceiling_msl_m = match self.ceiling.estimate {
-            CeilingEstimate::Unknown => {
-                status.set(Status::CEILING_VALID, false);
-                0.0
-            }
-            CeilingEstimate::CannotLift { .. } => {
-                status.set(Status::CEILING_VALID, false);
-                status.set(Status::CANNOT_LIFT, true);
-                0.0
-            }
-            CeilingEstimate::Reached {
-                absolute_msl_m,
-                above_model,
-                ..
-            } => {
-                status.set(Status::CEILING_VALID, true);
-                status.set(Status::CEILING_ABOVE_MODEL, above_model);
-                absolute_msl_m
-            }
-        };
-        ActuatorFrame {
+        telemetry::actuator_frame(
             time_us,
-            motor: self.motor,
-            mode: self.mode,
-            altitude_msl_m: self.altitude.altitude_m(),
-            climb_rate_m_s: self.altitude.climb_rate_m_s(),
-            ceiling_msl_m,
-            status,
-        }
+            &Snapshot {
+                motor: self.motor,
+                mode: self.mode,
+                altitude_msl_m: self.altitude.altitude_m(),
+                climb_rate_m_s: self.altitude.climb_rate_m_s(),
+                ceiling: &self.ceiling.estimate,
+                status: self.status,
+            },
+        )
     }
 
     /// Re-estimates the ceiling from the latest field reading, the battery and the configured
     /// mass.
     fn refresh_ceiling(&mut self) -> CeilingEstimate {
-        let tf = self.thrust_factor();
+        let tf = self.thrust().thrust_factor();
         match self.last_sensor {
             Some(s) if Self::baro_plausible(&s) => {
                 self.ceiling
@@ -816,50 +661,26 @@ impl FlightController {
         }
         // The estimate comes first: a refused arming still tells how high it could go.
         let estimate = self.refresh_ceiling();
-        if !inertia_plausible(&self.params) {
-            return Err(RejectReason::OutOfRange);
+        preflight::check(&self.params, self.battery.voltage(), &estimate)?;
+        self.apply(ModeEvent::Arm)?;
+        // Fly on true altitude: the barometer read through the day's atmosphere (a
+        // standard-day altimeter is 7 % short of the true height on a +20 K day).
+        if let (Some(table), Some(s)) = (self.ceiling.day_table(), self.last_sensor) {
+            let p = s.baro_pressure_pa;
+            let dh = table.altitude_for_pressure(p) - self.baro_table.altitude_for_pressure(p);
+            self.baro_table = table.clone();
+            self.altitude.shift(dh);
         }
-        let Some(battery_v) = self.battery_v else {
-            return Err(RejectReason::SensorsNotReady);
-        };
-        if battery_v < self.params.battery_critical_v {
-            return Err(RejectReason::BatteryLow);
-        }
-        if battery_v > BATTERY_MAX_SHARE * self.params.battery_nominal_v {
-            return Err(RejectReason::BatteryHigh);
-        }
-        match estimate {
-            // Without the service margin at the field it could hover but not manoeuvre, nor
-            // hold against a downdraft: refused as well (lower `service_margin` to fly so).
-            CeilingEstimate::CannotLift { .. }
-            | CeilingEstimate::Reached {
-                service_msl_m: None,
-                ..
-            } => Err(RejectReason::CannotLift),
-            CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
-            CeilingEstimate::Reached { .. } => {
-                self.mode = FlightMode::Preflight;
-                // Fly on true altitude: the barometer read through the day's atmosphere (a
-                // standard-day altimeter is 7 % short of the true height on a +20 K day).
-                if let (Some(table), Some(s)) = (self.ceiling.day_table(), self.last_sensor) {
-                    let p = s.baro_pressure_pa;
-                    let dh =
-                        table.altitude_for_pressure(p) - self.baro_table.altitude_for_pressure(p);
-                    self.baro_table = table.clone();
-                    self.altitude.shift(dh);
-                }
-                self.home_msl_m = self.altitude.altitude_m();
-                self.altitude_ctl.reset();
-                self.attitude_ctl.reset();
-                self.hover.reset(self.params.total_mass_kg());
-                self.failsafe = None;
-                self.baro = BaroHealth::default();
-                self.land.reset();
-                self.battery_low_s = 0.0;
-                self.set_failsafe_status();
-                Ok(())
-            }
-        }
+        self.home_msl_m = self.altitude.altitude_m();
+        self.altitude_ctl.reset();
+        self.attitude_ctl.reset();
+        self.hover.reset(self.params.total_mass_kg());
+        self.failsafe = None;
+        self.baro = BaroHealth::default();
+        self.land.reset();
+        self.battery.restart_timer();
+        self.set_failsafe_status();
+        Ok(())
     }
 
     fn command(&mut self, command: &Command) -> Result<(), RejectReason> {
@@ -892,50 +713,35 @@ impl FlightController {
                 }
                 Ok(())
             }
-            (Command::Arm, M::Disarmed) => self.arm(),
-            (Command::Arm, _) => Err(RejectReason::NotDisarmed),
-            (Command::TakeOff { altitude_agl_m }, M::Preflight) => {
+            (Command::Arm, _) => {
+                // The mode table says whether arming is possible now; the preflight checks
+                // then say whether it is safe.
+                transition(self.mode, ModeEvent::Arm)?;
+                self.arm()
+            }
+            (Command::TakeOff { altitude_agl_m }, _) => {
+                transition(self.mode, ModeEvent::TakeOff)?;
                 if !(0.5..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
+                self.apply(ModeEvent::TakeOff)?;
                 self.requested_agl_m = altitude_agl_m;
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
-                self.mode = M::Takeoff;
-                self.status.set(Status::ON_GROUND, false);
-                self.land.reset();
                 self.refine_s = 0.0;
                 Ok(())
             }
-            (Command::TakeOff { .. }, M::Disarmed) => Err(RejectReason::NotArmed),
-            (Command::TakeOff { .. }, _) => Err(RejectReason::NotOnGround),
-            (Command::SetAltitude { altitude_agl_m }, M::Takeoff | M::Hold) => {
+            (Command::SetAltitude { altitude_agl_m }, _) => {
+                transition(self.mode, ModeEvent::SetAltitude)?;
                 if !(0.0..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
+                self.apply(ModeEvent::SetAltitude)?;
                 self.requested_agl_m = altitude_agl_m;
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
                 Ok(())
             }
-            (Command::SetAltitude { .. }, M::Failsafe) => Err(RejectReason::FailsafeActive),
-            (Command::SetAltitude { .. }, _) => Err(RejectReason::NotFlying),
-            (Command::Land, M::Takeoff | M::Hold) => {
-                self.mode = M::Land;
-                self.land.reset();
-                Ok(())
-            }
-            (Command::Land, M::Land) => Ok(()),
-            (Command::Land, M::Failsafe) => {
-                // Landing is where every failsafe ends: skip the rest of the hold.
-                self.failsafe_hold_s = 0.0;
-                Ok(())
-            }
-            (Command::Land, _) => Err(RejectReason::NotFlying),
-            (Command::Disarm, M::Disarmed | M::Preflight) => {
-                self.mode = M::Disarmed;
-                self.motor = [0.0; 4];
-                Ok(())
-            }
-            (Command::Disarm, _) => Err(RejectReason::NotOnGround),
+            (Command::Land, _) => self.apply(ModeEvent::Land).map(|_| ()),
+            (Command::Disarm, _) => self.apply(ModeEvent::Disarm).map(|_| ()),
         }
     }
 }

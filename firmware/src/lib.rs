@@ -8,13 +8,19 @@
 pub mod altitude;
 pub mod attitude;
 pub mod ceiling;
+pub mod clock;
 pub mod estimator;
+pub mod failsafe;
 pub mod flight;
 pub mod hover;
 pub mod land;
 pub mod link;
 pub mod math;
 pub mod mixer;
+pub mod modes;
 pub mod params;
+pub mod preflight;
+pub mod telemetry;
+pub mod thrust;
 
 pub use flight::FlightController;

@@ -153,6 +153,32 @@ impl Params {
     }
 }
 
+/// The altitude gains as flown: the parameters, held inside the region where the cascade is
+/// stable whatever values they were given (each in its own range): the climb-rate loop's
+/// proportional gain at most `0.4 / motor_time_constant_s` (the motors' lag), its integral gain
+/// at most half its square (damping of the climb-rate loop at least 0.35), and the altitude gain
+/// at most 0.7 times the climb-rate gain (the outer loop slower than the inner). The defaults
+/// are well inside. A climb gain of 0.1 with the default integral made the climb-rate loop ring
+/// at a damping of 0.04 and touch down at 2.7 m/s.
+pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
+    let lag_limit = 0.4 / p.motor_time_constant_s.max(1e-3);
+    let climb_p = p.climb_p.min(lag_limit);
+    let climb_i = p.climb_i.min(0.5 * climb_p * climb_p);
+    let altitude_p = p.altitude_p.min(0.7 * climb_p);
+    (altitude_p, climb_p, climb_i)
+}
+
+/// Whether the configured inertia is that of a multirotor of the configured mass and arm
+/// length: `I / (m L^2)` is 0.08 (roll) for the paper's machine and 0.23 for an F450; outside
+/// 0.02 to 1 (roll, pitch) or 0.04 to 2 (yaw) the attitude gains, which scale with it, would be
+/// wrong by more than a factor of four and the loop could not hold the attitude.
+pub fn inertia_plausible(p: &Params) -> bool {
+    let ml2 = p.mass_kg * p.arm_length_m * p.arm_length_m;
+    let [ix, iy, iz] = p.inertia_kg_m2.map(|i| i / ml2);
+    let within = |r: f32, lo: f32, hi: f32| (lo..=hi).contains(&r);
+    within(ix, 0.02, 1.0) && within(iy, 0.02, 1.0) && within(iz, 0.04, 2.0)
+}
+
 impl Default for Params {
     fn default() -> Self {
         Self::for_airframe(&PAPER_LAB)

@@ -997,7 +997,7 @@ never_above_ceiling = true
                 format!("{GOOD}\n[params]\nclimb_p = 900\n"),
                 0,
                 "params.climb_p",
-                "outside 0.1 to 30",
+                "outside 1 to 30",
             ),
             (
                 GOOD.replace("[\"link_lost\"]", "[\"gremlins\"]"),

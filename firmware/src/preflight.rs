@@ -1,0 +1,80 @@
+//! The preflight checks of arming: whether the flight could be controlled (safety invariant I5).
+//! Pure: the parameters, the battery reading and the ceiling estimate in, a refusal with its
+//! reason out. The controller arms only when they pass.
+
+use aloft_shared::protocol::RejectReason;
+
+use crate::ceiling::CeilingEstimate;
+use crate::params::{inertia_plausible, Params};
+use crate::thrust::BATTERY_MAX_SHARE;
+
+/// Why the machine may not arm now, if it may not: sensors not ready (no battery reading, no
+/// field estimate), a vehicle model whose inertia is not that of its mass and size, a battery
+/// outside the airframe's range (below `battery_critical_v`, above 1.2 x `battery_nominal_v`),
+/// or a thrust at the field below the service margin.
+pub fn check(
+    params: &Params,
+    battery_v: Option<f32>,
+    estimate: &CeilingEstimate,
+) -> Result<(), RejectReason> {
+    if !inertia_plausible(params) {
+        return Err(RejectReason::OutOfRange);
+    }
+    let Some(battery_v) = battery_v else {
+        return Err(RejectReason::SensorsNotReady);
+    };
+    if battery_v < params.battery_critical_v {
+        return Err(RejectReason::BatteryLow);
+    }
+    if battery_v > BATTERY_MAX_SHARE * params.battery_nominal_v {
+        return Err(RejectReason::BatteryHigh);
+    }
+    match estimate {
+        // Without the service margin at the field it could hover but not manoeuvre, nor hold
+        // against a downdraft: refused as well (lower `service_margin` to fly so).
+        CeilingEstimate::CannotLift { .. }
+        | CeilingEstimate::Reached {
+            service_msl_m: None,
+            ..
+        } => Err(RejectReason::CannotLift),
+        CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
+        CeilingEstimate::Reached { .. } => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const FLIES: CeilingEstimate = CeilingEstimate::Reached {
+        absolute_msl_m: 3_000.0,
+        service_msl_m: Some(2_000.0),
+        above_model: false,
+        thrust_to_weight: 1.6,
+    };
+
+    #[test]
+    fn each_check_refuses_with_its_reason() {
+        let p = Params::for_airframe(&aloft_shared::airframe::F450_3S);
+        assert_eq!(check(&p, Some(11.1), &FLIES), Ok(()));
+        assert_eq!(check(&p, None, &FLIES), Err(RejectReason::SensorsNotReady));
+        assert_eq!(check(&p, Some(9.0), &FLIES), Err(RejectReason::BatteryLow));
+        assert_eq!(
+            check(&p, Some(25.0), &FLIES),
+            Err(RejectReason::BatteryHigh)
+        );
+        let thin = CeilingEstimate::Reached {
+            absolute_msl_m: 3_000.0,
+            service_msl_m: None,
+            above_model: false,
+            thrust_to_weight: 1.1,
+        };
+        assert_eq!(check(&p, Some(11.1), &thin), Err(RejectReason::CannotLift));
+        let mut odd = p;
+        odd.inertia_kg_m2[1] = 1.28;
+        assert_eq!(
+            check(&odd, Some(11.1), &FLIES),
+            Err(RejectReason::OutOfRange)
+        );
+    }
+}
