@@ -8,6 +8,10 @@
 /// the host's clock as restarted: it follows the new clock and, in flight, enters the link-loss
 /// failsafe (it lost track of how long it flew on stale data).
 pub const TIME_RESYNC_FRAMES: u32 = 5;
+/// Repeats of one stamp after which the host's clock is taken as stuck (a host resends a frame
+/// at most 5 times): the frames are flown as fresh ones, a frame interval apart, and in flight
+/// the link-loss failsafe begins (a stuck clock froze the motors for as long as it lasted).
+pub const STUCK_AFTER_REPEATS: u32 = 8;
 
 /// What a frame's stamp means.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,6 +26,12 @@ pub enum Stamp {
         /// Time since the last accepted frame, s.
         gap_s: f32,
     },
+    /// The same stamp again and again: the host's clock is stuck. The frame is flown as if it
+    /// came `gap_s` (the last interval) after the last one.
+    Stuck {
+        /// The last interval between fresh frames, s.
+        gap_s: f32,
+    },
 }
 
 /// The clock's state.
@@ -29,13 +39,23 @@ pub enum Stamp {
 pub struct FrameClock {
     last_time_us: Option<u64>,
     stale_in_row: u32,
+    repeats_in_row: u32,
+    last_gap_s: f32,
 }
 
 impl FrameClock {
     /// Judges a frame's stamp and, if it is fresh, takes it as the last.
     pub fn judge(&mut self, time_us: u64) -> Stamp {
         let gap_s = match self.last_time_us {
-            Some(t) if t == time_us => return Stamp::Resend,
+            Some(t) if t == time_us => {
+                self.repeats_in_row = self.repeats_in_row.saturating_add(1);
+                if self.repeats_in_row < STUCK_AFTER_REPEATS {
+                    return Stamp::Resend;
+                }
+                return Stamp::Stuck {
+                    gap_s: self.last_gap_s,
+                };
+            }
             Some(t) if time_us > t => (time_us - t) as f32 * 1e-6,
             Some(_) => {
                 self.stale_in_row = self.stale_in_row.saturating_add(1);
@@ -47,7 +67,11 @@ impl FrameClock {
             None => 0.0,
         };
         self.stale_in_row = 0;
+        self.repeats_in_row = 0;
         self.last_time_us = Some(time_us);
+        if gap_s.is_finite() && gap_s > 0.0 {
+            self.last_gap_s = gap_s;
+        }
         Stamp::Fresh { gap_s }
     }
 }
@@ -72,5 +96,12 @@ mod tests {
             }
         );
         assert_eq!(c.judge(6_000), Stamp::Fresh { gap_s: 0.004 });
+        // A stuck clock: resends first, then frames a frame interval apart.
+        for _ in 1..STUCK_AFTER_REPEATS {
+            assert_eq!(c.judge(6_000), Stamp::Resend);
+        }
+        assert_eq!(c.judge(6_000), Stamp::Stuck { gap_s: 0.004 });
+        assert_eq!(c.judge(6_000), Stamp::Stuck { gap_s: 0.004 });
+        assert_eq!(c.judge(10_000), Stamp::Fresh { gap_s: 0.004 });
     }
 }

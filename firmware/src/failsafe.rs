@@ -138,6 +138,7 @@ impl BaroHealth {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BatteryMonitor {
     filtered_v: Option<f32>,
+    last_v: Option<f32>,
     low_s: f32,
 }
 
@@ -149,6 +150,7 @@ impl BatteryMonitor {
             None => v,
         };
         self.filtered_v = Some(filtered);
+        self.last_v = Some(v);
         if filtered < critical_v {
             self.low_s += dt_s;
         } else {
@@ -159,6 +161,15 @@ impl BatteryMonitor {
     /// The filtered voltage, V, once one was read.
     pub fn voltage(&self) -> Option<f32> {
         self.filtered_v
+    }
+
+    /// The lowest and highest of the filtered voltage and the latest reading, V: what the
+    /// preflight checks judge (the filter lags a pack changed a moment ago; the latest reading
+    /// alone would pass a spike).
+    pub fn range(&self) -> Option<(f32, f32)> {
+        let f = self.filtered_v?;
+        let v = self.last_v.unwrap_or(f);
+        Some((f.min(v), f.max(v)))
     }
 
     /// Whether the battery has been below its critical voltage for `BATTERY_LOW_S`.

@@ -52,11 +52,19 @@ const TOUCHDOWN_RATE_M_S: f32 = 0.3;
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
 pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
-/// Share of the hover thrust of a descent without barometer: in descent the rotors' inflow
-/// adds thrust, so the machine settles at a few decimetres per second. (A descent flown on the
-/// inertial climb rate instead hovered: after a frozen barometer its drift read a descent while
-/// the machine stood still.)
+/// Share of the hover thrust a descent without barometer starts on: in descent the rotors'
+/// inflow adds thrust, so the machine settles at a few decimetres per second. (A descent flown
+/// on the inertial climb rate instead hovered: after a frozen barometer its drift read a descent
+/// while the machine stood still. 0.97 touched down more gently but, with a hover estimate a few
+/// percent high, often not in time.)
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
+/// ... the share falls by this much a second once the descent has taken longer than its height
+/// at `BLIND_EXPECTED_RATE_M_S` (a hover estimate a few percent high would otherwise hold it up),
+const BLIND_SHARE_FALL_PER_S: f32 = 0.004;
+/// ... to no less than this share.
+const BLIND_MIN_SHARE: f32 = 0.88;
+/// The descent rate a blind descent's height is budgeted at, m/s.
+const BLIND_EXPECTED_RATE_M_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
 const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
 /// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
@@ -87,6 +95,9 @@ pub struct FlightController {
     baro_table: AtmosphereTable,
     baro: BaroHealth,
     land: LandDetector,
+    /// A blind descent under way: time in it, s, and the height above the take-off point it
+    /// began from (estimated), m.
+    blind: Option<(f32, f32)>,
     clock: FrameClock,
     home_msl_m: f32,
     requested_agl_m: f32,
@@ -131,6 +142,7 @@ impl FlightController {
             }),
             baro: BaroHealth::default(),
             land: LandDetector::default(),
+            blind: None,
             clock: FrameClock::default(),
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
@@ -257,6 +269,7 @@ impl FlightController {
     /// lossy line): it is answered with the same actuator frame and changes nothing, so a resend
     /// is invisible to the flight.
     pub fn on_sensor(&mut self, s: &SensorFrame) -> ActuatorFrame {
+        let mut stuck = false;
         let gap_s = match self.clock.judge(s.time_us) {
             Stamp::Resend => return self.actuator_frame(s.time_us),
             Stamp::Stale => {
@@ -265,6 +278,13 @@ impl FlightController {
                 return answer;
             }
             Stamp::Fresh { gap_s } => gap_s,
+            Stamp::Stuck { gap_s } => {
+                stuck = true;
+                if self.airborne() {
+                    self.enter_failsafe(FailsafeCause::LinkLoss);
+                }
+                gap_s
+            }
         };
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
@@ -294,7 +314,9 @@ impl FlightController {
         }
         self.supervise(dt);
         self.control(dt);
-        self.actuator_frame(s.time_us)
+        let mut answer = self.actuator_frame(s.time_us);
+        answer.status.set(Status::TIME_REJECTED, stuck);
+        answer
     }
 
     fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
@@ -503,8 +525,14 @@ impl FlightController {
         if blind {
             // No barometer: the inertial climb rate drifts by its bias error, so the descent is
             // flown on thrust, a share of the measured hover thrust; the rotors' inflow in
-            // descent makes it settle at a gentle rate. The land detector's probe ramps it.
-            out.thrust_n = mass * G0 * BLIND_DESCENT_SHARE / tilt;
+            // descent makes it settle at a gentle rate. Should it take longer than its height
+            // allows, the share falls slowly. The land detector's probe ramps it.
+            let agl = self.altitude.altitude_m() - self.home_msl_m;
+            let (elapsed, from_agl) = self.blind.get_or_insert((0.0, agl.max(0.0)));
+            *elapsed += dt;
+            let late = (*elapsed - *from_agl / BLIND_EXPECTED_RATE_M_S).max(0.0);
+            let share = (BLIND_DESCENT_SHARE - BLIND_SHARE_FALL_PER_S * late).max(BLIND_MIN_SHARE);
+            out.thrust_n = mass * G0 * share / tilt;
         }
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
@@ -609,7 +637,15 @@ impl FlightController {
     /// Re-estimates the ceiling from the latest field reading, the battery and the configured
     /// mass.
     fn refresh_ceiling(&mut self) -> CeilingEstimate {
-        let tf = self.thrust().thrust_factor();
+        // On the lower of the filtered and the latest battery reading: a pack sagging now has
+        // less thrust than the filter, half a second behind, says.
+        let lowest = self.battery.range().map(|(lo, _)| lo);
+        let tf = ThrustModel::new(
+            self.params.thrust_gain,
+            lowest,
+            self.params.battery_nominal_v,
+        )
+        .thrust_factor();
         match self.last_sensor {
             Some(s) if Self::baro_plausible(&s) => {
                 self.ceiling
@@ -637,6 +673,16 @@ impl FlightController {
         }
     }
 
+    /// The reply to a command frame this firmware could not parse: refused as unsupported,
+    /// nothing changed.
+    pub fn refuse_unsupported(&mut self, seq: u16) -> CommandReply {
+        self.counters.commands_rejected = self.counters.commands_rejected.wrapping_add(1);
+        CommandReply {
+            seq,
+            outcome: Outcome::Rejected(RejectReason::Unsupported),
+        }
+    }
+
     /// Handles a command; a refused command leaves the state unchanged.
     pub fn on_command(&mut self, c: &CommandFrame) -> CommandReply {
         let outcome = match self.command(&c.command) {
@@ -661,7 +707,12 @@ impl FlightController {
         }
         // The estimate comes first: a refused arming still tells how high it could go.
         let estimate = self.refresh_ceiling();
-        preflight::check(&self.params, self.battery.voltage(), &estimate)?;
+        // The latest frame must be whole: an arming on a frame whose IMU or battery reading was
+        // refused would rest on the one before.
+        if self.status.has(Status::SENSOR_REJECTED) {
+            return Err(RejectReason::SensorsNotReady);
+        }
+        preflight::check(&self.params, self.battery.range(), &estimate)?;
         self.apply(ModeEvent::Arm)?;
         // Fly on true altitude: the barometer read through the day's atmosphere (a
         // standard-day altimeter is 7 % short of the true height on a +20 K day).
@@ -677,6 +728,7 @@ impl FlightController {
         self.hover.reset(self.params.total_mass_kg());
         self.failsafe = None;
         self.baro = BaroHealth::default();
+        self.blind = None;
         self.land.reset();
         self.battery.restart_timer();
         self.set_failsafe_status();
@@ -852,6 +904,41 @@ mod tests {
             once.mode(),
             FlightMode::Takeoff | FlightMode::Hold
         ));
+    }
+
+    /// Arming rests on the latest frame: one whose IMU or battery reading was refused, or a
+    /// battery that jumped out of range a moment ago (the filter still lagging), refuses it.
+    /// Before, both armed (found by a client written from the wire document).
+    #[test]
+    fn arming_is_refused_on_a_bad_last_frame_or_a_battery_that_just_jumped() {
+        let settle = |fc: &mut FlightController| {
+            for k in 0..500 {
+                fc.handle(&at_rest(k * 4_000));
+            }
+        };
+        let mut fc = FlightController::default();
+        settle(&mut fc);
+        let mut bad = match at_rest(2_000_000) {
+            HostMessage::Sensor(s) => s,
+            _ => unreachable!(),
+        };
+        bad.accel_m_s2 = [f32::NAN; 3];
+        fc.handle(&HostMessage::Sensor(bad));
+        assert_eq!(
+            cmd(&mut fc, Command::Arm),
+            Outcome::Rejected(RejectReason::SensorsNotReady)
+        );
+        let mut fc = FlightController::default();
+        settle(&mut fc);
+        let mut high = bad;
+        high.accel_m_s2 = [0.0, 0.0, G0];
+        high.battery_v = 6.5; // paper-lab's nominal is 5 V: 1.3 times
+        fc.handle(&HostMessage::Sensor(high));
+        assert!(fc.battery_v().is_some_and(|v| v < 6.0), "the filter lags");
+        assert_eq!(
+            cmd(&mut fc, Command::Arm),
+            Outcome::Rejected(RejectReason::BatteryHigh)
+        );
     }
 
     #[test]

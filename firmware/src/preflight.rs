@@ -9,24 +9,24 @@ use crate::params::{inertia_plausible, Params};
 use crate::thrust::BATTERY_MAX_SHARE;
 
 /// Why the machine may not arm now, if it may not: sensors not ready (no battery reading, no
-/// field estimate), a vehicle model whose inertia is not that of its mass and size, a battery
+/// field estimate), `battery_v` the lowest and highest of its filtered and latest readings, a vehicle model whose inertia is not that of its mass and size, a battery
 /// outside the airframe's range (below `battery_critical_v`, above 1.2 x `battery_nominal_v`),
 /// or a thrust at the field below the service margin.
 pub fn check(
     params: &Params,
-    battery_v: Option<f32>,
+    battery_v: Option<(f32, f32)>,
     estimate: &CeilingEstimate,
 ) -> Result<(), RejectReason> {
     if !inertia_plausible(params) {
         return Err(RejectReason::OutOfRange);
     }
-    let Some(battery_v) = battery_v else {
+    let Some((lowest, highest)) = battery_v else {
         return Err(RejectReason::SensorsNotReady);
     };
-    if battery_v < params.battery_critical_v {
+    if lowest < params.battery_critical_v {
         return Err(RejectReason::BatteryLow);
     }
-    if battery_v > BATTERY_MAX_SHARE * params.battery_nominal_v {
+    if highest > BATTERY_MAX_SHARE * params.battery_nominal_v {
         return Err(RejectReason::BatteryHigh);
     }
     match estimate {
@@ -56,11 +56,14 @@ mod tests {
     #[test]
     fn each_check_refuses_with_its_reason() {
         let p = Params::for_airframe(&aloft_shared::airframe::F450_3S);
-        assert_eq!(check(&p, Some(11.1), &FLIES), Ok(()));
+        assert_eq!(check(&p, Some((11.1, 11.1)), &FLIES), Ok(()));
         assert_eq!(check(&p, None, &FLIES), Err(RejectReason::SensorsNotReady));
-        assert_eq!(check(&p, Some(9.0), &FLIES), Err(RejectReason::BatteryLow));
         assert_eq!(
-            check(&p, Some(25.0), &FLIES),
+            check(&p, Some((9.0, 11.1)), &FLIES),
+            Err(RejectReason::BatteryLow)
+        );
+        assert_eq!(
+            check(&p, Some((11.1, 13.5)), &FLIES),
             Err(RejectReason::BatteryHigh)
         );
         let thin = CeilingEstimate::Reached {
@@ -69,11 +72,14 @@ mod tests {
             above_model: false,
             thrust_to_weight: 1.1,
         };
-        assert_eq!(check(&p, Some(11.1), &thin), Err(RejectReason::CannotLift));
+        assert_eq!(
+            check(&p, Some((11.1, 11.1)), &thin),
+            Err(RejectReason::CannotLift)
+        );
         let mut odd = p;
         odd.inertia_kg_m2[1] = 1.28;
         assert_eq!(
-            check(&odd, Some(11.1), &FLIES),
+            check(&odd, Some((11.1, 11.1)), &FLIES),
             Err(RejectReason::OutOfRange)
         );
     }

@@ -48,6 +48,15 @@ pub enum WireError {
     TrailingBytes,
     /// More bytes arrived before a delimiter than any frame can have; they were dropped.
     Overflow,
+    /// A frame whose CRC and version are good and whose message is of variant 1 (a command, or
+    /// a reply) with a readable `seq`, but whose rest is not a message this end knows (a
+    /// parameter or command of a newer protocol, a cut or padded body): a flight controller
+    /// answers it `Rejected(Unsupported)` with that `seq`, so the host can tell refused from
+    /// lost.
+    Unsupported {
+        /// The frame's sequence number.
+        seq: u16,
+    },
 }
 
 impl core::fmt::Display for WireError {
@@ -62,6 +71,9 @@ impl core::fmt::Display for WireError {
             Self::Body => write!(f, "body is not a valid message"),
             Self::TrailingBytes => write!(f, "trailing bytes after the message"),
             Self::Overflow => write!(f, "frame longer than {MAX_FRAME_LEN} bytes"),
+            Self::Unsupported { seq } => {
+                write!(f, "command {seq} is not a message this end knows")
+            }
         }
     }
 }
@@ -674,6 +686,9 @@ pub enum RejectReason {
     /// The battery voltage is above the airframe's range (a pack of more cells than the
     /// airframe's, or a wrong reading): the thrust would be beyond what the controller models.
     BatteryHigh,
+    /// The command is not one this flight controller knows (a newer protocol's parameter or
+    /// command, or a malformed body): nothing was done.
+    Unsupported,
 }
 
 /// Accepted or refused.
@@ -721,6 +736,27 @@ pub fn encode<T: Serialize>(message: &T, out: &mut [u8]) -> Result<usize, WireEr
     let body_len = postcard::to_slice(message, body)
         .map_err(|_| WireError::MessageTooLong)?
         .len();
+    frame_raw(&mut raw, body_len, out)
+}
+
+/// Frames body bytes as they stand (version, body, CRC, COBS, delimiter) into `out`, whatever
+/// they hold: for clients and tests that send bodies no Rust type writes (a newer protocol's
+/// command, a malformed one). Returns the frame's length.
+pub fn encode_body(body: &[u8], out: &mut [u8]) -> Result<usize, WireError> {
+    let mut raw = [0u8; MAX_RAW_LEN];
+    raw[0] = PROTOCOL_VERSION;
+    raw.get_mut(1..1 + body.len())
+        .ok_or(WireError::MessageTooLong)?
+        .copy_from_slice(body);
+    frame_raw(&mut raw, body.len(), out)
+}
+
+/// Adds the CRC to `raw` (version and `body_len` body bytes) and writes the frame into `out`.
+fn frame_raw(
+    raw: &mut [u8; MAX_RAW_LEN],
+    body_len: usize,
+    out: &mut [u8],
+) -> Result<usize, WireError> {
     let crc = CRC.checksum(raw.get(..1 + body_len).ok_or(WireError::MessageTooLong)?);
     raw.get_mut(1 + body_len..5 + body_len)
         .ok_or(WireError::MessageTooLong)?
@@ -757,11 +793,33 @@ pub fn decode<T: DeserializeOwned>(frame: &[u8]) -> Result<T, WireError> {
     if *version != PROTOCOL_VERSION {
         return Err(WireError::Version(*version));
     }
-    let (message, rest) = postcard::take_from_bytes(body).map_err(|_| WireError::Body)?;
+    let undecodable = |fallback: WireError| match seq_of_variant_1(body) {
+        Some(seq) => WireError::Unsupported { seq },
+        None => fallback,
+    };
+    let (message, rest) =
+        postcard::take_from_bytes(body).map_err(|_| undecodable(WireError::Body))?;
     if !rest.is_empty() {
-        return Err(WireError::TrailingBytes);
+        return Err(undecodable(WireError::TrailingBytes));
     }
     Ok(message)
+}
+
+/// The `seq` of a body of variant 1 (`HostMessage::Command`, `FirmwareMessage::Reply`): the
+/// variant index, then `seq` as a LEB128 varint of at most three bytes.
+fn seq_of_variant_1(body: &[u8]) -> Option<u16> {
+    let (variant, rest) = body.split_first()?;
+    if *variant != 1 {
+        return None;
+    }
+    let mut seq: u32 = 0;
+    for (i, b) in rest.iter().take(3).enumerate() {
+        seq |= u32::from(b & 0x7f) << (7 * i);
+        if b & 0x80 == 0 {
+            return u16::try_from(seq).ok();
+        }
+    }
+    None
 }
 
 /// Splits a byte stream into frames and decodes them, without allocating.

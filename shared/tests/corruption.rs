@@ -116,6 +116,7 @@ fn error_name(e: &WireError) -> &'static str {
         WireError::Body => "body",
         WireError::TrailingBytes => "trailing",
         WireError::Overflow => "overflow",
+        WireError::Unsupported { .. } => "unsupported",
         _ => "other",
     }
 }

@@ -102,6 +102,9 @@ pub struct FlightReport {
     /// Least margin of the firmware's ceiling estimate over the true altitude, m (negative: the
     /// machine was above its own estimate).
     pub min_ceiling_margin_m: Option<f64>,
+    /// What became of each of the plan's timed commands (`--command`, a scenario's `commands`),
+    /// in order: the command, then `Accepted` or `Rejected(REASON)`.
+    pub commands: Vec<String>,
 }
 
 /// Called after every step with the world and the firmware's answer (`None` while the link is
@@ -305,6 +308,7 @@ pub fn fly_watched(
     let mut extra = plan.commands.clone();
     extra.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
     let mut next_extra = 0usize;
+    let mut outcomes = Vec::new();
     let field = sim.config().field_elevation_m;
     let vehicle = sim.config().airframe;
     let told = plan.told_payload_kg.unwrap_or(sim.config().payload_kg);
@@ -408,7 +412,8 @@ pub fn fly_watched(
                 landing = true;
             }
             while let Some(c) = extra.get(next_extra).filter(|c| c.at_s <= t) {
-                command(link, watch, sim, c.command)?;
+                let outcome = command(link, watch, sim, c.command)?;
+                outcomes.push(format!("{c}: {outcome:?}"));
                 next_extra += 1;
             }
         }
@@ -551,6 +556,7 @@ pub fn fly_watched(
         landed_at_s: landed_at,
         status_seen,
         min_ceiling_margin_m: min_margin,
+        commands: outcomes,
     })
 }
 

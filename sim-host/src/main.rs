@@ -135,9 +135,13 @@ struct VerifyArgs {
     /// Flights to fly (1 to 1,000,000).
     #[arg(long, default_value_t = 1000)]
     flights: u64,
-    /// Seed of the campaign: the same seed flies the same flights.
+    /// Seed of the campaign (0 to 2^64 - 1): the same seed flies the same flights.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Number of the first flight: flight N of a seed is the same flight whatever the others,
+    /// so `--first N --flights 1` flies it alone.
+    #[arg(long, default_value_t = 0)]
+    first: u64,
     /// Fly only this airframe (preset or file); default: both presets and randomized airframes.
     #[arg(long)]
     airframe: Option<String>,
@@ -304,9 +308,14 @@ struct FlyArgs {
     firmware: Option<PathBuf>,
     /// Something that happens in flight (repeatable; times in s from the start, take-off at
     /// 1.5 s): payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, baro-offset@T1..T2:PA,
-    /// baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], motor-weak@T:MOTOR:FACTOR.
-    #[arg(long = "event")]
+    /// baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], motor-weak@T:MOTOR:FACTOR,
+    /// time-shift@T:SECONDS, resend@T:COUNT, sensor-glitch@T1..T2:baro|imu|battery|all.
+    #[arg(long = "event", allow_hyphen_values = true)]
     events: Vec<String>,
+    /// A command sent at a time besides the flight's own (repeatable): arm@T, disarm@T, land@T,
+    /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE.
+    #[arg(long = "command", allow_hyphen_values = true)]
+    commands: Vec<String>,
     /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
     /// against charge, sag under load); without it the battery holds --battery-voltage.
     #[arg(long = "battery-capacity-ah")]
@@ -396,8 +405,16 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         }
         None => None,
     };
+    if let Some(path) = &a.junit {
+        // Found out now, not after the campaign: the report's file must be writable.
+        std::fs::write(path, "").map_err(|source| Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+    }
     let campaign = Campaign {
         flights: a.flights,
+        first: a.first,
         seed: a.seed,
         airframe,
         link,
@@ -873,6 +890,11 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         }
         plan.told_payload_kg = Some(p);
     }
+    plan.commands = a
+        .commands
+        .iter()
+        .map(|c| sim_host::commands::TimedCommand::parse(c))
+        .collect::<Result<Vec<_>>>()?;
     if let Some(p) = &a.plot {
         sim_host::plot::PlotKind::of("plot", p)?;
     }

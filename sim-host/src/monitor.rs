@@ -455,13 +455,20 @@ impl Watch for Monitor {
         self.last_sent_bad = bad;
         let older = self.newest_time_us.is_some_and(|n| sent.time_us < n);
         if let Some(a) = answer {
+            let mut must_flag_older = older;
             if older {
                 self.older_in_row += 1;
+                if self.older_in_row >= RESYNC_FRAMES {
+                    // The firmware follows the host's new clock from here (documented).
+                    self.newest_time_us = Some(sent.time_us);
+                    self.older_in_row = 0;
+                    must_flag_older = false;
+                }
             } else {
                 self.older_in_row = 0;
                 self.newest_time_us = Some(sent.time_us);
             }
-            if older && self.older_in_row < RESYNC_FRAMES && !a.status.has(Status::TIME_REJECTED) {
+            if must_flag_older && !a.status.has(Status::TIME_REJECTED) {
                 self.report(
                     Invariant::I6,
                     t,
@@ -482,8 +489,11 @@ impl Watch for Monitor {
             let before = self.mode;
             let changed = a.mode != before;
             if (bad || older) && changed {
+                // Into a failsafe, the end of a take-off, or a landing the land detector confirmed
+                // on the ground (the accelerometer still reads; I1 judges any disarm in the air).
                 let allowed = a.mode == FlightMode::Failsafe
-                    || (before == FlightMode::Takeoff && a.mode == FlightMode::Hold);
+                    || (before == FlightMode::Takeoff && a.mode == FlightMode::Hold)
+                    || (a.mode == FlightMode::Disarmed && !up);
                 if !allowed {
                     self.report(
                         Invariant::I6,
@@ -639,6 +649,11 @@ impl Watch for Monitor {
     }
 
     fn resend(&mut self, sim: &Sim, first: &ActuatorFrame, again: &ActuatorFrame) {
+        // A refused older frame sent again counts again towards the firmware's resynchronisation
+        // (documented): it may get another answer.
+        if first.status.has(Status::TIME_REJECTED) {
+            return;
+        }
         let same = aloft_shared::protocol::FirmwareMessage::Actuator(*first)
             == aloft_shared::protocol::FirmwareMessage::Actuator(*again)
             || (first.time_us == again.time_us

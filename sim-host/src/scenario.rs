@@ -254,6 +254,14 @@ pub struct Scenario {
     pub expect: Expect,
 }
 
+/// The line of a table's header `[name]` in a TOML text (1-based), or 0.
+fn line_of_table(text: &str, name: &str) -> usize {
+    let header = format!("[{name}]");
+    text.lines()
+        .position(|l| l.trim() == header)
+        .map_or(0, |i| i + 1)
+}
+
 /// The line of the first `key =` in a TOML text (1-based), or 0.
 fn line_of(text: &str, key: &str) -> usize {
     text.lines()
@@ -310,18 +318,29 @@ impl Scenario {
         } else {
             base.join(&raw.airframe).display().to_string()
         };
-        let a = match raw.vehicle {
-            Some(v) => {
-                v.validate()
-                    .map_err(|e| fail("vehicle", "[vehicle]", e.to_string()))?;
-                v
-            }
-            None => {
-                airframes::resolve(&frame_spec)
-                    .map_err(|e| fail("airframe", "airframe", e.to_string()))?
-                    .airframe
-            }
-        };
+        let a =
+            match raw.vehicle {
+                Some(_) if line_of(text, "airframe") > 0 => return Err(fail(
+                    "vehicle",
+                    "airframe",
+                    "give either `airframe` (a preset or file) or a `[vehicle]` table, not both"
+                        .into(),
+                )),
+                Some(v) => {
+                    v.validate().map_err(|e| Error::Scenario {
+                        file: file.clone(),
+                        line: line_of_table(text, "vehicle"),
+                        field: "vehicle".into(),
+                        reason: e.to_string(),
+                    })?;
+                    v
+                }
+                None => {
+                    airframes::resolve(&frame_spec)
+                        .map_err(|e| fail("airframe", "airframe", e.to_string()))?
+                        .airframe
+                }
+            };
         let w = &raw.world;
         let mut config = SimConfig::new(a);
         config.payload_kg = check(
@@ -685,6 +704,15 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
     }
     if let Some(l) = e.landed_by_s {
         c.push(at_most("landed_by", l, report.landed_at_s, "s"));
+    }
+    if !report.commands.is_empty() {
+        // What the timed commands came to: shown, not judged (a refusal is often the point).
+        c.push(Criterion {
+            name: "commands".into(),
+            limit: "each answered".into(),
+            measured: report.commands.join("; "),
+            pass: true,
+        });
     }
     let max_rejected = e.max_frames_rejected.unwrap_or(0);
     c.push(Criterion {

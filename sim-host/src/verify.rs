@@ -725,6 +725,9 @@ pub fn shrink(case: &Case, verdict: &Verdict) -> (Case, Verdict) {
 pub struct Campaign {
     /// Flights.
     pub flights: u64,
+    /// Number of the first flight (flight `i` is the same whatever the others: `--first 1506
+    /// --flights 1` flies flight 1506 of a campaign alone).
+    pub first: u64,
     /// Seed.
     pub seed: u64,
     /// Only this airframe (name and parameters), else both presets and randomized ones.
@@ -785,7 +788,7 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
             reason: e.to_string(),
         })?;
     let results: Vec<Result<FlightResult>> = pool.install(|| {
-        (0..c.flights)
+        (c.first..c.first.saturating_add(c.flights))
             .into_par_iter()
             .map(|i| {
                 let case = draw(c.seed, i, c.airframe.as_ref());
@@ -937,6 +940,7 @@ mod tests {
         let run_with = |jobs| {
             let c = Campaign {
                 flights: 10,
+                first: 0,
                 seed: 11,
                 airframe: None,
                 link: LinkSpec::InProcess,
