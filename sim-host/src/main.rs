@@ -161,6 +161,10 @@ struct VerifyArgs {
     /// Save each failing flight here, shrunk, as a scenario file.
     #[arg(long)]
     save_failures: Option<PathBuf>,
+    /// Exit 0 while at most this many flights fail (a ratchet for CI while known violations
+    /// remain open: more failing flights than this is a regression); default 0.
+    #[arg(long, default_value_t = 0)]
+    allow_failing: usize,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -524,7 +528,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
             source,
         })?;
     }
-    let ok = failed.is_empty();
+    let ok = failed.len() <= a.allow_failing;
     let text = match a.format {
         Format::Json => {
             let doc = serde_json::json!({
@@ -537,6 +541,8 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
                 "board_differs": unequal,
                 "wall_time_s": wall,
                 "flights_per_s": rate,
+                "failing": failed.len(),
+                "allowed_failing": a.allow_failing,
                 "invariants": serde_json::from_str::<serde_json::Value>(&summary.render(Format::Json, false)).unwrap_or_default(),
                 "failures": serde_json::from_str::<serde_json::Value>(&failures.render(Format::Json, false)).unwrap_or_default(),
             });
@@ -564,6 +570,18 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
             if !failed.is_empty() {
                 t.push('\n');
                 t.push_str(&failures.render(f, false));
+            }
+            if a.allow_failing > 0 {
+                t.push_str(&format!(
+                    "\n{} failing flights against at most {} allowed: {}\n",
+                    failed.len(),
+                    a.allow_failing,
+                    if ok {
+                        "within the ratchet"
+                    } else {
+                        "a regression"
+                    }
+                ));
             }
             t
         }
