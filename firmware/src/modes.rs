@@ -161,14 +161,6 @@ pub fn transition(mode: FlightMode, event: ModeEvent) -> Result<Transition, Reje
 mod tests {
     use super::*;
 
-    const MODES: [FlightMode; 6] = [
-        FlightMode::Disarmed,
-        FlightMode::Preflight,
-        FlightMode::Takeoff,
-        FlightMode::Hold,
-        FlightMode::Land,
-        FlightMode::Failsafe,
-    ];
     const EVENTS: [ModeEvent; 8] = [
         ModeEvent::Arm,
         ModeEvent::TakeOff,
@@ -183,7 +175,7 @@ mod tests {
     /// The rules the invariants rest on, over every mode and event.
     #[test]
     fn the_table_keeps_the_safety_rules() {
-        for mode in MODES {
+        for mode in FlightMode::ALL {
             for event in EVENTS {
                 let t = transition(mode, event);
                 // I1: nothing but the land detector's confirmation takes a flying mode to

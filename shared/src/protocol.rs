@@ -583,6 +583,16 @@ pub enum FlightMode {
 }
 
 impl FlightMode {
+    /// Every mode, in wire order.
+    pub const ALL: [FlightMode; 6] = [
+        FlightMode::Disarmed,
+        FlightMode::Preflight,
+        FlightMode::Takeoff,
+        FlightMode::Hold,
+        FlightMode::Land,
+        FlightMode::Failsafe,
+    ];
+
     /// Lower-case name for logs and tables.
     pub fn name(&self) -> &'static str {
         match self {

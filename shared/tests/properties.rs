@@ -59,14 +59,7 @@ fn host_message() -> impl Strategy<Value = HostMessage> {
     ]
 }
 
-const MODES: [FlightMode; 6] = [
-    FlightMode::Disarmed,
-    FlightMode::Preflight,
-    FlightMode::Takeoff,
-    FlightMode::Hold,
-    FlightMode::Land,
-    FlightMode::Failsafe,
-];
+const MODES: [FlightMode; 6] = FlightMode::ALL;
 const REASONS: [RejectReason; 9] = [
     RejectReason::NotArmed,
     RejectReason::NotDisarmed,

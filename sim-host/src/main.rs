@@ -503,20 +503,13 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         let mut all = verdicts;
         for inv in Invariant::ALL {
             all.push(scenario::Verdict {
-                name: format!("{} {}", inv.id(), inv.title()),
-                path: PathBuf::from("verify"),
                 criteria: vec![scenario::Criterion {
                     name: "flights failing".into(),
                     limit: format!("0 of {}", results.len()),
                     measured: flights_per[inv as usize].to_string(),
                     pass: flights_per[inv as usize] == 0,
                 }],
-                error: None,
-                wall_time_s: 0.0,
-                violations: Vec::new(),
-                violation_counts: [0; 8],
-                digest: None,
-                uncontrollable: false,
+                ..scenario::Verdict::new(format!("{} {}", inv.id(), inv.title()), "verify")
             });
         }
         std::fs::write(
@@ -1066,15 +1059,8 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
             .map(|s| match spec.open() {
                 Ok(mut link) => scenario::run(s, link.as_mut()),
                 Err(e) => Verdict {
-                    name: s.name.clone(),
-                    path: s.path.clone(),
-                    criteria: Vec::new(),
                     error: Some(e.to_string()),
-                    wall_time_s: 0.0,
-                    violations: Vec::new(),
-                    violation_counts: [0; 8],
-                    digest: None,
-                    uncontrollable: false,
+                    ..Verdict::new(s.name.clone(), s.path.clone())
                 },
             })
             .collect()

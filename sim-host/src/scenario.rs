@@ -550,6 +550,21 @@ pub struct Verdict {
 }
 
 impl Verdict {
+    /// A verdict of a flight not (yet) flown: no criteria, no error.
+    pub fn new(name: impl Into<String>, path: impl Into<PathBuf>) -> Self {
+        Self {
+            name: name.into(),
+            path: path.into(),
+            criteria: Vec::new(),
+            error: None,
+            wall_time_s: 0.0,
+            violations: Vec::new(),
+            violation_counts: [0; 8],
+            digest: None,
+            uncontrollable: false,
+        }
+    }
+
     /// Whether every criterion passed and nothing went wrong.
     pub fn pass(&self) -> bool {
         self.error.is_none() && self.criteria.iter().all(|c| c.pass)
@@ -572,17 +587,7 @@ fn at_most(name: &str, limit: f64, got: Option<f64>, unit: &str) -> Criterion {
 /// Flies a scenario over a link and judges it.
 pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
     let start = std::time::Instant::now();
-    let mut verdict = Verdict {
-        name: scenario.name.clone(),
-        path: scenario.path.clone(),
-        criteria: Vec::new(),
-        error: None,
-        wall_time_s: 0.0,
-        violations: Vec::new(),
-        violation_counts: [0; 8],
-        digest: None,
-        uncontrollable: false,
-    };
+    let mut verdict = Verdict::new(scenario.name.clone(), scenario.path.clone());
     let mut sim = match Sim::new(scenario.config) {
         Ok(s) => s,
         Err(e) => {

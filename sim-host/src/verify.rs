@@ -611,15 +611,8 @@ pub fn fly_case(case: &Case) -> Verdict {
             v
         }
         Err(e) => Verdict {
-            name: format!("verify flight {}", case.index),
-            path,
-            criteria: Vec::new(),
             error: Some(format!("the drawn flight is not a valid scenario: {e}")),
-            wall_time_s: 0.0,
-            violations: Vec::new(),
-            violation_counts: [0; 8],
-            digest: None,
-            uncontrollable: false,
+            ..Verdict::new(format!("verify flight {}", case.index), path)
         },
     };
     verdict
