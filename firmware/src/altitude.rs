@@ -56,7 +56,7 @@ impl Default for AltitudeGains {
             climb_p: 4.0,
             climb_i: 1.5,
             max_accel_up_m_s2: 6.0,
-            max_accel_down_m_s2: 5.0,
+            max_accel_down_m_s2: 8.0,
             max_integral_m_s2: 0.9 * G0,
         }
     }

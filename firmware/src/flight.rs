@@ -376,8 +376,10 @@ impl FlightController {
             .step(&self.motor, self.params.motor_time_constant_s, dt);
         let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
             * self.inflow_factor(self.flying_mass_kg());
-        let steady = matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
-            && self.failsafe.is_none()
+        let steady = matches!(
+            self.mode,
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land
+        ) && self.failsafe.is_none()
             && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
             && self.altitude.climb_rate_m_s().abs() < HOVER_MAX_RATE_M_S
