@@ -167,6 +167,8 @@ struct LinkCheck {
     from_s: f64,
     to_s: f64,
     flying_at_start: Option<bool>,
+    /// When the first answer after the window came, s.
+    back_s: Option<f64>,
     judged: bool,
 }
 
@@ -222,6 +224,7 @@ impl Monitor {
                     from_s,
                     to_s,
                     flying_at_start: None,
+                    back_s: None,
                     judged: false,
                 }),
                 _ => None,
@@ -568,18 +571,21 @@ impl Watch for Monitor {
         let timeout = f64::from(self.params.link_timeout_s);
         let dt = sim.config().dt_s;
         let mode = self.mode;
+        let answered = answer.is_some();
         let mut missed = Vec::new();
         for c in &mut self.links {
             if c.flying_at_start.is_none() && sent_at >= c.from_s {
                 c.flying_at_start = Some(Self::flying(mode) && mode != FlightMode::Failsafe);
             }
-            if !c.judged && t >= c.to_s + 0.1 {
+            // Judged 0.1 s after the link is back (another window may overlap this one: the
+            // silence ends only with the last of them).
+            if c.back_s.is_none() && t >= c.to_s && answered {
+                c.back_s = Some(t);
+            }
+            if !c.judged && c.back_s.is_some_and(|b| t >= b + 0.1) {
                 c.judged = true;
                 let long = c.to_s - c.from_s > timeout + 2.0 * dt;
-                let entered = self
-                    .failsafe_entries
-                    .iter()
-                    .any(|&f| f >= c.from_s - dt && f <= c.to_s + 0.1);
+                let entered = self.failsafe_entries.iter().any(|&f| f >= c.from_s - dt);
                 if long && c.flying_at_start == Some(true) && !entered {
                     missed.push(*c);
                 }
