@@ -14,22 +14,56 @@ pub struct AttitudeEstimator {
     pub attitude_rad: [f32; 3],
     /// Time constant of the accelerometer correction, s.
     pub tau_s: f32,
+    /// Gyro bias learnt on the ground, rad/s.
+    gyro_bias_rad_s: [f32; 3],
 }
+
+/// Time constant of the gyro-bias learning on the ground, s.
+const GYRO_BIAS_TAU_S: f32 = 0.5;
+/// Rate above which a ground sample is taken as motion, not bias, rad/s.
+const GYRO_STILL_RAD_S: f32 = 0.05;
 
 impl Default for AttitudeEstimator {
     fn default() -> Self {
         Self {
             attitude_rad: [0.0; 3],
             tau_s: 2.0,
+            gyro_bias_rad_s: [0.0; 3],
         }
     }
 }
 
 impl AttitudeEstimator {
+    /// Learns the gyro bias while the machine stands on the ground (called only then): the
+    /// gyro of a still machine reads its bias. In flight the accelerometer's slow correction
+    /// leaves a tilt of the bias times its time constant (2 mrad/s over 20 s: 0.04 rad, a
+    /// steady drift whose inflow made a blind descent fall 50 % faster). A sample whose rate is
+    /// far from the bias is motion (the machine picked up or bumped) and is not used.
+    pub fn learn_gyro_bias(&mut self, gyro_rad_s: [f32; 3], dt_s: f32) {
+        let k = clamp(dt_s / GYRO_BIAS_TAU_S, 0.0, 1.0);
+        for (b, g) in self.gyro_bias_rad_s.iter_mut().zip(gyro_rad_s) {
+            let d = g - *b;
+            if d.abs() < GYRO_STILL_RAD_S {
+                *b += k * d;
+            }
+        }
+    }
+
+    /// Body rates with the learnt bias removed, rad/s.
+    pub fn rates(&self, gyro_rad_s: [f32; 3]) -> [f32; 3] {
+        let b = self.gyro_bias_rad_s;
+        [
+            gyro_rad_s[0] - b[0],
+            gyro_rad_s[1] - b[1],
+            gyro_rad_s[2] - b[2],
+        ]
+    }
+
     /// One update with body rates and specific force over `dt_s`.
+    /// The gyro's learnt bias is removed first.
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
         let [phi, theta, psi] = self.attitude_rad;
-        let [p, q, r] = gyro_rad_s;
+        let [p, q, r] = self.rates(gyro_rad_s);
         let (sf, cf) = (sin(phi), cos(phi));
         let ct = cos(theta);
         let ct = if ct.abs() < 1e-3 { 1e-3 } else { ct };
@@ -122,7 +156,15 @@ pub struct AltitudeEstimator {
     tuning: AltitudeFilterTuning,
     initialised: bool,
     rejections: u32,
+    /// The next initialisation follows a gap: the climb rate is unknown.
+    after_gap: bool,
 }
+
+/// Climb-rate uncertainty the filter starts on after a gap in the data, m/s: the machine may
+/// be falling (held motor commands through a link silence tipped one over and it fell at
+/// 5 m/s; started on 0.5 m/s, the filter refused every barometer sample as an outlier and
+/// held its altitude at hover thrust while the machine fell to the ground).
+const CLIMB_SD_AFTER_GAP_M_S: f32 = 15.0;
 
 impl AltitudeEstimator {
     /// An uninitialised filter; the first barometer sample sets the altitude.
@@ -134,6 +176,7 @@ impl AltitudeEstimator {
             tuning,
             initialised: false,
             rejections: 0,
+            after_gap: false,
         }
     }
 
@@ -146,9 +189,15 @@ impl AltitudeEstimator {
         self.origin_m = libm::roundf(altitude_m);
         self.x = [altitude_m - self.origin_m, 0.0, self.x[2]];
         let b = self.tuning.baro_noise_m;
-        self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
+        let v = if self.after_gap {
+            CLIMB_SD_AFTER_GAP_M_S * CLIMB_SD_AFTER_GAP_M_S
+        } else {
+            0.25
+        };
+        self.p = [[b * b, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.04]];
         self.initialised = true;
         self.rejections = 0;
+        self.after_gap = false;
     }
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
@@ -233,6 +282,7 @@ impl AltitudeEstimator {
     pub fn restart(&mut self) {
         self.initialised = false;
         self.rejections = 0;
+        self.after_gap = true;
     }
 
     /// Moves the altitude by `dh_m` (keeps everything else): used when the altitude datum

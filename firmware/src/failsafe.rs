@@ -11,8 +11,23 @@ pub const BARO_FAULT_S: f32 = 0.3;
 /// A barometer reading unchanged this long while the inertial solution departs from it by
 /// `BARO_FROZEN_DEPARTURE_M` is taken as frozen, s.
 pub const BARO_FROZEN_S: f32 = 0.5;
-/// Departure of the inertial solution from a frozen barometer that makes it failed, m.
+/// Departure of the inertial solution from a frozen barometer that makes it failed, m ...
 pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
+/// ... growing with the time the reading has not changed by what the inertial solution's own
+/// errors can explain: a climb-rate error, m/s, ...
+const BARO_FROZEN_RATE_ERROR_M_S: f32 = 0.05;
+/// ... and an accelerometer-bias error, m/s^2. (A fixed 0.3 m took a quantized reading
+/// that did not change for 11 s of a still hover, without noise, for a freeze: the inertial
+/// solution had wandered 0.3 m, and the machine made a blind landing on a good barometer.)
+const BARO_FROZEN_BIAS_ERROR_M_S2: f32 = 0.01;
+
+/// The departure that makes a reading unchanged for `unchanged_s` frozen, m.
+pub fn frozen_departure_m(unchanged_s: f32) -> f32 {
+    let t = unchanged_s.max(0.0);
+    BARO_FROZEN_DEPARTURE_M
+        + BARO_FROZEN_RATE_ERROR_M_S * t
+        + 0.5 * BARO_FROZEN_BIAS_ERROR_M_S2 * t * t
+}
 /// Time below the critical voltage that makes the battery critical, s.
 pub const BATTERY_LOW_S: f32 = 1.0;
 /// Time constant of the battery-voltage filter, s.
@@ -121,7 +136,7 @@ impl BaroHealth {
             return None;
         }
         let frozen =
-            self.same_s > BARO_FROZEN_S && self.departure_m.abs() > BARO_FROZEN_DEPARTURE_M;
+            self.same_s > BARO_FROZEN_S && self.departure_m.abs() > frozen_departure_m(self.same_s);
         if self.unusable_s > BARO_FAULT_S || frozen {
             self.failed = true;
             return Some(frozen.then_some([
@@ -219,6 +234,44 @@ mod tests {
             "{state:?}"
         );
         assert!(b.failed() && b.judge().is_none(), "latched, reported once");
+    }
+
+    /// A still hover whose quantized reading does not change for a minute, with an inertial
+    /// solution that wanders as a real one does (a climb-rate error of 2 cm/s and a bias error
+    /// of 2 mm/s^2), is not a freeze; a landing descent at 0.5 m/s on a frozen reading is found
+    /// within a second.
+    #[test]
+    fn a_steady_reading_is_not_a_freeze_but_a_descent_on_one_is() {
+        let mut b = BaroHealth::default();
+        let dt = 0.004;
+        b.track(7, true, true, still(10.0), 0.0, dt);
+        let mut wander = FilterNow {
+            climb_rate_m_s: 0.02,
+            ..still(10.0)
+        };
+        wander.bias_m_s2 = -0.002;
+        b.track(8, true, true, wander, 0.0, dt);
+        for _ in 0..15_000 {
+            b.track(8, true, true, wander, 0.0, dt);
+            b.sample(true, dt);
+            assert_eq!(b.judge(), None, "judged frozen after {} s", b.unchanged_s());
+        }
+        let mut b = BaroHealth::default();
+        let sinking = FilterNow {
+            climb_rate_m_s: -0.5,
+            ..still(10.0)
+        };
+        b.track(7, true, true, sinking, 0.0, dt);
+        let mut found = None;
+        for k in 0..1000 {
+            b.track(7, true, true, sinking, 0.0, dt);
+            if b.judge().is_some() {
+                found = Some(k as f32 * dt);
+                break;
+            }
+        }
+        let t = found.expect("a descent on a frozen reading is found");
+        assert!(t < 1.0, "found after {t} s");
     }
 
     #[test]

@@ -20,6 +20,7 @@ use aloft_shared::protocol::{
 
 use crate::altitude::{inflow_factor, AltitudeController, ThrustLimits, VerticalTarget};
 use crate::attitude::AttitudeController;
+use crate::blind::BlindDescent;
 use crate::ceiling::{CeilingEstimate, CeilingEstimator};
 pub use crate::clock::TIME_RESYNC_FRAMES;
 use crate::clock::{FrameClock, Stamp};
@@ -52,19 +53,13 @@ const TOUCHDOWN_RATE_M_S: f32 = 0.3;
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
 pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
-/// Share of the hover thrust a descent without barometer starts on: in descent the rotors'
-/// inflow adds thrust, so the machine settles at a few decimetres per second. (A descent flown
-/// on the inertial climb rate instead hovered: after a frozen barometer its drift read a descent
-/// while the machine stood still. 0.97 touched down more gently but, with a hover estimate a few
-/// percent high, often not in time.)
+/// The share of the hover thrust that carries the weight in a descent at the blind descent's
+/// rate, when the inflow model is off (no disk area): the reference of a blind descent's thrust.
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
-/// ... the share falls by this much a second once the descent has taken longer than its height
-/// at `BLIND_EXPECTED_RATE_M_S` (a hover estimate a few percent high would otherwise hold it up),
-const BLIND_SHARE_FALL_PER_S: f32 = 0.004;
-/// ... to no less than this share.
-const BLIND_MIN_SHARE: f32 = 0.88;
-/// The descent rate a blind descent's height is budgeted at, m/s.
-const BLIND_EXPECTED_RATE_M_S: f32 = 0.5;
+/// The band of that share (the inflow model's, otherwise).
+const BLIND_SHARE_BAND: (f32, f32) = (0.88, 0.985);
+/// Interval of the altitude integral's history a blind descent's reference is taken from, s.
+const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
 const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
 /// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
@@ -95,9 +90,8 @@ pub struct FlightController {
     baro_table: AtmosphereTable,
     baro: BaroHealth,
     land: LandDetector,
-    /// A blind descent under way: time in it, s, and the height above the take-off point it
-    /// began from (estimated), m.
-    blind: Option<(f32, f32)>,
+    /// A blind descent under way.
+    blind: Option<BlindDescent>,
     clock: FrameClock,
     home_msl_m: f32,
     requested_agl_m: f32,
@@ -106,6 +100,11 @@ pub struct FlightController {
     last_sensor: Option<SensorFrame>,
     battery: BatteryMonitor,
     refine_s: f32,
+    /// The altitude loop's integral sampled every [`INTEGRAL_SAMPLE_S`] while the barometer is
+    /// sound, older first, and the time since the last sample, s: a blind descent's thrust
+    /// takes the older, from before the fault (after a freeze, the integral of the half second
+    /// before it is found followed the frozen reading and wound down by 8 % of the weight).
+    integral_history: ([f32; 2], f32),
     status: Status,
     motor: [f32; 4],
     /// The motors' commands lagged by their time constant, for the hover-thrust estimator.
@@ -151,6 +150,7 @@ impl FlightController {
             last_sensor: None,
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
+            integral_history: ([0.0; 2], 0.0),
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
             motor_lag: MotorLag::default(),
@@ -263,6 +263,22 @@ impl FlightController {
         )
     }
 
+    /// The share of the hover thrust that carries the weight in a descent at the blind
+    /// descent's rate: the inverse of the rotors' inflow gain at that rate.
+    fn blind_share(&self, mass_kg: f32) -> f32 {
+        let gain = inflow_factor(
+            0.25 * mass_kg * G0,
+            self.density_kg_m3,
+            self.params.disk_area_m2,
+            -crate::blind::TARGET_RATE_M_S,
+        );
+        if gain > 1.001 {
+            clamp(1.0 / gain, BLIND_SHARE_BAND.0, BLIND_SHARE_BAND.1)
+        } else {
+            BLIND_DESCENT_SHARE
+        }
+    }
+
     /// One control step on a sensor frame.
     ///
     /// A frame with the same `time_us` as the last one is a resend (the host got no answer on a
@@ -330,6 +346,9 @@ impl FlightController {
         } else {
             ATTITUDE_TAU_GROUND_S
         };
+        if !self.airborne() {
+            self.attitude.learn_gyro_bias(s.gyro_rad_s, dt);
+        }
         self.attitude.update(s.gyro_rad_s, s.accel_m_s2, dt);
         let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
         self.accel_up_m_s2 = accel_up;
@@ -485,6 +504,9 @@ impl FlightController {
             FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
                 VerticalTarget::Altitude(self.setpoint_msl_m)
             }
+            FlightMode::Failsafe if self.baro.failed() => {
+                VerticalTarget::ClimbRate(-crate::blind::TARGET_RATE_M_S)
+            }
             FlightMode::Land | FlightMode::Failsafe => {
                 VerticalTarget::ClimbRate(-self.descent_rate())
             }
@@ -518,6 +540,14 @@ impl FlightController {
             },
             dt,
         );
+        if !self.baro.failed() {
+            let (samples, since) = &mut self.integral_history;
+            *since += dt;
+            if *since >= INTEGRAL_SAMPLE_S {
+                *since = 0.0;
+                *samples = [samples[1], out.integral_m_s2];
+            }
+        }
         let landing = !matches!(target, VerticalTarget::Altitude(_));
         let share = if landing {
             self.land.thrust_share()
@@ -525,21 +555,24 @@ impl FlightController {
             1.0
         };
         if blind {
-            // No barometer: the inertial climb rate drifts by its bias error, so the descent is
-            // flown on thrust, a share of the measured hover thrust; the rotors' inflow in
-            // descent makes it settle at a gentle rate. Should it take longer than its height
-            // allows, the share falls slowly. The land detector's probe ramps it.
+            // No barometer: flown first on the inertial climb rate, then on the thrust that
+            // held it (`crate::blind`). The reference bounds that thrust: the hover thrust known
+            // from before the fault (the mass estimate's feedforward plus the loop's integral
+            // of half a second to a second before, which carries what the estimate has not
+            // learnt yet) times the share that carries the weight at the target rate.
             let agl = self.altitude.altitude_m() - self.home_msl_m;
-            let (elapsed, from_agl) = self.blind.get_or_insert((0.0, agl.max(0.0)));
-            *elapsed += dt;
-            let late = (*elapsed - *from_agl / BLIND_EXPECTED_RATE_M_S).max(0.0);
-            let share = (BLIND_DESCENT_SHARE - BLIND_SHARE_FALL_PER_S * late).max(BLIND_MIN_SHARE);
-            out.thrust_n = mass * G0 * share / tilt;
+            let hover_n = mass * (G0 + self.integral_history.0[0]);
+            let reference_n = hover_n * self.blind_share(mass);
+            let descent = self.blind.get_or_insert(BlindDescent::new(agl));
+            out.thrust_n = descent.step(out.thrust_n * tilt, reference_n, dt) / tilt;
         }
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
         }
-        let rates = self.last_sensor.map(|s| s.gyro_rad_s).unwrap_or([0.0; 3]);
+        let rates = self
+            .last_sensor
+            .map(|s| self.attitude.rates(s.gyro_rad_s))
+            .unwrap_or([0.0; 3]);
         // The attitude integrals run from the take-off command on, at any height (on the ground
         // the legs hold the machine level, so they have no error to wind up on) and while the
         // mixer saturates (they are bounded): a weak motor needs them most as the machine leaves
@@ -726,6 +759,7 @@ impl FlightController {
         }
         self.home_msl_m = self.altitude.altitude_m();
         self.altitude_ctl.reset();
+        self.integral_history = ([0.0; 2], 0.0);
         self.attitude_ctl.reset();
         self.hover.reset(self.params.total_mass_kg());
         self.failsafe = None;

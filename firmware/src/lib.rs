@@ -7,6 +7,7 @@
 
 pub mod altitude;
 pub mod attitude;
+pub mod blind;
 pub mod ceiling;
 pub mod clock;
 pub mod estimator;

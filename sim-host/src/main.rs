@@ -1,7 +1,7 @@
 //! `sim-host`: the aloft command line.
 
 use std::io::Write;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
@@ -128,6 +128,10 @@ struct ScenarioArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+    /// Write the flight's per-step CSV log here (the columns of `fly --log`; one scenario file
+    /// only).
+    #[arg(long)]
+    log: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -879,15 +883,7 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .collect::<Result<Vec<_>>>()?;
     sim.set_timeline(Timeline::new(events));
     let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
-    let mut log_file = match &a.log {
-        Some(p) => Some(std::io::BufWriter::new(std::fs::File::create(p).map_err(
-            |source| Error::Io {
-                path: p.clone(),
-                source,
-            },
-        )?)),
-        None => None,
-    };
+    let mut log_file = create_log(a.log.as_deref())?;
     let mut plan = FlightPlan::new(a.target_alt, a.duration);
     if let Some(p) = a.told_payload {
         if !(0.0..=aloft_shared::airframe::MAX_PAYLOAD_KG).contains(&p) {
@@ -1016,8 +1012,30 @@ fn parse_param(spec: &str) -> Result<(ParamId, f32)> {
 }
 
 /// Runs the scenarios; the text to print and whether all passed.
+/// Creates a `--log` file, if one was asked for.
+fn create_log(path: Option<&Path>) -> Result<Option<std::io::BufWriter<std::fs::File>>> {
+    path.map(|p| {
+        std::fs::File::create(p)
+            .map(std::io::BufWriter::new)
+            .map_err(|source| Error::Io {
+                path: p.to_path_buf(),
+                source,
+            })
+    })
+    .transpose()
+}
+
 fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     use rayon::prelude::*;
+    if a.log.is_some() && a.files.len() != 1 {
+        return Err(Error::Option {
+            option: "log",
+            reason: format!(
+                "logs one flight: give one scenario file, not {}",
+                a.files.len()
+            ),
+        });
+    }
     let extra = a
         .params
         .iter()
@@ -1053,18 +1071,35 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
             option: "jobs",
             reason: e.to_string(),
         })?;
-    let verdicts: Vec<Verdict> = pool.install(|| {
-        scenarios
-            .par_iter()
-            .map(|s| match spec.open() {
-                Ok(mut link) => scenario::run(s, link.as_mut()),
-                Err(e) => Verdict {
-                    error: Some(e.to_string()),
-                    ..Verdict::new(s.name.clone(), s.path.clone())
-                },
-            })
-            .collect()
-    });
+    let mut log_file = create_log(a.log.as_deref())?;
+    let verdicts: Vec<Verdict> = if let Some(w) = log_file.as_mut() {
+        let s = &scenarios[0];
+        let v = match spec.open() {
+            Ok(mut link) => scenario::run_logged(s, link.as_mut(), Some(w)),
+            Err(e) => Verdict {
+                error: Some(e.to_string()),
+                ..Verdict::new(s.name.clone(), s.path.clone())
+            },
+        };
+        std::io::Write::flush(w).map_err(|source| Error::Io {
+            path: a.log.clone().unwrap_or_default(),
+            source,
+        })?;
+        vec![v]
+    } else {
+        pool.install(|| {
+            scenarios
+                .par_iter()
+                .map(|s| match spec.open() {
+                    Ok(mut link) => scenario::run(s, link.as_mut()),
+                    Err(e) => Verdict {
+                        error: Some(e.to_string()),
+                        ..Verdict::new(s.name.clone(), s.path.clone())
+                    },
+                })
+                .collect()
+        })
+    };
     if let Some(path) = &a.junit {
         std::fs::write(
             path,

@@ -143,6 +143,30 @@ pub fn available_thrust_to_weight(sim: &Sim, faults: bool) -> f64 {
     a.steady_thrust_n(rho, battery * weakest) / (sim.mass_kg() * aloft_shared::gravity_m_s2(z))
 }
 
+/// Tilt beyond which a machine a link silence left is beyond recovery, rad (15 degrees: the
+/// firmware integrated no gyro through the silence and in flight its accelerometer reads the
+/// thrust axis, so it takes the machine for level; its vertical loop lacks `1 - cos` of the
+/// thrust, and the machine flies off sideways, until the integral finds it).
+pub const SILENCE_TILT_RAD: f64 = std::f64::consts::PI / 12.0;
+
+/// Time a firmware needs, once the link is back, to see a sink it could not see in the silence
+/// (its altitude filter starts again on the barometer) and to spin its motors up, s.
+pub const SILENCE_REACTION_S: f64 = 0.3;
+
+/// Whether the machine, as the link comes back, is tipped past [`SILENCE_TILT_RAD`] or sinks
+/// faster than its thrust margin (at the battery and density now) can stop in the height left
+/// after [`SILENCE_REACTION_S`].
+pub fn beyond_recovery(sim: &Sim) -> bool {
+    let [roll, pitch, _] = sim.state.attitude_rad;
+    let tilted = roll.cos() * pitch.cos() < SILENCE_TILT_RAD.cos();
+    let sink = (-sim.state.velocity_m_s[2]).max(0.0);
+    let g = aloft_shared::gravity_m_s2(sim.altitude_msl_m());
+    let brake = g * (available_thrust_to_weight(sim, true) - 1.0).max(0.0);
+    let falling = sink * SILENCE_REACTION_S + sink * sink / (2.0 * brake).max(1e-9)
+        > sim.altitude_agl_m().max(0.0);
+    tilted || falling
+}
+
 /// Touchdown speed allowed, m/s: normal and blind (no barometer).
 pub const TOUCHDOWN_M_S: f64 = 0.5;
 /// Touchdown speed allowed in a blind descent, m/s.
@@ -194,6 +218,8 @@ pub struct Monitor {
     older_in_row: u32,
     last_sent_bad: bool,
     uncontrollable: bool,
+    /// The last step went unanswered (the link was silent).
+    silent: bool,
     violations: Vec<Violation>,
 }
 
@@ -248,6 +274,7 @@ impl Monitor {
             older_in_row: 0,
             last_sent_bad: false,
             uncontrollable: false,
+            silent: false,
             violations: Vec::new(),
         }
     }
@@ -615,6 +642,14 @@ impl Watch for Monitor {
         if sim.link_lost() && report.touchdown_speed_m_s.is_some() {
             self.uncontrollable = true;
         }
+        // Nor is a machine the silence left beyond recovery when the link is back: tipped past
+        // `SILENCE_TILT_RAD` (the firmware integrated no gyro through the silence, and in flight
+        // its accelerometer reads the thrust axis, so it cannot know the tilt), or falling faster
+        // than its thrust margin can brake in the height left.
+        if self.silent && answer.is_some() && up && beyond_recovery(sim) {
+            self.uncontrollable = true;
+        }
+        self.silent = answer.is_none();
         // I3: touchdowns and the landing's time limit.
         if self.uncontrollable {
             return;

@@ -586,6 +586,15 @@ fn at_most(name: &str, limit: f64, got: Option<f64>, unit: &str) -> Criterion {
 
 /// Flies a scenario over a link and judges it.
 pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
+    run_logged(scenario, link, None)
+}
+
+/// [`run`], writing the flight's per-step CSV log (the columns of `fly --log`) to `log`.
+pub fn run_logged(
+    scenario: &Scenario,
+    link: &mut dyn Link,
+    mut log: Option<&mut dyn std::io::Write>,
+) -> Verdict {
     let start = std::time::Instant::now();
     let mut verdict = Verdict::new(scenario.name.clone(), scenario.path.clone());
     let mut sim = match Sim::new(scenario.config) {
@@ -621,9 +630,9 @@ pub fn run(scenario: &Scenario, link: &mut dyn Link) -> Verdict {
     let watch_invariants = e.invariants == Some(true);
     let outcome = if watch_invariants {
         let mut watch = Both(&mut monitor, &mut observe);
-        fly_watched(&mut sim, link, &scenario.plan, None, &mut watch)
+        fly_watched(&mut sim, link, &scenario.plan, log.take(), &mut watch)
     } else {
-        fly_observed(&mut sim, link, &scenario.plan, None, &mut observe)
+        fly_observed(&mut sim, link, &scenario.plan, log.take(), &mut observe)
     };
     if watch_invariants {
         if let Err(Error::Link(m)) = &outcome {

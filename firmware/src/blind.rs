@@ -1,0 +1,155 @@
+//! The descent without a barometer (the barometer failsafe's landing).
+//!
+//! Without a barometer the altitude filter runs on the accelerometer alone, and its climb rate
+//! drifts by the bias error: seconds after the fault it is still good (a bias 0.01 m/s^2 off
+//! drifts 0.04 m/s in 4 s), minutes after it is not (a descent flown on it all the way down
+//! hovered on its drift). So the descent is flown in two phases: first, for
+//! [`CALIBRATE_S`], on the inertial climb rate at [`TARGET_RATE_M_S`], while it is still good;
+//! the thrust that held that rate over the last [`AVERAGE_S`] of it is then held for the rest
+//! of the descent, which settles at that rate whatever the mass, the thrust model or the
+//! rotors' inflow. (Flown on a share of a hover thrust known from before the fault, the rate
+//! was that estimate's error times twice the rotors' induced velocity: a payload told 7 % light
+//! on a flight too short to learn it touched down at 1.05 m/s, a fault in a fast descent at
+//! 1.6 m/s.) Should the descent take longer than its height at [`EXPECTED_RATE_M_S`], the
+//! thrust falls slowly; the land detector's probe ramps it to idle at the ground.
+
+use crate::math::clamp;
+
+/// Descent rate the first phase flies for on the inertial climb rate, m/s.
+pub const TARGET_RATE_M_S: f32 = 0.6;
+/// Length of the first phase, s.
+pub const CALIBRATE_S: f32 = 4.0;
+/// The thrust held is averaged over the end of the first phase, s.
+pub const AVERAGE_S: f32 = 1.5;
+/// The descent rate a blind descent's height is budgeted at, m/s.
+pub const EXPECTED_RATE_M_S: f32 = 0.5;
+/// Once late, the thrust falls by this share a second ...
+const FALL_PER_S: f32 = 0.004;
+/// ... to no less than this share of the thrust held.
+const MIN_SHARE: f32 = 0.92;
+/// The thrust held stays within these shares of the reference (the hover thrust known before
+/// the fault times the share that carries the weight at the target rate by the inflow model):
+/// an inertial solution gone wrong cannot make it hover or drop.
+const REFERENCE_BAND: (f32, f32) = (0.75, 1.1);
+
+/// A blind descent under way.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlindDescent {
+    elapsed_s: f32,
+    from_agl_m: f32,
+    sum_n_s: f32,
+    sum_s: f32,
+    held_n: Option<f32>,
+}
+
+impl BlindDescent {
+    /// A descent that begins `from_agl_m` above the take-off point (estimated).
+    pub fn new(from_agl_m: f32) -> Self {
+        Self {
+            elapsed_s: 0.0,
+            from_agl_m: from_agl_m.max(0.0),
+            sum_n_s: 0.0,
+            sum_s: 0.0,
+            held_n: None,
+        }
+    }
+
+    /// Whether the first phase is under way (the altitude loop flies [`TARGET_RATE_M_S`] on
+    /// the inertial climb rate).
+    pub fn calibrating(&self) -> bool {
+        self.held_n.is_none()
+    }
+
+    /// The thrust held after the first phase, N, once it is known.
+    pub fn held_n(&self) -> Option<f32> {
+        self.held_n
+    }
+
+    /// One step: `loop_n` is the altitude loop's thrust this step (on the inertial climb rate),
+    /// `reference_n` the thrust the model expects at the target rate; returns the thrust to fly.
+    pub fn step(&mut self, loop_n: f32, reference_n: f32, dt_s: f32) -> f32 {
+        let dt = clamp(dt_s, 0.0, 1.0);
+        self.elapsed_s += dt;
+        let (lo, hi) = REFERENCE_BAND;
+        let held = match self.held_n {
+            Some(h) => h,
+            None if self.elapsed_s < CALIBRATE_S => {
+                if self.elapsed_s > CALIBRATE_S - AVERAGE_S && loop_n.is_finite() {
+                    self.sum_n_s += loop_n * dt;
+                    self.sum_s += dt;
+                }
+                return loop_n;
+            }
+            None => {
+                let mean = if self.sum_s > 0.0 {
+                    self.sum_n_s / self.sum_s
+                } else {
+                    reference_n
+                };
+                let h = if reference_n.is_finite() && reference_n > 0.0 {
+                    clamp(mean, lo * reference_n, hi * reference_n)
+                } else {
+                    mean
+                };
+                self.held_n = Some(h);
+                h
+            }
+        };
+        let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
+        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flies_the_loop_then_holds_its_average_within_the_band() {
+        let mut d = BlindDescent::new(20.0);
+        let dt = 0.01;
+        let mut t = 0.0;
+        while d.calibrating() {
+            // The loop's thrust settles from 14 N to 10 N.
+            let loop_n = if t < 2.0 { 14.0 } else { 10.0 };
+            let flown = d.step(loop_n, 10.5, dt);
+            if d.calibrating() {
+                assert_eq!(flown, loop_n);
+            }
+            t += dt;
+            assert!(t < CALIBRATE_S + 0.1);
+        }
+        assert!(t >= CALIBRATE_S - dt);
+        // From then on the loop's thrust no longer matters.
+        assert_eq!(d.step(99.0, 10.5, dt), d.held_n().unwrap());
+        let held = d.held_n().expect("held");
+        assert!((held - 10.0).abs() < 0.05, "{held}");
+        // An inertial solution gone wrong is bounded by the reference.
+        let mut wild = BlindDescent::new(20.0);
+        for _ in 0..500 {
+            wild.step(30.0, 10.0, dt);
+        }
+        assert_eq!(wild.held_n(), Some(11.0));
+        // Late, the thrust falls slowly, never below its floor.
+        let mut late = BlindDescent::new(1.0);
+        let mut last = f32::INFINITY;
+        for _ in 0..100_000 {
+            let f = late.step(10.0, 10.0, dt);
+            assert!(f <= last + 1e-6 && f >= MIN_SHARE * 10.0 - 1e-4);
+            last = f;
+        }
+        assert!((last - MIN_SHARE * 10.0).abs() < 1e-3);
+    }
+
+    #[test]
+    fn any_input_gives_a_finite_thrust_once_held() {
+        let mut d = BlindDescent::new(f32::NAN);
+        for k in 0..1000 {
+            let x = if k % 3 == 0 { f32::NAN } else { 5.0 };
+            let f = d.step(x, 8.0, 0.01);
+            if !d.calibrating() {
+                assert!(f.is_finite(), "{f}");
+            }
+        }
+    }
+}
