@@ -478,8 +478,17 @@ impl FlightController {
     /// The descent rate of a landing: half the height a second, never faster than the machine
     /// can brake to the final rate with half its thrust margin (a heavy machine near its ceiling
     /// cannot stop a fast descent), nor than `max_descent_rate`, nor slower than the final rate.
+    ///
+    /// The law is applied at the height the machine will have reached when the climb-rate loop
+    /// has followed (its time constant, `1 / climb_p`, ahead): at the lowest climb gain allowed
+    /// (1/s) the loop lagged the law by a second, and the machine touched down at 0.55 m/s.
+    /// (Feeding the law's rate of change forward as an acceleration, tried as well, made gusty
+    /// landings worse: 90 failing flights of 2,000 against 75 without it.)
     fn descent_rate(&self) -> f32 {
-        let agl = (self.altitude.altitude_m() - self.home_msl_m).max(0.0);
+        let (_, climb_p, _) = stable_gains(&self.params);
+        let ahead_s = 1.0 / climb_p.max(0.1);
+        let sink = self.altitude.climb_rate_m_s().min(0.0);
+        let agl = (self.altitude.altitude_m() - self.home_msl_m + sink * ahead_s).max(0.0);
         let mass = self.flying_mass_kg();
         let margin = 4.0 * self.rotor_max_n() / (mass * G0) - 1.0;
         let brake = clamp(0.5 * G0 * margin, 0.3, 5.0);
