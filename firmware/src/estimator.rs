@@ -156,15 +156,7 @@ pub struct AltitudeEstimator {
     tuning: AltitudeFilterTuning,
     initialised: bool,
     rejections: u32,
-    /// The next initialisation follows a gap: the climb rate is unknown.
-    after_gap: bool,
 }
-
-/// Climb-rate uncertainty the filter starts on after a gap in the data, m/s: the machine may
-/// be falling (held motor commands through a link silence tipped one over and it fell at
-/// 5 m/s; started on 0.5 m/s, the filter refused every barometer sample as an outlier and
-/// held its altitude at hover thrust while the machine fell to the ground).
-const CLIMB_SD_AFTER_GAP_M_S: f32 = 15.0;
 
 impl AltitudeEstimator {
     /// An uninitialised filter; the first barometer sample sets the altitude.
@@ -176,7 +168,6 @@ impl AltitudeEstimator {
             tuning,
             initialised: false,
             rejections: 0,
-            after_gap: false,
         }
     }
 
@@ -189,15 +180,9 @@ impl AltitudeEstimator {
         self.origin_m = libm::roundf(altitude_m);
         self.x = [altitude_m - self.origin_m, 0.0, self.x[2]];
         let b = self.tuning.baro_noise_m;
-        let v = if self.after_gap {
-            CLIMB_SD_AFTER_GAP_M_S * CLIMB_SD_AFTER_GAP_M_S
-        } else {
-            0.25
-        };
-        self.p = [[b * b, 0.0, 0.0], [0.0, v, 0.0], [0.0, 0.0, 0.04]];
+        self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
         self.initialised = true;
         self.rejections = 0;
-        self.after_gap = false;
     }
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
@@ -282,7 +267,6 @@ impl AltitudeEstimator {
     pub fn restart(&mut self) {
         self.initialised = false;
         self.rejections = 0;
-        self.after_gap = true;
     }
 
     /// Moves the altitude by `dh_m` (keeps everything else): used when the altitude datum
@@ -397,6 +381,27 @@ mod tests {
                 est.altitude_m()
             );
         }
+    }
+
+    /// On the ground the gyro's bias is learnt, and a bump (a rate far from the bias) is not
+    /// taken for it; the rates given to the estimate and the loop have it removed.
+    #[test]
+    fn the_gyro_bias_is_learnt_standing_still() {
+        let mut a = AttitudeEstimator::default();
+        let bias = [0.002, -0.0015, 0.001];
+        let mut noise = Noise(3);
+        for k in 0..2000 {
+            let bump = if k == 1000 { 0.5 } else { 0.0 };
+            let g = bias.map(|b| b + bump + 0.003 * noise.next());
+            a.learn_gyro_bias(g, 0.001);
+        }
+        let left = a.rates(bias);
+        assert!(left.iter().all(|r| r.abs() < 3e-4), "{left:?}");
+        // Integrated level for a minute, the attitude keeps no drift beyond the residual.
+        for _ in 0..60_000 {
+            a.update(bias, [0.0, 0.0, G0], 0.001);
+        }
+        assert!(a.attitude_rad[0].abs() < 0.01 && a.attitude_rad[1].abs() < 0.01);
     }
 
     #[test]
