@@ -23,6 +23,11 @@ pub const CALIBRATE_S: f32 = 4.0;
 pub const AVERAGE_S: f32 = 1.5;
 /// The descent rate a blind descent's height is budgeted at, m/s.
 pub const EXPECTED_RATE_M_S: f32 = 0.5;
+/// The slowest rate a blind descent is taken to fly, m/s, and the time added to its height at
+/// that rate before it is overdue, s (within I3's limit of its height at 0.5 m/s and 15 s).
+pub const SLOWEST_RATE_M_S: f32 = 0.45;
+/// See [`SLOWEST_RATE_M_S`].
+pub const OVERDUE_SLACK_S: f32 = 2.0;
 /// Once late, the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
@@ -58,6 +63,12 @@ impl BlindDescent {
     /// the inertial climb rate).
     pub fn calibrating(&self) -> bool {
         self.held_n.is_none()
+    }
+
+    /// Whether the descent has taken longer than its height at [`SLOWEST_RATE_M_S`] and
+    /// [`OVERDUE_SLACK_S`] more: the land detector then probes for the ground.
+    pub fn overdue(&self) -> bool {
+        self.elapsed_s > self.from_agl_m / SLOWEST_RATE_M_S + OVERDUE_SLACK_S
     }
 
     /// The thrust held after the first phase, N, once it is known.

@@ -71,6 +71,16 @@ const HOVER_MIN_AGL_M: f32 = 1.0;
 /// Climb rate above which hover samples are not used (drag and inflow), m/s.
 const HOVER_MAX_RATE_M_S: f32 = 0.5;
 
+/// Gravity at an altitude, m/s^2, in `f32` (the inverse-square law of
+/// `aloft_shared::gravity_m_s2`, which is `f64`: the board has no double-precision unit), held
+/// within the altitudes the firmware knows (-1,000 to 25,000 m).
+pub fn local_gravity(altitude_m: f32) -> f32 {
+    const R: f32 = aloft_shared::EARTH_RADIUS_M as f32;
+    let h = clamp(altitude_m, -1_000.0, 25_000.0);
+    let k = R / (R + h);
+    G0 * k * k
+}
+
 /// The whole flight controller.
 #[derive(Clone, Debug)]
 pub struct FlightController {
@@ -350,7 +360,15 @@ impl FlightController {
             self.attitude.learn_gyro_bias(s.gyro_rad_s, dt);
         }
         self.attitude.update(s.gyro_rad_s, s.accel_m_s2, dt);
-        let accel_up = self.attitude.vertical(s.accel_m_s2) - G0;
+        // Gravity where the machine is: with the standard value a still machine at a 4,700 m
+        // field read a descent of 0.014 m/s^2 (the filter's bias learns it, but only over
+        // seconds of barometer; a blind descent's inertial climb rate drifted on it).
+        let here_m = if self.altitude.is_initialised() {
+            self.altitude.altitude_m()
+        } else {
+            self.home_msl_m
+        };
+        let accel_up = self.attitude.vertical(s.accel_m_s2) - local_gravity(here_m);
         self.accel_up_m_s2 = accel_up;
         self.altitude.predict(accel_up, dt);
         let filter = FilterNow {
@@ -570,7 +588,8 @@ impl FlightController {
             // of half a second to a second before, which carries what the estimate has not
             // learnt yet) times the share that carries the weight at the target rate.
             let agl = self.altitude.altitude_m() - self.home_msl_m;
-            let hover_n = mass * (G0 + self.integral_history.0[0]);
+            let g = local_gravity(self.altitude.altitude_m());
+            let hover_n = mass * (g + self.integral_history.0[0]);
             let reference_n = hover_n * self.blind_share(mass);
             let descent = self.blind.get_or_insert(BlindDescent::new(agl));
             out.thrust_n = descent.step(out.thrust_n * tilt, reference_n, dt) / tilt;
@@ -624,6 +643,8 @@ impl FlightController {
                     agl_m: self.altitude.altitude_m() - self.home_msl_m,
                     accel_up_m_s2: self.accel_up_m_s2,
                     blind,
+                    at_idle: self.motor.iter().all(|m| *m <= IDLE_COMMAND * 1.01),
+                    overdue: blind && self.blind.is_some_and(|d| d.overdue()),
                     dt_s: dt,
                 };
                 if self.land.update(&input) {
@@ -794,10 +815,20 @@ impl FlightController {
                 self.params.set(param, value)?;
                 match param {
                     ParamId::QnhPa => {
-                        self.baro_table = AtmosphereTable::new(Conditions {
+                        let table = AtmosphereTable::new(Conditions {
                             qnh_pa: f64::from(self.params.qnh_pa),
                             isa_dev_k: 0.0,
                         });
+                        // The filter follows the new datum at once (on the old one it refused
+                        // the barometer as an outlier, and a take-off soon after was a
+                        // barometer failsafe at 4 cm).
+                        if let Some(s) = self.last_sensor.filter(Self::baro_plausible) {
+                            let p = s.baro_pressure_pa;
+                            let dh = table.altitude_for_pressure(p)
+                                - self.baro_table.altitude_for_pressure(p);
+                            self.altitude.shift(dh);
+                        }
+                        self.baro_table = table;
                     }
                     // A new mass is news the hover estimator must start from.
                     ParamId::MassKg | ParamId::PayloadKg => {
@@ -1060,6 +1091,20 @@ mod tests {
                 assert!(fc.setpoint_msl_m < a.ceiling_msl_m);
             }
             other => panic!("{other:?}"),
+        }
+    }
+
+    /// The board's gravity agrees with the shared `f64` law over the altitudes it knows, and
+    /// stays finite on any input.
+    #[test]
+    fn local_gravity_is_the_shared_law_in_f32() {
+        for h in (-1_000..=25_000).step_by(250) {
+            let want = aloft_shared::gravity_m_s2(f64::from(h)) as f32;
+            let got = super::local_gravity(h as f32);
+            assert!((got - want).abs() < 2e-6 * want, "{h} m: {got} for {want}");
+        }
+        for x in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1e30, 1e30] {
+            assert!(super::local_gravity(x).is_finite());
         }
     }
 }

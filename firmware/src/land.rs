@@ -20,6 +20,10 @@ const STILL_RATE_M_S: f32 = 0.15;
 const STILL_BELOW_AGL_M: f32 = 1.5;
 /// Time still and low before the probe starts, s.
 const STILL_S: f32 = 0.3;
+/// Time after a probe that found a fall before an overdue blind descent probes again, s.
+const REPROBE_S: f32 = 3.0;
+/// Time at idle without a fall that makes the ground suspected, s.
+const IDLE_STILL_S: f32 = 0.5;
 /// Time the thrust takes to ramp to idle in a normal landing's probe, s.
 const PROBE_RAMP_S: f32 = 0.5;
 /// Time the thrust takes to ramp to idle once a blind descent suspects the ground, s.
@@ -52,6 +56,12 @@ pub struct LandInput {
     pub accel_up_m_s2: f32,
     /// A descent without the barometer.
     pub blind: bool,
+    /// Every motor at (or below) the idle command: in the air the machine would fall at
+    /// nearly 1 g, so at idle without a fall it stands on something.
+    pub at_idle: bool,
+    /// A blind descent that has taken longer than its height allows at its slowest plausible
+    /// rate: it may be on the ground without a sign the detector could read, so it probes.
+    pub overdue: bool,
     /// Step, s.
     pub dt_s: f32,
 }
@@ -75,6 +85,11 @@ pub struct LandDetector {
     descending_s: f32,
     /// Time the inertial climb rate has been still in a blind descent, s.
     blind_still_s: f32,
+    /// Time the motors have been at idle without a fall, s.
+    idle_still_s: f32,
+    /// Time since the last probe found a fall, s (an overdue descent probes again after
+    /// [`REPROBE_S`]).
+    since_resume_s: f32,
 }
 
 impl Default for LandDetector {
@@ -83,6 +98,8 @@ impl Default for LandDetector {
             phase: Phase::Descending { still_s: 0.0 },
             descending_s: 0.0,
             blind_still_s: 0.0,
+            idle_still_s: 0.0,
+            since_resume_s: REPROBE_S,
         }
     }
 }
@@ -118,15 +135,25 @@ impl LandDetector {
         self.descending_s += dt;
         match self.phase {
             Phase::Descending { still_s } => {
-                let suspect = if i.blind {
-                    self.blind_suspects(i, dt)
+                // Whatever the estimates say (a thrust model told a thousand times too much
+                // commanded idle on the ground, and the blind detector's drifting climb rate
+                // never read still): at idle and not falling is on the ground.
+                self.idle_still_s = if i.at_idle && !Self::falling(i) {
+                    self.idle_still_s + dt
                 } else {
-                    let still =
-                        i.climb_rate_m_s.abs() < STILL_RATE_M_S && i.agl_m < STILL_BELOW_AGL_M;
-                    let still_s = if still { still_s + dt } else { 0.0 };
-                    self.phase = Phase::Descending { still_s };
-                    still_s >= STILL_S
+                    0.0
                 };
+                let on_idle = self.idle_still_s >= IDLE_STILL_S;
+                let suspect = on_idle
+                    || if i.blind {
+                        self.blind_suspects(i, dt)
+                    } else {
+                        let still =
+                            i.climb_rate_m_s.abs() < STILL_RATE_M_S && i.agl_m < STILL_BELOW_AGL_M;
+                        let still_s = if still { still_s + dt } else { 0.0 };
+                        self.phase = Phase::Descending { still_s };
+                        still_s >= STILL_S
+                    };
                 if suspect {
                     self.phase = Phase::Probing { share: 1.0 };
                 }
@@ -163,12 +190,21 @@ impl LandDetector {
     fn resume(&mut self) {
         self.phase = Phase::Descending { still_s: 0.0 };
         self.blind_still_s = 0.0;
+        self.since_resume_s = 0.0;
     }
 
-    /// A blind descent suspects the ground on a touchdown jolt, or on a long stillness of the
-    /// inertial climb rate.
+    /// A blind descent suspects the ground on a touchdown jolt, on a long stillness of the
+    /// inertial climb rate, or when it is overdue.
     fn blind_suspects(&mut self, i: &LandInput, dt: f32) -> bool {
+        self.since_resume_s += dt;
         if self.descending_s > BLIND_JOLT_AFTER_S && i.accel_up_m_s2 > BLIND_JOLT_M_S2 {
+            return true;
+        }
+        // Overdue: a machine that touched down before the descent began (its jolt unseen) and
+        // whose inertial climb rate kept the drift it had (0.3 m/s after a freeze found at the
+        // touchdown) would stand there for ever; the probe is cheap in the air (it finds the
+        // fall within a fifth of a second).
+        if i.overdue && self.since_resume_s >= REPROBE_S {
             return true;
         }
         if i.climb_rate_m_s.abs() < BLIND_STILL_RATE_M_S && self.descending_s > BLIND_STILL_AFTER_S
@@ -191,7 +227,60 @@ mod tests {
             agl_m: agl,
             accel_up_m_s2: accel,
             blind,
+            at_idle: false,
+            overdue: false,
             dt_s: 0.004,
+        }
+    }
+
+    /// An overdue blind descent probes: on the ground (a climb rate that kept a drift of
+    /// 0.3 m/s, no jolt) it lands; in the air the probe's fall resumes the descent, and it
+    /// probes again only after a pause.
+    #[test]
+    fn an_overdue_blind_descent_probes_for_the_ground() {
+        let mut d = LandDetector::default();
+        let mut stuck = input(-0.3, 0.0, 0.0, true);
+        stuck.overdue = true;
+        assert!((0..2000).any(|_| d.update(&stuck)), "never landed");
+        let mut d = LandDetector::default();
+        let mut probes = 0;
+        for _ in 0..5000 {
+            // In the air: while probing, the thrust's share below hover shows as a fall.
+            let share = d.thrust_share();
+            let mut air = input(-0.6, 5.0, -9.8 * (1.0 - share), true);
+            air.overdue = true;
+            let before = d.suspects_ground();
+            assert!(!d.update(&air), "disarmed in the air");
+            if !before && d.suspects_ground() {
+                probes += 1;
+            }
+        }
+        // 20 s at 4 ms: a probe at most every REPROBE_S.
+        assert!((1..=8).contains(&probes), "{probes} probes");
+    }
+
+    /// At idle and not falling is the ground, whatever the climb rate reads (a blind
+    /// descent's drifts); at idle and falling never is.
+    #[test]
+    fn idle_without_a_fall_is_the_ground_whatever_the_estimates() {
+        for blind in [false, true] {
+            let mut d = LandDetector::default();
+            let mut on_ground = input(0.4, 8.0, 0.0, blind);
+            on_ground.at_idle = true;
+            let mut landed = false;
+            for _ in 0..1000 {
+                if d.update(&on_ground) {
+                    landed = true;
+                    break;
+                }
+            }
+            assert!(landed, "blind {blind}: never landed at idle on the ground");
+            let mut d = LandDetector::default();
+            let mut falling = input(-0.5, 8.0, -0.9 * 9.8, blind);
+            falling.at_idle = true;
+            for _ in 0..10_000 {
+                assert!(!d.update(&falling), "blind {blind}: disarmed while falling");
+            }
         }
     }
 
