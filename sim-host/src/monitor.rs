@@ -149,6 +149,10 @@ pub fn available_thrust_to_weight(sim: &Sim, faults: bool) -> f64 {
 /// thrust, and the machine flies off sideways, until the integral finds it).
 pub const SILENCE_TILT_RAD: f64 = std::f64::consts::PI / 12.0;
 
+/// Deceleration a climbing machine has once the link is back, in g: its motors at idle leave
+/// it falling at nearly 1 g; 0.8 allows for the idle thrust and the motors' lag.
+pub const SILENCE_BRAKE_G: f64 = 0.8;
+
 /// Time a firmware needs, once the link is back, to see a sink it could not see in the silence
 /// (its altitude filter starts again on the barometer) and to spin its motors up, s.
 pub const SILENCE_REACTION_S: f64 = 0.3;
@@ -220,6 +224,9 @@ pub struct Monitor {
     uncontrollable: bool,
     /// The last step went unanswered (the link was silent).
     silent: bool,
+    /// Where a machine still climbing when a silence ended could stop, m above mean sea level
+    /// (the highest so far): I2's allowance after a silence.
+    silence_limit_msl_m: Option<f64>,
     violations: Vec<Violation>,
 }
 
@@ -275,6 +282,7 @@ impl Monitor {
             last_sent_bad: false,
             uncontrollable: false,
             silent: false,
+            silence_limit_msl_m: None,
             violations: Vec::new(),
         }
     }
@@ -575,13 +583,21 @@ impl Watch for Monitor {
             }
             self.mode = a.mode;
         }
-        // I2: above what was asked.
-        let limit = self
-            .limit_msl_m
-            .unwrap_or(self.config.field_elevation_m + 1.0)
-            + self.lie_m;
+        // I2: above what was asked. Not judged in a link silence (the motors hold their last
+        // command, a take-off's climb included); once the link is back the firmware is allowed
+        // what a machine still climbing then needs to stop.
         let z = sim.altitude_msl_m();
-        if z > limit && !self.i2_reported {
+        if answer.is_some() && self.silent && up {
+            let v = sim.state.velocity_m_s[2].max(0.0);
+            let g = aloft_shared::gravity_m_s2(z);
+            let stop = z + v * SILENCE_REACTION_S + v * v / (2.0 * SILENCE_BRAKE_G * g);
+            self.silence_limit_msl_m = Some(self.silence_limit_msl_m.map_or(stop, |l| l.max(stop)));
+        }
+        let asked = self
+            .limit_msl_m
+            .unwrap_or(self.config.field_elevation_m + 1.0);
+        let limit = asked.max(self.silence_limit_msl_m.unwrap_or(f64::MIN)) + self.lie_m;
+        if z > limit && !self.i2_reported && answer.is_some() {
             self.i2_reported = true;
             self.report(
                 Invariant::I2,

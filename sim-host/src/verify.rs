@@ -865,13 +865,25 @@ mod tests {
         inner: InProcess,
         breach: Invariant,
         in_hold: u32,
+        last_time_us: Option<u64>,
+        after_silence: bool,
     }
 
     impl Link for Broken {
         fn exchange(&mut self, m: &HostMessage) -> Result<FirmwareMessage> {
             use aloft_shared::protocol::{FlightMode, RejectReason};
             let mut answer = self.inner.exchange(m)?;
+            if let HostMessage::Sensor(s) = m {
+                if self.last_time_us.is_some_and(|t| s.time_us > t + 500_000) {
+                    self.after_silence = true;
+                }
+                self.last_time_us = Some(s.time_us);
+            }
             match (self.breach, &mut answer) {
+                // Climbs at full throttle once a link silence is over.
+                (Invariant::I2, FirmwareMessage::Actuator(a)) if self.after_silence => {
+                    a.motor = [1.0; 4];
+                }
                 // Disarms (and cuts the motors) two seconds into the hold.
                 (Invariant::I1, FirmwareMessage::Actuator(a)) if a.mode == FlightMode::Hold => {
                     self.in_hold += 1;
@@ -899,8 +911,9 @@ mod tests {
         Scenario::parse(text, Path::new("broken.toml")).unwrap()
     }
 
-    /// The monitor catches a controller that disarms in the air, and one that arms on a pack
-    /// twice its voltage; the real controller passes the same flights.
+    /// The monitor catches a controller that disarms in the air, one that arms on a pack twice
+    /// its voltage, and one that climbs away once a link silence is over (the allowance after a
+    /// silence is only what stopping takes); the real controller passes the same flights.
     #[test]
     fn a_broken_controller_is_caught() {
         let nominal = flight(
@@ -909,13 +922,22 @@ mod tests {
         let over = flight(
             "[world]\nrate_hz = 250.0\nbattery_v = 22.2\n[flight]\ntarget_alt_m = 5.0\nhold_s = 5.0\n[expect]\ninvariants = true\n",
         );
-        for (s, breach) in [(&nominal, Invariant::I1), (&over, Invariant::I5)] {
+        let silence = flight(
+            "events = [\"link-loss@8..9.5\"]\n[world]\nrate_hz = 250.0\n[flight]\ntarget_alt_m = 5.0\nhold_s = 8.0\n[expect]\ninvariants = true\n",
+        );
+        for (s, breach) in [
+            (&nominal, Invariant::I1),
+            (&over, Invariant::I5),
+            (&silence, Invariant::I2),
+        ] {
             let honest = scenario::run(s, &mut InProcess::new());
             assert!(!fails(&honest), "{breach:?}: {:?}", honest.violations);
             let mut link = Broken {
                 inner: InProcess::new(),
                 breach,
                 in_hold: 0,
+                last_time_us: None,
+                after_silence: false,
             };
             let caught = scenario::run(s, &mut link);
             assert!(
