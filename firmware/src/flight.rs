@@ -19,7 +19,7 @@ use aloft_shared::protocol::{
 };
 
 use crate::altitude::{inflow_factor, AltitudeController, ThrustLimits, VerticalTarget};
-use crate::attitude::AttitudeController;
+use crate::attitude::{AttitudeController, AttitudeGains};
 use crate::blind::BlindDescent;
 use crate::ceiling::{CeilingEstimate, CeilingEstimator};
 pub use crate::clock::TIME_RESYNC_FRAMES;
@@ -58,6 +58,8 @@ pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;
 /// The band of that share (the inflow model's, otherwise).
 const BLIND_SHARE_BAND: (f32, f32) = (0.88, 0.985);
+/// Most angular acceleration the attitude integrals may ever command, rad/s^2.
+const MAX_INTEGRAL_RAD_S2: f32 = 1_000.0;
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
@@ -607,6 +609,16 @@ impl FlightController {
         // the ground and when its rotor is at full command; held at zero below 0.3 m, or frozen
         // at saturation, they let it tip over.
         let integrate = self.airborne();
+        // The integrals may command what half a rotor's full thrust on each side of the
+        // machine gives it (at least the default bound): a bound in angular acceleration alone
+        // was too small for a light, small machine, whose weak motor at 80 % needed 91 rad/s^2.
+        let [ixx, iyy, _] = self.params.inertia_kg_m2;
+        let authority = self.params.arm_length_m * rotor_max / ixx.max(iyy).max(1e-6);
+        self.attitude_ctl.gains.max_integral_rad_s2 = clamp(
+            authority,
+            AttitudeGains::default().max_integral_rad_s2,
+            MAX_INTEGRAL_RAD_S2,
+        );
         let torques = self.attitude_ctl.torques(
             self.attitude.attitude_rad,
             [0.0, 0.0],
