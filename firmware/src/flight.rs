@@ -48,7 +48,7 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// Altitude error under which take-off becomes hold, m.
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
-const TOUCHDOWN_RATE_M_S: f32 = 0.3;
+const TOUCHDOWN_RATE_M_S: f32 = 0.15;
 /// Margin kept below the service ceiling by the ceiling guard, m.
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.

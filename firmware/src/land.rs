@@ -15,7 +15,7 @@
 use crate::math::clamp;
 
 /// Still (|climb rate| below this, m/s) and low makes a normal landing suspect the ground.
-const STILL_RATE_M_S: f32 = 0.15;
+const STILL_RATE_M_S: f32 = 0.1;
 /// Height above the take-off point under which a still machine may be on the ground, m.
 const STILL_BELOW_AGL_M: f32 = 1.5;
 /// Time still and low before the probe starts, s.
