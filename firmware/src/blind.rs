@@ -28,6 +28,14 @@ pub const EXPECTED_RATE_M_S: f32 = 0.5;
 pub const SLOWEST_RATE_M_S: f32 = 0.45;
 /// See [`SLOWEST_RATE_M_S`].
 pub const OVERDUE_SLACK_S: f32 = 2.0;
+/// In the second phase, fast changes of the inertial climb rate (its drift is slow) are
+/// resisted: the climb rate less its low-pass of this time constant, s, ...
+const GUST_TAU_S: f32 = 4.0;
+/// ... times this gain, 1/s, is the acceleration the thrust adds (a downdraft near the ground
+/// otherwise carried a held-thrust descent from 0.4 to 1.2 m/s) ...
+const GUST_GAIN_PER_S: f32 = 2.0;
+/// ... within this share of the thrust held.
+const GUST_MAX_SHARE: f32 = 0.15;
 /// Once late, the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
@@ -45,6 +53,8 @@ pub struct BlindDescent {
     sum_n_s: f32,
     sum_s: f32,
     held_n: Option<f32>,
+    /// Low-pass of the inertial climb rate in the second phase, m/s.
+    climb_lp_m_s: f32,
 }
 
 impl BlindDescent {
@@ -56,6 +66,7 @@ impl BlindDescent {
             sum_n_s: 0.0,
             sum_s: 0.0,
             held_n: None,
+            climb_lp_m_s: 0.0,
         }
     }
 
@@ -77,8 +88,9 @@ impl BlindDescent {
     }
 
     /// One step: `loop_n` is the altitude loop's thrust this step (on the inertial climb rate),
-    /// `reference_n` the thrust the model expects at the target rate; returns the thrust to fly.
-    pub fn step(&mut self, loop_n: f32, reference_n: f32, dt_s: f32) -> f32 {
+    /// `reference_n` the thrust the model expects at the target rate, `climb_m_s` the inertial
+    /// climb rate; returns the thrust to fly.
+    pub fn step(&mut self, loop_n: f32, reference_n: f32, climb_m_s: f32, dt_s: f32) -> f32 {
         let dt = clamp(dt_s, 0.0, 1.0);
         self.elapsed_s += dt;
         let (lo, hi) = REFERENCE_BAND;
@@ -103,11 +115,27 @@ impl BlindDescent {
                     mean
                 };
                 self.held_n = Some(h);
+                self.climb_lp_m_s = if climb_m_s.is_finite() {
+                    climb_m_s
+                } else {
+                    0.0
+                };
                 h
             }
         };
+        let climb = if climb_m_s.is_finite() {
+            climb_m_s
+        } else {
+            self.climb_lp_m_s
+        };
+        self.climb_lp_m_s += clamp(dt / GUST_TAU_S, 0.0, 1.0) * (climb - self.climb_lp_m_s);
+        let gust = clamp(
+            -GUST_GAIN_PER_S * (climb - self.climb_lp_m_s) / crate::estimator::G0,
+            -GUST_MAX_SHARE,
+            GUST_MAX_SHARE,
+        );
         let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
-        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE) * (1.0 + gust)
     }
 }
 
@@ -123,7 +151,7 @@ mod tests {
         while d.calibrating() {
             // The loop's thrust settles from 14 N to 10 N.
             let loop_n = if t < 2.0 { 14.0 } else { 10.0 };
-            let flown = d.step(loop_n, 10.5, dt);
+            let flown = d.step(loop_n, 10.5, -0.6, dt);
             if d.calibrating() {
                 assert_eq!(flown, loop_n);
             }
@@ -132,24 +160,54 @@ mod tests {
         }
         assert!(t >= CALIBRATE_S - dt);
         // From then on the loop's thrust no longer matters.
-        assert_eq!(d.step(99.0, 10.5, dt), d.held_n().unwrap());
+        assert_eq!(d.step(99.0, 10.5, -0.6, dt), d.held_n().unwrap());
         let held = d.held_n().expect("held");
         assert!((held - 10.0).abs() < 0.05, "{held}");
         // An inertial solution gone wrong is bounded by the reference.
         let mut wild = BlindDescent::new(20.0);
         for _ in 0..500 {
-            wild.step(30.0, 10.0, dt);
+            wild.step(30.0, 10.0, -0.6, dt);
         }
         assert_eq!(wild.held_n(), Some(11.0));
         // Late, the thrust falls slowly, never below its floor.
         let mut late = BlindDescent::new(1.0);
         let mut last = f32::INFINITY;
         for _ in 0..100_000 {
-            let f = late.step(10.0, 10.0, dt);
+            let f = late.step(10.0, 10.0, -0.6, dt);
             assert!(f <= last + 1e-6 && f >= MIN_SHARE * 10.0 - 1e-4);
             last = f;
         }
         assert!((last - MIN_SHARE * 10.0).abs() < 1e-3);
+    }
+
+    /// Held, the thrust resists a sudden sink (a downdraft) and hardly a slow drift.
+    #[test]
+    fn a_gust_is_resisted_and_a_drift_hardly() {
+        let dt = 0.01;
+        let held = |d: &mut BlindDescent| {
+            while d.calibrating() {
+                d.step(10.0, 10.0, -0.6, dt);
+            }
+        };
+        let mut gusty = BlindDescent::new(100.0);
+        held(&mut gusty);
+        let mut most: f32 = 0.0;
+        for _ in 0..100 {
+            most = most.max(gusty.step(10.0, 10.0, -1.1, dt));
+        }
+        assert!(most > 10.5, "a 0.5 m/s sink met with {most} N");
+        let mut drifting = BlindDescent::new(100.0);
+        held(&mut drifting);
+        let mut v = -0.6;
+        let mut last = 0.0;
+        for _ in 0..2000 {
+            v -= 0.01 * dt;
+            last = drifting.step(10.0, 10.0, v, dt);
+        }
+        assert!(
+            (last - 10.0).abs() < 0.1,
+            "a drift of 0.01 m/s^2 met with {last} N"
+        );
     }
 
     #[test]
@@ -157,7 +215,7 @@ mod tests {
         let mut d = BlindDescent::new(f32::NAN);
         for k in 0..1000 {
             let x = if k % 3 == 0 { f32::NAN } else { 5.0 };
-            let f = d.step(x, 8.0, 0.01);
+            let f = d.step(x, 8.0, x, 0.01);
             if !d.calibrating() {
                 assert!(f.is_finite(), "{f}");
             }

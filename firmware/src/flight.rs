@@ -594,7 +594,8 @@ impl FlightController {
             let hover_n = mass * (g + self.integral_history.0[0]);
             let reference_n = hover_n * self.blind_share(mass);
             let descent = self.blind.get_or_insert(BlindDescent::new(agl));
-            out.thrust_n = descent.step(out.thrust_n * tilt, reference_n, dt) / tilt;
+            let climb = self.altitude.climb_rate_m_s();
+            out.thrust_n = descent.step(out.thrust_n * tilt, reference_n, climb, dt) / tilt;
         }
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
