@@ -36,6 +36,14 @@ const GUST_TAU_S: f32 = 4.0;
 const GUST_GAIN_PER_S: f32 = 2.0;
 /// ... within this share of the thrust held.
 const GUST_MAX_SHARE: f32 = 0.15;
+/// A blind descent never climbs away: while the low-passed inertial climb rate reads a climb
+/// faster than this, m/s (beyond its drift), ...
+const CLIMB_DEADBAND_M_S: f32 = 0.2;
+/// ... the thrust held is trimmed down by this share a second per m/s of it, ...
+const CLIMB_TRIM_PER_M: f32 = 0.03;
+/// ... by at most this share. (In gusts of 12.6 m/s the rotors' mean thrust grows, the inflow
+/// gain being convex, and a held-thrust descent climbed from 5 m to 85 m.)
+const CLIMB_TRIM_MAX: f32 = 0.12;
 /// Once late, the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
@@ -55,6 +63,8 @@ pub struct BlindDescent {
     held_n: Option<f32>,
     /// Low-pass of the inertial climb rate in the second phase, m/s.
     climb_lp_m_s: f32,
+    /// Share taken off the thrust held because the descent climbed.
+    climb_trim: f32,
 }
 
 impl BlindDescent {
@@ -67,6 +77,7 @@ impl BlindDescent {
             sum_s: 0.0,
             held_n: None,
             climb_lp_m_s: 0.0,
+            climb_trim: 0.0,
         }
     }
 
@@ -134,8 +145,10 @@ impl BlindDescent {
             -GUST_MAX_SHARE,
             GUST_MAX_SHARE,
         );
+        let climbing = (self.climb_lp_m_s - CLIMB_DEADBAND_M_S).max(0.0);
+        self.climb_trim = (self.climb_trim + CLIMB_TRIM_PER_M * climbing * dt).min(CLIMB_TRIM_MAX);
         let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
-        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE) * (1.0 + gust)
+        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE) * (1.0 + gust - self.climb_trim)
     }
 }
 
@@ -208,6 +221,22 @@ mod tests {
             (last - 10.0).abs() < 0.1,
             "a drift of 0.01 m/s^2 met with {last} N"
         );
+    }
+
+    /// A descent that reads a steady climb trims its thrust down until it descends.
+    #[test]
+    fn a_climbing_descent_trims_its_thrust() {
+        let dt = 0.01;
+        let mut d = BlindDescent::new(100.0);
+        while d.calibrating() {
+            d.step(10.0, 10.0, -0.6, dt);
+        }
+        let mut last = 0.0;
+        for _ in 0..2000 {
+            last = d.step(10.0, 10.0, 1.0, dt);
+        }
+        assert!(last < 9.0, "climbing at 1 m/s for 20 s still held {last} N");
+        assert!(last >= 10.0 * (1.0 - CLIMB_TRIM_MAX - GUST_MAX_SHARE) - 1e-3);
     }
 
     #[test]
