@@ -41,9 +41,14 @@ const GUST_MAX_SHARE: f32 = 0.15;
 const CLIMB_DEADBAND_M_S: f32 = 0.2;
 /// ... the thrust held is trimmed down by this share a second per m/s of it, ...
 const CLIMB_TRIM_PER_M: f32 = 0.03;
-/// ... by at most this share. (In gusts of 12.6 m/s the rotors' mean thrust grows, the inflow
-/// gain being convex, and a held-thrust descent climbed from 5 m to 85 m.)
-const CLIMB_TRIM_MAX: f32 = 0.12;
+/// ... by at most this share (a payload dropped in the descent may leave a third of the
+/// weight); the trim gives thrust back, never above the thrust held, while the descent reads
+/// faster than [`TRIM_RETURN_M_S`]. (In gusts of 12.6 m/s the rotors' mean thrust grows, the
+/// inflow gain being convex, and a descent climbed from 5 m to 85 m; with the trim capped at
+/// 12 %, a payload of 1 kg dropped in a blind descent climbed to 630 m.)
+const CLIMB_TRIM_MAX: f32 = 0.7;
+/// See [`CLIMB_TRIM_MAX`], m/s (a descent).
+const TRIM_RETURN_M_S: f32 = -1.2;
 /// Once late, the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
@@ -145,8 +150,13 @@ impl BlindDescent {
             -GUST_MAX_SHARE,
             GUST_MAX_SHARE,
         );
-        let climbing = (self.climb_lp_m_s - CLIMB_DEADBAND_M_S).max(0.0);
-        self.climb_trim = (self.climb_trim + CLIMB_TRIM_PER_M * climbing * dt).min(CLIMB_TRIM_MAX);
+        let climbing = (self.climb_lp_m_s - CLIMB_DEADBAND_M_S).max(0.0)
+            + (self.climb_lp_m_s - TRIM_RETURN_M_S).min(0.0);
+        self.climb_trim = clamp(
+            self.climb_trim + CLIMB_TRIM_PER_M * climbing * dt,
+            0.0,
+            CLIMB_TRIM_MAX,
+        );
         let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
         held * (1.0 - FALL_PER_S * late).max(MIN_SHARE) * (1.0 + gust - self.climb_trim)
     }
@@ -237,6 +247,21 @@ mod tests {
         }
         assert!(last < 9.0, "climbing at 1 m/s for 20 s still held {last} N");
         assert!(last >= 10.0 * (1.0 - CLIMB_TRIM_MAX - GUST_MAX_SHARE) - 1e-3);
+        // A payload dropped: climbing at 3 m/s, the thrust falls to a half within 10 s ...
+        let mut d = BlindDescent::new(100.0);
+        while d.calibrating() {
+            d.step(10.0, 10.0, -0.6, dt);
+        }
+        for _ in 0..1000 {
+            last = d.step(10.0, 10.0, 3.0, dt);
+        }
+        assert!(last < 6.0, "climbing at 3 m/s for 10 s still held {last} N");
+        // ... and gives it back, never above the thrust held, once it descends fast.
+        for _ in 0..5000 {
+            last = d.step(10.0, 10.0, -2.0, dt);
+            assert!(last <= 10.0 * (1.0 + GUST_MAX_SHARE) + 1e-3);
+        }
+        assert!(last > 9.0, "descending at 2 m/s still trimmed to {last} N");
     }
 
     #[test]

@@ -60,6 +60,9 @@ pub const BLIND_DESCENT_SHARE: f32 = 0.95;
 const BLIND_SHARE_BAND: (f32, f32) = (0.88, 0.985);
 /// Most angular acceleration the attitude integrals may ever command, rad/s^2.
 const MAX_INTEGRAL_RAD_S2: f32 = 1_000.0;
+/// Share of the pressure the field must lie inside the altimeter's table by at arming (about
+/// 100 m at its bottom).
+const ALTIMETER_MARGIN: f32 = 0.012;
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
@@ -790,7 +793,10 @@ impl FlightController {
         if self.status.has(Status::SENSOR_REJECTED) {
             return Err(RejectReason::SensorsNotReady);
         }
-        preflight::check(&self.params, self.battery.range(), &estimate)?;
+        let p = self.last_sensor.map_or(f32::NAN, |s| s.baro_pressure_pa);
+        let table = self.ceiling.day_table().unwrap_or(&self.baro_table);
+        let covers = table.covers(p, ALTIMETER_MARGIN);
+        preflight::check(&self.params, self.battery.range(), &estimate, covers)?;
         self.apply(ModeEvent::Arm)?;
         // Fly on true altitude: the barometer read through the day's atmosphere (a
         // standard-day altimeter is 7 % short of the true height on a +20 K day).

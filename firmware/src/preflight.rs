@@ -9,15 +9,20 @@ use crate::params::{inertia_plausible, Params};
 use crate::thrust::BATTERY_MAX_SHARE;
 
 /// Why the machine may not arm now, if it may not: sensors not ready (no battery reading, no
-/// field estimate), `battery_v` the lowest and highest of its filtered and latest readings, a vehicle model whose inertia is not that of its mass and size, a battery
-/// outside the airframe's range (below `battery_critical_v`, above 1.2 x `battery_nominal_v`),
-/// or a thrust at the field below the service margin.
+/// field estimate), `battery_v` the lowest and highest of its filtered and latest readings; a
+/// vehicle model whose inertia is not that of its mass and size, or whose rotor disks do not fit
+/// its arms; a field the altimeter cannot read (the barometer with this QNH beyond the
+/// atmosphere table's ends, where it reads no motion: a QNH of 85 kPa set at sea level armed,
+/// read -1,000 m fixed and flew away); a battery outside the airframe's range (below
+/// `battery_critical_v`, above 1.2 x `battery_nominal_v`), or a thrust at the field below the
+/// service margin.
 pub fn check(
     params: &Params,
     battery_v: Option<(f32, f32)>,
     estimate: &CeilingEstimate,
+    altimeter_covers_field: bool,
 ) -> Result<(), RejectReason> {
-    if !inertia_plausible(params) {
+    if !inertia_plausible(params) || !disk_plausible(params) || !altimeter_covers_field {
         return Err(RejectReason::OutOfRange);
     }
     let Some((lowest, highest)) = battery_v else {
@@ -42,6 +47,17 @@ pub fn check(
     }
 }
 
+/// Whether the rotor disks fit the arms of an X quadrotor: a rotor's radius at most the arm
+/// length (adjacent rotors are `L sqrt 2` apart; some overlap is built, none of this size), or a
+/// disk area of 0 (the inflow compensation off). A disk of 10 m^2 on a 0.225 m arm, accepted,
+/// made the inflow compensation command full thrust in a descent and the machine climbed to
+/// 1,460 m.
+pub fn disk_plausible(params: &Params) -> bool {
+    let a = params.disk_area_m2;
+    let l = params.arm_length_m;
+    a == 0.0 || (a > 0.0 && a <= core::f32::consts::PI * l * l)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -56,14 +72,29 @@ mod tests {
     #[test]
     fn each_check_refuses_with_its_reason() {
         let p = Params::for_airframe(&aloft_shared::airframe::F450_3S);
-        assert_eq!(check(&p, Some((11.1, 11.1)), &FLIES), Ok(()));
-        assert_eq!(check(&p, None, &FLIES), Err(RejectReason::SensorsNotReady));
+        assert_eq!(check(&p, Some((11.1, 11.1)), &FLIES, true), Ok(()));
         assert_eq!(
-            check(&p, Some((9.0, 11.1)), &FLIES),
+            check(&p, Some((11.1, 11.1)), &FLIES, false),
+            Err(RejectReason::OutOfRange)
+        );
+        let mut big = p;
+        big.disk_area_m2 = 10.0;
+        assert_eq!(
+            check(&big, Some((11.1, 11.1)), &FLIES, true),
+            Err(RejectReason::OutOfRange)
+        );
+        big.disk_area_m2 = 0.0;
+        assert_eq!(check(&big, Some((11.1, 11.1)), &FLIES, true), Ok(()));
+        assert_eq!(
+            check(&p, None, &FLIES, true),
+            Err(RejectReason::SensorsNotReady)
+        );
+        assert_eq!(
+            check(&p, Some((9.0, 11.1)), &FLIES, true),
             Err(RejectReason::BatteryLow)
         );
         assert_eq!(
-            check(&p, Some((11.1, 13.5)), &FLIES),
+            check(&p, Some((11.1, 13.5)), &FLIES, true),
             Err(RejectReason::BatteryHigh)
         );
         let thin = CeilingEstimate::Reached {
@@ -73,13 +104,13 @@ mod tests {
             thrust_to_weight: 1.1,
         };
         assert_eq!(
-            check(&p, Some((11.1, 11.1)), &thin),
+            check(&p, Some((11.1, 11.1)), &thin, true),
             Err(RejectReason::CannotLift)
         );
         let mut odd = p;
         odd.inertia_kg_m2[1] = 1.28;
         assert_eq!(
-            check(&odd, Some((11.1, 11.1)), &FLIES),
+            check(&odd, Some((11.1, 11.1)), &FLIES, true),
             Err(RejectReason::OutOfRange)
         );
     }

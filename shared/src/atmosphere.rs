@@ -465,6 +465,16 @@ impl AtmosphereTable {
         clamp_finite(z, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32)
     }
 
+    /// Whether a pressure lies inside the table with `margin` (a share of the pressure) to
+    /// spare at both ends: outside, [`Self::altitude_for_pressure`] clamps and reads no motion.
+    pub fn covers(&self, pressure_pa: f32, margin: f32) -> bool {
+        let bottom = self.pressure_pa[0];
+        let top = self.pressure_pa[TABLE_LEN - 1];
+        pressure_pa.is_finite()
+            && pressure_pa <= bottom * (1.0 - margin)
+            && pressure_pa >= top * (1.0 + margin)
+    }
+
     /// The geometric altitude where the pressure is `pressure_pa`, clamped to the table's range
     /// at the bottom (its nodes start 500 m below the model's lowest altitude, so that a field at
     /// -500 m on a high-pressure day, or under a barometer that reads high, still reads its

@@ -213,6 +213,8 @@ pub struct Monitor {
     /// What a lying barometer can hide from the firmware, m.
     lie_m: f64,
     i2_reported: bool,
+    /// The largest excess over I2's limit so far, m, when it was, s, and the height then, m.
+    i2_peak: (f64, f64, f64),
     cut_reported: bool,
     landing: Option<Landing>,
     blind: bool,
@@ -224,6 +226,8 @@ pub struct Monitor {
     uncontrollable: bool,
     /// The last step went unanswered (the link was silent).
     silent: bool,
+    /// When the present silence began, s.
+    silent_since: Option<f64>,
     /// Where a machine still climbing when a silence ended could stop, m above mean sea level
     /// (the highest so far): I2's allowance after a silence.
     silence_limit_msl_m: Option<f64>,
@@ -236,8 +240,10 @@ const KEEP: usize = 4;
 impl Monitor {
     /// A monitor for a flight of `plan` in the world of `config` with the events of `events`.
     pub fn new(config: &SimConfig, plan: &FlightPlan, events: &[Event]) -> Self {
-        // A barometer that reads high by `pa` makes the firmware believe it is lower by
-        // `pa / (rho g)`: the controller cannot see that, so I2 allows it.
+        // A barometer that reads high by `pa` in flight makes the firmware believe it is lower
+        // by `pa / (rho g)`: the controller cannot see that, so I2 allows it. A reading low
+        // hides nothing, unless it was the datum at arming and ends in flight (the reading
+        // then jumps high). An offset over before arming hides nothing.
         let air = DensityModel::Isa
             .profile(config.conditions)
             .isa()
@@ -246,7 +252,13 @@ impl Monitor {
         let lie_m = events
             .iter()
             .filter_map(|e| match *e {
-                Event::BaroOffset { pa, .. } => Some(pa.abs() * per_pa),
+                Event::BaroOffset { pa, from_s, to_s } => {
+                    let armed_at = plan.warmup_s;
+                    let in_flight = to_s > armed_at;
+                    let datum = from_s <= armed_at && in_flight;
+                    let hides = in_flight && (pa > 0.0 || datum);
+                    hides.then_some(pa.abs() * per_pa)
+                }
                 _ => None,
             })
             .fold(0.0, f64::max);
@@ -272,6 +284,7 @@ impl Monitor {
             limit_msl_m: None,
             lie_m,
             i2_reported: false,
+            i2_peak: (0.0, 0.0, 0.0),
             cut_reported: false,
             landing: None,
             blind: false,
@@ -282,6 +295,7 @@ impl Monitor {
             last_sent_bad: false,
             uncontrollable: false,
             silent: false,
+            silent_since: None,
             silence_limit_msl_m: None,
             violations: Vec::new(),
         }
@@ -303,6 +317,13 @@ impl Monitor {
                     .take(KEEP)
                     .cloned(),
             );
+        }
+        // I2 is reported where the limit was first passed; the worst of it follows.
+        let (peak, at, agl) = self.i2_peak;
+        if let Some(v) = kept.iter_mut().find(|v| v.invariant == Invariant::I2) {
+            v.detail.push_str(&format!(
+                "; at worst {peak:.2} m above it, {agl:.1} m up at {at:.1} s"
+            ));
         }
         kept
     }
@@ -330,6 +351,30 @@ impl Monitor {
             mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
         )
+    }
+
+    /// The run is over: a landing under way whose machine is still so high that even at
+    /// `max_descent_rate` it could not be down by its deadline fails I3 now (a machine 1,460 m
+    /// up in `land` when the run stopped had passed, its deadline lying beyond the run).
+    pub fn finish(&mut self, sim: &Sim) {
+        let Some(l) = self.landing else { return };
+        if self.uncontrollable || l.reported || !airborne(sim) {
+            return;
+        }
+        let t = sim.time_s();
+        let agl = sim.altitude_agl_m();
+        let fastest = f64::from(self.params.max_descent_rate_m_s).max(LANDING_RATE_M_S);
+        if agl / fastest > l.deadline_s - t {
+            self.report(
+                Invariant::I3,
+                t,
+                format!(
+                    "the run ended {:.1} s before the landing's deadline with the machine {agl:.2} m up in mode {}: too high to be down in time",
+                    l.deadline_s - t,
+                    self.mode.name()
+                ),
+            );
+        }
     }
 
     fn start_landing(&mut self, now_s: f64, delay_s: f64, agl_m: f64) {
@@ -587,7 +632,12 @@ impl Watch for Monitor {
         // command, a take-off's climb included); once the link is back the firmware is allowed
         // what a machine still climbing then needs to stop.
         let z = sim.altitude_msl_m();
-        if answer.is_some() && self.silent && up {
+        let silence_so_far = self.silent_since.map_or(0.0, |from| t - from);
+        if answer.is_some()
+            && self.silent
+            && up
+            && silence_so_far >= f64::from(self.params.link_timeout_s)
+        {
             let v = sim.state.velocity_m_s[2].max(0.0);
             let g = aloft_shared::gravity_m_s2(z);
             let stop = z + v * SILENCE_REACTION_S + v * v / (2.0 * SILENCE_BRAKE_G * g);
@@ -597,8 +647,12 @@ impl Watch for Monitor {
             .limit_msl_m
             .unwrap_or(self.config.field_elevation_m + 1.0);
         let limit = asked.max(self.silence_limit_msl_m.unwrap_or(f64::MIN)) + self.lie_m;
+        if self.i2_reported && answer.is_some() && z - limit > self.i2_peak.0 {
+            self.i2_peak = (z - limit, t, agl);
+        }
         if z > limit && !self.i2_reported && answer.is_some() {
             self.i2_reported = true;
+            self.i2_peak = (z - limit, t, agl);
             self.report(
                 Invariant::I2,
                 t,
@@ -655,17 +709,27 @@ impl Watch for Monitor {
         // last command (an ESC does): what the machine hits then is not the firmware's doing,
         // and a flight broken so is not judged further (a firmware on its own clock, issue 11,
         // would act in the silence).
-        if sim.link_lost() && report.touchdown_speed_m_s.is_some() {
+        // Only a silence that has lasted the link timeout counts (a frame or two missing is
+        // no excuse: a 5 ms silence had excused two crashes the firmware made itself).
+        let timeout_s = f64::from(self.params.link_timeout_s);
+        let silence_s = self.silent_since.map_or(0.0, |from| t - from);
+        let long_silence = silence_s >= timeout_s;
+        if sim.link_lost() && long_silence && report.touchdown_speed_m_s.is_some() {
             self.uncontrollable = true;
         }
         // Nor is a machine the silence left beyond recovery when the link is back: tipped past
         // `SILENCE_TILT_RAD` (the firmware integrated no gyro through the silence, and in flight
         // its accelerometer reads the thrust axis, so it cannot know the tilt), or falling faster
         // than its thrust margin can brake in the height left.
-        if self.silent && answer.is_some() && up && beyond_recovery(sim) {
+        if self.silent && long_silence && answer.is_some() && up && beyond_recovery(sim) {
             self.uncontrollable = true;
         }
         self.silent = answer.is_none();
+        if answer.is_none() {
+            self.silent_since.get_or_insert(sent_at);
+        } else {
+            self.silent_since = None;
+        }
         // I3: touchdowns and the landing's time limit.
         if self.uncontrollable {
             return;

@@ -640,6 +640,7 @@ pub fn run_logged(
                 monitor.report(Invariant::I4, sim.time_s(), m.clone());
             }
         }
+        monitor.finish(&sim);
         judge_invariants(&monitor, &mut verdict.criteria);
         verdict.violations = monitor.violations();
         verdict.violation_counts = monitor.counts();

@@ -880,6 +880,10 @@ mod tests {
                 self.last_time_us = Some(s.time_us);
             }
             match (self.breach, &mut answer) {
+                // Climbs at full throttle once told to land.
+                (Invariant::I3, FirmwareMessage::Actuator(a)) if a.mode == FlightMode::Land => {
+                    a.motor = [1.0; 4];
+                }
                 // Climbs at full throttle once a link silence is over.
                 (Invariant::I2, FirmwareMessage::Actuator(a)) if self.after_silence => {
                     a.motor = [1.0; 4];
@@ -912,8 +916,9 @@ mod tests {
     }
 
     /// The monitor catches a controller that disarms in the air, one that arms on a pack twice
-    /// its voltage, and one that climbs away once a link silence is over (the allowance after a
-    /// silence is only what stopping takes); the real controller passes the same flights.
+    /// its voltage, one that climbs away once a link silence is over (the allowance after a
+    /// silence is only what stopping takes), and one that climbs when told to land in a run
+    /// that ends before the landing's deadline; the real controller passes the same flights.
     #[test]
     fn a_broken_controller_is_caught() {
         let nominal = flight(
@@ -925,10 +930,16 @@ mod tests {
         let silence = flight(
             "events = [\"link-loss@8..9.5\"]\n[world]\nrate_hz = 250.0\n[flight]\ntarget_alt_m = 5.0\nhold_s = 8.0\n[expect]\ninvariants = true\n",
         );
+        // The run ends 4 s after `Land`, long before the landing's deadline: a machine that
+        // climbed away meanwhile still fails I3.
+        let short = flight(
+            "[world]\nrate_hz = 250.0\n[flight]\ntarget_alt_m = 5.0\nhold_s = 5.0\nlanding_timeout_s = 4.0\n[expect]\ninvariants = true\n",
+        );
         for (s, breach) in [
             (&nominal, Invariant::I1),
             (&over, Invariant::I5),
             (&silence, Invariant::I2),
+            (&short, Invariant::I3),
         ] {
             let honest = scenario::run(s, &mut InProcess::new());
             assert!(!fails(&honest), "{breach:?}: {:?}", honest.violations);
