@@ -22,7 +22,11 @@ pub fn check(
     estimate: &CeilingEstimate,
     altimeter_covers_field: bool,
 ) -> Result<(), RejectReason> {
-    if !inertia_plausible(params) || !disk_plausible(params) || !altimeter_covers_field {
+    if !inertia_plausible(params)
+        || !disk_plausible(params)
+        || !yaw_arm_plausible(params)
+        || !altimeter_covers_field
+    {
         return Err(RejectReason::OutOfRange);
     }
     let Some((lowest, highest)) = battery_v else {
@@ -58,6 +62,16 @@ pub fn disk_plausible(params: &Params) -> bool {
     a == 0.0 || (a > 0.0 && a <= core::f32::consts::PI * l * l)
 }
 
+/// Whether the rotors' reaction torque per unit thrust is that of a propeller on this frame:
+/// `c_Q R / c_T` is about 0.07 of the arm length on the presets; outside 0.005 to 0.5 of it
+/// the yaw loop's torques map to rotor thrusts wrong by more than a factor of ten (a yaw arm
+/// of 1e-5 m, in range, turned every yaw correction into full differential thrust: the motors
+/// alternated between idle and full and the machine climbed on in `land`).
+pub fn yaw_arm_plausible(params: &Params) -> bool {
+    let r = params.yaw_arm_m / params.arm_length_m;
+    (0.005..=0.5).contains(&r)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,6 +99,12 @@ mod tests {
         );
         big.disk_area_m2 = 0.0;
         assert_eq!(check(&big, Some((11.1, 11.1)), &FLIES, true), Ok(()));
+        let mut yawless = p;
+        yawless.yaw_arm_m = 1e-5;
+        assert_eq!(
+            check(&yawless, Some((11.1, 11.1)), &FLIES, true),
+            Err(RejectReason::OutOfRange)
+        );
         assert_eq!(
             check(&p, None, &FLIES, true),
             Err(RejectReason::SensorsNotReady)
