@@ -127,6 +127,13 @@ impl Default for AltitudeFilterTuning {
     }
 }
 
+/// Time constant of the bias learning on the ground, s.
+const STANDING_BIAS_TAU_S: f32 = 0.5;
+/// A ground reading this far from the bias is motion, not bias, m/s^2.
+const STANDING_GATE_M_S2: f32 = 0.5;
+/// Uncertainty of a bias learnt standing, m/s^2.
+const STANDING_BIAS_SD_M_S2: f32 = 0.01;
+
 /// What one barometer update did.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BaroUpdate {
@@ -288,6 +295,28 @@ impl AltitudeEstimator {
         }
     }
 
+    /// Learns the accelerometer's vertical bias while the machine stands still on the ground
+    /// (called only then): there the vertical acceleration is zero, so what the accelerometer
+    /// reads beyond gravity is its error. Known so, the bias starts the flight with a small
+    /// uncertainty, and the barometer's lag in the take-off's acceleration no longer moves it
+    /// (it had, by 0.09 m/s^2 in the first second of a climb, and a blind descent begun then
+    /// drifted on it and hovered). A reading far from the bias is motion and is not used.
+    pub fn learn_bias_standing(&mut self, accel_up_m_s2: f32, dt_s: f32) {
+        let d = accel_up_m_s2 - self.x[2];
+        if !self.initialised || !d.is_finite() || d.abs() > STANDING_GATE_M_S2 {
+            return;
+        }
+        self.x[2] += clamp(dt_s / STANDING_BIAS_TAU_S, 0.0, 1.0) * d;
+        let known = STANDING_BIAS_SD_M_S2 * STANDING_BIAS_SD_M_S2;
+        if self.p[2][2] > known {
+            self.p[2][2] = known;
+            for i in 0..2 {
+                self.p[i][2] = 0.0;
+                self.p[2][i] = 0.0;
+            }
+        }
+    }
+
     /// Accelerometer bias estimate (vertical), m/s^2.
     pub fn bias_m_s2(&self) -> f32 {
         self.x[2]
@@ -402,6 +431,30 @@ mod tests {
             a.update(bias, [0.0, 0.0, G0], 0.001);
         }
         assert!(a.attitude_rad[0].abs() < 0.01 && a.attitude_rad[1].abs() < 0.01);
+    }
+
+    /// Standing on the ground the accelerometer's vertical error is learnt in a couple of
+    /// seconds, and then known well enough that a barometer lagging a take-off's acceleration
+    /// hardly moves it.
+    #[test]
+    fn the_accelerometer_bias_is_learnt_standing() {
+        let mut f = AltitudeEstimator::new(AltitudeFilterTuning::default());
+        f.update_baro(100.0);
+        for _ in 0..500 {
+            f.predict(0.06, 0.004);
+            f.learn_bias_standing(0.06, 0.004);
+            f.update_baro(100.0);
+        }
+        assert!((f.bias_m_s2() - 0.06).abs() < 0.005, "{}", f.bias_m_s2());
+        // A take-off at 3 m/s^2 for a second, the barometer 20 ms behind.
+        let (mut h, mut v) = (100.0f32, 0.0f32);
+        for _ in 0..250 {
+            v += 3.0 * 0.004;
+            h += v * 0.004;
+            f.predict(3.06, 0.004);
+            f.update_baro(h - 0.02 * v);
+        }
+        assert!((f.bias_m_s2() - 0.06).abs() < 0.02, "{}", f.bias_m_s2());
     }
 
     #[test]

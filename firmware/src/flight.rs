@@ -376,6 +376,9 @@ impl FlightController {
         let accel_up = self.attitude.vertical(s.accel_m_s2) - local_gravity(here_m);
         self.accel_up_m_s2 = accel_up;
         self.altitude.predict(accel_up, dt);
+        if !self.airborne() {
+            self.altitude.learn_bias_standing(accel_up, dt);
+        }
         let filter = FilterNow {
             altitude_m: self.altitude.altitude_m(),
             climb_rate_m_s: self.altitude.climb_rate_m_s(),
