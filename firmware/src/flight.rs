@@ -998,9 +998,11 @@ mod tests {
             assert_eq!(a, b, "step {k}");
             assert_eq!(b, again, "step {k}: the resend's answer");
         }
+        // Still flying (the synthetic climb has no acceleration behind it: with the bias known
+        // from the ground the filter may refuse it as a barometer fault, which is a failsafe).
         assert!(matches!(
             once.mode(),
-            FlightMode::Takeoff | FlightMode::Hold
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Failsafe
         ));
     }
 
