@@ -149,6 +149,9 @@ pub fn available_thrust_to_weight(sim: &Sim, faults: bool) -> f64 {
 /// thrust, and the machine flies off sideways, until the integral finds it).
 pub const SILENCE_TILT_RAD: f64 = std::f64::consts::PI / 12.0;
 
+/// The longest a link silence must last before what follows is taken as its doing, s.
+pub const SILENCE_COUNTS_S: f64 = 0.5;
+
 /// Deceleration a climbing machine has once the link is back, in g: its motors at idle leave
 /// it falling at nearly 1 g; 0.8 allows for the idle thrust and the motors' lag.
 pub const SILENCE_BRAKE_G: f64 = 0.8;
@@ -375,6 +378,14 @@ impl Monitor {
                 ),
             );
         }
+    }
+
+    /// How long a link silence must last before what follows is taken as its doing, s: the
+    /// link timeout, or [`SILENCE_COUNTS_S`] if that is shorter (in lockstep the firmware can do
+    /// nothing in a silence whatever its timeout: with `link_timeout_s = 10`, a 3.9 s silence
+    /// whose held commands met a sagging battery had been judged as the firmware's touchdown).
+    fn silence_counts_after_s(&self) -> f64 {
+        f64::from(self.params.link_timeout_s).min(SILENCE_COUNTS_S)
     }
 
     fn start_landing(&mut self, now_s: f64, delay_s: f64, agl_m: f64) {
@@ -633,10 +644,7 @@ impl Watch for Monitor {
         // what a machine still climbing then needs to stop.
         let z = sim.altitude_msl_m();
         let silence_so_far = self.silent_since.map_or(0.0, |from| t - from);
-        if answer.is_some()
-            && self.silent
-            && up
-            && silence_so_far >= f64::from(self.params.link_timeout_s)
+        if answer.is_some() && self.silent && up && silence_so_far >= self.silence_counts_after_s()
         {
             let v = sim.state.velocity_m_s[2].max(0.0);
             let g = aloft_shared::gravity_m_s2(z);
@@ -709,11 +717,10 @@ impl Watch for Monitor {
         // last command (an ESC does): what the machine hits then is not the firmware's doing,
         // and a flight broken so is not judged further (a firmware on its own clock, issue 11,
         // would act in the silence).
-        // Only a silence that has lasted the link timeout counts (a frame or two missing is
-        // no excuse: a 5 ms silence had excused two crashes the firmware made itself).
-        let timeout_s = f64::from(self.params.link_timeout_s);
+        // Only a silence that has lasted a while counts (a frame or two missing is no excuse: a
+        // 5 ms silence had excused two crashes the firmware made itself).
         let silence_s = self.silent_since.map_or(0.0, |from| t - from);
-        let long_silence = silence_s >= timeout_s;
+        let long_silence = silence_s >= self.silence_counts_after_s();
         if sim.link_lost() && long_silence && report.touchdown_speed_m_s.is_some() {
             self.uncontrollable = true;
         }
