@@ -11,6 +11,7 @@ use crate::G0_M_S2;
 
 /// One airframe: everything the plant and the controller need to know about the machine.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Airframe {
     /// Mass ready to fly without payload (frame, motors, battery, electronics), kg.
     pub mass_kg: f64,
@@ -123,6 +124,9 @@ pub fn check_range(
 /// Largest payload any airframe is asked to carry, kg.
 pub const MAX_PAYLOAD_KG: f64 = 100.0;
 
+/// Highest motor (and battery) voltage of an airframe and of a flight, V.
+pub const MAX_VOLTAGE_V: f64 = 100.0;
+
 impl Airframe {
     /// Checks every parameter against physically sensible bounds (multirotors from 50 g to 200 kg).
     pub fn validate(&self) -> Result<(), AirframeError> {
@@ -147,7 +151,7 @@ impl Airframe {
         )?;
         check_range(F::SpeedPerVolt, self.motor.speed_per_volt, 0.1, 10_000.0)?;
         check_range(F::MotorTimeConstant, self.motor.time_constant_s, 1e-3, 2.0)?;
-        check_range(F::MaxVoltage, self.motor.max_voltage_v, 0.1, 1_000.0)?;
+        check_range(F::MaxVoltage, self.motor.max_voltage_v, 0.1, MAX_VOLTAGE_V)?;
         for d in self.drag_area_m2 {
             check_range(F::DragArea, d, 0.0, 50.0)?;
         }

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 /// A fixed-pitch rotor in the blade-element/momentum form of eq. (5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Rotor {
     /// Blade radius `R`, m.
     pub radius_m: f64,
@@ -74,6 +75,7 @@ pub fn climb_thrust_factor(
 /// A motor and its driver: the steady speed is proportional to the applied control voltage and
 /// the speed follows it with a first-order lag.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Motor {
     /// Steady rotor speed per volt of control voltage, rad/s/V.
     pub speed_per_volt: f64,

@@ -36,18 +36,20 @@ pub fn resolve(spec: &str) -> Result<NamedAirframe> {
             reason: format!("no such preset or file (presets: {})", names.join(", ")),
         });
     }
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::error::read_text(path, 64 * 1024, "an airframe file")?;
     parse(&text, spec)
 }
 
 /// Parses and validates an airframe file's text; `origin` names it in errors.
 pub fn parse(text: &str, origin: &str) -> Result<NamedAirframe> {
-    let airframe: Airframe = toml::from_str(text).map_err(|e| Error::Airframe {
-        origin: origin.to_string(),
-        reason: e.to_string().trim_end().replace('\n', " "),
+    let airframe: Airframe = toml::from_str(text).map_err(|e| {
+        let line = e.span().map_or(0, |s| {
+            text[..s.start.min(text.len())].matches('\n').count() + 1
+        });
+        Error::Airframe {
+            origin: format!("{origin}:{line}"),
+            reason: e.message().trim_end().replace('\n', " "),
+        }
     })?;
     airframe.validate().map_err(|e| Error::Airframe {
         origin: origin.to_string(),
@@ -97,6 +99,11 @@ mod tests {
         let e = parse("mass_kg = \"heavy\"", "y.toml")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("y.toml") && e.contains("line 1"), "{e}");
+        assert!(e.contains("y.toml:1:"), "{e}");
+        // A misspelt key is refused with its line, not ignored.
+        let e = parse("\n\nmass_gk = 0.9", "z.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("z.toml:3:") && e.contains("mass_gk"), "{e}");
     }
 }

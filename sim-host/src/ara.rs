@@ -73,6 +73,14 @@ pub enum Method {
 }
 
 impl Method {
+    /// `static` or `dynamic`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Static => "static",
+            Self::Dynamic => "dynamic",
+        }
+    }
+
     /// Parses `static` or `dynamic`.
     pub fn parse(name: &str) -> Result<Self> {
         match name {
@@ -170,9 +178,9 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
                 .trim()
                 .parse()
                 .map_err(|_| bad(format!("step '{step}' is not a number")))?;
-            if h.is_nan() || h <= 0.0 || b < a {
+            if !h.is_finite() || h <= 0.0 || b < a {
                 return Err(bad(format!(
-                    "'{spec}' needs start <= stop and a positive step"
+                    "'{spec}' needs start <= stop and a positive, finite step"
                 )));
             }
             let n = ((b - a) / h + 1e-9).floor() as usize + 1;
@@ -194,13 +202,45 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
     Ok(values)
 }
 
+/// Most cells of a grid the static solver takes at once (about a second of work a 100,000).
+pub const MAX_STATIC_CELLS: usize = 1_000_000;
+/// Most cells of a grid the dynamic method takes at once (a flight each, about 0.4 s).
+pub const MAX_DYNAMIC_CELLS: usize = 2_000;
+
 impl AraGrid {
-    /// Number of cells.
+    /// Number of cells (saturating: a grid too large to count is too large to solve).
     pub fn len(&self) -> usize {
-        self.voltages.len()
-            * self.payloads_kg.len()
-            * self.field_elevations_m.len()
-            * self.isa_devs_k.len()
+        [
+            self.payloads_kg.len(),
+            self.field_elevations_m.len(),
+            self.isa_devs_k.len(),
+        ]
+        .iter()
+        .fold(self.voltages.len(), |n, k| n.saturating_mul(*k))
+    }
+
+    /// Refuses a grid larger than the method takes at once, naming its size.
+    pub fn check_size(&self, method: Method) -> Result<()> {
+        let limit = match method {
+            Method::Static => MAX_STATIC_CELLS,
+            Method::Dynamic => MAX_DYNAMIC_CELLS,
+        };
+        let n = self.len();
+        if n > limit {
+            return Err(Error::Option {
+                option: "voltages/--payloads/--field-elevations/--isa-dev",
+                reason: format!(
+                    "the grid has {} x {} x {} x {} = {} cells; the {} method takes at most {limit} at once",
+                    self.voltages.len(),
+                    self.payloads_kg.len(),
+                    self.field_elevations_m.len(),
+                    self.isa_devs_k.len(),
+                    if n == usize::MAX { "too many".to_string() } else { n.to_string() },
+                    method.name(),
+                ),
+            });
+        }
+        Ok(())
     }
 
     /// Whether the grid has no cells.
@@ -216,12 +256,12 @@ impl AraGrid {
     /// Solves every cell by a method, in parallel on all cores; the cells come in grid order
     /// (ISA deviation, field, payload, voltage, the last fastest).
     pub fn solve(&self, airframe: &Airframe, method: Method) -> Result<Vec<AraCell>> {
+        self.check_size(method)?;
+        crate::spec::QNH.check(self.qnh_pa)?;
         let mut jobs = Vec::with_capacity(self.len());
         for &dev in &self.isa_devs_k {
-            let conditions = Conditions::new(self.qnh_pa, dev).map_err(|e| Error::Option {
-                option: "isa-dev",
-                reason: e.to_string(),
-            })?;
+            let conditions = Conditions::new(self.qnh_pa, dev)
+                .map_err(crate::spec::Invalid::from_atmosphere(self.qnh_pa))?;
             let profile = self.density.profile(conditions);
             for &field in &self.field_elevations_m {
                 for &payload in &self.payloads_kg {

@@ -51,22 +51,22 @@ impl BatterySpec {
         }
     }
 
-    /// Checks every field against its range.
+    /// Checks every field against its range (the ranges of [`crate::spec`]).
     pub fn validate(&self) -> Result<()> {
-        let check = |option: &'static str, v: f64, lo: f64, hi: f64| {
-            if (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(Error::Option {
-                    option,
-                    reason: format!("{v} is outside the allowed range {lo} to {hi}"),
-                })
-            }
-        };
-        check("battery-cells", f64::from(self.cells), 1.0, 24.0)?;
-        check("battery-capacity-ah", self.capacity_ah, 0.01, 1_000.0)?;
-        check("battery-resistance-ohm", self.resistance_ohm, 0.0, 10.0)?;
-        check("battery-charge", self.initial_charge, 0.0, 1.0)
+        use crate::spec::{BATTERY_CAPACITY, BATTERY_CHARGE, BATTERY_RESISTANCE};
+        if !(1..=24).contains(&self.cells) {
+            return Err(Error::Airframe {
+                origin: "battery".into(),
+                reason: format!(
+                    "{} cells (from the motors' maximum voltage at {NOMINAL_CELL_V} V a cell) is outside 1 to 24",
+                    self.cells
+                ),
+            });
+        }
+        BATTERY_CAPACITY.check(self.capacity_ah)?;
+        BATTERY_RESISTANCE.check(self.resistance_ohm)?;
+        BATTERY_CHARGE.check(self.initial_charge)?;
+        Ok(())
     }
 }
 
@@ -223,7 +223,7 @@ mod tests {
         s.capacity_ah = 0.0;
         let e = s.validate().unwrap_err().to_string();
         assert!(
-            e.contains("--battery-capacity-ah") && e.contains("0.01 to 1000"),
+            e.contains("world.battery_capacity_ah") && e.contains("0.01 to 1000"),
             "{e}"
         );
     }

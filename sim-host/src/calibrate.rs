@@ -70,10 +70,7 @@ pub struct PointSet {
 
 /// Reads a points file.
 pub fn read_points(path: &Path) -> Result<PointSet> {
-    let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = crate::error::read_text(path, 16 * 1024 * 1024, "a points file")?;
     parse_points(&text, &path.display().to_string())
 }
 

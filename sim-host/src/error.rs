@@ -40,6 +40,10 @@ pub enum Error {
         /// The firmware's reason code.
         reason: aloft_shared::protocol::RejectReason,
     },
+    /// A field of the world or the flight is wrong (named by its scenario-file path; the
+    /// command line names its option instead, a scenario file its line).
+    #[error("{0}")]
+    Invalid(#[from] crate::spec::Invalid),
     /// A plot could not be drawn.
     #[error("plot: {0}")]
     Plot(String),
@@ -59,3 +63,29 @@ pub enum Error {
 
 /// Result with the host's error.
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// Reads a text file of at most `max_bytes` (a device or a file that never ends, such as
+/// `/dev/zero`, is refused once it passes the limit instead of filling the memory).
+pub fn read_text(path: &std::path::Path, max_bytes: u64, what: &str) -> Result<String> {
+    use std::io::Read;
+    let io = |source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut bytes = Vec::new();
+    file.take(max_bytes + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(io(std::io::Error::other(format!(
+            "longer than {max_bytes} bytes, the most {what} may be"
+        ))));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        io(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+        ))
+    })
+}

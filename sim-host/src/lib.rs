@@ -19,5 +19,6 @@ pub mod progress;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod spec;
 pub mod turbulence;
 pub mod verify;

@@ -5,18 +5,18 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
-use aloft_shared::protocol::ParamId;
 use clap::{Args, Parser, Subcommand};
 use sim_host::airframes;
 use sim_host::ara::{self, AraGrid, Method};
 use sim_host::error::{Error, Result};
 use sim_host::estimate::{self, EstimateQuery};
-use sim_host::events::{Event, Timeline};
-use sim_host::fly::{fly_observed, FlightPlan, FlightTrace};
+use sim_host::events::Timeline;
+use sim_host::fly::{fly_observed, FlightTrace};
 use sim_host::link::LinkSpec;
 use sim_host::output::{Cell, Format, Table};
 use sim_host::scenario::{self, Scenario, Verdict};
-use sim_host::sim::{SensorNoise, Sim, SimConfig};
+use sim_host::sim::Sim;
+use sim_host::spec::{self, ErrorLevel, FlightSpec, NoiseLevel, WorldSpec};
 
 #[derive(Parser)]
 #[command(
@@ -94,10 +94,14 @@ struct CalibrateArgs {
     set: Vec<String>,
     /// Reject the worst point while it lies beyond this many robust standard deviations
     /// (0: keep all).
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
     reject: f64,
     /// Sea-level pressure (QNH), Pa.
-    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    #[arg(
+        long = "qnh",
+        default_value_t = 101_325.0,
+        allow_negative_numbers = true
+    )]
     qnh_pa: f64,
     /// Output format (csv: the summary, parameter and residual tables, separated by a blank line).
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -123,7 +127,7 @@ struct ScenarioArgs {
     #[arg(long = "param")]
     params: Vec<String>,
     /// Scenarios flown at once (default: one per core).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     jobs: Option<usize>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -137,14 +141,14 @@ struct ScenarioArgs {
 #[derive(Args)]
 struct VerifyArgs {
     /// Flights to fly (1 to 1,000,000).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
     flights: u64,
     /// Seed of the campaign (0 to 2^64 - 1): the same seed flies the same flights.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     seed: u64,
     /// Number of the first flight: flight N of a seed is the same flight whatever the others,
     /// so `--first N --flights 1` flies it alone.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     first: u64,
     /// Fly only this airframe (preset or file); default: both presets and randomized airframes.
     #[arg(long)]
@@ -157,7 +161,7 @@ struct VerifyArgs {
     #[arg(long)]
     firmware: Option<PathBuf>,
     /// Flights at once (default: one per core; at most 256).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     jobs: Option<usize>,
     /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
     #[arg(long)]
@@ -167,7 +171,7 @@ struct VerifyArgs {
     save_failures: Option<PathBuf>,
     /// Exit 0 while at most this many flights fail (a ratchet for CI while known violations
     /// remain open: more failing flights than this is a regression); default 0.
-    #[arg(long, default_value_t = 0)]
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     allow_failing: usize,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -212,16 +216,19 @@ struct Day {
     #[arg(long = "isa-dev", default_value_t = 0.0, allow_negative_numbers = true)]
     isa_dev_k: f64,
     /// Sea-level pressure (QNH), Pa (85000 to 110000).
-    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    #[arg(
+        long = "qnh",
+        default_value_t = 101_325.0,
+        allow_negative_numbers = true
+    )]
     qnh_pa: f64,
 }
 
 impl Day {
     fn conditions(&self) -> Result<Conditions> {
-        Conditions::new(self.qnh_pa, self.isa_dev_k).map_err(|e| Error::Option {
-            option: "isa-dev/--qnh",
-            reason: e.to_string(),
-        })
+        let qnh = spec::QNH.check(self.qnh_pa)?;
+        let dev = spec::ISA_DEV.check(self.isa_dev_k)?;
+        Ok(Conditions::new(qnh, dev).map_err(spec::Invalid::from_atmosphere(qnh))?)
     }
 }
 
@@ -250,13 +257,17 @@ struct AraArgs {
     #[arg(long = "isa-dev", default_value = "0", allow_hyphen_values = true)]
     isa_dev: String,
     /// Sea-level pressure (QNH), Pa.
-    #[arg(long = "qnh", default_value_t = 101_325.0)]
+    #[arg(
+        long = "qnh",
+        default_value_t = 101_325.0,
+        allow_negative_numbers = true
+    )]
     qnh_pa: f64,
     /// Density model: fixed, linear, exponential, isa.
     #[arg(long, default_value = "isa")]
     density: String,
     /// Thrust/weight that defines the service ceiling.
-    #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN)]
+    #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN, allow_negative_numbers = true)]
     service_margin: f64,
     /// Solution method: static (the ceiling solver) or dynamic (the full plant, from rest on the
     /// field, the command held until the climb stops).
@@ -290,19 +301,20 @@ struct FlyArgs {
     #[arg(long, default_value_t = 15.0, allow_negative_numbers = true)]
     duration: f64,
     /// Noise seed.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
     seed: u64,
     /// Switch all sensor noise off.
     #[arg(long = "no-noise")]
     no_noise: bool,
     /// Sensor bias, lag and quantization: none or typical (datasheet values, sim-host/src/sensors.rs).
-    #[arg(long = "sensor-errors", default_value = "none")]
-    sensor_errors: String,
-    /// Steady wind, m/s: EAST,NORTH,UP.
+    #[arg(long = "sensor-errors", value_enum, default_value_t = ErrorLevel::None)]
+    sensor_errors: ErrorLevel,
+    /// Steady wind, m/s, each -50 to 50: EAST,NORTH,UP.
     #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
     wind: String,
-    /// Dryden gusts of this intensity, m/s of wind at 20 ft (7.7 light, 15.4 moderate, 23.2 severe).
-    #[arg(long)]
+    /// Dryden gusts of this intensity, m/s of wind at 20 ft, 0 to 40 (7.7 light, 15.4 moderate,
+    /// 23.2 severe).
+    #[arg(long, allow_negative_numbers = true)]
     gusts: Option<f64>,
     /// Write every step to this CSV file.
     #[arg(long)]
@@ -324,21 +336,37 @@ struct FlyArgs {
     /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE.
     #[arg(long = "command", allow_hyphen_values = true)]
     commands: Vec<String>,
-    /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
+    /// Fly on a LiPo battery of this capacity, A h (0.01 to 1000), that the motors drain (open-circuit voltage
     /// against charge, sag under load); without it the battery holds --battery-voltage.
-    #[arg(long = "battery-capacity-ah")]
+    #[arg(long = "battery-capacity-ah", allow_negative_numbers = true)]
     battery_capacity_ah: Option<f64>,
-    /// Internal resistance of that battery, ohm.
-    #[arg(long = "battery-resistance-ohm", default_value_t = 0.02)]
-    battery_resistance_ohm: f64,
-    /// Its state of charge at take-off, 0 to 1.
-    #[arg(long = "battery-charge", default_value_t = 1.0)]
-    battery_charge: f64,
+    /// Internal resistance of that battery, ohm, 0 to 10 (default 0.02; needs
+    /// --battery-capacity-ah).
+    #[arg(long = "battery-resistance-ohm", allow_negative_numbers = true)]
+    battery_resistance_ohm: Option<f64>,
+    /// Its state of charge at take-off, 0 to 1 (default 1; needs --battery-capacity-ah).
+    #[arg(long = "battery-charge", allow_negative_numbers = true)]
+    battery_charge: Option<f64>,
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_negative_numbers = true)]
     told_payload: Option<f64>,
+    /// Longest landing after the land command, s, 1 to 3600.
+    #[arg(
+        long = "landing-timeout",
+        default_value_t = 120.0,
+        allow_negative_numbers = true
+    )]
+    landing_timeout: f64,
+    /// A firmware parameter set before arming (repeatable): NAME=VALUE, by the names and
+    /// ranges of docs/wire-format.md.
+    #[arg(long = "param", allow_hyphen_values = true)]
+    params: Vec<String>,
     /// Control (and simulation) rate, Hz, 50 to 10,000: one sensor frame a step.
-    #[arg(long = "rate-hz", default_value_t = 1000.0)]
+    #[arg(
+        long = "rate-hz",
+        default_value_t = 1000.0,
+        allow_negative_numbers = true
+    )]
     rate_hz: f64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -351,7 +379,7 @@ struct AtmosphereArgs {
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     from: f64,
     /// Highest altitude, m.
-    #[arg(long, default_value_t = 20_000.0)]
+    #[arg(long, default_value_t = 20_000.0, allow_negative_numbers = true)]
     to: f64,
     /// Step, m.
     #[arg(long, default_value_t = 1_000.0, allow_negative_numbers = true)]
@@ -818,90 +846,53 @@ fn run_ara(a: AraArgs) -> Result<String> {
 fn run_fly(a: FlyArgs) -> Result<String> {
     let m = &a.machine;
     let frame = airframes::resolve(&m.airframe)?;
-    if !(0.5..=20_000.0).contains(&a.target_alt) {
-        return Err(Error::Option {
-            option: "target-alt",
-            reason: format!("{} m is outside 0.5 to 20000 m", a.target_alt),
-        });
-    }
-    if !(0.0..=3_600.0).contains(&a.duration) {
-        return Err(Error::Option {
-            option: "duration",
-            reason: format!("{} s is outside 0 to 3600 s", a.duration),
-        });
-    }
-    if !(a.rate_hz.is_finite() && (50.0..=10_000.0).contains(&a.rate_hz)) {
-        return Err(Error::Option {
-            option: "rate-hz",
-            reason: format!("{} Hz is outside 50 to 10000 Hz", a.rate_hz),
-        });
-    }
-    let mut cfg = SimConfig::new(frame.airframe);
-    cfg.dt_s = 1.0 / a.rate_hz;
-    cfg.payload_kg = m.payload;
-    cfg.field_elevation_m = m.field_elevation;
-    cfg.conditions = m.day.conditions()?;
-    cfg.seed = a.seed;
-    if a.no_noise {
-        cfg.noise = SensorNoise::NONE;
-    }
-    cfg.sensor_errors =
-        sim_host::sensors::SensorErrors::from_name(&a.sensor_errors).ok_or_else(|| {
-            Error::Option {
-                option: "sensor-errors",
-                reason: format!("'{}' is not a level (none, typical)", a.sensor_errors),
+    let wind = ara::parse_list("wind", &a.wind, (spec::WIND.min, spec::WIND.max))?;
+    let world = WorldSpec {
+        payload_kg: m.payload,
+        field_elevation_m: m.field_elevation,
+        isa_dev_k: m.day.isa_dev_k,
+        qnh_pa: m.day.qnh_pa,
+        battery_v: m.battery_voltage,
+        wind_m_s: match wind.as_slice() {
+            [e, n, u] => [*e, *n, *u],
+            _ => {
+                return Err(Error::Option {
+                    option: "wind",
+                    reason: format!("'{}': give three components EAST,NORTH,UP", a.wind),
+                })
             }
-        })?;
-    let wind = ara::parse_list("wind", &a.wind, (-50.0, 50.0))?;
-    cfg.wind_m_s = match wind.as_slice() {
-        [e, n, u] => [*e, *n, *u],
-        _ => {
-            return Err(Error::Option {
-                option: "wind",
-                reason: format!("'{}': give three components EAST,NORTH,UP", a.wind),
-            })
-        }
+        },
+        gusts_m_s: a.gusts,
+        noise: if a.no_noise {
+            NoiseLevel::None
+        } else {
+            NoiseLevel::Typical
+        },
+        sensor_errors: a.sensor_errors,
+        seed: a.seed,
+        rate_hz: a.rate_hz,
+        battery_capacity_ah: a.battery_capacity_ah,
+        battery_resistance_ohm: a.battery_resistance_ohm,
+        battery_charge: a.battery_charge,
     };
-    cfg.gusts_m_s = a.gusts;
-    if let Some(v) = m.battery_voltage {
-        cfg.battery_v = battery_voltage(v)?;
-    }
-    if let Some(capacity) = a.battery_capacity_ah {
-        let mut spec = sim_host::battery::BatterySpec::for_nominal_voltage(
-            frame.airframe.motor.max_voltage_v,
-            capacity,
-            a.battery_resistance_ohm,
-        );
-        spec.initial_charge = a.battery_charge;
-        cfg.battery = Some(spec);
-    }
-    let mut sim = Sim::new(cfg)?;
-    let events = a
-        .events
-        .iter()
-        .map(|e| Event::parse(e))
-        .collect::<Result<Vec<_>>>()?;
+    let flight = FlightSpec {
+        target_alt_m: a.target_alt,
+        hold_s: a.duration,
+        told_payload_kg: a.told_payload,
+        landing_timeout_s: a.landing_timeout,
+        params: a
+            .params
+            .iter()
+            .map(|p| param_assignment(p))
+            .collect::<Result<Vec<_>>>()?,
+        events: a.events.clone(),
+        commands: a.commands.clone(),
+    };
+    let (plan, events) = flight.plan(world.rate_hz)?;
+    let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
     sim.set_timeline(Timeline::new(events));
     let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
     let mut log_file = create_log(a.log.as_deref())?;
-    let mut plan = FlightPlan::new(a.target_alt, a.duration);
-    if let Some(p) = a.told_payload {
-        if !(0.0..=aloft_shared::airframe::MAX_PAYLOAD_KG).contains(&p) {
-            return Err(Error::Option {
-                option: "told-payload",
-                reason: format!(
-                    "{p} kg is outside 0 to {} kg",
-                    aloft_shared::airframe::MAX_PAYLOAD_KG
-                ),
-            });
-        }
-        plan.told_payload_kg = Some(p);
-    }
-    plan.commands = a
-        .commands
-        .iter()
-        .map(|c| sim_host::commands::TimedCommand::parse(c))
-        .collect::<Result<Vec<_>>>()?;
     if let Some(p) = &a.plot {
         sim_host::plot::PlotKind::of("plot", p)?;
     }
@@ -970,16 +961,6 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     Ok(t.render(a.format, true))
 }
 
-fn battery_voltage(v: f64) -> Result<f64> {
-    if !(0.0..=100.0).contains(&v) {
-        return Err(Error::Option {
-            option: "battery-voltage",
-            reason: format!("{v} V is outside 0 to 100 V"),
-        });
-    }
-    Ok(v)
-}
-
 /// Splits `NAME=VALUE`; the error names the option and the text.
 fn split_assignment<'a>(option: &'static str, spec: &'a str) -> Result<(&'a str, &'a str)> {
     spec.split_once('=').ok_or_else(|| Error::Option {
@@ -988,27 +969,14 @@ fn split_assignment<'a>(option: &'static str, spec: &'a str) -> Result<(&'a str,
     })
 }
 
-fn parse_param(spec: &str) -> Result<(ParamId, f32)> {
-    let bad = |reason: String| Error::Option {
+/// A `--param NAME=VALUE` as a name and a number (its range is the spec's to check).
+fn param_assignment(text: &str) -> Result<(String, f64)> {
+    let (name, value) = split_assignment("param", text)?;
+    let v: f64 = value.trim().parse().map_err(|_| Error::Option {
         option: "param",
-        reason: format!("'{spec}': {reason}"),
-    };
-    let (name, value) = split_assignment("param", spec)?;
-    let id = ParamId::from_name(name.trim()).ok_or_else(|| {
-        bad(format!(
-            "not a parameter; the parameters are {}",
-            ParamId::ALL.map(|p| p.name()).join(", ")
-        ))
+        reason: format!("'{text}': '{value}' is not a number"),
     })?;
-    let v: f32 = value
-        .trim()
-        .parse()
-        .map_err(|_| bad(format!("'{value}' is not a number")))?;
-    let (lo, hi) = aloft_firmware::params::Params::range(id);
-    if !(lo..=hi).contains(&v) {
-        return Err(bad(format!("{v} is outside {lo} to {hi}")));
-    }
-    Ok((id, v))
+    Ok((name.trim().to_string(), v))
 }
 
 /// Runs the scenarios; the text to print and whether all passed.
@@ -1039,7 +1007,10 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     let extra = a
         .params
         .iter()
-        .map(|p| parse_param(p))
+        .map(|p| {
+            let (name, v) = param_assignment(p)?;
+            Ok(spec::param(&name, v)?)
+        })
         .collect::<Result<Vec<_>>>()?;
     let mut scenarios = a
         .files
@@ -1058,10 +1029,10 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     } else {
         1
     };
-    if a.jobs == Some(0) {
+    if let Some(j) = a.jobs.filter(|j| !(1..=256).contains(j)) {
         return Err(Error::Option {
             option: "jobs",
-            reason: "0 scenarios at once: at least 1".into(),
+            reason: format!("{j} scenarios at once: 1 to 256"),
         });
     }
     let pool = rayon::ThreadPoolBuilder::new()
@@ -1154,7 +1125,7 @@ fn run_estimate(a: EstimateArgs) -> Result<String> {
         payload_kg: m.payload,
         field_elevation_m: m.field_elevation,
         conditions: m.day.conditions()?,
-        battery_v: battery_voltage(
+        battery_v: spec::BATTERY_V.check(
             m.battery_voltage
                 .unwrap_or(frame.airframe.motor.max_voltage_v),
         )?,
@@ -1174,11 +1145,11 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
             });
         }
     }
-    if a.step.is_nan() || a.step <= 0.0 || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
+    if !a.step.is_finite() || a.step <= 0.0 || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
         return Err(Error::Option {
             option: "step",
             reason: format!(
-                "{} m must be positive with --from <= --to and at most 1e6 rows",
+                "{} m must be positive and finite, with --from <= --to and at most 1e6 rows",
                 a.step
             ),
         });
@@ -1240,6 +1211,21 @@ fn main() -> ExitCode {
             } else {
                 ExitCode::from(1)
             }
+        }
+        Err(Error::Invalid(e)) => {
+            // A field of the world or the flight: named by its option here.
+            match e.path.strip_prefix("params.") {
+                Some(name) => {
+                    eprintln!("sim-host: error: --param {name}={}: {}", e.value, e.reason)
+                }
+                None => eprintln!(
+                    "sim-host: error: --{}: {}: {}",
+                    spec::flag_for(&e.path),
+                    e.value,
+                    e.reason
+                ),
+            }
+            ExitCode::from(2)
         }
         Err(e) => {
             eprintln!("sim-host: error: {e}");

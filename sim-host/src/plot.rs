@@ -75,6 +75,19 @@ impl PlotKind {
                 reason: format!("'{}': a plot file must end in .svg or .png", path.display()),
             }),
         }
+        .and_then(|kind| {
+            // Refused before the work, not after: a folder that is not there.
+            match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+                Some(dir) if !dir.is_dir() => Err(Error::Io {
+                    path: path.to_path_buf(),
+                    source: std::io::Error::new(
+                        std::io::ErrorKind::NotFound,
+                        format!("no folder {}", dir.display()),
+                    ),
+                }),
+                _ => Ok(kind),
+            }
+        })
     }
 }
 
@@ -251,6 +264,11 @@ pub fn write(option: &'static str, path: &Path, charts: &[Chart]) -> Result<()> 
         path: PathBuf::from(path),
         source: std::io::Error::other(reason),
     };
+    // The file opened here first, so that a write error is the system's, in words.
+    std::fs::File::create(path).map_err(|source| Error::Io {
+        path: PathBuf::from(path),
+        source,
+    })?;
     match kind {
         PlotKind::Svg => draw(&SVGBackend::new(path, size).into_drawing_area(), charts),
         PlotKind::Png => draw(&BitMapBackend::new(path, size).into_drawing_area(), charts),

@@ -43,95 +43,23 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use aloft_firmware::params::Params;
-use aloft_shared::atmosphere::{Conditions, DensityModel, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
+use aloft_shared::atmosphere::DensityModel;
 use aloft_shared::ceiling::CeilingQuery;
-use aloft_shared::protocol::{ParamId, Status};
+use aloft_shared::protocol::Status;
 use serde::Deserialize;
 
 use crate::airframes;
 use crate::error::{Error, Result};
-use crate::events::{Event, Timeline};
+use crate::events::Timeline;
 use crate::fly::{fly_observed, fly_watched, FlightPlan, FlightReport, Watch};
 use crate::link::Link;
 use crate::monitor::{Invariant, Monitor};
-use crate::sim::{SensorNoise, Sim, SimConfig};
+use crate::sim::{Sim, SimConfig};
+use crate::spec::{self, FlightSpec, WorldSpec};
 use aloft_shared::dynamics::StepReport;
 use aloft_shared::protocol::{ActuatorFrame, Command, Outcome, SensorFrame};
 
-/// The world of a scenario.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct World {
-    /// Payload on board, kg.
-    #[serde(default)]
-    pub payload_kg: f64,
-    /// Field elevation, m above mean sea level.
-    #[serde(default)]
-    pub field_elevation_m: f64,
-    /// ISA temperature deviation, K.
-    #[serde(default)]
-    pub isa_dev_k: f64,
-    /// Sea-level pressure, Pa.
-    #[serde(default = "standard_qnh")]
-    pub qnh_pa: f64,
-    /// Battery voltage at the start, V (default: the airframe's nominal).
-    pub battery_v: Option<f64>,
-    /// Steady wind, m/s.
-    #[serde(default)]
-    pub wind_m_s: [f64; 3],
-    /// Dryden gust intensity (wind at 20 ft), m/s.
-    pub gusts_m_s: Option<f64>,
-    /// `typical` or `none`.
-    #[serde(default = "typical")]
-    pub noise: String,
-    /// Sensor bias, lag and quantization: `typical` or `none`.
-    #[serde(default = "none")]
-    pub sensor_errors: String,
-    /// Noise seed.
-    #[serde(default = "one")]
-    pub seed: u64,
-    /// Control (and simulation) rate, Hz: every step is one sensor frame and one answer.
-    #[serde(default = "kilohertz")]
-    pub rate_hz: f64,
-}
-
-fn kilohertz() -> f64 {
-    1_000.0
-}
-
-fn standard_qnh() -> f64 {
-    aloft_shared::atmosphere::P0_PA
-}
-fn typical() -> String {
-    "typical".into()
-}
-fn none() -> String {
-    "none".into()
-}
-fn one() -> u64 {
-    1
-}
-
-impl Default for World {
-    fn default() -> Self {
-        Self {
-            payload_kg: 0.0,
-            field_elevation_m: 0.0,
-            isa_dev_k: 0.0,
-            qnh_pa: standard_qnh(),
-            battery_v: None,
-            wind_m_s: [0.0; 3],
-            gusts_m_s: None,
-            noise: typical(),
-            sensor_errors: none(),
-            seed: 1,
-            rate_hz: kilohertz(),
-        }
-    }
-}
-
-/// The flight of a scenario.
+/// The flight of a scenario (its `[flight]` table).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Flight {
@@ -216,7 +144,7 @@ pub struct ScenarioFile {
     pub vehicle: Option<aloft_shared::airframe::Airframe>,
     /// The world.
     #[serde(default)]
-    pub world: World,
+    pub world: WorldSpec,
     /// The flight.
     pub flight: Flight,
     /// Events, in the grammar of `fly --event`.
@@ -254,32 +182,10 @@ pub struct Scenario {
     pub expect: Expect,
 }
 
-/// The line of a table's header `[name]` in a TOML text (1-based), or 0.
-fn line_of_table(text: &str, name: &str) -> usize {
-    let header = format!("[{name}]");
-    text.lines()
-        .position(|l| l.trim() == header)
-        .map_or(0, |i| i + 1)
-}
-
-/// The line of the first `key =` in a TOML text (1-based), or 0.
-fn line_of(text: &str, key: &str) -> usize {
-    text.lines()
-        .position(|l| {
-            let l = l.trim_start();
-            l.strip_prefix(key)
-                .is_some_and(|rest| rest.trim_start().starts_with('='))
-        })
-        .map_or(0, |i| i + 1)
-}
-
 impl Scenario {
     /// Reads and checks a scenario file.
     pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = crate::error::read_text(path, 1024 * 1024, "a scenario file")?;
         Self::parse(&text, path)
     }
 
@@ -288,10 +194,10 @@ impl Scenario {
     pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let file = path.display().to_string();
         let file_ = file.clone();
-        let fail = move |field: &str, key: &str, reason: String| Error::Scenario {
+        let fail = move |path: &str, reason: String| Error::Scenario {
             file: file_.clone(),
-            line: line_of(text, key),
-            field: field.to_string(),
+            line: spec::line_of_path(text, path),
+            field: path.to_string(),
             reason,
         };
         let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
@@ -305,13 +211,6 @@ impl Scenario {
                 reason: e.message().to_string(),
             }
         })?;
-        let check = |field: &str, key: &str, v: f64, lo: f64, hi: f64| -> Result<f64> {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(v)
-            } else {
-                Err(fail(field, key, format!("{v} is outside {lo} to {hi}")))
-            }
-        };
         let base = path.parent().unwrap_or(Path::new("."));
         let frame_spec = if airframes::is_preset(&raw.airframe) {
             raw.airframe.clone()
@@ -320,147 +219,50 @@ impl Scenario {
         };
         let a =
             match raw.vehicle {
-                Some(_) if line_of(text, "airframe") > 0 => return Err(fail(
-                    "vehicle",
+                Some(_) if spec::line_of_path(text, "airframe") > 0 => return Err(fail(
                     "airframe",
                     "give either `airframe` (a preset or file) or a `[vehicle]` table, not both"
                         .into(),
                 )),
                 Some(v) => {
-                    v.validate().map_err(|e| Error::Scenario {
-                        file: file.clone(),
-                        line: line_of_table(text, "vehicle"),
-                        field: "vehicle".into(),
-                        reason: e.to_string(),
-                    })?;
+                    v.validate()
+                        .map_err(|e| fail(&format!("vehicle.{}", e.field.name()), e.to_string()))?;
                     v
                 }
                 None => {
                     airframes::resolve(&frame_spec)
-                        .map_err(|e| fail("airframe", "airframe", e.to_string()))?
+                        .map_err(|e| fail("airframe", e.to_string()))?
                         .airframe
                 }
             };
-        let w = &raw.world;
-        let mut config = SimConfig::new(a);
-        config.payload_kg = check(
-            "world.payload_kg",
-            "payload_kg",
-            w.payload_kg,
-            0.0,
-            aloft_shared::airframe::MAX_PAYLOAD_KG,
-        )?;
-        config.field_elevation_m = check(
-            "world.field_elevation_m",
-            "field_elevation_m",
-            w.field_elevation_m,
-            MIN_ALTITUDE_M,
-            MAX_ALTITUDE_M,
-        )?;
-        config.conditions = Conditions::new(w.qnh_pa, w.isa_dev_k)
-            .map_err(|e| fail("world.isa_dev_k / world.qnh_pa", "isa_dev_k", e.to_string()))?;
-        if let Some(v) = w.battery_v {
-            config.battery_v = check("world.battery_v", "battery_v", v, 0.0, 100.0)?;
-        }
-        for (i, v) in w.wind_m_s.iter().enumerate() {
-            check(&format!("world.wind_m_s[{i}]"), "wind_m_s", *v, -50.0, 50.0)?;
-        }
-        config.wind_m_s = w.wind_m_s;
-        config.noise = match w.noise.as_str() {
-            "typical" => SensorNoise::TYPICAL,
-            "none" => SensorNoise::NONE,
-            other => {
-                return Err(fail(
-                    "world.noise",
-                    "noise",
-                    format!("'{other}' is not a noise level (typical, none)"),
-                ))
-            }
+        // Every field checked once, by the spec; a wrong one is named by its line.
+        let at = |e: spec::Invalid| Error::Scenario {
+            file: file.clone(),
+            line: spec::line_of_path(text, &e.path),
+            field: e.path.clone(),
+            reason: format!("{}: {}", e.value, e.reason),
         };
-        if let Some(g) = w.gusts_m_s {
-            config.gusts_m_s = Some(check("world.gusts_m_s", "gusts_m_s", g, 0.0, 40.0)?);
-        }
-        config.sensor_errors = crate::sensors::SensorErrors::from_name(&w.sensor_errors)
-            .ok_or_else(|| {
-                fail(
-                    "world.sensor_errors",
-                    "sensor_errors",
-                    format!("'{}' is not a level (typical, none)", w.sensor_errors),
-                )
-            })?;
-        config.seed = w.seed;
-        config.dt_s = 1.0 / check("world.rate_hz", "rate_hz", w.rate_hz, 50.0, 10_000.0)?;
-        Sim::new(config).map_err(|e| fail("world", "[world]", e.to_string()))?;
-
+        let config = raw.world.sim_config(a).map_err(at)?;
+        Sim::new(config).map_err(|e| match e {
+            Error::Invalid(i) => at(i),
+            other => fail("world", other.to_string()),
+        })?;
         let f = &raw.flight;
-        let mut plan = FlightPlan::new(
-            check(
-                "flight.target_alt_m",
-                "target_alt_m",
-                f.target_alt_m,
-                0.5,
-                20_000.0,
-            )?,
-            check("flight.hold_s", "hold_s", f.hold_s, 0.0, 3_600.0)?,
-        );
-        plan.landing_timeout_s = check(
-            "flight.landing_timeout_s",
-            "landing_timeout_s",
-            f.landing_timeout_s,
-            1.0,
-            3_600.0,
-        )?;
-        if let Some(p) = f.told_payload_kg {
-            plan.told_payload_kg = Some(check(
-                "flight.told_payload_kg",
-                "told_payload_kg",
-                p,
-                0.0,
-                aloft_shared::airframe::MAX_PAYLOAD_KG,
-            )?);
-        }
-        for (name, value) in &raw.params {
-            let id = ParamId::from_name(name).ok_or_else(|| {
-                fail(
-                    &format!("params.{name}"),
-                    name,
-                    format!(
-                        "not a parameter; the parameters are {}",
-                        ParamId::ALL.map(|p| p.name()).join(", ")
-                    ),
-                )
-            })?;
-            // Judged as the firmware will see it, in f32 (1.01 is 1.00999999 in f32).
-            let (lo, hi) = Params::range(id);
-            let v = *value as f32;
-            if !(v.is_finite() && (lo..=hi).contains(&v)) {
-                return Err(fail(
-                    &format!("params.{name}"),
-                    name,
-                    format!("{value} is outside {lo} to {hi}"),
-                ));
-            }
-            plan.params.push((id, v));
-        }
-        let events = raw
-            .events
-            .iter()
-            .map(|e| Event::parse(e).map_err(|err| fail("events", "events", err.to_string())))
-            .collect::<Result<Vec<_>>>()?;
-        plan.commands = raw
-            .commands
-            .iter()
-            .map(|c| {
-                crate::commands::TimedCommand::parse(c)
-                    .map_err(|err| fail("commands", "commands", err.to_string()))
-            })
-            .collect::<Result<Vec<_>>>()?;
+        let flight = FlightSpec {
+            target_alt_m: f.target_alt_m,
+            hold_s: f.hold_s,
+            told_payload_kg: f.told_payload_kg,
+            landing_timeout_s: f.landing_timeout_s,
+            params: raw.params.iter().map(|(k, v)| (k.clone(), *v)).collect(),
+            events: raw.events.clone(),
+            commands: raw.commands.clone(),
+        };
+        let (plan, events) = flight.plan(raw.world.rate_hz).map_err(at)?;
         if let Some(list) = &raw.expect.failsafes {
-            for f in list {
+            for (i, f) in list.iter().enumerate() {
                 if !FAILSAFES.contains(&f.as_str()) {
                     return Err(fail(
-                        "expect.failsafes",
-                        "failsafes",
+                        &format!("expect.failsafes[{i}]"),
                         format!("'{f}' is not a failsafe ({})", FAILSAFES.join(", ")),
                     ));
                 }
@@ -470,7 +272,6 @@ impl Scenario {
             if !(b.to_s > b.from_s && b.max_agl_m >= b.min_agl_m) {
                 return Err(fail(
                     &format!("expect.bands[{i}]"),
-                    "bands",
                     format!("{b:?} needs from_s < to_s and min_agl_m <= max_agl_m"),
                 ));
             }

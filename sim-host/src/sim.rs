@@ -13,6 +13,7 @@ use crate::battery::{Battery, BatterySpec, DRIVE_EFFICIENCY};
 use crate::error::{Error, Result};
 use crate::events::Timeline;
 use crate::sensors::{quantize, Lag, SensorErrors};
+use crate::spec;
 use crate::turbulence::Dryden;
 
 /// Standard deviations of the sensor noise (zero switches a sensor's noise off).
@@ -143,43 +144,27 @@ impl Sim {
             origin: "airframe".into(),
             reason: e.to_string(),
         })?;
+        // The ranges of `crate::spec`, for a configuration built without it.
         let mass_kg = config
             .airframe
-            .total_mass_kg(config.payload_kg)
-            .map_err(|e| Error::Option {
-                option: "payload",
+            .total_mass_kg(spec::PAYLOAD.check(config.payload_kg)?)
+            .map_err(|e| spec::Invalid {
+                path: spec::PAYLOAD.path.into(),
+                value: format!("{} kg", config.payload_kg),
                 reason: e.to_string(),
             })?;
-        if !(aloft_shared::atmosphere::MIN_ALTITUDE_M..=aloft_shared::atmosphere::MAX_ALTITUDE_M)
-            .contains(&config.field_elevation_m)
-        {
-            return Err(Error::Option {
-                option: "field-elevation",
-                reason: format!(
-                    "{} m is outside the atmosphere model's range {} to {} m",
-                    config.field_elevation_m,
-                    aloft_shared::atmosphere::MIN_ALTITUDE_M,
-                    aloft_shared::atmosphere::MAX_ALTITUDE_M
-                ),
-            });
-        }
-        if !(0.0..=0.02).contains(&config.dt_s) || config.dt_s == 0.0 {
-            return Err(Error::Option {
-                option: "dt",
-                reason: format!("step {} s must be in (0, 0.02] s", config.dt_s),
-            });
-        }
+        spec::FIELD_ELEVATION.check(config.field_elevation_m)?;
+        spec::RATE.check(1.0 / config.dt_s)?;
         if let Some(b) = &config.battery {
             b.validate()?;
         }
         if let Some(g) = config.gusts_m_s {
-            if !(0.0..=40.0).contains(&g) {
-                return Err(Error::Option {
-                    option: "gusts",
-                    reason: format!("{g} m/s is outside 0 to 40 m/s"),
-                });
-            }
+            spec::GUSTS.check(g)?;
         }
+        for (i, w) in config.wind_m_s.iter().enumerate() {
+            spec::WIND.check_at(&format!("{}[{i}]", spec::WIND.path), *w)?;
+        }
+        spec::BATTERY_V.check(config.battery_v)?;
         let density = config.density_model.profile(config.conditions);
         Ok(Self {
             plant: Plant {
@@ -440,13 +425,13 @@ mod tests {
     }
 
     #[test]
-    fn bad_configuration_is_refused_with_the_option_named() {
+    fn bad_configuration_is_refused_with_the_field_named() {
         let mut cfg = SimConfig::new(F450_3S);
         cfg.field_elevation_m = 30_000.0;
         assert!(Sim::new(cfg)
             .unwrap_err()
             .to_string()
-            .contains("field-elevation"));
+            .contains("world.field_elevation_m"));
         let mut cfg = SimConfig::new(F450_3S);
         cfg.payload_kg = -1.0;
         assert!(Sim::new(cfg).unwrap_err().to_string().contains("payload"));
