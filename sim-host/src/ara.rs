@@ -154,6 +154,17 @@ fn dynamic_cell(
     ))
 }
 
+/// A value of a generated list without the last bits of its arithmetic (`0.1 * 3` is
+/// 0.30000000000000004), so that it prints as the value meant.
+pub fn tidy(x: f64) -> f64 {
+    let t = (x * 1e9).round() / 1e9;
+    if t.is_finite() {
+        t
+    } else {
+        x
+    }
+}
+
 /// Parses a list option: `a,b,c` or `start:stop:step` (inclusive), each value within `range`.
 pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result<Vec<f64>> {
     let bad = |reason: String| Error::Option { option, reason };
@@ -187,7 +198,7 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
             if n > 100_000 {
                 return Err(bad(format!("'{spec}' has {n} values; at most 100000")));
             }
-            (0..n).map(|i| a + h * i as f64).collect()
+            (0..n).map(|i| tidy(a + h * i as f64)).collect()
         }
         [_] => spec.split(',').map(num).collect::<Result<Vec<_>>>()?,
         _ => {
@@ -331,10 +342,10 @@ pub fn table(cells: &[AraCell]) -> Table {
     let mut t = Table::new(&columns);
     for c in cells {
         let mut row = vec![
-            Cell::Num(c.voltage, 2),
-            Cell::Num(c.payload_kg, 3),
-            Cell::Num(c.field_elevation_m, 1),
-            Cell::Num(c.isa_dev_k, 1),
+            Cell::Given(c.voltage),
+            Cell::Given(c.payload_kg),
+            Cell::Given(c.field_elevation_m),
+            Cell::Given(c.isa_dev_k),
             limit_cell(c.ceiling.absolute(), 0.0),
             limit_cell(c.ceiling.absolute(), c.field_elevation_m),
             limit_cell(c.ceiling.service(), 0.0),

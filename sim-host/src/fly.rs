@@ -80,10 +80,6 @@ pub struct FlightReport {
     pub frames_received: u64,
     /// Frames that failed to decode plus commands the firmware refused.
     pub frames_rejected: u64,
-    /// Sensor frames sent again for want of an answer (a lossy serial line).
-    pub frames_lost: u64,
-    /// Answers discarded because they came after their frame had been sent again.
-    pub frames_late: u64,
     /// Simulation steps.
     pub sim_steps: u64,
     /// Wall-clock time of the flight, s.
@@ -95,6 +91,12 @@ pub struct FlightReport {
     pub failsafes: Vec<&'static str>,
     /// The firmware's mode at the end.
     pub final_mode: &'static str,
+    /// Sensor frames sent again for want of an answer (a lossy serial line).
+    pub frames_lost: u64,
+    /// Answers discarded because they came after their frame had been sent again.
+    pub frames_late: u64,
+    /// The ceiling guard held the setpoint below the altitude asked for at some time.
+    pub setpoint_clamped: bool,
     /// When it was first disarmed on the ground after take-off, s from the start.
     pub landed_at_s: Option<f64>,
     /// Every status flag the firmware raised during the flight (OR of all frames).
@@ -555,6 +557,7 @@ pub fn fly_watched(
         final_mode: last.mode.name(),
         landed_at_s: landed_at,
         status_seen,
+        setpoint_clamped: status_seen & aloft_shared::protocol::Status::SETPOINT_CLAMPED != 0,
         min_ceiling_margin_m: min_margin,
         commands: outcomes,
     })

@@ -131,6 +131,15 @@ pub enum LinkSpec {
 impl LinkSpec {
     /// Parses `--link`; `firmware` is the ELF for `qemu` (default: the workspace's).
     pub fn parse(spec: &str, firmware: Option<&Path>) -> Result<Self> {
+        if let (Some(elf), false) = (firmware, spec == "qemu") {
+            return Err(Error::Option {
+                option: "firmware",
+                reason: format!(
+                    "'{}' would be ignored: only --link qemu runs a firmware ELF (the link is {spec})",
+                    elf.display()
+                ),
+            });
+        }
         match spec {
             "in-process" => Ok(Self::InProcess),
             "qemu" => Ok(Self::Qemu(

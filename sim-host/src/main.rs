@@ -94,14 +94,10 @@ struct CalibrateArgs {
     set: Vec<String>,
     /// Reject the worst point while it lies beyond this many robust standard deviations
     /// (0: keep all).
-    #[arg(long, default_value_t = 4.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     reject: f64,
     /// Sea-level pressure (QNH), Pa.
-    #[arg(
-        long = "qnh",
-        default_value_t = 101_325.0,
-        allow_negative_numbers = true
-    )]
+    #[arg(long = "qnh", default_value_t = 101_325.0, allow_hyphen_values = true)]
     qnh_pa: f64,
     /// Output format (csv: the summary, parameter and residual tables, separated by a blank line).
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -127,7 +123,7 @@ struct ScenarioArgs {
     #[arg(long = "param")]
     params: Vec<String>,
     /// Scenarios flown at once (default: one per core).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     jobs: Option<usize>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -141,14 +137,14 @@ struct ScenarioArgs {
 #[derive(Args)]
 struct VerifyArgs {
     /// Flights to fly (1 to 1,000,000).
-    #[arg(long, default_value_t = 1000, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1000, allow_hyphen_values = true)]
     flights: u64,
     /// Seed of the campaign (0 to 2^64 - 1): the same seed flies the same flights.
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     seed: u64,
     /// Number of the first flight: flight N of a seed is the same flight whatever the others,
     /// so `--first N --flights 1` flies it alone.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     first: u64,
     /// Fly only this airframe (preset or file); default: both presets and randomized airframes.
     #[arg(long)]
@@ -161,7 +157,7 @@ struct VerifyArgs {
     #[arg(long)]
     firmware: Option<PathBuf>,
     /// Flights at once (default: one per core; at most 256).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     jobs: Option<usize>,
     /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
     #[arg(long)]
@@ -171,7 +167,7 @@ struct VerifyArgs {
     save_failures: Option<PathBuf>,
     /// Exit 0 while at most this many flights fail (a ratchet for CI while known violations
     /// remain open: more failing flights than this is a regression); default 0.
-    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     allow_failing: usize,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -194,33 +190,29 @@ struct MachineArgs {
     #[arg(long, default_value = "f450-3s")]
     airframe: String,
     /// Payload, kg.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     payload: f64,
     /// Field elevation, m above mean sea level.
     #[arg(
         long = "field-elevation",
         default_value_t = 0.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     field_elevation: f64,
     #[command(flatten)]
     day: Day,
     /// Battery voltage, V (default: the airframe's nominal voltage).
-    #[arg(long = "battery-voltage", allow_negative_numbers = true)]
+    #[arg(long = "battery-voltage", allow_hyphen_values = true)]
     battery_voltage: Option<f64>,
 }
 
 #[derive(Args)]
 struct Day {
     /// ISA temperature deviation, K (-40 to 40).
-    #[arg(long = "isa-dev", default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long = "isa-dev", default_value_t = 0.0, allow_hyphen_values = true)]
     isa_dev_k: f64,
     /// Sea-level pressure (QNH), Pa (85000 to 110000).
-    #[arg(
-        long = "qnh",
-        default_value_t = 101_325.0,
-        allow_negative_numbers = true
-    )]
+    #[arg(long = "qnh", default_value_t = 101_325.0, allow_hyphen_values = true)]
     qnh_pa: f64,
 }
 
@@ -257,17 +249,13 @@ struct AraArgs {
     #[arg(long = "isa-dev", default_value = "0", allow_hyphen_values = true)]
     isa_dev: String,
     /// Sea-level pressure (QNH), Pa.
-    #[arg(
-        long = "qnh",
-        default_value_t = 101_325.0,
-        allow_negative_numbers = true
-    )]
+    #[arg(long = "qnh", default_value_t = 101_325.0, allow_hyphen_values = true)]
     qnh_pa: f64,
     /// Density model: fixed, linear, exponential, isa.
     #[arg(long, default_value = "isa")]
     density: String,
     /// Thrust/weight that defines the service ceiling.
-    #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN, allow_negative_numbers = true)]
+    #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN, allow_hyphen_values = true)]
     service_margin: f64,
     /// Solution method: static (the ceiling solver) or dynamic (the full plant, from rest on the
     /// field, the command held until the climb stops).
@@ -294,14 +282,14 @@ struct FlyArgs {
     #[arg(
         long = "target-alt",
         default_value_t = 10.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     target_alt: f64,
     /// Time from take-off to the land command, s.
-    #[arg(long, default_value_t = 15.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 15.0, allow_hyphen_values = true)]
     duration: f64,
     /// Noise seed.
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
     seed: u64,
     /// Switch all sensor noise off.
     #[arg(long = "no-noise")]
@@ -314,7 +302,7 @@ struct FlyArgs {
     wind: String,
     /// Dryden gusts of this intensity, m/s of wind at 20 ft, 0 to 40 (7.7 light, 15.4 moderate,
     /// 23.2 severe).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_hyphen_values = true)]
     gusts: Option<f64>,
     /// Write every step to this CSV file.
     #[arg(long)]
@@ -338,23 +326,23 @@ struct FlyArgs {
     commands: Vec<String>,
     /// Fly on a LiPo battery of this capacity, A h (0.01 to 1000), that the motors drain (open-circuit voltage
     /// against charge, sag under load); without it the battery holds --battery-voltage.
-    #[arg(long = "battery-capacity-ah", allow_negative_numbers = true)]
+    #[arg(long = "battery-capacity-ah", allow_hyphen_values = true)]
     battery_capacity_ah: Option<f64>,
     /// Internal resistance of that battery, ohm, 0 to 10 (default 0.02; needs
     /// --battery-capacity-ah).
-    #[arg(long = "battery-resistance-ohm", allow_negative_numbers = true)]
+    #[arg(long = "battery-resistance-ohm", allow_hyphen_values = true)]
     battery_resistance_ohm: Option<f64>,
     /// Its state of charge at take-off, 0 to 1 (default 1; needs --battery-capacity-ah).
-    #[arg(long = "battery-charge", allow_negative_numbers = true)]
+    #[arg(long = "battery-charge", allow_hyphen_values = true)]
     battery_charge: Option<f64>,
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
-    #[arg(long = "told-payload", allow_negative_numbers = true)]
+    #[arg(long = "told-payload", allow_hyphen_values = true)]
     told_payload: Option<f64>,
     /// Longest landing after the land command, s, 1 to 3600.
     #[arg(
         long = "landing-timeout",
         default_value_t = 120.0,
-        allow_negative_numbers = true
+        allow_hyphen_values = true
     )]
     landing_timeout: f64,
     /// A firmware parameter set before arming (repeatable): NAME=VALUE, by the names and
@@ -362,11 +350,7 @@ struct FlyArgs {
     #[arg(long = "param", allow_hyphen_values = true)]
     params: Vec<String>,
     /// Control (and simulation) rate, Hz, 50 to 10,000: one sensor frame a step.
-    #[arg(
-        long = "rate-hz",
-        default_value_t = 1000.0,
-        allow_negative_numbers = true
-    )]
+    #[arg(long = "rate-hz", default_value_t = 1000.0, allow_hyphen_values = true)]
     rate_hz: f64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -376,13 +360,13 @@ struct FlyArgs {
 #[derive(Args)]
 struct AtmosphereArgs {
     /// Lowest altitude, m.
-    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     from: f64,
     /// Highest altitude, m.
-    #[arg(long, default_value_t = 20_000.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 20_000.0, allow_hyphen_values = true)]
     to: f64,
     /// Step, m.
-    #[arg(long, default_value_t = 1_000.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1_000.0, allow_hyphen_values = true)]
     step: f64,
     /// Use the exact f64 model instead of the firmware's table.
     #[arg(long)]
@@ -706,10 +690,30 @@ fn run_calibrate(a: CalibrateArgs) -> Result<String> {
             .trim()
             .parse()
             .map_err(|_| bad(format!("'{value}' is not a number")))?;
-        if !value.is_finite() {
-            return Err(bad("not a finite number".into()));
-        }
-        fixed.push((Param::parse(name)?, value));
+        let param = Param::parse(name).map_err(|e| match e {
+            Error::Option { reason, .. } => bad(reason),
+            other => other,
+        })?;
+        // Held values are checked as the airframe and the world check theirs.
+        let mut a = frame.airframe;
+        let checked = match &param {
+            Param::MassKg => {
+                a.mass_kg = value;
+                a.validate().map_err(|e| e.to_string())
+            }
+            Param::SpeedPerVolt => {
+                a.motor.speed_per_volt = value;
+                a.validate().map_err(|e| e.to_string())
+            }
+            Param::NormM if value.is_finite() && value > 0.0 => Ok(()),
+            Param::NormM => Err(format!("{value} m must be a positive altitude")),
+            Param::Field(_) => spec::FIELD_ELEVATION
+                .check(value)
+                .map(|_| ())
+                .map_err(|e| e.reason),
+        };
+        checked.map_err(bad)?;
+        fixed.push((param, value));
     }
     if let Some(first) = set.locations.first() {
         let datum = Param::Field(first.clone());
@@ -797,11 +801,11 @@ fn run_ara(a: AraArgs) -> Result<String> {
     let voltages = match (&a.voltages, &a.throttles) {
         (_, Some(t)) => ara::parse_list("throttles", t, (0.0, 1.0))?
             .into_iter()
-            .map(|x| x * vmax)
+            .map(|x| ara::tidy(x * vmax))
             .collect(),
         (Some(s), None) => ara::parse_list("voltages", s, (0.0, vmax))?,
         (None, None) if a.airframe == "paper-lab" => vec![1.0, 2.0, 3.0, 4.0, 5.0],
-        (None, None) => (1..=5).map(|k| vmax * 0.2 * k as f64).collect(),
+        (None, None) => (1..=5).map(|k| ara::tidy(vmax * 0.2 * k as f64)).collect(),
     };
     if !(1.0..=3.0).contains(&a.service_margin) || a.service_margin == 1.0 {
         return Err(Error::Option {
@@ -918,46 +922,24 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             source,
         })?;
     }
-    let mut t = Table::new(&[
-        "max_altitude_m",
-        "final_altitude_m",
-        "overshoot_m",
-        "settling_time_s",
-        "rms_hold_error_m",
-        "landed",
-        "touchdown_speed_m_s",
-        "ceiling_estimate_msl_m",
-        "frames_sent",
-        "frames_received",
-        "frames_rejected",
-        "sim_steps",
-        "wall_time_s",
-        "frame_digest",
-        "failsafes",
-        "final_mode",
-        "frames_lost",
-        "frames_late",
-    ]);
-    t.push(vec![
-        Cell::Num(report.max_altitude_m, 3),
-        Cell::Num(report.final_altitude_m, 3),
-        Cell::Num(report.overshoot_m, 3),
-        Cell::opt(report.settling_time_s, 3),
-        Cell::opt(report.rms_hold_error_m, 4),
-        Cell::Bool(report.landed),
-        Cell::opt(report.touchdown_speed_m_s, 3),
-        Cell::opt(report.ceiling_estimate_msl_m, 1),
-        Cell::Int(report.frames_sent as i64),
-        Cell::Int(report.frames_received as i64),
-        Cell::Int(report.frames_rejected as i64),
-        Cell::Int(report.sim_steps as i64),
-        Cell::Num(report.wall_time_s, 3),
-        Cell::Text(report.frame_digest.clone()),
-        Cell::Text(report.failsafes.join(" ")),
-        Cell::Text(report.final_mode.to_string()),
-        Cell::Int(report.frames_lost as i64),
-        Cell::Int(report.frames_late as i64),
-    ]);
+    if report.setpoint_clamped {
+        eprintln!(
+            "sim-host: warning: the firmware's ceiling guard held the machine below the {} m asked \
+             (its service-ceiling estimate less a guard); it reached {:.1} m above the field",
+            a.target_alt,
+            report.max_altitude_m - m.field_elevation
+        );
+    }
+    // The report's own fields are the columns (in its order); JSON as the report itself.
+    if a.format == Format::Json {
+        let mut s =
+            serde_json::to_string_pretty(&report).map_err(|e| Error::Link(e.to_string()))?;
+        s.push('\n');
+        return Ok(s);
+    }
+    let value = serde_json::to_value(&report).map_err(|e| Error::Link(e.to_string()))?;
+    let decimals = (a.format != Format::Csv).then_some(3);
+    let t = Table::record(&value, decimals);
     Ok(t.render(a.format, true))
 }
 
@@ -995,6 +977,12 @@ fn create_log(path: Option<&Path>) -> Result<Option<std::io::BufWriter<std::fs::
 
 fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     use rayon::prelude::*;
+    if let Some(j) = a.jobs.filter(|j| !(1..=256).contains(j)) {
+        return Err(Error::Option {
+            option: "jobs",
+            reason: format!("{j} scenarios at once: 1 to 256"),
+        });
+    }
     if a.log.is_some() && a.files.len() != 1 {
         return Err(Error::Option {
             option: "log",
@@ -1029,12 +1017,6 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
     } else {
         1
     };
-    if let Some(j) = a.jobs.filter(|j| !(1..=256).contains(j)) {
-        return Err(Error::Option {
-            option: "jobs",
-            reason: format!("{j} scenarios at once: 1 to 256"),
-        });
-    }
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(jobs)
         .build()
@@ -1165,7 +1147,7 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
     ]);
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize;
     for i in 0..=n {
-        let z = a.from + a.step * i as f64;
+        let z = ara::tidy(a.from + a.step * i as f64);
         let (rho, p, temp) = if a.exact {
             let s = exact.at(z);
             (s.density_kg_m3, s.pressure_pa, s.temperature_k)
@@ -1178,7 +1160,7 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
             )
         };
         t.push(vec![
-            Cell::Num(z, 1),
+            Cell::Given(z),
             Cell::Num(rho, 6),
             Cell::Num(p, 2),
             Cell::Num(temp, 3),

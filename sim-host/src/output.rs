@@ -21,6 +21,9 @@ pub enum Format {
 pub enum Cell {
     /// A number printed with this many decimals.
     Num(f64, usize),
+    /// An input as it was given: every digit it has, in every format (a machine-readable row
+    /// must say which input it answers, and 4.001 V is not 4.00 V).
+    Given(f64),
     /// An integer.
     Int(i64),
     /// A boolean.
@@ -40,6 +43,7 @@ impl Cell {
     fn plain(&self) -> String {
         match self {
             Cell::Num(v, d) => format!("{v:.d$}"),
+            Cell::Given(v) => format!("{v}"),
             Cell::Int(i) => i.to_string(),
             Cell::Bool(b) => b.to_string(),
             Cell::Text(t) => t.clone(),
@@ -57,6 +61,8 @@ impl Cell {
                     .and_then(serde_json::Number::from_f64)
                     .map_or(serde_json::Value::Null, serde_json::Value::Number)
             }
+            Cell::Given(v) => serde_json::Number::from_f64(*v)
+                .map_or(serde_json::Value::Null, serde_json::Value::Number),
             Cell::Int(i) => serde_json::Value::from(*i),
             Cell::Bool(b) => serde_json::Value::Bool(*b),
             Cell::Text(t) => serde_json::Value::String(t.clone()),
@@ -69,7 +75,7 @@ impl Cell {
 #[derive(Clone, Debug, Default)]
 pub struct Table {
     /// Column names (CSV header, JSON keys).
-    pub columns: Vec<&'static str>,
+    pub columns: Vec<String>,
     /// Rows, each as long as `columns`.
     pub rows: Vec<Vec<Cell>>,
 }
@@ -84,10 +90,53 @@ fn csv_field(s: &str) -> String {
 
 impl Table {
     /// A table with these columns and no rows.
-    pub fn new(columns: &[&'static str]) -> Self {
+    pub fn new(columns: &[&str]) -> Self {
         Self {
-            columns: columns.to_vec(),
+            columns: columns.iter().map(|c| c.to_string()).collect(),
             rows: Vec::new(),
+        }
+    }
+
+    /// One record (a struct serialized to a JSON object) as a one-row table: its fields are
+    /// the columns, in their order, so that a report's columns are written down once, in its
+    /// type. Numbers keep every digit (`decimals: None`) or are rounded for people; lists are
+    /// joined with spaces.
+    pub fn record(value: &serde_json::Value, decimals: Option<usize>) -> Self {
+        let mut t = Self::default();
+        let mut row = Vec::new();
+        if let serde_json::Value::Object(map) = value {
+            for (k, v) in map {
+                t.columns.push(k.clone());
+                row.push(Self::cell(v, decimals));
+            }
+        }
+        t.rows.push(row);
+        t
+    }
+
+    fn cell(v: &serde_json::Value, decimals: Option<usize>) -> Cell {
+        use serde_json::Value as V;
+        match v {
+            V::Null => Cell::Empty,
+            V::Bool(b) => Cell::Bool(*b),
+            V::Number(n) => match (n.as_i64(), n.as_f64(), decimals) {
+                (Some(i), _, _) => Cell::Int(i),
+                (None, Some(x), Some(d)) => Cell::Num(x, d),
+                (None, Some(x), None) => Cell::Given(x),
+                (None, None, _) => Cell::Text(n.to_string()),
+            },
+            V::String(s) => Cell::Text(s.clone()),
+            V::Array(items) => Cell::Text(
+                items
+                    .iter()
+                    .map(|i| match i {
+                        V::String(s) => s.clone(),
+                        other => other.to_string(),
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" "),
+            ),
+            V::Object(_) => Cell::Text(v.to_string()),
         }
     }
 
@@ -189,7 +238,7 @@ impl Table {
                         .collect();
                     let _ = writeln!(out, "{}", parts.join("  ").trim_end());
                 };
-                let header: Vec<String> = self.columns.iter().map(|c| c.to_string()).collect();
+                let header: Vec<String> = self.columns.clone();
                 line(&header, &mut out);
                 for r in &text {
                     line(r, &mut out);

@@ -202,7 +202,7 @@ impl Scenario {
         };
         let raw: ScenarioFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map_or(0, |s| {
-                text[..s.start.min(text.len())].lines().count().max(1)
+                text[..s.start.min(text.len())].matches('\n').count() + 1
             });
             Error::Scenario {
                 file: file.clone(),

@@ -540,7 +540,11 @@ fn a_draining_battery_sags_and_brings_the_machine_down_on_its_failsafe() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
-    assert_eq!(v["failsafes"], "battery_critical", "{v}");
+    assert_eq!(
+        v["failsafes"],
+        serde_json::json!(["battery_critical"]),
+        "{v}"
+    );
     assert_eq!(v["landed"], true);
     assert!(v["touchdown_speed_m_s"].as_f64().unwrap() < 0.6);
     let text = std::fs::read_to_string(&log).unwrap();

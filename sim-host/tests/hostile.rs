@@ -1,0 +1,390 @@
+//! The command line under hostile input: every subcommand, every option family and every file
+//! type, each bad value answered with exit status 2 and a message that names what was wrong,
+//! nothing panicking, nothing running on (each case has a deadline), nothing printed as NaN.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Longest a case may take: a refusal is immediate, the few accepted cases fly seconds.
+const DEADLINE: Duration = Duration::from_secs(30);
+
+struct Case {
+    args: Vec<String>,
+    status: i32,
+    /// Every one of these must be in stderr (refusals) or stdout (accepted cases).
+    says: Vec<&'static str>,
+}
+
+fn case(args: &str, status: i32, says: &[&'static str]) -> Case {
+    Case {
+        args: args.split_whitespace().map(str::to_string).collect(),
+        status,
+        says: says.to_vec(),
+    }
+}
+
+/// A scratch folder with the hostile files.
+fn files() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("aloft-hostile-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("a-folder")).unwrap();
+    let scenario =
+        "name = \"x\"\n\n[world]\npayload_kg = 0.1\n\n[flight]\ntarget_alt_m = 5.0\nhold_s = 2.0\n";
+    for (name, text) in [
+        ("misspelt.toml", "mass_gk = 0.9\n".to_string()),
+        (
+            "volts.toml",
+            std::fs::read_to_string(airframe_file())
+                .unwrap()
+                .replace("max_voltage_v = 11.1", "max_voltage_v = 1000.0"),
+        ),
+        ("ok.toml", scenario.to_string()),
+        (
+            "payload_line9.toml",
+            scenario.replace("payload_kg = 0.1", "\n\n\n\n\npayload_kg = 999"),
+        ),
+        (
+            "unknown_key.toml",
+            scenario.replace("hold_s = 2.0", "hold_s = 2.0\nhold_secs = 3"),
+        ),
+        (
+            "duplicate_key.toml",
+            scenario.replace("hold_s = 2.0", "hold_s = 2.0\nhold_s = 3.0"),
+        ),
+        (
+            "bad_event.toml",
+            scenario.replace(
+                "name = \"x\"",
+                "name = \"x\"\nevents = [\n  \"link-loss@3..4\",\n  \"baro-freeze@x\",\n]",
+            ),
+        ),
+        (
+            "wind_nan.toml",
+            scenario.replace("payload_kg = 0.1", "wind_m_s = [0.0, nan, 0.0]"),
+        ),
+        (
+            "bad_param.toml",
+            format!("{scenario}\n[params]\nclimb_p = 1e9\n"),
+        ),
+        (
+            "charge_alone.toml",
+            scenario.replace("payload_kg = 0.1", "battery_charge = 0.5"),
+        ),
+        (
+            "long.toml",
+            scenario
+                .replace("hold_s = 2.0", "hold_s = 3600.0")
+                .replace("payload_kg = 0.1", "rate_hz = 10000.0"),
+        ),
+        (
+            "points.csv",
+            "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,zero,20\n".into(),
+        ),
+        (
+            "good_points.csv",
+            "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,0.5,20\n3.0,0.5,30\n".into(),
+        ),
+        ("binary.toml", "\u{0}\u{1}\u{2}\u{ff}garbage".into()),
+    ] {
+        std::fs::write(dir.join(name), text).unwrap();
+    }
+    dir
+}
+
+fn airframe_file() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../airframes/f450-3s.toml")
+}
+
+fn cases(dir: &Path) -> Vec<Case> {
+    let f = |name: &str| dir.join(name).display().to_string();
+    let mut c = vec![
+        // ara: lists, ranges, grids, the day, the models, the plot.
+        case("ara --voltages 0:5:0.0001 --payloads 0:99:0.001", 2, &["--voltages", "cells"]),
+        case(
+            "ara --voltages 0:5:0.0001 --payloads 0:99:0.001 --field-elevations -500:20000:0.25 --isa-dev -40:40:0.001",
+            2,
+            &["cells", "at most"],
+        ),
+        case("ara --method dynamic --voltages 1:5:0.001", 2, &["dynamic", "at most 2000"]),
+        case("ara --voltages 1:5:inf", 2, &["--voltages", "finite step"]),
+        case("ara --voltages 1:5:0", 2, &["--voltages", "positive"]),
+        case("ara --voltages 1:5:-1", 2, &["--voltages"]),
+        case("ara --voltages 5:1:1", 2, &["--voltages", "start <= stop"]),
+        case("ara --voltages 1,,2", 2, &["--voltages", "not a number"]),
+        case("ara --voltages nan", 2, &["--voltages", "NaN"]),
+        case("ara --voltages 1:2:3:4", 2, &["--voltages"]),
+        case("ara --throttles 1.5", 2, &["--throttles", "0 to 1"]),
+        case("ara --payloads -1", 2, &["--payloads", "-1"]),
+        case("ara --field-elevations 30000", 2, &["--field-elevations", "30000"]),
+        case("ara --isa-dev 99", 2, &["--isa-dev", "99"]),
+        case("ara --qnh 0", 2, &["--qnh", "85000 to 110000"]),
+        case("ara --qnh nan", 2, &["--qnh"]),
+        case("ara --density bogus", 2, &["--density", "bogus"]),
+        case("ara --method bogus", 2, &["--method", "bogus"]),
+        case("ara --service-margin 1", 2, &["--service-margin"]),
+        case("ara --service-margin -2", 2, &["--service-margin"]),
+        case("ara --plot plot.txt", 2, &["--plot", ".svg or .png"]),
+        case("ara --plot /nonexistent-aloft/x.svg", 2, &["/nonexistent-aloft"]),
+        case("ara --airframe no-such-frame", 2, &["no-such-frame", "presets"]),
+        case("ara --format xml", 2, &["--format", "xml"]),
+        // fly: the world.
+        case("fly --payload -1", 2, &["--payload", "-1 kg", "0 to 100"]),
+        case("fly --payload nan", 2, &["--payload", "NaN"]),
+        case("fly --payload 1e308", 2, &["--payload"]),
+        case("fly --field-elevation 30000", 2, &["--field-elevation", "30000"]),
+        case("fly --field-elevation -inf", 2, &["--field-elevation"]),
+        case("fly --isa-dev 41", 2, &["--isa-dev", "41 K"]),
+        case("fly --qnh 50000", 2, &["--qnh", "50000 Pa"]),
+        case("fly --battery-voltage 200", 2, &["--battery-voltage", "200 V"]),
+        case("fly --battery-voltage -1", 2, &["--battery-voltage"]),
+        case("fly --wind 1,2", 2, &["--wind", "three"]),
+        case("fly --wind 0,0,99", 2, &["--wind", "99"]),
+        case("fly --gusts -1", 2, &["--gusts", "-1"]),
+        case("fly --gusts inf", 2, &["--gusts"]),
+        case("fly --rate-hz 0", 2, &["--rate-hz", "50 to 10000"]),
+        case("fly --sensor-errors bad", 2, &["--sensor-errors", "bad"]),
+        case("fly --seed -1", 2, &["--seed"]),
+        case("fly --battery-charge 0.5", 2, &["--battery-charge", "--battery-capacity-ah"]),
+        case("fly --battery-resistance-ohm 1", 2, &["--battery-resistance-ohm"]),
+        case("fly --battery-capacity-ah 0", 2, &["--battery-capacity-ah", "0.01"]),
+        case(
+            "fly --battery-capacity-ah 2 --battery-charge 2",
+            2,
+            &["--battery-charge", "0 to 1"],
+        ),
+        // fly: the flight.
+        case("fly --target-alt 0", 2, &["--target-alt", "0.5 to 20000"]),
+        case("fly --target-alt inf", 2, &["--target-alt"]),
+        case("fly --duration -1", 2, &["--duration", "-1 s"]),
+        case("fly --duration 3600 --rate-hz 10000", 2, &["--duration", "million steps"]),
+        case("fly --landing-timeout 0", 2, &["--landing-timeout"]),
+        case("fly --told-payload -1", 2, &["--told-payload"]),
+        case("fly --param climb_p=99", 2, &["--param climb_p=99", "1 to 30"]),
+        case("fly --param nope=1", 2, &["--param nope=1", "not a parameter"]),
+        case("fly --param climb_p", 2, &["--param", "NAME=VALUE"]),
+        case("fly --param climb_p=fast", 2, &["--param", "fast"]),
+        case("fly --event bogus", 2, &["--event", "bogus"]),
+        case("fly --event link-loss@5..2", 2, &["--event", "link-loss@5..2"]),
+        case("fly --event link-loss@-1..2", 2, &["--event"]),
+        case("fly --command fly@3", 2, &["--command", "fly@3"]),
+        case("fly --link bogus", 2, &["--link", "bogus"]),
+        case("fly --link serial:/nonexistent-aloft-port", 2, &["/nonexistent-aloft-port"]),
+        case("fly --format xml", 2, &["--format"]),
+        case("fly --log /nonexistent-aloft/x.csv", 2, &["/nonexistent-aloft"]),
+        case("fly --plot /nonexistent-aloft/x.png", 2, &["/nonexistent-aloft"]),
+        case("fly --plot x.gif", 2, &["--plot"]),
+        case("fly --firmware /nonexistent-aloft.elf", 2, &["--firmware", "qemu"]),
+        // estimate.
+        case("estimate --payload 200", 2, &["--payload", "200 kg"]),
+        case("estimate --battery-voltage -1", 2, &["--battery-voltage"]),
+        case("estimate --airframe /dev/zero", 2, &["/dev/zero", "longer than"]),
+        // atmosphere.
+        case("atmosphere --step inf", 2, &["--step"]),
+        case("atmosphere --step 0", 2, &["--step"]),
+        case("atmosphere --step 1e-9", 2, &["--step", "rows"]),
+        case("atmosphere --from 100 --to 0", 2, &["--step", "--from <= --to"]),
+        case("atmosphere --from -1000", 2, &["--from", "-1000"]),
+        case("atmosphere --to 1e9", 2, &["--to"]),
+        case("atmosphere --qnh 1", 2, &["--qnh"]),
+        // scenario.
+        case("scenario /nonexistent-aloft.toml", 2, &["/nonexistent-aloft.toml"]),
+        case("scenario /dev/zero", 2, &["/dev/zero", "longer than"]),
+        case("scenario --jobs 100000 x.toml", 2, &["--jobs", "1 to 256"]),
+        case("scenario --jobs 0 x.toml", 2, &["--jobs"]),
+        // calibrate.
+        case("calibrate --points /dev/zero", 2, &["/dev/zero"]),
+        case("calibrate --points /nonexistent-aloft.csv", 2, &["/nonexistent-aloft.csv"]),
+        // verify.
+        case("verify --flights 0", 2, &["--flights"]),
+        case("verify --flights -5", 2, &["--flights"]),
+        case("verify --flights 10 --jobs 1000", 2, &["--jobs", "1 to 256"]),
+        case("verify --flights 10 --airframe no-such-frame", 2, &["no-such-frame"]),
+        case("verify --flights 10 --link bogus", 2, &["--link"]),
+        // paper and no subcommand.
+        case("paper --density bogus", 2, &["--density", "bogus"]),
+        case("paper --method bogus", 2, &["--method", "bogus"]),
+        case("frobnicate", 2, &["frobnicate"]),
+        case("", 2, &["Usage"]),
+    ];
+    // Files: misspelt keys, impossible values, duplicates, junk, devices, folders.
+    let file_cases = [
+        (
+            format!("estimate --airframe {}", f("misspelt.toml")),
+            vec!["misspelt.toml:1", "mass_gk"],
+        ),
+        (
+            format!("estimate --airframe {}", f("volts.toml")),
+            vec!["volts.toml", "motor.max_voltage_v", "1000"],
+        ),
+        (
+            format!("estimate --airframe {}", f("a-folder")),
+            vec!["a-folder"],
+        ),
+        (
+            format!("estimate --airframe {}", f("binary.toml")),
+            vec!["binary.toml"],
+        ),
+        (
+            format!("scenario {}", f("payload_line9.toml")),
+            vec!["payload_line9.toml:9", "world.payload_kg", "999"],
+        ),
+        (
+            format!("scenario {}", f("unknown_key.toml")),
+            vec!["unknown_key.toml:9", "hold_secs"],
+        ),
+        (
+            format!("scenario {}", f("duplicate_key.toml")),
+            vec!["duplicate_key.toml:9", "duplicate"],
+        ),
+        (
+            format!("scenario {}", f("bad_event.toml")),
+            vec!["bad_event.toml:4", "events[1]"],
+        ),
+        (
+            format!("scenario {}", f("wind_nan.toml")),
+            vec!["wind_nan.toml:4", "world.wind_m_s[1]"],
+        ),
+        (
+            format!("scenario {}", f("bad_param.toml")),
+            vec!["bad_param.toml:11", "params.climb_p"],
+        ),
+        (
+            format!("scenario {}", f("charge_alone.toml")),
+            vec!["charge_alone.toml:4", "world.battery_capacity_ah"],
+        ),
+        (
+            format!("scenario {}", f("long.toml")),
+            vec!["long.toml", "million steps"],
+        ),
+        (
+            format!("scenario {}", f("binary.toml")),
+            vec!["binary.toml"],
+        ),
+        (format!("scenario {}", f("a-folder")), vec!["a-folder"]),
+        (
+            format!(
+                "scenario --log {} {} {}",
+                f("x.csv"),
+                f("ok.toml"),
+                f("ok.toml")
+            ),
+            vec!["--log", "one"],
+        ),
+        (
+            format!("scenario --param climb_p=0 {}", f("ok.toml")),
+            vec!["--param climb_p=0"],
+        ),
+        (
+            format!("calibrate --points {}", f("points.csv")),
+            vec!["points.csv:3", "zero"],
+        ),
+        (
+            format!("calibrate --points {} --set bogus=1", f("good_points.csv")),
+            vec!["--set", "bogus"],
+        ),
+        (
+            format!(
+                "calibrate --points {} --set mass_kg=-5",
+                f("good_points.csv")
+            ),
+            vec!["--set", "mass_kg", "-5"],
+        ),
+        (
+            format!(
+                "calibrate --points {} --set field:x=1e6",
+                f("good_points.csv")
+            ),
+            vec!["--set", "field:x", "-500 to 20000"],
+        ),
+        (
+            format!(
+                "calibrate --points {} --set norm_m=nan",
+                f("good_points.csv")
+            ),
+            vec!["--set", "norm_m"],
+        ),
+    ];
+    for (args, says) in file_cases {
+        c.push(Case {
+            args: args.split_whitespace().map(str::to_string).collect(),
+            status: 2,
+            says,
+        });
+    }
+    c
+}
+
+fn run(args: &[String], dir: &Path) -> (Option<i32>, String, String, Duration) {
+    let out = dir.join("out.txt");
+    let err = dir.join("err.txt");
+    let start = Instant::now();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_sim-host"))
+        .args(args)
+        .current_dir(dir)
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out).unwrap())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .spawn()
+        .unwrap();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s.code();
+        }
+        if start.elapsed() > DEADLINE {
+            let _ = child.kill();
+            let _ = child.wait();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let read = |p: &Path| String::from_utf8_lossy(&std::fs::read(p).unwrap()).into_owned();
+    (status, read(&out), read(&err), start.elapsed())
+}
+
+#[test]
+fn hostile_inputs_are_refused_clearly_and_nothing_panics_or_hangs() {
+    let dir = files();
+    let cases = cases(&dir);
+    assert!(cases.len() >= 60, "{} cases", cases.len());
+    let mut failures = Vec::new();
+    for c in &cases {
+        let (status, out, err, took) = run(&c.args, &dir);
+        let shown = format!("sim-host {}", c.args.join(" "));
+        let text = if c.status == 0 { &out } else { &err };
+        let mut why = Vec::new();
+        if status.is_none() {
+            why.push(format!("ran past {DEADLINE:?} (or died on a signal)"));
+        } else if status != Some(c.status) {
+            why.push(format!("exit status {status:?}, wanted {}", c.status));
+        }
+        if err.contains("panicked") || err.contains("RUST_BACKTRACE") {
+            why.push("panicked".into());
+        }
+        if err.contains("Os {") || err.contains("Error(") {
+            why.push("a debug dump in the message".into());
+        }
+        for s in &c.says {
+            if !text.contains(s) {
+                why.push(format!("does not say '{s}'"));
+            }
+        }
+        if c.status == 0 && (out.contains("NaN") || out.contains("inf")) {
+            why.push("NaN or inf in the output".into());
+        }
+        if !why.is_empty() {
+            failures.push(format!(
+                "{shown}\n    {}\n    ({took:?}) stderr: {}",
+                why.join("; "),
+                err.trim()
+            ));
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(
+        failures.is_empty(),
+        "{} of {} hostile inputs misbehaved:\n{}",
+        failures.len(),
+        cases.len(),
+        failures.join("\n")
+    );
+}
