@@ -208,6 +208,65 @@ mod tests {
         }
     }
 
+    fn mode_name(m: FlightMode) -> &'static str {
+        match m {
+            FlightMode::Disarmed => "disarmed",
+            FlightMode::Preflight => "preflight",
+            FlightMode::Takeoff => "takeoff",
+            FlightMode::Hold => "hold",
+            FlightMode::Land => "land",
+            FlightMode::Failsafe => "failsafe",
+        }
+    }
+
+    /// The rows of `docs/wire-format.md`'s command table, from [`transition`].
+    fn command_rows() -> std::string::String {
+        use std::fmt::Write as _;
+        let mut out = std::string::String::new();
+        for mode in FlightMode::ALL {
+            let cells: std::vec::Vec<std::string::String> = [
+                ModeEvent::Arm,
+                ModeEvent::TakeOff,
+                ModeEvent::SetAltitude,
+                ModeEvent::Land,
+                ModeEvent::Disarm,
+            ]
+            .iter()
+            .map(|e| match transition(mode, *e) {
+                Ok(t) if t.mode == mode && t.actions.hold == Some(false) => {
+                    "stays, lands now".into()
+                }
+                Ok(t) if t.mode == mode && t.actions.new_setpoint => "stays, new setpoint".into(),
+                Ok(t) if t.mode == mode => "stays".into(),
+                Ok(t) => std::format!("to {}", mode_name(t.mode)),
+                Err(r) => std::format!("`{r:?}`"),
+            })
+            .collect();
+            let _ = writeln!(out, "| {} | {} |", mode_name(mode), cells.join(" | "));
+        }
+        out
+    }
+
+    extern crate std;
+
+    #[test]
+    fn the_wire_format_document_lists_what_each_mode_takes() {
+        let doc = include_str!("../../docs/wire-format.md");
+        let start = doc
+            .find("<!-- modes:begin -->")
+            .expect("modes:begin marker");
+        let end = doc.find("<!-- modes:end -->").expect("modes:end marker");
+        let rows = doc[start..end]
+            .split_once("| --- | --- | --- | --- | --- | --- |\n")
+            .map_or("", |(_, r)| r);
+        assert_eq!(
+            rows,
+            command_rows(),
+            "docs/wire-format.md's command table differs from `transition`; it should read:\n{}",
+            command_rows()
+        );
+    }
+
     #[test]
     fn a_flight_goes_through_its_modes() {
         let mut m = FlightMode::Disarmed;

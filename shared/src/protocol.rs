@@ -1012,6 +1012,86 @@ mod tests {
         assert_eq!(reply, GOLDEN_REPLY);
     }
 
+    /// The actuator frame's golden bytes of `docs/wire-format.md`.
+    #[test]
+    fn golden_actuator_bytes() {
+        let a = frame_of(&FirmwareMessage::Actuator(actuator()));
+        assert_eq!(a, GOLDEN_ACTUATOR, "{a:02x?}");
+    }
+
+    const GOLDEN_ACTUATOR: &[u8] = &[
+        0x02, 0x03, 0x03, 0xe8, 0x07, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01,
+        0x02, 0x3f, 0x01, 0x01, 0x03, 0x3f, 0x03, 0x01, 0x03, 0x20, 0x41, 0x01, 0x01, 0x01, 0x01,
+        0x09, 0xa0, 0x8c, 0x45, 0x01, 0xbb, 0x13, 0xab, 0xff, 0x00,
+    ];
+
+    /// The frame sizes `docs/wire-format.md` gives: an actuator frame 39 to 49 bytes (the
+    /// varints of `time_us` and of the status bits defined), a sensor frame 18 to 47.
+    #[test]
+    fn frame_sizes_are_those_of_the_spec() {
+        let mut a = actuator();
+        a.time_us = 0;
+        a.status = Status(0);
+        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 39);
+        a.time_us = u64::MAX;
+        a.status = Status(0x7FF);
+        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 49);
+        let mut s = sensor();
+        s.time_us = 0;
+        s.baro_pressure_pa = 0.0;
+        s.baro_temperature_k = counts::TEMPERATURE_ZERO_K;
+        s.accel_m_s2 = [0.0; 3];
+        s.battery_v = 0.0;
+        assert_eq!(frame_of(&HostMessage::Sensor(s)).len(), 18);
+        let widest = SensorFrame {
+            time_us: u64::MAX,
+            baro_pressure_pa: f32::NAN,
+            baro_temperature_k: f32::NAN,
+            accel_m_s2: [f32::NAN; 3],
+            gyro_rad_s: [f32::NAN; 3],
+            battery_v: f32::NAN,
+        };
+        assert_eq!(frame_of(&HostMessage::Sensor(widest)).len(), 47);
+    }
+
+    /// A varint with more bytes than it needs (`seq` 7 as `87 00`) is read as its value
+    /// (postcard's reader is lenient; the CRC covers the bytes as sent); one longer than its
+    /// type's widest (a `u16` in four bytes) is refused. `docs/wire-format.md` says so.
+    #[test]
+    fn non_canonical_varints_are_read_and_overlong_ones_refused() {
+        let mut out = [0u8; MAX_FRAME_LEN];
+        let arm7 = HostMessage::Command(CommandFrame {
+            seq: 7,
+            command: Command::Arm,
+        });
+        let n = encode_body(&[1, 0x87, 0x00, 0], &mut out).unwrap();
+        assert_eq!(decode::<HostMessage>(&out[..n - 1]), Ok(arm7));
+        let n = encode_body(&[1, 0x87, 0x80, 0x80, 0x00, 0], &mut out).unwrap();
+        assert!(decode::<HostMessage>(&out[..n - 1]).is_err());
+    }
+
+    /// The count constants, bit for bit, as `docs/wire-format.md` gives them.
+    #[test]
+    fn count_constants_are_those_of_the_spec() {
+        let doc = include_str!("../../docs/wire-format.md");
+        let table = doc
+            .split("<!-- counts:begin -->")
+            .nth(1)
+            .and_then(|t| t.split("<!-- counts:end -->").next())
+            .expect("counts markers");
+        for (name, value) in [
+            ("PRESSURE_PA", counts::PRESSURE_PA),
+            ("TEMPERATURE_K", counts::TEMPERATURE_K),
+            ("TEMPERATURE_ZERO_K", counts::TEMPERATURE_ZERO_K),
+            ("ACCEL_M_S2", counts::ACCEL_M_S2),
+            ("GYRO_RAD_S", counts::GYRO_RAD_S),
+            ("BATTERY_V", counts::BATTERY_V),
+        ] {
+            let row = std::format!("| `{name}` | `0x{:08x}` |", value.to_bits());
+            assert!(table.contains(&row), "{row} not in the spec's table");
+        }
+    }
+
     const GOLDEN_ARM: &[u8] = &[4, 3, 1, 7, 5, 2, 140, 114, 125, 0];
     const GOLDEN_SENSOR: &[u8] = &[
         2, 3, 8, 232, 7, 208, 249, 98, 184, 23, 1, 3, 128, 32, 1, 1, 7, 220, 86, 219, 243, 44, 253,
