@@ -169,14 +169,21 @@ pub fn tidy(x: f64) -> f64 {
 pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result<Vec<f64>> {
     let bad = |reason: String| Error::Option { option, reason };
     let num = |s: &str| -> Result<f64> {
+        if s.trim().is_empty() {
+            return Err(bad(format!(
+                "'{spec}' has an empty element: give numbers separated by single commas"
+            )));
+        }
         let v: f64 = s
             .trim()
             .parse()
             .map_err(|_| bad(format!("'{s}' is not a number")))?;
         if !(range.0..=range.1).contains(&v) {
             return Err(bad(format!(
-                "{v} is outside the allowed range {} to {}",
-                range.0, range.1
+                "{} is outside the allowed range {} to {}",
+                crate::spec::show(v),
+                range.0,
+                range.1
             )));
         }
         Ok(v)
@@ -215,8 +222,9 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
 
 /// Most cells of a grid the static solver takes at once (about a second of work a 100,000).
 pub const MAX_STATIC_CELLS: usize = 1_000_000;
-/// Most cells of a grid the dynamic method takes at once (a flight each, about 0.4 s).
-pub const MAX_DYNAMIC_CELLS: usize = 2_000;
+/// Most cells of a grid the dynamic method takes at once (a climb each, about 0.25 s of one
+/// core: a minute on two).
+pub const MAX_DYNAMIC_CELLS: usize = 500;
 
 impl AraGrid {
     /// Number of cells (saturating: a grid too large to count is too large to solve).

@@ -44,14 +44,19 @@ impl TimedCommand {
             return Err(bad(format!("time {at_s} is outside 0 to 1e6 s")));
         }
         let value = |s: &str| -> Result<f32> {
-            let v: f32 = s
+            let v: f64 = s
                 .trim()
                 .parse()
                 .map_err(|_| bad(format!("'{s}' is not a number")))?;
-            if !v.is_finite() {
-                return Err(bad(format!("{v} is not finite")));
+            // The wire carries an f32: a value it cannot hold is refused here, in the user's
+            // words (out-of-range values that fit are the firmware's to refuse).
+            if !(v.is_finite() && v.abs() <= f64::from(f32::MAX)) {
+                return Err(bad(format!(
+                    "{s} is not a finite number a command can carry (at most {:e} in magnitude)",
+                    f32::MAX
+                )));
             }
-            Ok(v)
+            Ok(v as f32)
         };
         let need = |want: bool| -> Result<()> {
             match (want, arg) {
@@ -143,7 +148,11 @@ mod tests {
             ("takeoff@3", "needs a value"),
             ("param@3:climb_p", "NAME=VALUE"),
             ("param@3:nope=1", "not a parameter"),
-            ("takeoff@3:inf", "not finite"),
+            ("takeoff@3:inf", "not a finite number"),
+            (
+                "takeoff@3:1e308",
+                "1e308 is not a finite number a command can carry",
+            ),
             ("land@-1", "outside 0"),
         ] {
             let e = TimedCommand::parse(spec).unwrap_err().to_string();

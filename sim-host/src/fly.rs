@@ -471,16 +471,38 @@ pub fn fly_watched(
             }
         }
         watch.step(sim, &sensors, act.as_ref(), &report);
-        if let (Some(w), Some(act)) = (log.as_deref_mut(), act.as_ref()) {
+        if let Some(w) = log.as_deref_mut() {
             let s = &sim.state;
             let thrust: f64 = sim.plant.rotor_thrusts_n(s).iter().sum();
+            // Every step has its row; while the link is down the firmware's columns are empty
+            // and the motors are the command they hold.
+            let firmware = act.as_ref().map_or_else(
+                || {
+                    format!(
+                        ",,,{:.4},{:.4},{:.4},{:.4},,",
+                        motor[0], motor[1], motor[2], motor[3]
+                    )
+                },
+                |a| {
+                    format!(
+                        "{:.4},{:.4},{:.1},{:.4},{:.4},{:.4},{:.4},{},{}",
+                        a.altitude_msl_m,
+                        a.climb_rate_m_s,
+                        a.ceiling_msl_m,
+                        a.motor[0],
+                        a.motor[1],
+                        a.motor[2],
+                        a.motor[3],
+                        a.mode.name(),
+                        a.status.0
+                    )
+                },
+            );
             writeln!(
                 w,
-                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.2},{:.2},{:.4},{:.3},{:.4},{:.4},{:.1},{:.4},{:.4},{:.4},{:.4},{},{}",
+                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.2},{:.2},{:.4},{:.3},{firmware}",
                 sim.time_s(), z, z - field, s.velocity_m_s[2], s.attitude_rad[0], s.attitude_rad[1], s.attitude_rad[2],
                 thrust, sensors.baro_pressure_pa, sensors.baro_temperature_k, sensors.accel_m_s2[2], sensors.battery_v,
-                act.altitude_msl_m, act.climb_rate_m_s, act.ceiling_msl_m,
-                act.motor[0], act.motor[1], act.motor[2], act.motor[3], act.mode.name(), act.status.0
             )
             .map_err(|e| Error::Link(format!("log: {e}")))?;
         }
@@ -503,10 +525,13 @@ pub fn fly_watched(
         }
     }
 
-    let settle_time = match last_outside {
-        None => Some(0.0),
-        Some(t) if t < land_at - 1e-9 => Some(t - takeoff_at),
-        Some(_) => None,
+    // Settled: from some sample on, every sample of the hold inside the band (and at least one
+    // such sample; a hold cut short outside it, or a take-off that never came near, is not).
+    let settle_time = match (hold_errors.last(), last_outside) {
+        (None, _) => None,
+        (Some((_, e)), _) if e.abs() > plan.settle_band_m => None,
+        (Some(_), None) => hold_errors.first().map(|(t, _)| t - takeoff_at),
+        (Some(_), Some(t)) => Some(t - takeoff_at),
     };
     let rms = settle_time.and_then(|ts| {
         let from = takeoff_at + ts;

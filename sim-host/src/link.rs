@@ -453,10 +453,15 @@ impl Serial {
     pub fn parse_spec(spec: &str) -> Result<(String, u32)> {
         let (path, baud) = match spec.rsplit_once('@') {
             Some((p, b)) => {
-                let baud: u32 = b.parse().map_err(|_| Error::Option {
-                    option: "link",
-                    reason: format!("serial:{spec}: baud '{b}' is not a number"),
-                })?;
+                let baud: u32 = match b.parse::<u64>() {
+                    Ok(v) => u32::try_from(v).unwrap_or(u32::MAX),
+                    Err(_) => {
+                        return Err(Error::Option {
+                            option: "link",
+                            reason: format!("serial:{spec}: baud '{b}' is not a whole number"),
+                        })
+                    }
+                };
                 if !(1_200..=12_000_000).contains(&baud) {
                     return Err(Error::Option {
                         option: "link",

@@ -813,6 +813,13 @@ fn run_ara(a: AraArgs) -> Result<String> {
             reason: format!("{} must be in (1, 3]", a.service_margin),
         });
     }
+    let density = density_model(&a.density)?;
+    if density == DensityModel::Fixed && (a.isa_dev.trim() != "0" || a.qnh_pa != 101_325.0) {
+        eprintln!(
+            "sim-host: warning: --isa-dev and --qnh have no effect with --density fixed (sea-level \
+             density everywhere)"
+        );
+    }
     let grid = AraGrid {
         voltages,
         payloads_kg: ara::parse_list(
@@ -834,7 +841,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
             aloft_shared::atmosphere::ISA_DEV_RANGE_K,
         )?,
         qnh_pa: a.qnh_pa,
-        density: density_model(&a.density)?,
+        density,
         service_margin: a.service_margin,
     };
     if let Some(p) = &a.plot {
@@ -921,6 +928,25 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             path: p.clone(),
             source,
         })?;
+    }
+    // What a script reading the figures might miss, said once on stderr.
+    for c in report.commands.iter().filter(|c| c.contains("Rejected")) {
+        eprintln!("sim-host: warning: the firmware refused a timed command: {c}");
+    }
+    let field = m.field_elevation;
+    if report.max_altitude_m - field < 0.1 && a.duration > 0.0 {
+        eprintln!("sim-host: warning: the machine never left the ground");
+    } else if !report.landed {
+        eprintln!(
+            "sim-host: warning: the flight ended in the air or armed (mode {}, {:.1} m above the field)",
+            report.final_mode,
+            report.final_altitude_m - field
+        );
+    }
+    if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > 0.5) {
+        eprintln!(
+            "sim-host: warning: a hard touchdown at {v:.2} m/s (a landing is budgeted 0.5 m/s)"
+        );
     }
     if report.setpoint_clamped {
         eprintln!(

@@ -43,7 +43,8 @@ impl Cell {
     fn plain(&self) -> String {
         match self {
             Cell::Num(v, d) => format!("{v:.d$}"),
-            Cell::Given(v) => format!("{v}"),
+            // -0 is 0 (an input of -0 is the same value).
+            Cell::Given(v) => format!("{}", if *v == 0.0 { 0.0 } else { *v }),
             Cell::Int(i) => i.to_string(),
             Cell::Bool(b) => b.to_string(),
             Cell::Text(t) => t.clone(),

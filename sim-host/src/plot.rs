@@ -179,14 +179,18 @@ where
             .series
             .iter()
             .flat_map(|s| s.points.iter().map(|p| p.1));
-        let (Some(x), Some(y)) = (span(xs), span(ys)) else {
-            return Err(Error::Plot(format!(
-                "'{}' has no finite points",
-                chart.title
-            )));
+        // A chart with nothing to draw (no cell that can lift) is still drawn, empty, and says
+        // so: the file asked for is always written.
+        let (x, y, caption) = match (span(xs), span(ys)) {
+            (Some(x), Some(y)) => (x, y, chart.title.clone()),
+            _ => (
+                (0.0, 1.0),
+                (0.0, 1.0),
+                format!("{} (no finite points to draw)", chart.title),
+            ),
         };
         let mut ctx = ChartBuilder::on(panel)
-            .caption(&chart.title, (FONT, 22))
+            .caption(&caption, (FONT, 22))
             .margin(12)
             .x_label_area_size(44)
             .y_label_area_size(64)
@@ -264,7 +268,8 @@ pub fn write(option: &'static str, path: &Path, charts: &[Chart]) -> Result<()> 
         path: PathBuf::from(path),
         source: std::io::Error::other(reason),
     };
-    // The file opened here first, so that a write error is the system's, in words.
+    // The file opened here first, so that a write error is the system's, in words; a drawing
+    // that fails after that leaves no file behind.
     std::fs::File::create(path).map_err(|source| Error::Io {
         path: PathBuf::from(path),
         source,
@@ -273,6 +278,9 @@ pub fn write(option: &'static str, path: &Path, charts: &[Chart]) -> Result<()> 
         PlotKind::Svg => draw(&SVGBackend::new(path, size).into_drawing_area(), charts),
         PlotKind::Png => draw(&BitMapBackend::new(path, size).into_drawing_area(), charts),
     }
+    .inspect_err(|_| {
+        let _ = std::fs::remove_file(path);
+    })
     .map_err(|e| match e {
         Error::Plot(reason) if reason.contains("os error") || reason.contains("No such") => {
             io(reason)
@@ -324,16 +332,20 @@ mod tests {
     }
 
     #[test]
-    fn bad_names_and_empty_data_are_refused_with_the_reason() {
+    fn bad_names_are_refused_with_the_reason_and_empty_data_drawn_empty() {
         let e = write("plot", Path::new("x.jpg"), &[sample()]).unwrap_err();
         assert!(e.to_string().contains("must end in .svg or .png"), "{e}");
         let empty = Chart {
             title: "nothing".into(),
             ..Chart::default()
         };
-        let e = write("plot", Path::new("/tmp/aloft-empty.svg"), &[empty]).unwrap_err();
-        assert!(e.to_string().contains("no finite points"), "{e}");
+        let path = std::env::temp_dir().join(format!("aloft-empty-{}.svg", std::process::id()));
+        write("plot", &path, &[empty]).unwrap();
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(text.contains("no finite points to draw"));
+        std::fs::remove_file(&path).unwrap();
         let e = write("plot", Path::new("/nonexistent-dir/x.png"), &[sample()]).unwrap_err();
         assert!(e.to_string().contains("/nonexistent-dir/x.png"), "{e}");
+        assert!(!e.to_string().contains("Os {"), "{e}");
     }
 }

@@ -76,7 +76,7 @@ impl Bound {
         } else {
             Err(Invalid {
                 path: path.to_string(),
-                value: format!("{v}{}", unit_suffix(self.unit)),
+                value: format!("{}{}", show(v), unit_suffix(self.unit)),
                 reason: format!("outside {}", self.range_text()),
             })
         }
@@ -85,6 +85,17 @@ impl Bound {
     /// `0 to 10 kg`.
     pub fn range_text(&self) -> String {
         format!("{} to {}{}", self.min, self.max, unit_suffix(self.unit))
+    }
+}
+
+/// A number as a message shows it: every digit it has, in exponent form when it is very large
+/// or very small (1e308, not 309 digits).
+pub fn show(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 
@@ -358,6 +369,16 @@ impl WorldSpec {
         c.seed = self.seed;
         c.dt_s = 1.0 / RATE.check(self.rate_hz)?;
         match self.battery_capacity_ah {
+            Some(_) if self.battery_v.is_some() => {
+                return Err(Invalid {
+                    path: BATTERY_V.path.into(),
+                    value: format!("{} V", self.battery_v.unwrap_or_default()),
+                    reason: format!(
+                        "a draining battery's voltage follows its charge ({}, --{}): give one or the other",
+                        BATTERY_CHARGE.path, BATTERY_CHARGE.flag
+                    ),
+                })
+            }
             Some(capacity) => {
                 let mut b = BatterySpec::for_nominal_voltage(
                     airframe.motor.max_voltage_v,
@@ -496,6 +517,18 @@ pub fn param(name: &str, value: f64) -> Result<(ParamId, f32), Invalid> {
             ParamId::ALL.map(|p| p.name()).join(", ")
         ),
     })?;
+    if id == ParamId::QnhPa {
+        // The flight sends the day's QNH after the parameters: this one would be overwritten.
+        return Err(Invalid {
+            path,
+            value: format!("{value}"),
+            reason: format!(
+                "the altimeter setting is the world's {} (--{}); a timed command \
+                 `param@T:qnh_pa=...` sends another in flight",
+                QNH.path, QNH.flag
+            ),
+        });
+    }
     let (lo, hi) = Params::range(id);
     let v = value as f32;
     if v.is_finite() && (lo..=hi).contains(&v) {
