@@ -61,7 +61,7 @@ pub struct AraCell {
 }
 
 /// How the attainable altitude is found.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Method {
     /// The static solver: where thrust at the held command equals the weight (and the margin).
     Static,
@@ -78,18 +78,6 @@ impl Method {
         match self {
             Self::Static => "static",
             Self::Dynamic => "dynamic",
-        }
-    }
-
-    /// Parses `static` or `dynamic`.
-    pub fn parse(name: &str) -> Result<Self> {
-        match name {
-            "static" => Ok(Self::Static),
-            "dynamic" => Ok(Self::Dynamic),
-            other => Err(Error::Option {
-                option: "method",
-                reason: format!("'{other}' is not a method (static, dynamic)"),
-            }),
         }
     }
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, DensityModel, Isa};
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, FromArgMatches, Parser, Subcommand};
 use sim_host::airframes;
 use sim_host::ara::{self, AraGrid, Method};
 use sim_host::error::{Error, Result};
@@ -57,11 +57,11 @@ enum Cmd {
 struct PaperArgs {
     /// Density model the paper's unknowns are calibrated under (linear is what the tables imply,
     /// see docs/paper.md).
-    #[arg(long, default_value = "linear")]
-    density: String,
+    #[arg(long, value_enum, default_value_t = DensityArg::Linear)]
+    density: DensityArg,
     /// How each cell is solved: static (the ceiling solver) or dynamic (the full plant).
-    #[arg(long, default_value = "static")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = Method::Static)]
+    method: Method,
     /// Write tables.csv, calibration.csv and Figs. 5-7 (SVG and PNG) into this directory.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -208,10 +208,10 @@ struct MachineArgs {
 
 #[derive(Args)]
 struct Day {
-    /// ISA temperature deviation, K (-40 to 40).
+    /// ISA temperature deviation, K.
     #[arg(long = "isa-dev", default_value_t = 0.0, allow_hyphen_values = true)]
     isa_dev_k: f64,
-    /// Sea-level pressure (QNH), Pa (85000 to 110000).
+    /// Sea-level pressure (QNH), Pa.
     #[arg(long = "qnh", default_value_t = 101_325.0, allow_hyphen_values = true)]
     qnh_pa: f64,
 }
@@ -251,16 +251,16 @@ struct AraArgs {
     /// Sea-level pressure (QNH), Pa.
     #[arg(long = "qnh", default_value_t = 101_325.0, allow_hyphen_values = true)]
     qnh_pa: f64,
-    /// Density model: fixed, linear, exponential, isa.
-    #[arg(long, default_value = "isa")]
-    density: String,
+    /// Density model.
+    #[arg(long, value_enum, default_value_t = DensityArg::Isa)]
+    density: DensityArg,
     /// Thrust/weight that defines the service ceiling.
     #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN, allow_hyphen_values = true)]
     service_margin: f64,
     /// Solution method: static (the ceiling solver) or dynamic (the full plant, from rest on the
     /// field, the command held until the climb stops).
-    #[arg(long, default_value = "static")]
-    method: String,
+    #[arg(long, value_enum, default_value_t = Method::Static)]
+    method: Method,
     /// Also draw the ARA chart (ceiling against voltage, like the paper's Fig. 7) into this
     /// .svg or .png file.
     #[arg(long)]
@@ -297,11 +297,11 @@ struct FlyArgs {
     /// Sensor bias, lag and quantization: none or typical (datasheet values, sim-host/src/sensors.rs).
     #[arg(long = "sensor-errors", value_enum, default_value_t = ErrorLevel::None)]
     sensor_errors: ErrorLevel,
-    /// Steady wind, m/s, each -50 to 50: EAST,NORTH,UP.
+    /// Steady wind, m/s: EAST,NORTH,UP, each component in the range.
     #[arg(long, default_value = "0,0,0", allow_hyphen_values = true)]
     wind: String,
-    /// Dryden gusts of this intensity, m/s of wind at 20 ft, 0 to 40 (7.7 light, 15.4 moderate,
-    /// 23.2 severe).
+    /// Dryden gusts of this intensity, m/s of wind at 20 ft (7.7 light, 15.4 moderate, 23.2
+    /// severe).
     #[arg(long, allow_hyphen_values = true)]
     gusts: Option<f64>,
     /// Write every step to this CSV file.
@@ -324,21 +324,20 @@ struct FlyArgs {
     /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE.
     #[arg(long = "command", allow_hyphen_values = true)]
     commands: Vec<String>,
-    /// Fly on a LiPo battery of this capacity, A h (0.01 to 1000), that the motors drain (open-circuit voltage
+    /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
     /// against charge, sag under load); without it the battery holds --battery-voltage.
     #[arg(long = "battery-capacity-ah", allow_hyphen_values = true)]
     battery_capacity_ah: Option<f64>,
-    /// Internal resistance of that battery, ohm, 0 to 10 (default 0.02; needs
-    /// --battery-capacity-ah).
+    /// Internal resistance of that battery, ohm (default 0.02; needs --battery-capacity-ah).
     #[arg(long = "battery-resistance-ohm", allow_hyphen_values = true)]
     battery_resistance_ohm: Option<f64>,
-    /// Its state of charge at take-off, 0 to 1 (default 1; needs --battery-capacity-ah).
+    /// Its state of charge at take-off (default 1; needs --battery-capacity-ah).
     #[arg(long = "battery-charge", allow_hyphen_values = true)]
     battery_charge: Option<f64>,
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_hyphen_values = true)]
     told_payload: Option<f64>,
-    /// Longest landing after the land command, s, 1 to 3600.
+    /// Longest landing after the land command, s.
     #[arg(
         long = "landing-timeout",
         default_value_t = 120.0,
@@ -349,7 +348,7 @@ struct FlyArgs {
     /// ranges of docs/wire-format.md.
     #[arg(long = "param", allow_hyphen_values = true)]
     params: Vec<String>,
-    /// Control (and simulation) rate, Hz, 50 to 10,000: one sensor frame a step.
+    /// Control (and simulation) rate, Hz: one sensor frame a step.
     #[arg(long = "rate-hz", default_value_t = 1000.0, allow_hyphen_values = true)]
     rate_hz: f64,
     /// Output format.
@@ -376,6 +375,30 @@ struct AtmosphereArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
+}
+
+/// A density model by name, for `clap`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum DensityArg {
+    /// Sea-level density at every height.
+    Fixed,
+    /// Density falling linearly with height (what the paper's tables imply).
+    Linear,
+    /// An exponential atmosphere.
+    Exponential,
+    /// The International Standard Atmosphere of the day.
+    Isa,
+}
+
+impl From<DensityArg> for DensityModel {
+    fn from(d: DensityArg) -> Self {
+        match d {
+            DensityArg::Fixed => DensityModel::Fixed,
+            DensityArg::Linear => DensityModel::Linear,
+            DensityArg::Exponential => DensityModel::Exponential,
+            DensityArg::Isa => DensityModel::Isa,
+        }
+    }
 }
 
 fn density_model(name: &str) -> Result<DensityModel> {
@@ -600,8 +623,8 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
 
 fn run_paper(a: PaperArgs) -> Result<String> {
     use sim_host::paper;
-    let density = density_model(&a.density)?;
-    let method = Method::parse(&a.method)?;
+    let density = DensityModel::from(a.density);
+    let method = a.method;
     let cal = paper::calibrate(density)?;
     let cells = paper::tables(&cal, method)?;
     let table = paper::table(&cells);
@@ -796,7 +819,7 @@ fn render_sections(tables: &[(&str, Table)], format: Format) -> String {
 
 fn run_ara(a: AraArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
-    let method = Method::parse(&a.method)?;
+    let method = a.method;
     let vmax = frame.airframe.motor.max_voltage_v;
     let voltages = match (&a.voltages, &a.throttles) {
         (_, Some(t)) => ara::parse_list("throttles", t, (0.0, 1.0))?
@@ -813,7 +836,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
             reason: format!("{} must be in (1, 3]", a.service_margin),
         });
     }
-    let density = density_model(&a.density)?;
+    let density = DensityModel::from(a.density);
     if density == DensityModel::Fixed && (a.isa_dev.trim() != "0" || a.qnh_pa != 101_325.0) {
         eprintln!(
             "sim-host: warning: --isa-dev and --qnh have no effect with --density fixed (sea-level \
@@ -1195,8 +1218,38 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
     Ok(t.render(a.format, false))
 }
 
+/// The command line with each bounded option's range in its help, from the one table of
+/// bounds (`sim_host::spec::BOUNDS`), so that the help and the checks cannot disagree.
+fn with_ranges(cmd: clap::Command) -> clap::Command {
+    let names: Vec<String> = cmd
+        .get_subcommands()
+        .map(|c| c.get_name().to_string())
+        .collect();
+    names.iter().fold(cmd, |cmd, name| {
+        cmd.mut_subcommand(name, |sub| {
+            let ids: Vec<(String, String)> = sub
+                .get_arguments()
+                .filter_map(|a| Some((a.get_id().to_string(), a.get_long()?.to_string())))
+                .collect();
+            ids.iter().fold(sub, |sub, (id, long)| {
+                match spec::BOUNDS.iter().find(|b| b.flag == long) {
+                    Some(b) => sub.mut_arg(id, |a| {
+                        let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+                        let help = help.trim_end_matches('.');
+                        a.help(format!("{help} [range: {}]", b.range_text()))
+                    }),
+                    None => sub,
+                }
+            })
+        })
+    })
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let cli = match Cli::from_arg_matches(&with_ranges(Cli::command()).get_matches()) {
+        Ok(cli) => cli,
+        Err(e) => e.exit(),
+    };
     // The text to print and whether every check passed (only `scenario` checks).
     let result = match cli.command {
         Cmd::Ara(a) => run_ara(a).map(|t| (t, true)),
