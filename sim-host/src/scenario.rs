@@ -20,11 +20,18 @@
 //! sensor_errors = "typical"     # bias, lag, quantization; or "none" (default)
 //! seed = 1
 //! rate_hz = 1000.0              # control rate: one sensor frame per step
+//! battery_capacity_ah = 2.2     # optional: a LiPo the motors drain (then no battery_v)
+//! battery_charge = 0.8          # its charge at the start (default 1)
+//! battery_resistance_ohm = 0.02 # its internal resistance (default 0.02)
 //!
 //! [flight]
 //! target_alt_m = 10.0
 //! hold_s = 10.0
 //! told_payload_kg = 0.1         # optional: what the firmware is told
+//! landing_timeout_s = 120.0     # optional: the longest landing
+//!
+//! # Every field is checked by `crate::spec` (the ranges of `sim-host fly --help`); a wrong one
+//! # is named `file:line: path: value: reason`.
 //!
 //! [params]                      # optional: firmware parameters by name
 //! climb_p = 4.0
