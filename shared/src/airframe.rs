@@ -136,7 +136,13 @@ impl Airframe {
         for i in self.inertia_kg_m2 {
             check_range(F::Inertia, i, 1e-6, 100.0)?;
         }
-        check_range(F::RotorRadius, self.rotor.radius_m, 0.01, 2.0)?;
+        // A rotor no longer than its arm (the firmware's arming check, disk area <= pi L^2).
+        check_range(
+            F::RotorRadius,
+            self.rotor.radius_m,
+            0.01,
+            self.arm_length_m.clamp(0.01, 2.0),
+        )?;
         check_range(
             F::ThrustCoefficient,
             self.rotor.thrust_coefficient,
@@ -282,7 +288,11 @@ mod tests {
         a.rotor.radius_m = -1.0;
         let e = a.validate().unwrap_err();
         assert_eq!(e.field, AirframeField::RotorRadius);
-        assert_eq!((e.min, e.max), (0.01, 2.0));
+        assert_eq!((e.min, e.max), (0.01, PAPER_LAB.arm_length_m));
+        // A rotor longer than its arm overlaps its neighbours' disks.
+        let mut a = PAPER_LAB;
+        a.rotor.radius_m = 1.5 * a.arm_length_m;
+        assert_eq!(a.validate().unwrap_err().field, AirframeField::RotorRadius);
         let mut a = PAPER_LAB;
         a.inertia_kg_m2[2] = f64::NAN;
         assert_eq!(a.validate().unwrap_err().field, AirframeField::Inertia);

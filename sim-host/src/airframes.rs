@@ -52,7 +52,10 @@ pub fn parse(text: &str, origin: &str) -> Result<NamedAirframe> {
         }
     })?;
     airframe.validate().map_err(|e| Error::Airframe {
-        origin: origin.to_string(),
+        origin: format!(
+            "{origin}:{}",
+            crate::spec::line_of_path(text, e.field.name())
+        ),
         reason: e.to_string(),
     })?;
     Ok(NamedAirframe {

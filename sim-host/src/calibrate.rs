@@ -68,6 +68,9 @@ pub struct PointSet {
     pub locations: Vec<String>,
 }
 
+/// Most points a fit takes (each costs a ceiling solve per iteration: 5,000 take seconds).
+pub const MAX_POINTS: usize = 5_000;
+
 /// Reads a points file.
 pub fn read_points(path: &Path) -> Result<PointSet> {
     let text = crate::error::read_text(path, 16 * 1024 * 1024, "a points file")?;
@@ -161,6 +164,13 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
         };
         if !locations.contains(&location) {
             locations.push(location.clone());
+        }
+        if points.len() >= MAX_POINTS {
+            return Err(bad(
+                line,
+                "row",
+                format!("more than {MAX_POINTS} points; a fit takes at most that many"),
+            ));
         }
         points.push(Point {
             line,
@@ -563,7 +573,13 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 /// Fits one density model to the points.
 pub fn fit(set: &PointSet, setup: &Setup) -> Result<Fit> {
-    let free = setup.free.clone().unwrap_or_else(|| default_free(set));
+    // The default fit leaves out what is held (`--set norm_m=...` fixes the normalization).
+    let free = setup.free.clone().unwrap_or_else(|| {
+        default_free(set)
+            .into_iter()
+            .filter(|p| !setup.fixed.iter().any(|(f, _)| f == p))
+            .collect()
+    });
     let bad = |reason: String| Error::Option {
         option: "fit",
         reason,

@@ -33,7 +33,7 @@ pub enum Error {
     #[error("link: {0}")]
     Link(String),
     /// The firmware refused a command the flight needs.
-    #[error("the firmware refused to {command}: {reason:?}")]
+    #[error("the firmware refused to {command}: {reason:?} ({})", explain(*reason))]
     Refused {
         /// What was asked (`arm`, `take off`).
         command: &'static str,
@@ -72,6 +72,18 @@ pub fn read_text(path: &std::path::Path, max_bytes: u64, what: &str) -> Result<S
         path: path.to_path_buf(),
         source,
     };
+    // A fifo or a device would block or never end: only a regular file is read.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(io(std::io::Error::other(format!(
+            "not a regular file ({}): {what} is read from a file",
+            if meta.is_dir() {
+                "a folder"
+            } else {
+                "a device or a pipe"
+            }
+        ))));
+    }
     let file = std::fs::File::open(path).map_err(io)?;
     let mut bytes = Vec::new();
     file.take(max_bytes + 1)
@@ -88,4 +100,30 @@ pub fn read_text(path: &std::path::Path, max_bytes: u64, what: &str) -> Result<S
             format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
         ))
     })
+}
+
+/// What a refusal means, in words (`docs/wire-format.md`, `docs/safety.md`).
+fn explain(r: aloft_shared::protocol::RejectReason) -> &'static str {
+    use aloft_shared::protocol::RejectReason as R;
+    match r {
+        R::NotArmed => "the machine is not armed",
+        R::NotDisarmed => "the machine is armed already",
+        R::NotFlying => "the machine is not flying",
+        R::NotOnGround => "only on the ground, disarmed",
+        R::CannotLift => "full thrust does not lift the machine with the service margin here",
+        R::OutOfRange => {
+            "a value is outside what the firmware accepts: the vehicle's parameters (inertia, \
+             rotor disks, yaw arm against the arm length) or a field its altimeter cannot read \
+             with this QNH; see docs/safety.md, arming"
+        }
+        R::SensorsNotReady => "no whole, plausible sensor frame yet",
+        R::FailsafeActive => "a failsafe is flying the machine",
+        R::BatteryLow => "the battery is below battery_critical_v (--battery-voltage)",
+        R::BatteryHigh => {
+            "the battery reads above 1.2 times the airframe's nominal voltage: not this \
+             airframe's pack (--battery-voltage)"
+        }
+        R::Unsupported => "a command this firmware does not know",
+        _ => "a reason of a newer protocol",
+    }
 }

@@ -17,7 +17,7 @@ use crate::output::{Cell, Table};
 use crate::sim::{SensorNoise, Sim, SimConfig};
 
 /// The JSON keys and CSV columns of `sim-host estimate` (SPEC section 5, then extras).
-pub const COLUMNS: [&str; 9] = [
+pub const COLUMNS: [&str; 10] = [
     "can_lift",
     "ceiling_msl_m",
     "ceiling_agl_m",
@@ -27,6 +27,7 @@ pub const COLUMNS: [&str; 9] = [
     "thrust_to_weight",
     "field_elevation_est_m",
     "isa_dev_est_k",
+    "arm_refused",
 ];
 
 /// What to estimate for.
@@ -65,6 +66,9 @@ pub struct EstimateReport {
     pub isa_dev_est_k: Option<f64>,
     /// The true field elevation, m (for the AGL columns).
     pub field_elevation_m: f64,
+    /// Why the firmware would refuse to arm on this machine, field and battery (`None`: it
+    /// would arm): the estimate stands, but `fly` would not take off.
+    pub arm_refused: Option<RejectReason>,
 }
 
 fn ask(link: &mut InProcess, seq: u16, command: Command) -> Result<Outcome> {
@@ -106,18 +110,21 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
         sim.advance([0.0; 4]);
     }
     seq += 1;
-    match ask(&mut link, seq, Command::Arm)? {
-        Outcome::Accepted | Outcome::Rejected(RejectReason::CannotLift) => {}
-        Outcome::Rejected(RejectReason::BatteryLow | RejectReason::BatteryHigh) => {
+    let arm_refused = match ask(&mut link, seq, Command::Arm)? {
+        Outcome::Accepted => None,
+        Outcome::Rejected(
+            r @ (RejectReason::CannotLift | RejectReason::BatteryLow | RejectReason::BatteryHigh),
+        ) => {
             // Still an estimate: the firmware computes it before it looks at the battery (a
             // pack above the rated voltage gives no more thrust than the rated).
+            Some(r)
         }
         Outcome::Rejected(r) => {
             return Err(Error::Link(format!(
                 "the firmware gave no estimate: arming refused with {r:?}"
             )))
         }
-    }
+    };
     let fc = &link.fc;
     let field = fc.ceiling().field;
     let (can_lift, absolute, service, above, tw) = match fc.ceiling().estimate {
@@ -150,6 +157,7 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
         field_elevation_est_m: field.map(|f| f64::from(f.elevation_m)),
         isa_dev_est_k: field.map(|f| f64::from(f.isa_dev_k)),
         field_elevation_m: q.field_elevation_m,
+        arm_refused,
     })
 }
 
@@ -167,6 +175,8 @@ pub fn table(r: &EstimateReport) -> Table {
         Cell::Num(r.thrust_to_weight, 4),
         Cell::opt(r.field_elevation_est_m, 1),
         Cell::opt(r.isa_dev_est_k, 2),
+        r.arm_refused
+            .map_or(Cell::Empty, |reason| Cell::Text(format!("{reason:?}"))),
     ]);
     t
 }

@@ -130,6 +130,22 @@ fn in_window(t: f64, from: f64, to: f64) -> bool {
 }
 
 impl Event {
+    /// When it begins, s from the start.
+    pub fn start_s(&self) -> f64 {
+        match *self {
+            Event::PayloadDrop { at_s, .. }
+            | Event::BatterySag { at_s, .. }
+            | Event::MotorWeak { at_s, .. }
+            | Event::TimeShift { at_s, .. }
+            | Event::Resend { at_s, .. } => at_s,
+            Event::LinkLoss { from_s, .. }
+            | Event::BaroFreeze { from_s, .. }
+            | Event::BaroOffset { from_s, .. }
+            | Event::BaroSpikes { from_s, .. }
+            | Event::SensorGlitch { from_s, .. } => from_s,
+        }
+    }
+
     /// Parses one of [`FORMS`].
     pub fn parse(spec: &str) -> Result<Self> {
         let bad = |reason: String| Error::Option {

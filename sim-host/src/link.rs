@@ -345,6 +345,20 @@ impl Qemu {
                 elf.display()
             )));
         }
+        let mut magic = [0u8; 4];
+        let is_elf = std::fs::File::open(elf)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
+            .is_ok()
+            && magic == *b"\x7fELF";
+        if !is_elf {
+            return Err(Error::Option {
+                option: "firmware",
+                reason: format!(
+                    "{} is not an ELF file (build the board binary with `{BUILD_FIRMWARE}`)",
+                    elf.display()
+                ),
+            });
+        }
         let mut child = Command::new("qemu-system-arm")
             .args(["-M", "netduinoplus2", "-display", "none", "-monitor", "none"])
             .args(["-chardev", "stdio,id=uart,signal=off", "-serial", "chardev:uart"])
@@ -710,10 +724,14 @@ mod tests {
     }
 
     #[test]
-    fn a_firmware_that_exits_at_once_is_a_clear_error() {
-        // Any ELF that is not the board binary: QEMU runs it, it never says Ready.
+    fn a_firmware_that_is_not_an_elf_or_exits_at_once_is_a_clear_error() {
+        // A file that is not an ELF is refused before QEMU starts.
         let bogus = std::env::temp_dir().join(format!("aloft-not-an-elf-{}", std::process::id()));
         std::fs::write(&bogus, b"not an ELF at all").unwrap();
+        let e = Qemu::spawn(&bogus).err().unwrap().to_string();
+        assert!(e.contains("--firmware") && e.contains("not an ELF"), "{e}");
+        // An ELF that is not the board binary: QEMU runs it, it never says Ready.
+        std::fs::write(&bogus, b"\x7fELF and nothing after").unwrap();
         match Qemu::spawn(&bogus) {
             Ok(_) => panic!("a bogus kernel booted"),
             Err(e) => {

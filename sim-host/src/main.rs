@@ -412,6 +412,18 @@ fn density_model(name: &str) -> Result<DensityModel> {
 fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
     use sim_host::monitor::Invariant;
     use sim_host::verify::{self, Campaign};
+    if a.first.checked_add(a.flights).is_none() {
+        return Err(Error::Option {
+            option: "first",
+            reason: format!(
+                "flights {} to {} + {} run past the last flight number {}",
+                a.first,
+                a.first,
+                a.flights,
+                u64::MAX
+            ),
+        });
+    }
     if !(1..=1_000_000).contains(&a.flights) {
         return Err(Error::Option {
             option: "flights",
@@ -923,6 +935,26 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         commands: a.commands.clone(),
     };
     let (plan, events) = flight.plan(world.rate_hz)?;
+    let dropped: f64 = events
+        .iter()
+        .map(|e| match e {
+            sim_host::events::Event::PayloadDrop { kg, .. } => *kg,
+            _ => 0.0,
+        })
+        .sum();
+    if dropped > world.payload_kg + 1e-9 {
+        eprintln!(
+            "sim-host: warning: the events drop {dropped} kg of a {} kg payload: only the payload \
+             can drop",
+            world.payload_kg
+        );
+    }
+    let starts: Vec<(f64, String)> = a
+        .events
+        .iter()
+        .zip(&events)
+        .map(|(text, e)| (e.start_s(), text.clone()))
+        .collect();
     let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
     sim.set_timeline(Timeline::new(events));
     let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
@@ -953,6 +985,12 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         })?;
     }
     // What a script reading the figures might miss, said once on stderr.
+    let ended_s = report.sim_steps as f64 / a.rate_hz;
+    for (start, text) in starts.iter().filter(|(s, _)| *s > ended_s) {
+        eprintln!(
+            "sim-host: warning: event {text} begins at {start} s, after the flight ended at {ended_s:.1} s"
+        );
+    }
     for c in report.commands.iter().filter(|c| c.contains("Rejected")) {
         eprintln!("sim-host: warning: the firmware refused a timed command: {c}");
     }
@@ -1162,6 +1200,11 @@ fn run_estimate(a: EstimateArgs) -> Result<String> {
         )?,
     };
     let report = estimate::estimate(&q)?;
+    if let Some(r) = report.arm_refused {
+        eprintln!(
+            "sim-host: warning: the firmware would refuse to arm ({r:?}): `fly` would not take off"
+        );
+    }
     Ok(estimate::table(&report).render(a.format, true))
 }
 
@@ -1176,12 +1219,27 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
             });
         }
     }
-    if !a.step.is_finite() || a.step <= 0.0 || a.to < a.from || (a.to - a.from) / a.step > 1e6 {
+    if a.to < a.from {
+        return Err(Error::Option {
+            option: "to",
+            reason: format!("{} m is below --from {} m", a.to, a.from),
+        });
+    }
+    if !a.step.is_finite() || a.step <= 0.0 {
+        return Err(Error::Option {
+            option: "step",
+            reason: format!("{} m must be positive and finite", spec::show(a.step)),
+        });
+    }
+    if (a.to - a.from) / a.step > 1e6 {
         return Err(Error::Option {
             option: "step",
             reason: format!(
-                "{} m must be positive and finite, with --from <= --to and at most 1e6 rows",
-                a.step
+                "{} m from {} to {} m gives {:.0} rows; at most 1e6",
+                spec::show(a.step),
+                a.from,
+                a.to,
+                (a.to - a.from) / a.step + 1.0
             ),
         });
     }

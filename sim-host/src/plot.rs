@@ -85,7 +85,22 @@ impl PlotKind {
                         format!("no folder {}", dir.display()),
                     ),
                 }),
-                _ => Ok(kind),
+                _ => {
+                    // Writable? Asked before the work, so a flight is not lost to a bad path.
+                    let existed = path.exists();
+                    std::fs::OpenOptions::new()
+                        .append(true)
+                        .create(true)
+                        .open(path)
+                        .map_err(|source| Error::Io {
+                            path: path.to_path_buf(),
+                            source,
+                        })?;
+                    if !existed {
+                        let _ = std::fs::remove_file(path);
+                    }
+                    Ok(kind)
+                }
             }
         })
     }

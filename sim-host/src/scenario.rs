@@ -279,10 +279,14 @@ impl Scenario {
             if !(b.to_s > b.from_s && b.max_agl_m >= b.min_agl_m) {
                 return Err(fail(
                     &format!("expect.bands[{i}]"),
-                    format!("{b:?} needs from_s < to_s and min_agl_m <= max_agl_m"),
+                    format!(
+                        "from_s = {}, to_s = {}, min_agl_m = {}, max_agl_m = {}: needs from_s < to_s and min_agl_m <= max_agl_m",
+                        b.from_s, b.to_s, b.min_agl_m, b.max_agl_m
+                    ),
                 ));
             }
         }
+        check_expect(&raw.expect).map_err(|(path, reason)| fail(&path, reason))?;
         let name = raw.name.clone().unwrap_or_else(|| {
             path.file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
@@ -315,6 +319,68 @@ impl Scenario {
         .absolute()
         .and_then(|l| l.msl_m())
     }
+}
+
+/// The reasons `expect.arm_refused` may name.
+pub const ARM_REFUSALS: [&str; 5] = [
+    "CannotLift",
+    "OutOfRange",
+    "SensorsNotReady",
+    "BatteryLow",
+    "BatteryHigh",
+];
+
+/// Criteria that no flight could meet are refused when the file is read, not judged FAIL after
+/// the flight: a negative limit, an unknown refusal, no criterion at all.
+fn check_expect(e: &Expect) -> std::result::Result<(), (String, String)> {
+    let limits = [
+        ("expect.max_overshoot_m", e.max_overshoot_m),
+        ("expect.max_settling_s", e.max_settling_s),
+        ("expect.max_rms_hold_m", e.max_rms_hold_m),
+        ("expect.max_touchdown_m_s", e.max_touchdown_m_s),
+        ("expect.landed_by_s", e.landed_by_s),
+        ("expect.max_altitude_agl_m", e.max_altitude_agl_m),
+        ("expect.ceiling_within_pct", e.ceiling_within_pct),
+    ];
+    for (path, v) in limits {
+        if let Some(v) = v.filter(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err((
+                path.into(),
+                format!("{v}: a limit no flight can meet; give a finite number >= 0"),
+            ));
+        }
+    }
+    if let Some(r) = e
+        .arm_refused
+        .as_deref()
+        .filter(|r| !ARM_REFUSALS.contains(r))
+    {
+        return Err((
+            "expect.arm_refused".into(),
+            format!(
+                "'{r}' is not a reason arming is refused for ({})",
+                ARM_REFUSALS.join(", ")
+            ),
+        ));
+    }
+    let any = limits.iter().any(|(_, v)| v.is_some())
+        || e.landed.is_some()
+        || e.max_frames_rejected.is_some()
+        || e.never_above_ceiling.is_some()
+        || e.failsafes.is_some()
+        || !e.bands.is_empty()
+        || e.arm_refused.is_some()
+        || e.setpoint_clamped.is_some()
+        || e.invariants.is_some();
+    if !any {
+        return Err((
+            "expect".into(),
+            "no criterion: a scenario that judges nothing always passes; give at least one \
+             (e.g. `invariants = true`)"
+                .into(),
+        ));
+    }
+    Ok(())
 }
 
 /// The failsafe names of [`FlightReport::failsafes`].
@@ -665,7 +731,18 @@ impl<F: FnMut(&Sim, Option<&ActuatorFrame>)> Watch for Both<'_, F> {
 }
 
 fn xml(s: &str) -> String {
-    quick_xml::escape::escape(s).into_owned()
+    // XML 1.0 has no place for control characters but tab and line ends, even escaped.
+    let clean: String = s
+        .chars()
+        .map(|c| {
+            if c.is_control() && !matches!(c, '\t' | '\n' | '\r') {
+                '\u{fffd}'
+            } else {
+                c
+            }
+        })
+        .collect();
+    quick_xml::escape::escape(&clean).into_owned()
 }
 
 /// The verdicts as a JUnit XML report (one test case per scenario, a failure naming each

@@ -29,7 +29,7 @@ fn files() -> PathBuf {
     let dir = std::env::temp_dir().join(format!("aloft-hostile-{}", std::process::id()));
     std::fs::create_dir_all(dir.join("a-folder")).unwrap();
     let scenario =
-        "name = \"x\"\n\n[world]\npayload_kg = 0.1\n\n[flight]\ntarget_alt_m = 5.0\nhold_s = 2.0\n";
+        "name = \"x\"\n\n[world]\npayload_kg = 0.1\n\n[flight]\ntarget_alt_m = 5.0\nhold_s = 2.0\n\n[expect]\nlanded = true\n";
     for (name, text) in [
         ("misspelt.toml", "mass_gk = 0.9\n".to_string()),
         (
@@ -84,10 +84,39 @@ fn files() -> PathBuf {
             "good_points.csv",
             "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,0.5,20\n3.0,0.5,30\n".into(),
         ),
+        (
+            "no_expect.toml",
+            scenario.replace("\n[expect]\nlanded = true\n", ""),
+        ),
+        (
+            "bad_expect.toml",
+            scenario.replace("landed = true", "landed = true\nmax_touchdown_m_s = -1"),
+        ),
+        (
+            "bad_refusal.toml",
+            scenario.replace("landed = true", "arm_refused = \"Nope\""),
+        ),
         ("binary.toml", "\u{0}\u{1}\u{2}\u{ff}garbage".into()),
     ] {
         std::fs::write(dir.join(name), text).unwrap();
     }
+    // A fifo nobody writes to: a reader that opens it blocks for ever.
+    let fifo = dir.join("fifo");
+    let _ = std::fs::remove_file(&fifo);
+    assert!(Command::new("mkfifo")
+        .arg(&fifo)
+        .status()
+        .is_ok_and(|s| s.success()));
+    let big = "# padding\n".repeat(200_000);
+    std::fs::write(dir.join("big.toml"), format!("{big}{scenario}")).unwrap();
+    let many = (0..6_000)
+        .map(|i| format!("{}.0,0.5,{}\n", 1 + i % 4, i % 90))
+        .collect::<String>();
+    std::fs::write(
+        dir.join("many_points.csv"),
+        format!("voltage,payload_kg,altitude_pct\n{many}"),
+    )
+    .unwrap();
     dir
 }
 
@@ -186,18 +215,19 @@ fn cases(dir: &Path) -> Vec<Case> {
         // estimate.
         case("estimate --payload 200", 2, &["--payload", "200 kg"]),
         case("estimate --battery-voltage -1", 2, &["--battery-voltage"]),
-        case("estimate --airframe /dev/zero", 2, &["/dev/zero", "longer than"]),
+        case("estimate --airframe /dev/zero", 2, &["/dev/zero", "not a regular file"]),
         // atmosphere.
         case("atmosphere --step inf", 2, &["--step"]),
         case("atmosphere --step 0", 2, &["--step"]),
         case("atmosphere --step 1e-9", 2, &["--step", "rows"]),
-        case("atmosphere --from 100 --to 0", 2, &["--step", "--from <= --to"]),
+        case("atmosphere --step 0.001", 2, &["--step", "rows"]),
+        case("atmosphere --from 100 --to 0", 2, &["--to", "below --from"]),
         case("atmosphere --from -1000", 2, &["--from", "-1000"]),
         case("atmosphere --to 1e9", 2, &["--to"]),
         case("atmosphere --qnh 1", 2, &["--qnh"]),
         // scenario.
         case("scenario /nonexistent-aloft.toml", 2, &["/nonexistent-aloft.toml"]),
-        case("scenario /dev/zero", 2, &["/dev/zero", "longer than"]),
+        case("scenario /dev/zero", 2, &["/dev/zero", "not a regular file"]),
         case("scenario --jobs 100000 x.toml", 2, &["--jobs", "1 to 256"]),
         case("scenario --jobs 0 x.toml", 2, &["--jobs"]),
         // calibrate.
@@ -205,6 +235,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("calibrate --points /nonexistent-aloft.csv", 2, &["/nonexistent-aloft.csv"]),
         // verify.
         case("verify --flights 0", 2, &["--flights"]),
+        case("verify --first 18446744073709551615 --flights 1", 2, &["--first"]),
+        case("fly --link qemu --firmware /etc/hostname", 2, &["--firmware", "not an ELF"]),
         case("verify --flights -5", 2, &["--flights"]),
         case("verify --flights 10 --jobs 1000", 2, &["--jobs", "1 to 256"]),
         case("verify --flights 10 --airframe no-such-frame", 2, &["no-such-frame"]),
@@ -255,7 +287,7 @@ fn cases(dir: &Path) -> Vec<Case> {
         ),
         (
             format!("scenario {}", f("bad_param.toml")),
-            vec!["bad_param.toml:11", "params.climb_p"],
+            vec!["bad_param.toml:14", "params.climb_p"],
         ),
         (
             format!("scenario {}", f("charge_alone.toml")),
@@ -282,6 +314,38 @@ fn cases(dir: &Path) -> Vec<Case> {
         (
             format!("scenario --param climb_p=0 {}", f("ok.toml")),
             vec!["--param climb_p=0"],
+        ),
+        (
+            format!("scenario {}", f("fifo")),
+            vec!["fifo", "not a regular file"],
+        ),
+        (
+            format!("scenario {}", f("no_expect.toml")),
+            vec!["no_expect.toml", "no criterion"],
+        ),
+        (
+            format!("scenario {}", f("bad_expect.toml")),
+            vec!["bad_expect.toml:12", "expect.max_touchdown_m_s"],
+        ),
+        (
+            format!("scenario {}", f("bad_refusal.toml")),
+            vec!["bad_refusal.toml:11", "Nope", "CannotLift"],
+        ),
+        (
+            format!("estimate --airframe {}", f("fifo")),
+            vec!["fifo", "not a regular file"],
+        ),
+        (
+            format!("calibrate --points {}", f("fifo")),
+            vec!["fifo", "not a regular file"],
+        ),
+        (
+            format!("scenario {}", f("big.toml")),
+            vec!["big.toml", "longer than"],
+        ),
+        (
+            format!("calibrate --points {}", f("many_points.csv")),
+            vec!["many_points.csv:5002", "5000"],
         ),
         (
             format!("calibrate --points {}", f("points.csv")),
