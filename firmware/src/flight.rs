@@ -63,6 +63,12 @@ const MAX_INTEGRAL_RAD_S2: f32 = 1_000.0;
 /// Share of the pressure the field must lie inside the altimeter's table by at arming (about
 /// 100 m at its bottom).
 const ALTIMETER_MARGIN: f32 = 0.012;
+/// Tilt cosine below which the attitude counts as lost (60 degrees): the target is always
+/// level, and no gust or manoeuvre of this controller comes near it.
+const TERMINATE_TILT_COS: f32 = 0.5;
+/// Time tipped past it (less a quarter of the time level since) before the flight is
+/// terminated, s.
+const TERMINATE_AFTER_S: f32 = 1.0;
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
@@ -115,6 +121,8 @@ pub struct FlightController {
     last_sensor: Option<SensorFrame>,
     battery: BatteryMonitor,
     refine_s: f32,
+    /// Time the attitude has been tipped past `TERMINATE_TILT_COS` in flight, s.
+    tipped_s: f32,
     /// The altitude loop's integral sampled every [`INTEGRAL_SAMPLE_S`] while the barometer is
     /// sound, older first, and the time since the last sample, s: a blind descent's thrust
     /// takes the older, from before the fault (after a freeze, the integral of the half second
@@ -165,6 +173,7 @@ impl FlightController {
             last_sensor: None,
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
+            tipped_s: 0.0,
             integral_history: ([0.0; 2], 0.0),
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
@@ -439,6 +448,22 @@ impl FlightController {
     fn supervise(&mut self, dt: f32) {
         if !self.airborne() {
             self.baro.grounded();
+            self.tipped_s = 0.0;
+            return;
+        }
+        // Flight termination on a lost attitude: tipped past `TERMINATE_TILT_COS` for
+        // `TERMINATE_AFTER_S` in all, the time level again counting back at a quarter of the
+        // rate (PX4's failure detector: 60 degrees for 0.3 s). A tumbling machine passes level
+        // on every turn, so a timer that restarted there would never end; a machine the
+        // controller is bringing back from 80 degrees (a motor weakened to 71 % at take-off) is
+        // past 60 for about half a second, once.
+        self.tipped_s = if self.attitude.tilt_cosine() < TERMINATE_TILT_COS {
+            self.tipped_s + dt
+        } else {
+            (self.tipped_s - 0.25 * dt).max(0.0)
+        };
+        if self.tipped_s >= TERMINATE_AFTER_S && self.apply(ModeEvent::AttitudeLost).is_ok() {
+            self.status.set(Status::ATTITUDE_LOST, true);
             return;
         }
         if let Some(frozen) = self.baro.judge() {
@@ -818,6 +843,8 @@ impl FlightController {
         self.baro = BaroHealth::default();
         self.blind = None;
         self.land.reset();
+        self.tipped_s = 0.0;
+        self.status.set(Status::ATTITUDE_LOST, false);
         self.battery.restart_timer();
         self.set_failsafe_status();
         Ok(())

@@ -26,6 +26,9 @@ pub enum ModeEvent {
     Failsafe,
     /// The land detector confirmed the ground.
     Landed,
+    /// The attitude was lost: tipped far past anything a level target allows, for long
+    /// enough that the machine is tumbling or lying on its side (PX4's failure detector).
+    AttitudeLost,
 }
 
 /// What the controller does with a transition besides taking the new mode.
@@ -154,6 +157,17 @@ pub fn transition(mode: FlightMode, event: ModeEvent) -> Result<Transition, Reje
             },
         ),
         (_, E::Landed) => stay,
+
+        // Flight termination: a machine tumbling or on its side is not flown back, and its
+        // motors would carry it away (one found climbing to 200 m on three rotors).
+        (M::Takeoff | M::Hold | M::Land | M::Failsafe, E::AttitudeLost) => to(
+            M::Disarmed,
+            Actions {
+                motors_off: true,
+                ..Actions::default()
+            },
+        ),
+        (_, E::AttitudeLost) => stay,
     }
 }
 
@@ -161,7 +175,7 @@ pub fn transition(mode: FlightMode, event: ModeEvent) -> Result<Transition, Reje
 mod tests {
     use super::*;
 
-    const EVENTS: [ModeEvent; 8] = [
+    const EVENTS: [ModeEvent; 9] = [
         ModeEvent::Arm,
         ModeEvent::TakeOff,
         ModeEvent::SetAltitude,
@@ -170,6 +184,7 @@ mod tests {
         ModeEvent::TakeoffReached,
         ModeEvent::Failsafe,
         ModeEvent::Landed,
+        ModeEvent::AttitudeLost,
     ];
 
     /// The rules the invariants rest on, over every mode and event.
@@ -178,11 +193,12 @@ mod tests {
         for mode in FlightMode::ALL {
             for event in EVENTS {
                 let t = transition(mode, event);
-                // I1: nothing but the land detector's confirmation takes a flying mode to
-                // disarmed.
+                // I1: nothing but the land detector's confirmation (or a lost attitude, which
+                // no controller flies back) takes a flying mode to disarmed.
+                let ends = matches!(event, ModeEvent::Landed | ModeEvent::AttitudeLost);
                 if let Ok(t) = t {
                     if flying(mode) && t.mode == FlightMode::Disarmed {
-                        assert_eq!(event, ModeEvent::Landed, "{mode:?} {event:?}");
+                        assert!(ends, "{mode:?} {event:?}");
                     }
                     // A failsafe leads only towards the ground.
                     if mode == FlightMode::Failsafe {
@@ -194,7 +210,7 @@ mod tests {
                     }
                     // The motors stop only on the ground or once it is confirmed.
                     if t.actions.motors_off {
-                        assert!(!flying(mode) || event == ModeEvent::Landed);
+                        assert!(!flying(mode) || ends);
                     }
                 }
                 // Commands from the ground that need flight are refused, with a reason.

@@ -634,6 +634,10 @@ impl Status {
     pub const BATTERY_CRITICAL: u16 = 1 << 9;
     /// The sensor frame's `time_us` was older than the last one: the frame was refused.
     pub const TIME_REJECTED: u16 = 1 << 10;
+    /// The machine tipped past 60 degrees for half a second in flight (it cannot be flown back
+    /// on a level attitude target): the motors were stopped, the flight terminated (added in
+    /// version 3).
+    pub const ATTITUDE_LOST: u16 = 1 << 11;
 
     /// Whether every bit of `flag` is set.
     pub fn has(&self, flag: u16) -> bool {

@@ -553,6 +553,7 @@ pub fn fly_watched(
         (Status::LINK_LOST, "link_lost"),
         (Status::BARO_FAULT, "baro_fault"),
         (Status::BATTERY_CRITICAL, "battery_critical"),
+        (Status::ATTITUDE_LOST, "attitude_lost"),
     ]
     .iter()
     .filter(|(bit, _)| status_seen & bit != 0)

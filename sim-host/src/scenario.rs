@@ -384,7 +384,12 @@ fn check_expect(e: &Expect) -> std::result::Result<(), (String, String)> {
 }
 
 /// The failsafe names of [`FlightReport::failsafes`].
-pub const FAILSAFES: [&str; 3] = ["link_lost", "baro_fault", "battery_critical"];
+pub const FAILSAFES: [&str; 4] = [
+    "link_lost",
+    "baro_fault",
+    "battery_critical",
+    "attitude_lost",
+];
 
 /// One judged criterion.
 #[derive(Clone, Debug, PartialEq)]
