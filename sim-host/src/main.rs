@@ -636,6 +636,15 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
 fn run_paper(a: PaperArgs) -> Result<String> {
     use sim_host::paper;
     let density = DensityModel::from(a.density);
+    if density == DensityModel::Fixed {
+        return Err(Error::Option {
+            option: "density",
+            reason: "fixed: at a fixed density thrust does not fall with height, so a machine that \
+                     lifts climbs for ever and the tables have no ceiling to reproduce; use linear \
+                     (what the tables imply), exponential or isa"
+                .into(),
+        });
+    }
     let method = a.method;
     let cal = paper::calibrate(density)?;
     let cells = paper::tables(&cal, method)?;

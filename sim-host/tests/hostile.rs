@@ -244,6 +244,7 @@ fn cases(dir: &Path) -> Vec<Case> {
         // paper and no subcommand.
         case("paper --density bogus", 2, &["--density", "bogus"]),
         case("paper --method bogus", 2, &["--method", "bogus"]),
+        case("paper --density fixed", 2, &["--density", "climbs for ever"]),
         case("frobnicate", 2, &["frobnicate"]),
         case("", 2, &["Usage"]),
     ];
