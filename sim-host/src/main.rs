@@ -639,10 +639,11 @@ fn run_paper(a: PaperArgs) -> Result<String> {
     if density == DensityModel::Fixed {
         return Err(Error::Option {
             option: "density",
-            reason: "fixed: at a fixed density thrust does not fall with height, so a machine that \
+            reason:
+                "fixed: at a fixed density thrust does not fall with height, so a machine that \
                      lifts climbs for ever and the tables have no ceiling to reproduce; use linear \
                      (what the tables imply), exponential or isa"
-                .into(),
+                    .into(),
         });
     }
     let method = a.method;
