@@ -167,11 +167,55 @@ impl Commander {
     }
 }
 
-/// The CSV columns of `--log`.
-/// True state (altitude, climb rate, attitude, total rotor thrust), sensors (barometer,
-/// vertical specific force, battery), the firmware's estimates and commands, its mode and
-/// status flags.
-pub const LOG_COLUMNS: &str = "time_s,altitude_msl_m,altitude_agl_m,climb_rate_m_s,roll_rad,pitch_rad,yaw_rad,thrust_n,baro_pressure_pa,baro_temperature_k,accel_z_m_s2,battery_v,est_altitude_msl_m,est_climb_rate_m_s,ceiling_estimate_msl_m,motor1,motor2,motor3,motor4,mode,status";
+/// One row of `--log` (its CSV columns are these fields, in order): the true state (altitude,
+/// climb rate, attitude, total rotor thrust), the sensors (barometer, vertical specific force,
+/// battery), the firmware's estimates and commands, its mode and status flags. While the link
+/// is down the firmware's fields are empty and the motors are the command they hold.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct LogRow {
+    /// Time since the start, s.
+    pub time_s: f64,
+    /// True altitude, m above mean sea level.
+    pub altitude_msl_m: f64,
+    /// True height above the field, m.
+    pub altitude_agl_m: f64,
+    /// True climb rate, m/s.
+    pub climb_rate_m_s: f64,
+    /// Roll, rad.
+    pub roll_rad: f64,
+    /// Pitch, rad.
+    pub pitch_rad: f64,
+    /// Yaw, rad.
+    pub yaw_rad: f64,
+    /// Total rotor thrust, N.
+    pub thrust_n: f64,
+    /// Barometer reading sent, Pa.
+    pub baro_pressure_pa: f32,
+    /// Barometer temperature sent, K.
+    pub baro_temperature_k: f32,
+    /// Body-z specific force sent, m/s^2.
+    pub accel_z_m_s2: f32,
+    /// Battery voltage sent, V.
+    pub battery_v: f32,
+    /// The firmware's altitude, m above mean sea level.
+    pub est_altitude_msl_m: Option<f32>,
+    /// The firmware's climb rate, m/s.
+    pub est_climb_rate_m_s: Option<f32>,
+    /// The firmware's ceiling estimate, m above mean sea level.
+    pub ceiling_estimate_msl_m: Option<f32>,
+    /// Motor commands (held while the link is down).
+    pub motor1: f32,
+    /// Motor 2.
+    pub motor2: f32,
+    /// Motor 3.
+    pub motor3: f32,
+    /// Motor 4.
+    pub motor4: f32,
+    /// The firmware's mode.
+    pub mode: Option<&'static str>,
+    /// Its status flags.
+    pub status: Option<u16>,
+}
 
 /// A flight's history for its plot: true and estimated altitude and climb rate, and thrust,
 /// at most [`FlightTrace::MAX_POINTS`] samples (evenly decimated).
@@ -298,7 +342,7 @@ pub fn fly_watched(
     sim: &mut Sim,
     link: &mut dyn Link,
     plan: &FlightPlan,
-    mut log: Option<&mut dyn Write>,
+    log: Option<&mut dyn Write>,
     watch: &mut dyn Watch,
 ) -> Result<FlightReport> {
     let start = Instant::now();
@@ -348,9 +392,9 @@ pub fn fly_watched(
     {
         return Err(Error::Link(format!("the firmware refused QNH {qnh} Pa")));
     }
-    if let Some(w) = log.as_deref_mut() {
-        writeln!(w, "{LOG_COLUMNS}").map_err(|e| Error::Link(format!("log: {e}")))?;
-    }
+    // The log through `csv`: the header from `LogRow`'s fields, quoting and numbers its own.
+    let mut log = log.map(csv::Writer::from_writer);
+    let log_err = |e: csv::Error| Error::Link(format!("log: {e}"));
 
     let arm_at = plan.warmup_s;
     let takeoff_at = arm_at + 0.5;
@@ -471,40 +515,33 @@ pub fn fly_watched(
             }
         }
         watch.step(sim, &sensors, act.as_ref(), &report);
-        if let Some(w) = log.as_deref_mut() {
+        if let Some(w) = log.as_mut() {
             let s = &sim.state;
-            let thrust: f64 = sim.plant.rotor_thrusts_n(s).iter().sum();
-            // Every step has its row; while the link is down the firmware's columns are empty
-            // and the motors are the command they hold.
-            let firmware = act.as_ref().map_or_else(
-                || {
-                    format!(
-                        ",,,{:.4},{:.4},{:.4},{:.4},,",
-                        motor[0], motor[1], motor[2], motor[3]
-                    )
-                },
-                |a| {
-                    format!(
-                        "{:.4},{:.4},{:.1},{:.4},{:.4},{:.4},{:.4},{},{}",
-                        a.altitude_msl_m,
-                        a.climb_rate_m_s,
-                        a.ceiling_msl_m,
-                        a.motor[0],
-                        a.motor[1],
-                        a.motor[2],
-                        a.motor[3],
-                        a.mode.name(),
-                        a.status.0
-                    )
-                },
-            );
-            writeln!(
-                w,
-                "{:.4},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.3},{:.2},{:.2},{:.4},{:.3},{firmware}",
-                sim.time_s(), z, z - field, s.velocity_m_s[2], s.attitude_rad[0], s.attitude_rad[1], s.attitude_rad[2],
-                thrust, sensors.baro_pressure_pa, sensors.baro_temperature_k, sensors.accel_m_s2[2], sensors.battery_v,
-            )
-            .map_err(|e| Error::Link(format!("log: {e}")))?;
+            let [motor1, motor2, motor3, motor4] = motor;
+            w.serialize(LogRow {
+                time_s: sim.time_s(),
+                altitude_msl_m: z,
+                altitude_agl_m: z - field,
+                climb_rate_m_s: s.velocity_m_s[2],
+                roll_rad: s.attitude_rad[0],
+                pitch_rad: s.attitude_rad[1],
+                yaw_rad: s.attitude_rad[2],
+                thrust_n: sim.plant.rotor_thrusts_n(s).iter().sum(),
+                baro_pressure_pa: sensors.baro_pressure_pa,
+                baro_temperature_k: sensors.baro_temperature_k,
+                accel_z_m_s2: sensors.accel_m_s2[2],
+                battery_v: sensors.battery_v,
+                est_altitude_msl_m: act.map(|a| a.altitude_msl_m),
+                est_climb_rate_m_s: act.map(|a| a.climb_rate_m_s),
+                ceiling_estimate_msl_m: act.map(|a| a.ceiling_msl_m),
+                motor1,
+                motor2,
+                motor3,
+                motor4,
+                mode: act.map(|a| a.mode.name()),
+                status: act.map(|a| a.status.0),
+            })
+            .map_err(log_err)?;
         }
         if act.is_some() {
             last = act;
@@ -559,6 +596,9 @@ pub fn fly_watched(
     .filter(|(bit, _)| status_seen & bit != 0)
     .map(|(_, name)| *name)
     .collect();
+    if let Some(w) = log.as_mut() {
+        w.flush().map_err(|e| Error::Link(format!("log: {e}")))?;
+    }
     Ok(FlightReport {
         max_altitude_m: max_alt.max(field),
         final_altitude_m: sim.altitude_msl_m(),
