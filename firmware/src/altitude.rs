@@ -118,6 +118,12 @@ impl AltitudeController {
         self.integral_m_s2 = 0.0;
     }
 
+    /// Sets the integrator to a measured model error, m/s^2, within its bound.
+    pub fn seat_integral(&mut self, integral_m_s2: f32) {
+        let b = self.gains.max_integral_m_s2;
+        self.integral_m_s2 = clamp(integral_m_s2, -b, b);
+    }
+
     /// The climb-rate setpoint for an altitude error: proportional near the target, shaped so
     /// that braking at `approach_decel` stops at it, limited to the climb and descent rates.
     pub fn climb_setpoint(&self, error_m: f32, max_climb: f32, max_descent: f32) -> f32 {

@@ -69,6 +69,14 @@ const TERMINATE_TILT_COS: f32 = 0.5;
 /// Time tipped past it (less a quarter of the time level since) before the flight is
 /// terminated, s.
 const TERMINATE_AFTER_S: f32 = 1.0;
+/// Time constant of the thrust and specific-force averages a landing's start is judged on, s.
+const RESEAT_TAU_S: f32 = 0.25;
+/// Largest vertical acceleration (specific force off 1 g, m/s^2) at which a landing's start may
+/// take the measured model error into the integral (a gust or a manoeuvre would be taken for it).
+const RESEAT_MAX_ACCEL_M_S2: f32 = 1.0;
+/// Fastest climb or descent at which a landing's start may seat the integral, m/s (faster, the
+/// inflow model's error would count as weight).
+const RESEAT_MAX_RATE_M_S: f32 = 1.0;
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
@@ -123,6 +131,11 @@ pub struct FlightController {
     refine_s: f32,
     /// Time the attitude has been tipped past `TERMINATE_TILT_COS` in flight, s.
     tipped_s: f32,
+    /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
+    /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
+    thrust_force_lp: [f32; 2],
+    /// The last step's vertical target was a climb rate (a landing).
+    was_landing: bool,
     /// The altitude loop's integral sampled every [`INTEGRAL_SAMPLE_S`] while the barometer is
     /// sound, older first, and the time since the last sample, s: a blind descent's thrust
     /// takes the older, from before the fault (after a freeze, the integral of the half second
@@ -174,6 +187,8 @@ impl FlightController {
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
             tipped_s: 0.0,
+            thrust_force_lp: [0.0; 2],
+            was_landing: false,
             integral_history: ([0.0; 2], 0.0),
             status: Status(Status::ON_GROUND),
             motor: [0.0; 4],
@@ -430,6 +445,16 @@ impl FlightController {
             .step(&self.motor, self.params.motor_time_constant_s, dt);
         let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
             * self.inflow_factor(self.flying_mass_kg());
+        let alpha = clamp(dt / RESEAT_TAU_S, 0.0, 1.0);
+        for (lp, x) in self
+            .thrust_force_lp
+            .iter_mut()
+            .zip([thrust_model, specific_force_z])
+        {
+            if x.is_finite() {
+                *lp += (x - *lp) * alpha;
+            }
+        }
         let steady = matches!(
             self.mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land
@@ -585,6 +610,11 @@ impl FlightController {
             && self.baro.failed()
             && !matches!(target, VerticalTarget::Altitude(_));
         let tilt = clamp(self.attitude.tilt_cosine(), 0.5, 1.0);
+        let landing = !matches!(target, VerticalTarget::Altitude(_));
+        if landing && !self.was_landing {
+            self.reseat_integral(mass);
+        }
+        self.was_landing = landing;
         let mut out = self.altitude_ctl.update(
             target,
             self.altitude.altitude_m(),
@@ -608,7 +638,6 @@ impl FlightController {
                 *samples = [samples[1], out.integral_m_s2];
             }
         }
-        let landing = !matches!(target, VerticalTarget::Altitude(_));
         let share = if landing {
             self.land.thrust_share()
         } else {
@@ -696,6 +725,34 @@ impl FlightController {
                 }
             }
             _ => {}
+        }
+    }
+
+    /// A landing begins: the altitude loop's integral takes the model error the machine's
+    /// weight measures now (thrust by the model over the specific force it gives, against the
+    /// mass the loop flies on), when the machine is in steady, slow (drag would count as
+    /// weight), unsaturated, level flight.
+    /// Until now the proportional term may have carried part of the weight (a take-off whose
+    /// integral was still catching up with a payload told 100 % light), and the landing's
+    /// climb-rate target takes that term away at once: the machine, 0.17 m up, sank at
+    /// 0.59 m/s. (The same as the hover-thrust estimator's measurement, PX4's; here it seats
+    /// the integral once, where the estimator learns only above 1 m and slowly.)
+    fn reseat_integral(&mut self, mass_kg: f32) {
+        let [thrust, force] = self.thrust_force_lp;
+        let steady = self.airborne()
+            && !self.baro.failed()
+            && !self.status.has(Status::THRUST_SATURATED)
+            && self.attitude.tilt_cosine() > 0.95
+            && (force - G0).abs() < RESEAT_MAX_ACCEL_M_S2
+            && self.altitude.climb_rate_m_s().abs() < RESEAT_MAX_RATE_M_S
+            && self.altitude.altitude_m() - self.home_msl_m > 0.05;
+        if !steady || mass_kg <= 0.0 || force <= 0.0 {
+            return;
+        }
+        let g = local_gravity(self.altitude.altitude_m());
+        let measured = g * thrust / (force * mass_kg) - g;
+        if measured.is_finite() {
+            self.altitude_ctl.seat_integral(measured);
         }
     }
 
@@ -845,6 +902,7 @@ impl FlightController {
         self.land.reset();
         self.tipped_s = 0.0;
         self.status.set(Status::ATTITUDE_LOST, false);
+        self.was_landing = false;
         self.battery.restart_timer();
         self.set_failsafe_status();
         Ok(())
