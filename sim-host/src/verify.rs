@@ -329,7 +329,8 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
         seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ index,
     ));
     let (preset, airframe) = match only {
-        Some((name, a)) => (Some(name.clone()), *a),
+        // An empty name: a file's airframe, written into each saved flight.
+        Some((name, a)) => ((!name.is_empty()).then(|| name.clone()), *a),
         None => match d.below(10) {
             0..=3 => (Some("f450-3s".to_string()), F450_3S),
             4..=6 => (Some("paper-lab".to_string()), PAPER_LAB),
@@ -845,8 +846,17 @@ mod tests {
     /// replays what was flown.
     #[test]
     fn a_drawn_flight_reads_back_as_the_scenario_it_was() {
-        for i in 0..40 {
-            let case = draw(7, i, None);
+        // Both presets and randomized airframes, a preset given by name, and an airframe given
+        // as a file (its name empty: written into the scenario; it once wrote `airframe = ""`).
+        let file = (String::new(), aloft_shared::airframe::F450_3S);
+        let named = ("paper-lab".to_string(), aloft_shared::airframe::PAPER_LAB);
+        for i in 0..60 {
+            let only = match i % 3 {
+                0 => None,
+                1 => Some(&file),
+                _ => Some(&named),
+            };
+            let case = draw(7, i, only);
             let path = PathBuf::from("x.toml");
             let a = case
                 .scenario(&path)
