@@ -400,7 +400,12 @@ pub fn fly_watched(
     let takeoff_at = arm_at + 0.5;
     let land_at = takeoff_at + plan.hold_s;
     let end_by = land_at + plan.landing_timeout_s;
-    let target_msl = field + plan.target_alt_agl_m;
+    // The target the figures are judged against: the take-off's, then each accepted
+    // `set-altitude` (the settling and the hold's RMS start again at a new target).
+    let mut target_msl = field + plan.target_alt_agl_m;
+    let mut overshoot = 0.0f64;
+    // A new target lower than the machine is not an overshoot until it has been reached.
+    let mut reached = false;
 
     let (mut armed, mut took_off, mut landing) = (false, false, false);
     let mut max_alt = f64::MIN;
@@ -459,6 +464,14 @@ pub fn fly_watched(
             }
             while let Some(c) = extra.get(next_extra).filter(|c| c.at_s <= t) {
                 let outcome = command(link, watch, sim, c.command)?;
+                if let (Command::SetAltitude { altitude_agl_m }, Outcome::Accepted, false) =
+                    (c.command, outcome, landing)
+                {
+                    target_msl = field + f64::from(altitude_agl_m);
+                    last_outside = Some(t);
+                    hold_errors.clear();
+                    reached = false;
+                }
                 outcomes.push(format!("{c}: {outcome:?}"));
                 next_extra += 1;
             }
@@ -508,6 +521,10 @@ pub fn fly_watched(
                     last_outside = Some(sim.time_s());
                 }
                 hold_errors.push((sim.time_s(), z - target_msl));
+                reached |= z - target_msl <= plan.settle_band_m;
+                if reached {
+                    overshoot = overshoot.max(z - target_msl);
+                }
             }
             if let Some(v) = report.touchdown_speed_m_s {
                 // The hardest of the touchdowns (a gust can bounce it).
@@ -602,7 +619,7 @@ pub fn fly_watched(
     Ok(FlightReport {
         max_altitude_m: max_alt.max(field),
         final_altitude_m: sim.altitude_msl_m(),
-        overshoot_m: (max_alt - target_msl).max(0.0),
+        overshoot_m: overshoot,
         settling_time_s: settle_time,
         rms_hold_error_m: rms,
         landed: last.mode == FlightMode::Disarmed && sim.plant.on_ground(&sim.state),
