@@ -69,7 +69,8 @@ pub fn disk_plausible(params: &Params) -> bool {
 /// alternated between idle and full and the machine climbed on in `land`).
 pub fn yaw_arm_plausible(params: &Params) -> bool {
     let r = params.yaw_arm_m / params.arm_length_m;
-    (0.005..=0.5).contains(&r)
+    let (lo, hi) = aloft_shared::airframe::YAW_ARM_SHARE;
+    (lo as f32..=hi as f32).contains(&r)
 }
 
 #[cfg(test)]

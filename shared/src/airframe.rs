@@ -124,6 +124,11 @@ pub fn check_range(
 /// Largest payload any airframe is asked to carry, kg.
 pub const MAX_PAYLOAD_KG: f64 = 100.0;
 
+/// The yaw arm (`rotor.radius_m * torque_coefficient / thrust_coefficient`) as a share of the
+/// arm length that the controller flies (about 0.07 on the presets): outside it the yaw loop's
+/// torques map to rotor thrusts wrong by more than a factor of ten.
+pub const YAW_ARM_SHARE: (f64, f64) = (0.005, 0.5);
+
 /// Highest motor (and battery) voltage of an airframe and of a flight, V.
 pub const MAX_VOLTAGE_V: f64 = 100.0;
 
@@ -154,6 +159,14 @@ impl Airframe {
             self.rotor.torque_coefficient,
             1e-6,
             1.0,
+        )?;
+        // The torque coefficient as the yaw arm it gives (`YAW_ARM_SHARE` of the arm).
+        let per_share = self.arm_length_m * self.rotor.thrust_coefficient / self.rotor.radius_m;
+        check_range(
+            F::TorqueCoefficient,
+            self.rotor.torque_coefficient,
+            YAW_ARM_SHARE.0 * per_share,
+            YAW_ARM_SHARE.1 * per_share,
         )?;
         check_range(F::SpeedPerVolt, self.motor.speed_per_volt, 0.1, 10_000.0)?;
         check_range(F::MotorTimeConstant, self.motor.time_constant_s, 1e-3, 2.0)?;

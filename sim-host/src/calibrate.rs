@@ -96,6 +96,30 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
         .map(str::to_string)
         .collect();
     let col = |name: &str| header.iter().position(|h| h == name);
+    // A misspelt optional column would be dropped and its values taken as 0.
+    const KNOWN: [&str; 9] = [
+        "voltage",
+        "payload_kg",
+        "altitude_pct",
+        "ceiling_agl_m",
+        "ceiling_msl_m",
+        "location",
+        "table",
+        "field_elevation_m",
+        "isa_dev_k",
+    ];
+    for (i, h) in header.iter().enumerate() {
+        if !KNOWN.contains(&h.as_str()) {
+            return Err(bad(
+                1,
+                "header",
+                format!("column {} '{h}' is not one of {}", i + 1, KNOWN.join(", ")),
+            ));
+        }
+        if header[..i].contains(h) {
+            return Err(bad(1, "header", format!("column '{h}' is given twice")));
+        }
+    }
     let targets: Vec<Target> = [Target::Pct, Target::AglM, Target::MslM]
         .into_iter()
         .filter(|t| col(t.column()).is_some())

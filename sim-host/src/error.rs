@@ -48,7 +48,7 @@ pub enum Error {
     #[error("plot: {0}")]
     Plot(String),
     /// A scenario file is invalid.
-    #[error("{file}:{line}: {field}: {reason}")]
+    #[error("{file}{}: {field}: {reason}", if *line > 0 { format!(":{line}") } else { String::new() })]
     Scenario {
         /// The file.
         file: String,

@@ -98,10 +98,7 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
     for (param, value) in upload {
         seq += 1;
         if ask(&mut link, seq, Command::SetParam { param, value })? != Outcome::Accepted {
-            return Err(Error::Option {
-                option: "airframe",
-                reason: format!("the firmware refused {param:?} = {value}"),
-            });
+            return Err(crate::fly::upload_refused(param, value));
         }
     }
     for _ in 0..200 {

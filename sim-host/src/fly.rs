@@ -167,6 +167,39 @@ impl Commander {
     }
 }
 
+/// The airframe fields a parameter of the vehicle upload is made from.
+fn airframe_fields(id: ParamId) -> &'static str {
+    match id {
+        ParamId::MassKg => "mass_kg",
+        ParamId::PayloadKg => "the payload",
+        ParamId::ThrustGain => {
+            "rotor.thrust_coefficient, rotor.radius_m, motor.speed_per_volt, motor.max_voltage_v"
+        }
+        ParamId::ArmLengthM => "arm_length_m",
+        ParamId::InertiaXx | ParamId::InertiaYy | ParamId::InertiaZz => "inertia_kg_m2",
+        ParamId::YawArmM => {
+            "rotor.torque_coefficient over rotor.thrust_coefficient, times rotor.radius_m"
+        }
+        ParamId::MotorTimeConstantS => "motor.time_constant_s",
+        ParamId::BatteryNominalV | ParamId::BatteryCriticalV => "motor.max_voltage_v",
+        ParamId::DiskAreaM2 => "rotor.radius_m",
+        _ => "the airframe",
+    }
+}
+
+/// The error of a vehicle parameter the firmware refused: what it is made from and its range.
+pub fn upload_refused(id: ParamId, value: f32) -> Error {
+    let (lo, hi) = aloft_firmware::params::Params::range(id);
+    Error::Airframe {
+        origin: "airframe".into(),
+        reason: format!(
+            "its {} give the firmware's {} = {value}, outside {lo} to {hi} (docs/wire-format.md)",
+            airframe_fields(id),
+            id.name()
+        ),
+    }
+}
+
 /// One row of `--log` (its CSV columns are these fields, in order): the true state (altitude,
 /// climb rate, attitude, total rotor thrust), the sensors (barometer, vertical specific force,
 /// battery), the firmware's estimates and commands, its mode and status flags. While the link
@@ -360,9 +393,7 @@ pub fn fly_watched(
     let told = plan.told_payload_kg.unwrap_or(sim.config().payload_kg);
     for (id, value) in Params::upload_list(&vehicle, told as f32) {
         if command(link, watch, sim, Command::SetParam { param: id, value })? != Outcome::Accepted {
-            return Err(Error::Link(format!(
-                "the firmware refused parameter {id:?} = {value}"
-            )));
+            return Err(upload_refused(id, value));
         }
     }
     for &(id, value) in &plan.params {

@@ -93,7 +93,7 @@ struct CalibrateArgs {
     #[arg(long = "set")]
     set: Vec<String>,
     /// Reject the worst point while it lies beyond this many robust standard deviations
-    /// (0: keep all).
+    /// (0: keep all; at most 100).
     #[arg(long, default_value_t = 4.0, allow_hyphen_values = true)]
     reject: f64,
     /// Sea-level pressure (QNH), Pa.
@@ -229,16 +229,17 @@ struct AraArgs {
     /// Airframe preset name or TOML file.
     #[arg(long, default_value = "paper-lab")]
     airframe: String,
-    /// Control voltages, V: a,b,c or start:stop:step (default: 1:5:1 for paper-lab, else 20..100 % of the motors' maximum).
+    /// Control voltages, V: a,b,c or start:stop:step, each 0 to the motors' maximum (default:
+    /// 1:5:1 for paper-lab, else 20..100 % of the maximum); at most 100,000 values.
     #[arg(long, allow_hyphen_values = true)]
     voltages: Option<String>,
     /// Throttles instead of voltages: shares 0 to 1 of the motors' maximum voltage.
     #[arg(long, allow_hyphen_values = true, conflicts_with = "voltages")]
     throttles: Option<String>,
-    /// Payloads, kg.
+    /// Payloads, kg, each 0 to 100 (a,b,c or start:stop:step).
     #[arg(long, default_value = "0.5,0.75,1.0", allow_hyphen_values = true)]
     payloads: String,
-    /// Field elevations, m above mean sea level.
+    /// Field elevations, m above mean sea level, each -500 to 20000.
     #[arg(
         long = "field-elevations",
         default_value = "0",
@@ -254,7 +255,7 @@ struct AraArgs {
     /// Density model.
     #[arg(long, value_enum, default_value_t = DensityArg::Isa)]
     density: DensityArg,
-    /// Thrust/weight that defines the service ceiling.
+    /// Thrust/weight that defines the service ceiling, above 1 and at most 3.
     #[arg(long = "service-margin", default_value_t = aloft_shared::ceiling::DEFAULT_SERVICE_MARGIN, allow_hyphen_values = true)]
     service_margin: f64,
     /// Solution method: static (the ceiling solver) or dynamic (the full plant, from rest on the
@@ -358,10 +359,10 @@ struct FlyArgs {
 
 #[derive(Args)]
 struct AtmosphereArgs {
-    /// Lowest altitude, m.
+    /// Lowest altitude, m (-500 to 20000).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     from: f64,
-    /// Highest altitude, m.
+    /// Highest altitude, m (-500 to 20000, at least --from).
     #[arg(long, default_value_t = 20_000.0, allow_hyphen_values = true)]
     to: f64,
     /// Step, m.
@@ -1012,6 +1013,12 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             "sim-host: warning: the flight ended in the air or armed (mode {}, {:.1} m above the field)",
             report.final_mode,
             report.final_altitude_m - field
+        );
+    }
+    if !report.failsafes.is_empty() {
+        eprintln!(
+            "sim-host: note: the firmware flew failsafes: {}",
+            report.failsafes.join(", ")
         );
     }
     if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > 0.5) {

@@ -97,6 +97,9 @@ pub struct PaperCell {
     pub payload_kg: f64,
     /// The simulator's altitude above the location, % of the normalization; `None`: cannot lift.
     pub altitude_pct: Option<f64>,
+    /// The model's top, % of the normalization, when the simulator's ceiling is above it (then
+    /// `altitude_pct` is `None` and the table reads `>X`, not "cannot lift").
+    pub above_top_pct: Option<f64>,
     /// The same above the field, m.
     pub ceiling_agl_m: Option<f64>,
     /// The published value; `None`: published as `-----`.
@@ -199,13 +202,16 @@ pub fn tables(cal: &Calibrated, method: Method) -> Result<Vec<PaperCell>> {
         if status == Some(PointStatus::CannotLiftContradicts) {
             reasons.push("published as cannot lift, but the model lifts".into());
         }
-        let altitude_pct = pct(cal, c.ceiling.absolute(), field).unwrap_or(None);
+        let sim_pct = pct(cal, c.ceiling.absolute(), field);
+        let above_top_pct = sim_pct.err();
+        let altitude_pct = sim_pct.unwrap_or(None);
         out.push(PaperCell {
             table: p.table.clone(),
             location,
             voltage: p.voltage,
             payload_kg: p.payload_kg,
             altitude_pct,
+            above_top_pct,
             ceiling_agl_m: altitude_pct.map(|x| x * cal.norm_m / 100.0),
             published_pct: p.measured,
             flag: (!reasons.is_empty()).then(|| reasons.join("; ")),
@@ -224,7 +230,10 @@ pub fn table(cells: &[PaperCell]) -> Table {
             Cell::Int(c.location as i64),
             Cell::Num(c.voltage, 0),
             Cell::Num(c.payload_kg, 2),
-            Cell::opt(c.altitude_pct, 2),
+            match c.above_top_pct {
+                Some(top) => Cell::Text(format!(">{top:.1}")),
+                None => Cell::opt(c.altitude_pct, 2),
+            },
             Cell::opt(c.published_pct, 2),
             Cell::opt(c.difference_pct(), 2),
             Cell::Bool(c.flag.is_some()),

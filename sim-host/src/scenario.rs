@@ -350,6 +350,26 @@ fn check_expect(e: &Expect) -> std::result::Result<(), (String, String)> {
             ));
         }
     }
+    if e.arm_refused.is_some() {
+        // A flight refused at arming never flies: its flight criteria would be dropped.
+        let flight = [
+            ("expect.landed", e.landed.is_some()),
+            ("expect.max_touchdown_m_s", e.max_touchdown_m_s.is_some()),
+            ("expect.max_overshoot_m", e.max_overshoot_m.is_some()),
+            ("expect.max_settling_s", e.max_settling_s.is_some()),
+            ("expect.max_rms_hold_m", e.max_rms_hold_m.is_some()),
+            ("expect.landed_by_s", e.landed_by_s.is_some()),
+            ("expect.bands", !e.bands.is_empty()),
+            ("expect.max_altitude_agl_m", e.max_altitude_agl_m.is_some()),
+            ("expect.failsafes", e.failsafes.is_some()),
+        ];
+        if let Some((path, _)) = flight.iter().find(|(_, given)| *given) {
+            return Err((
+                (*path).into(),
+                "judges a flight, but expect.arm_refused says there is none".into(),
+            ));
+        }
+    }
     if let Some(r) = e
         .arm_refused
         .as_deref()

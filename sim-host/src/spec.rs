@@ -472,8 +472,29 @@ impl FlightSpec {
             .told_payload_kg
             .map(|p| TOLD_PAYLOAD.check(p))
             .transpose()?;
-        for (name, value) in &self.params {
-            plan.params.push(param(name, *value)?);
+        for (i, (name, value)) in self.params.iter().enumerate() {
+            let p = param(name, *value)?;
+            if p.0 == ParamId::PayloadKg && self.told_payload_kg.is_some() {
+                return Err(Invalid {
+                    path: format!("params.{name}"),
+                    value: format!("{value}"),
+                    reason: format!(
+                        "the payload the firmware is told is {} (--{}): give one or the other",
+                        TOLD_PAYLOAD.path, TOLD_PAYLOAD.flag
+                    ),
+                });
+            }
+            if self.params[..i]
+                .iter()
+                .any(|(n, _)| n.trim() == name.trim())
+            {
+                return Err(Invalid {
+                    path: format!("params.{name}"),
+                    value: format!("{value}"),
+                    reason: "given twice (the last would win silently)".into(),
+                });
+            }
+            plan.params.push(p);
         }
         let listed = |list: &str, i: usize, text: &str, e: crate::error::Error| {
             let reason = match e {

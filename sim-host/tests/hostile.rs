@@ -81,6 +81,23 @@ fn files() -> PathBuf {
             "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,zero,20\n".into(),
         ),
         (
+            "misspelt_column.csv",
+            "voltage,payload_kg,altitude_pct,field_elevaton_m\n1.0,0.5,10,100\n".into(),
+        ),
+        (
+            "refused_and_flown.toml",
+            scenario.replace(
+                "landed = true",
+                "arm_refused = \"BatteryLow\"\nlanded = true",
+            ),
+        ),
+        (
+            "torque.toml",
+            std::fs::read_to_string(airframe_file())
+                .unwrap()
+                .replace("torque_coefficient = ", "torque_coefficient = 0.5 #"),
+        ),
+        (
             "good_points.csv",
             "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,0.5,20\n3.0,0.5,30\n".into(),
         ),
@@ -194,6 +211,12 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("fly --param climb_p", 2, &["--param", "NAME=VALUE"]),
         case("fly --param qnh_pa=90000", 2, &["--param qnh_pa=90000", "--qnh"]),
         case(
+            "fly --told-payload 0.5 --param payload_kg=0",
+            2,
+            &["--param payload_kg=0", "--told-payload"],
+        ),
+        case("fly --param climb_p=3 --param climb_p=1", 2, &["--param climb_p=1", "twice"]),
+        case(
             "fly --battery-capacity-ah 1 --battery-voltage 12",
             2,
             &["--battery-voltage", "--battery-charge"],
@@ -303,6 +326,18 @@ fn cases(dir: &Path) -> Vec<Case> {
             vec!["binary.toml"],
         ),
         (format!("scenario {}", f("a-folder")), vec!["a-folder"]),
+        (
+            format!("calibrate --points {}", f("misspelt_column.csv")),
+            vec!["misspelt_column.csv:1", "field_elevaton_m"],
+        ),
+        (
+            format!("scenario {}", f("refused_and_flown.toml")),
+            vec!["refused_and_flown.toml:12", "expect.landed", "arm_refused"],
+        ),
+        (
+            format!("ara --airframe {}", f("torque.toml")),
+            vec!["torque.toml", "rotor.torque_coefficient"],
+        ),
         (
             format!(
                 "scenario --log {} {} {}",
