@@ -56,7 +56,7 @@ pub struct EstimateReport {
     pub service_ceiling_msl_m: Option<f64>,
     /// The absolute ceiling is above the atmosphere model's top.
     pub above_model: bool,
-    /// Command that hovers at the field, 0 to 1 (above 1: cannot lift).
+    /// Command that hovers at the field, 0 to 1 (`None` where it cannot lift).
     pub hover_throttle: Option<f64>,
     /// Thrust/weight at the field at full command.
     pub thrust_to_weight: f64,
@@ -149,7 +149,10 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
         ceiling_msl_m: absolute,
         service_ceiling_msl_m: service,
         above_model: above,
-        hover_throttle: field.map(|f| f64::from(f.hover_command)),
+        // No hover where it cannot lift (the command that would be needed is above full).
+        hover_throttle: field
+            .map(|f| f64::from(f.hover_command))
+            .filter(|_| can_lift),
         thrust_to_weight: f64::from(tw),
         field_elevation_est_m: field.map(|f| f64::from(f.elevation_m)),
         isa_dev_est_k: field.map(|f| f64::from(f.isa_dev_k)),

@@ -653,6 +653,12 @@ fn run_paper(a: PaperArgs) -> Result<String> {
     let table = paper::table(&cells);
     if let Some(dir) = &a.out {
         let io = |path: PathBuf| move |source| Error::Io { path, source };
+        if dir.exists() && !dir.is_dir() {
+            return Err(Error::Option {
+                option: "out",
+                reason: format!("{} is a file, not a folder", dir.display()),
+            });
+        }
         std::fs::create_dir_all(dir).map_err(io(dir.clone()))?;
         let csv = dir.join("tables.csv");
         std::fs::write(&csv, table.render(Format::Csv, false)).map_err(io(csv.clone()))?;

@@ -62,7 +62,7 @@ impl Cell {
                     .and_then(serde_json::Number::from_f64)
                     .map_or(serde_json::Value::Null, serde_json::Value::Number)
             }
-            Cell::Given(v) => serde_json::Number::from_f64(*v)
+            Cell::Given(v) => serde_json::Number::from_f64(if *v == 0.0 { 0.0 } else { *v })
                 .map_or(serde_json::Value::Null, serde_json::Value::Number),
             Cell::Int(i) => serde_json::Value::from(*i),
             Cell::Bool(b) => serde_json::Value::Bool(*b),
