@@ -236,12 +236,19 @@ mod tests {
     fn table_rows() -> std::string::String {
         use std::fmt::Write;
         let mut out = std::string::String::new();
+        let reset = Params::default();
         for (i, p) in aloft_shared::protocol::PARAMS.iter().enumerate() {
             let flight = if p.in_flight { "yes" } else { "no" };
+            let id = ParamId::ALL[i];
             let _ = writeln!(
                 out,
-                "| {i} | `{}` | {} | {} | {} | {flight} | {} |",
-                p.name, p.unit, p.min, p.max, p.doc
+                "| {i} | `{}` | {} | {} | {} | {} | {flight} | {} |",
+                p.name,
+                p.unit,
+                p.min,
+                p.max,
+                reset.get(id),
+                p.doc
             );
         }
         out
@@ -250,7 +257,7 @@ mod tests {
     #[test]
     fn the_wire_format_document_lists_the_declared_parameters() {
         let doc = include_str!("../../docs/wire-format.md");
-        let begin = "| --- | --- | --- | --- | --- | --- | --- |\n";
+        let begin = "| --- | --- | --- | --- | --- | --- | --- | --- |\n";
         let start = doc
             .find("<!-- params:begin -->")
             .expect("params:begin marker");

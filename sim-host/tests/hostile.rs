@@ -497,3 +497,145 @@ fn hostile_inputs_are_refused_clearly_and_nothing_panics_or_hangs() {
         failures.join("\n")
     );
 }
+
+/// Random argument vectors from the command line's own words (subcommands, options, values
+/// hostile and plausible): whatever the mix, `sim-host` answers with exit status 0, 1 or 2
+/// within the deadline, never a panic or a signal. Shrinks to the shortest failing vector.
+mod random_argv {
+    use super::*;
+    use proptest::prelude::*;
+
+    const SUBCOMMANDS: &[&str] = &["ara", "fly", "estimate", "atmosphere", "paper", "calibrate"];
+    const OPTIONS: &[&str] = &[
+        "--payload",
+        "--field-elevation",
+        "--isa-dev",
+        "--qnh",
+        "--battery-voltage",
+        "--target-alt",
+        "--duration",
+        "--gusts",
+        "--wind",
+        "--rate-hz",
+        "--seed",
+        "--event",
+        "--command",
+        "--param",
+        "--told-payload",
+        "--battery-capacity-ah",
+        "--battery-charge",
+        "--voltages",
+        "--payloads",
+        "--field-elevations",
+        "--throttles",
+        "--density",
+        "--method",
+        "--service-margin",
+        "--from",
+        "--to",
+        "--step",
+        "--format",
+        "--airframe",
+        "--points",
+        "--set",
+        "--reject",
+        "--no-noise",
+        "--exact",
+        "--link",
+        "--sensor-errors",
+        "--landing-timeout",
+    ];
+    const VALUES: &[&str] = &[
+        "0",
+        "-1",
+        "1",
+        "2.5",
+        "10",
+        "1e308",
+        "-1e308",
+        "nan",
+        "inf",
+        "-inf",
+        "",
+        ",",
+        "1,,2",
+        "0:5:1",
+        "5:0:1",
+        "0:1:0",
+        "0:1:inf",
+        "1:2:1e-9",
+        "link-loss@2..3",
+        "bogus@1",
+        "climb_p=3",
+        "climb_p=",
+        "=1",
+        "json",
+        "csv",
+        "xml",
+        "isa",
+        "fixed",
+        "static",
+        "dynamic",
+        "f450-3s",
+        "paper-lab",
+        "/dev/null",
+        "/nonexistent",
+        "in-process",
+        "serial:/dev/null",
+        "typical",
+        "-",
+        "--",
+        "0,0,0",
+        "1,2,3,4",
+        "mass_kg=-1",
+    ];
+
+    fn argv() -> impl Strategy<Value = Vec<String>> {
+        (
+            proptest::sample::select(SUBCOMMANDS),
+            proptest::collection::vec(
+                (
+                    proptest::sample::select(OPTIONS),
+                    proptest::option::of(proptest::sample::select(VALUES)),
+                ),
+                0..5,
+            ),
+        )
+            .prop_map(|(sub, opts)| {
+                let mut v = vec![sub.to_string()];
+                for (o, val) in opts {
+                    v.push(o.to_string());
+                    if let Some(x) = val {
+                        v.push(x.to_string());
+                    }
+                }
+                // A flight or a grid that is valid flies: keep them short.
+                if sub == "fly" {
+                    v.extend([
+                        "--duration".into(),
+                        "1".into(),
+                        "--target-alt".into(),
+                        "1".into(),
+                    ]);
+                }
+                v
+            })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(150))]
+
+        #[test]
+        fn any_argument_vector_gets_an_answer(args in argv()) {
+            let dir = std::env::temp_dir().join(format!("aloft-argv-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let (status, _out, err, took) = run(&args, &dir);
+            prop_assert!(
+                matches!(status, Some(0..=2)),
+                "sim-host {}: status {status:?} after {took:?}: {err}",
+                args.join(" ")
+            );
+            prop_assert!(!err.contains("panicked"), "sim-host {}: {err}", args.join(" "));
+        }
+    }
+}
