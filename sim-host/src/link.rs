@@ -467,22 +467,18 @@ impl Serial {
     pub fn parse_spec(spec: &str) -> Result<(String, u32)> {
         let (path, baud) = match spec.rsplit_once('@') {
             Some((p, b)) => {
-                let baud: u32 = match b.parse::<u64>() {
-                    Ok(v) => u32::try_from(v).unwrap_or(u32::MAX),
-                    Err(_) => {
-                        return Err(Error::Option {
-                            option: "link",
-                            reason: format!("serial:{spec}: baud '{b}' is not a whole number"),
-                        })
-                    }
-                };
-                if !(1_200..=12_000_000).contains(&baud) {
+                let wide: u64 = b.parse().map_err(|_| Error::Option {
+                    option: "link",
+                    reason: format!("serial:{spec}: baud '{b}' is not a number"),
+                })?;
+                if !(1_200..=12_000_000).contains(&wide) {
                     return Err(Error::Option {
                         option: "link",
-                        reason: format!("serial:{spec}: baud {baud} is outside 1200 to 12000000"),
+                        reason: format!("serial:{spec}: baud {b} is outside 1200 to 12000000"),
                     });
                 }
-                (p, baud)
+                // Within u32 by the range just checked.
+                (p, u32::try_from(wide).unwrap_or(DEFAULT_BAUD))
             }
             None => (spec, DEFAULT_BAUD),
         };
