@@ -441,8 +441,13 @@ impl Monitor {
         let weight = (a.mass_kg + self.told_payload_kg)
             * aloft_shared::gravity_m_s2(self.config.field_elevation_m);
         let tw = thrust / weight;
-        // The firmware's tables and the exact model differ by a fraction of a percent.
-        if tw < f64::from(p.service_margin) - 0.02 {
+        // The firmware's tables and the exact model differ by a fraction of a percent; and it
+        // knows the battery only as its sensor reads it: thrust goes with the square of the
+        // voltage, so a reading off by the sensor's bias moves the thrust/weight it arms on by
+        // twice that share (50 mV on a 4.6 V pack: 0.025).
+        let bias = self.config.sensor_errors.battery_bias_v.abs();
+        let sensed = 2.0 * tw * bias / v.max(0.1);
+        if tw < f64::from(p.service_margin) - 0.02 - sensed {
             self.report(
                 Invariant::I5,
                 t,
