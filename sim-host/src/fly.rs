@@ -456,7 +456,15 @@ pub fn fly_watched(
         let ended_early = last.is_some_and(|a| a.mode == FlightMode::Disarmed) && took_off;
         if link_up {
             if !armed && t >= arm_at {
+                let armed_already = last.is_some_and(|a| a.mode != FlightMode::Disarmed);
                 if let Outcome::Rejected(reason) = command(link, watch, sim, Command::Arm)? {
+                    // A timed `arm` command before the plan's own armed it already: the plan
+                    // flies on (its refusal is the firmware keeping its word, not a fault).
+                    if reason == aloft_shared::protocol::RejectReason::NotDisarmed && armed_already
+                    {
+                        armed = true;
+                        continue;
+                    }
                     return Err(Error::Refused {
                         command: "arm",
                         reason,

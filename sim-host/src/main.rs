@@ -593,11 +593,42 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
             });
             format!("{doc:#}\n")
         }
-        Format::Csv => format!(
-            "{}\n{}",
-            summary.render(Format::Csv, false),
-            failures.render(Format::Csv, false)
-        ),
+        Format::Csv => {
+            // Three tables separated by a blank line: the campaign's figures (the keys of the
+            // JSON), the invariants, the failing flights.
+            let mut campaign = Table::new(&[
+                "flights",
+                "seed",
+                "link",
+                "refused_to_arm",
+                "errors",
+                "uncontrollable",
+                "board_differs",
+                "wall_time_s",
+                "flights_per_s",
+                "failing",
+                "allowed_failing",
+            ]);
+            campaign.push(vec![
+                Cell::Int(results.len() as i64),
+                Cell::Text(a.seed.to_string()),
+                Cell::Text(a.link.clone()),
+                Cell::Int(refused as i64),
+                Cell::Int(errors as i64),
+                Cell::Int(uncontrollable as i64),
+                Cell::Int(unequal as i64),
+                Cell::Given(wall),
+                Cell::Given(rate),
+                Cell::Int(failed.len() as i64),
+                Cell::Int(a.allow_failing as i64),
+            ]);
+            format!(
+                "{}\n{}\n{}",
+                campaign.render(Format::Csv, false),
+                summary.render(Format::Csv, false),
+                failures.render(Format::Csv, false)
+            )
+        }
         f => {
             let mut t = format!(
                 "{} flights (seed {}, {} link): {} refused to arm with a reason, {} made uncontrollable by a fault (I3 not judged after it), {} errors, {} failing; {:.1} s, {:.0} flights/s\n\n",

@@ -269,6 +269,10 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("paper --method bogus", 2, &["--method", "bogus"]),
         case("paper --density fixed", 2, &["--density", "climbs for ever"]),
         case("frobnicate", 2, &["frobnicate"]),
+        // Accepted, and answered right.
+        case("fly --command arm@0.1 --duration 1 --target-alt 1", 0, &["disarmed"]),
+        case("verify --flights 3 --format csv", 0, &["flights,seed,link", "invariant,what"]),
+        case("ara --voltages 4.001,4.004 --format csv", 0, &["4.001,", "4.004,"]),
         case("", 2, &["Usage"]),
     ];
     // Files: misspelt keys, impossible values, duplicates, junk, devices, folders.
