@@ -731,7 +731,9 @@ impl FlightController {
     /// A landing begins: the altitude loop's integral takes the model error the machine's
     /// weight measures now (thrust by the model over the specific force it gives, against the
     /// mass the loop flies on), when the machine is in steady, slow (drag would count as
-    /// weight), unsaturated, level flight.
+    /// weight), level flight (at full thrust too: the thrust the model gives is what the
+    /// motors make, pinned or not; a take-off at full thrust with a payload told 27 % light
+    /// had landed from 0.23 m at 0.63 m/s).
     /// Until now the proportional term may have carried part of the weight (a take-off whose
     /// integral was still catching up with a payload told 100 % light), and the landing's
     /// climb-rate target takes that term away at once: the machine, 0.17 m up, sank at
@@ -741,7 +743,6 @@ impl FlightController {
         let [thrust, force] = self.thrust_force_lp;
         let steady = self.airborne()
             && !self.baro.failed()
-            && !self.status.has(Status::THRUST_SATURATED)
             && self.attitude.tilt_cosine() > 0.95
             && (force - G0).abs() < RESEAT_MAX_ACCEL_M_S2
             && self.altitude.climb_rate_m_s().abs() < RESEAT_MAX_RATE_M_S
