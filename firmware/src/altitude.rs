@@ -118,6 +118,11 @@ impl AltitudeController {
         self.integral_m_s2 = 0.0;
     }
 
+    /// The integrator: the model error the loop has learnt, m/s^2.
+    pub fn integral_m_s2(&self) -> f32 {
+        self.integral_m_s2
+    }
+
     /// Sets the integrator to a measured model error, m/s^2, within its bound.
     pub fn seat_integral(&mut self, integral_m_s2: f32) {
         let b = self.gains.max_integral_m_s2;

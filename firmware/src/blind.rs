@@ -86,6 +86,21 @@ impl BlindDescent {
         }
     }
 
+    /// A descent flown with no sensors at all (a link silence on the board's own clock, when the
+    /// sensor frames come over the link): no first phase, `held_n` held from the start (never
+    /// `NaN`: then the descent holds nothing and the land detector's idle is left), falling
+    /// slowly once late like any blind descent. Its climb rate is unknown (`NaN` to
+    /// [`BlindDescent::step`]), so the gust and climb trims stay at zero.
+    pub fn sensorless(from_agl_m: f32, held_n: f32) -> Self {
+        let mut d = Self::new(from_agl_m);
+        d.held_n = Some(if held_n.is_finite() {
+            held_n.max(0.0)
+        } else {
+            0.0
+        });
+        d
+    }
+
     /// Whether the first phase is under way (the altitude loop flies [`TARGET_RATE_M_S`] on
     /// the inertial climb rate).
     pub fn calibrating(&self) -> bool {
@@ -230,6 +245,29 @@ mod tests {
         assert!(
             (last - 10.0).abs() < 0.1,
             "a drift of 0.01 m/s^2 met with {last} N"
+        );
+    }
+
+    /// Without sensors the thrust is held from the start, and falls once late.
+    #[test]
+    fn a_sensorless_descent_holds_then_falls_late() {
+        let dt = 0.01;
+        let mut d = BlindDescent::sensorless(5.0, 10.0);
+        assert!(!d.calibrating());
+        // Until its height at the expected rate (10 s) the thrust is held.
+        for _ in 0..990 {
+            assert_eq!(d.step(99.0, 10.0, f32::NAN, dt), 10.0);
+        }
+        let mut last = 10.0;
+        for _ in 0..10_000 {
+            let f = d.step(99.0, 10.0, f32::NAN, dt);
+            assert!(f <= last && f >= MIN_SHARE * 10.0 - 1e-4, "{f}");
+            last = f;
+        }
+        assert!(last < 9.5);
+        assert_eq!(
+            BlindDescent::sensorless(5.0, f32::NAN).step(1.0, 1.0, f32::NAN, dt),
+            0.0
         );
     }
 

@@ -77,6 +77,10 @@ const RESEAT_MAX_ACCEL_M_S2: f32 = 1.0;
 /// Fastest climb or descent at which a landing's start may seat the integral, m/s (faster, the
 /// inflow model's error would count as weight).
 const RESEAT_MAX_RATE_M_S: f32 = 1.0;
+/// The limits of vertical acceleration (m/s^2) and climb rate (m/s) within which a silence
+/// flown on the board's clock seats the integral on the weight first: wider than a landing's,
+/// since without it the loop has nothing better.
+const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
@@ -147,9 +151,17 @@ pub struct FlightController {
     motor_lag: MotorLag,
     /// Vertical acceleration (specific force up, gravity removed), m/s^2.
     accel_up_m_s2: f32,
+    /// What runs the control loop: 0, the frames (lockstep); otherwise the board's own clock at
+    /// this rate, Hz (`Command::Clock`; the board's loop, `crate::link::Link::tick`, reads it).
+    loop_hz: u16,
+    /// The last step ran without a sensor frame (a silence on the board's clock).
+    sensorless: bool,
     /// Counters.
     pub counters: Counters,
 }
+
+/// The loop rates `Command::Clock` takes besides 0 (lockstep), Hz.
+pub const LOOP_HZ_RANGE: (u16, u16) = (50, 2_000);
 
 impl Default for FlightController {
     fn default() -> Self {
@@ -194,6 +206,8 @@ impl FlightController {
             motor: [0.0; 4],
             motor_lag: MotorLag::default(),
             accel_up_m_s2: 0.0,
+            loop_hz: 0,
+            sensorless: false,
             counters: Counters::default(),
         }
     }
@@ -236,6 +250,12 @@ impl FlightController {
     /// The filtered battery voltage, V, once one was read.
     pub fn battery_v(&self) -> Option<f32> {
         self.battery.voltage()
+    }
+
+    /// What runs the control loop: 0 for the frames (lockstep), otherwise the board's clock
+    /// at this rate, Hz.
+    pub fn loop_hz(&self) -> u16 {
+        self.loop_hz
     }
 
     /// Handles one message from the host and returns the answer: the lockstep contract.
@@ -342,6 +362,12 @@ impl FlightController {
             }
         };
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
+        if self.sensorless {
+            // Sensors again after a silence flown on the board's clock: the landing goes on
+            // on them (a barometer fault later starts its own blind descent).
+            self.sensorless = false;
+            self.blind = None;
+        }
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
@@ -372,6 +398,124 @@ impl FlightController {
         let mut answer = self.actuator_frame(s.time_us);
         answer.status.set(Status::TIME_REJECTED, stuck);
         answer
+    }
+
+    /// One control step without a sensor frame, on the board's own clock: the link has been
+    /// silent for `silent_s` (the board's loop calls this after
+    /// [`crate::link::SENSORLESS_AFTER_S`]), the last step was `dt_s` ago. The mode is flown on
+    /// the dead-reckoned estimate (`control_sensorless`), level (no gyro: equal torques); once
+    /// the silence reaches `link_timeout_s`, in flight, the link-loss failsafe begins (as when
+    /// frames resume after such a gap in lockstep): its hold on the dead-reckoned estimate, its
+    /// landing as a blind descent on the share of the thrust that held the machine that
+    /// descends at the blind rate (`crate::blind`). When frames resume, the mode goes on on
+    /// them. No detector runs: there is nothing to judge.
+    pub fn on_silence(&mut self, silent_s: f32, dt_s: f32) -> ActuatorFrame {
+        let dt = clamp(dt_s, 0.0, MAX_STEP_S);
+        if self.airborne() && silent_s >= self.params.link_timeout_s {
+            self.enter_failsafe(FailsafeCause::LinkLoss);
+        }
+        if self.mode == FlightMode::Failsafe {
+            self.failsafe_hold_s -= dt;
+        }
+        if !self.sensorless && self.airborne() {
+            // The last thing the sensors tell: what the weight measures as (the loop's
+            // proportional term may be carrying part of it, as in a take-off whose integral is
+            // still catching up; without sensors there is no error for it to act on).
+            self.seat_integral_on_weight(SILENCE_SEAT_LIMITS);
+        }
+        self.sensorless = true;
+        self.control_sensorless(dt);
+        let stamp = self.last_sensor.map_or(0, |s| s.time_us);
+        let mut answer = self.actuator_frame(stamp);
+        answer.status.set(Status::SENSORLESS, true);
+        answer
+    }
+
+    /// The control step of [`FlightController::on_silence`]. The altitude and climb rate are
+    /// dead-reckoned: each step's thrust, through the thrust model less the error the loop's
+    /// integral has learnt, gives the acceleration that moves them. On them the loop flies its
+    /// altitude target (a take-off's climb is braked to its setpoint, a hold held) and a landing
+    /// its rate law; a failsafe's landing is flown as a blind descent on the thrust reference
+    /// (a dead-reckoned height is no ground to land on; no detector disarms without sensors).
+    fn control_sensorless(&mut self, dt: f32) {
+        let target = match self.mode {
+            FlightMode::Disarmed => {
+                self.motor = [0.0; 4];
+                return;
+            }
+            FlightMode::Preflight => {
+                self.motor = [IDLE_COMMAND; 4];
+                return;
+            }
+            FlightMode::Takeoff | FlightMode::Hold => {
+                Some(VerticalTarget::Altitude(self.setpoint_msl_m))
+            }
+            FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
+                Some(VerticalTarget::Altitude(self.setpoint_msl_m))
+            }
+            FlightMode::Land => Some(VerticalTarget::ClimbRate(-self.descent_rate())),
+            FlightMode::Failsafe => None,
+        };
+        let mass = self.flying_mass_kg();
+        let h = self.altitude.altitude_m();
+        let v = self.altitude.climb_rate_m_s();
+        let g = local_gravity(h);
+        let rotor_max = self.rotor_max_n();
+        let rotor_min = rotor_max * IDLE_COMMAND * IDLE_COMMAND;
+        let inflow = self.inflow_factor(mass);
+        let integral = self.altitude_ctl.integral_m_s2();
+        let thrust_n = match target {
+            Some(target) => {
+                // A copy of the loop: its integral stays what the sensors taught it.
+                let mut ctl = self.altitude_ctl;
+                ctl.update(
+                    target,
+                    h,
+                    v,
+                    self.params.max_climb_rate_m_s,
+                    self.params.max_descent_rate_m_s,
+                    mass,
+                    1.0,
+                    ThrustLimits {
+                        min_n: 4.0 * rotor_min,
+                        max_n: 4.0 * rotor_max,
+                        inflow_factor: inflow,
+                    },
+                    dt,
+                )
+                .thrust_n
+            }
+            None => {
+                // The weight the loop carried before the silence: the mass estimate and the
+                // integral, seated on the weight as the silence began (the older sample a
+                // blind descent takes was from before a payload told light had been learnt:
+                // 0.82 m up, a sensorless landing touched down at 1.34 m/s).
+                let hover_n = mass * (g + integral);
+                let agl = h - self.home_msl_m;
+                let reference_n = hover_n * self.blind_share(mass);
+                let descent = self
+                    .blind
+                    .get_or_insert(BlindDescent::sensorless(agl, reference_n));
+                descent.step(reference_n, reference_n, f32::NAN, dt)
+            }
+        };
+        let rotor_n = clamp(0.25 * thrust_n, rotor_min, rotor_max);
+        let thrust = self.thrust();
+        let rho = self.density_kg_m3;
+        self.motor = [thrust.command_for(rotor_n, rho); 4];
+        self.status
+            .set(Status::THRUST_SATURATED, rotor_n >= rotor_max);
+        if mass > 0.0 {
+            let accel = 4.0 * rotor_n * inflow / mass - g - integral;
+            if accel.is_finite() {
+                let v_next = v + clamp(accel, -2.0 * G0, 2.0 * G0) * dt;
+                self.altitude.set_state(
+                    h + 0.5 * (v + v_next) * dt,
+                    v_next,
+                    self.altitude.bias_m_s2(),
+                );
+            }
+        }
     }
 
     fn estimate(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
@@ -740,12 +884,22 @@ impl FlightController {
     /// 0.59 m/s. (The same as the hover-thrust estimator's measurement, PX4's; here it seats
     /// the integral once, where the estimator learns only above 1 m and slowly.)
     fn reseat_integral(&mut self, mass_kg: f32) {
+        self.seat_integral_on_weight_with(mass_kg, (RESEAT_MAX_ACCEL_M_S2, RESEAT_MAX_RATE_M_S));
+    }
+
+    /// [`FlightController::reseat_integral`] on the flying mass, within `(accel, rate)` limits.
+    fn seat_integral_on_weight(&mut self, limits: (f32, f32)) {
+        let mass = self.flying_mass_kg();
+        self.seat_integral_on_weight_with(mass, limits);
+    }
+
+    fn seat_integral_on_weight_with(&mut self, mass_kg: f32, (accel, rate): (f32, f32)) {
         let [thrust, force] = self.thrust_force_lp;
         let steady = self.airborne()
             && !self.baro.failed()
             && self.attitude.tilt_cosine() > 0.95
-            && (force - G0).abs() < RESEAT_MAX_ACCEL_M_S2
-            && self.altitude.climb_rate_m_s().abs() < RESEAT_MAX_RATE_M_S
+            && (force - G0).abs() < accel
+            && self.altitude.climb_rate_m_s().abs() < rate
             && self.altitude.altitude_m() - self.home_msl_m > 0.05;
         if !steady || mass_kg <= 0.0 || force <= 0.0 {
             return;
@@ -978,6 +1132,20 @@ impl FlightController {
             }
             (Command::Land, _) => self.apply(ModeEvent::Land).map(|_| ()),
             (Command::Disarm, _) => self.apply(ModeEvent::Disarm).map(|_| ()),
+            (Command::Clock { .. }, mode) if mode != M::Disarmed => Err(RejectReason::NotDisarmed),
+            (Command::Clock { loop_hz }, _) => {
+                let (lo, hi) = LOOP_HZ_RANGE;
+                if loop_hz != 0 && !(lo..=hi).contains(&loop_hz) {
+                    return Err(RejectReason::OutOfRange);
+                }
+                if loop_hz != self.loop_hz {
+                    // The other trigger stamps the frames on another clock (the board's or
+                    // the host's): start judging them afresh.
+                    self.clock = FrameClock::default();
+                    self.loop_hz = loop_hz;
+                }
+                Ok(())
+            }
         }
     }
 }

@@ -70,5 +70,6 @@ pub fn actuator_frame(time_us: u64, s: &Snapshot<'_>) -> ActuatorFrame {
         climb_rate_m_s: s.climb_rate_m_s,
         ceiling_msl_m,
         status,
+        board_time_us: 0,
     }
 }

@@ -9,7 +9,7 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 /// Protocol version carried in every frame; a frame of another version is refused.
-pub const PROTOCOL_VERSION: u8 = 3;
+pub const PROTOCOL_VERSION: u8 = 4;
 /// Largest postcard body of any message, bytes.
 pub const MAX_BODY_LEN: usize = 64;
 /// Largest unencoded frame: version, body, CRC.
@@ -542,6 +542,17 @@ pub enum Command {
         /// Its new value.
         value: f32,
     },
+    /// Choose what runs the control loop (only while disarmed; added in version 4): `0`, the
+    /// frames (lockstep: each sensor frame is answered by one actuator frame, and nothing
+    /// happens between frames), or the board's own clock at `loop_hz` (50 to 2,000 Hz): sensor
+    /// frames are taken as they come and not answered one by one; each tick of the clock that
+    /// has a new one steps the controller on it and sends an actuator frame, and once the link
+    /// has been silent for `link_timeout_s` every tick steps it without one (the link-loss
+    /// failsafe, flown on the board's clock) and sends a frame too.
+    Clock {
+        /// Control-loop rate, Hz; 0 for lockstep.
+        loop_hz: u16,
+    },
 }
 
 /// A command with a sequence number that its reply echoes.
@@ -634,10 +645,13 @@ impl Status {
     pub const BATTERY_CRITICAL: u16 = 1 << 9;
     /// The sensor frame's `time_us` was older than the last one: the frame was refused.
     pub const TIME_REJECTED: u16 = 1 << 10;
-    /// The machine tipped past 60 degrees for half a second in flight (it cannot be flown back
+    /// The machine tipped past 60 degrees for a second in flight (it cannot be flown back
     /// on a level attitude target): the motors were stopped, the flight terminated (added in
     /// version 3).
     pub const ATTITUDE_LOST: u16 = 1 << 11;
+    /// This step ran without a sensor frame: the board's clock stepped the controller through a
+    /// link silence longer than `link_timeout_s` (added in version 4).
+    pub const SENSORLESS: u16 = 1 << 12;
 
     /// Whether every bit of `flag` is set.
     pub fn has(&self, flag: u16) -> bool {
@@ -672,6 +686,10 @@ pub struct ActuatorFrame {
     pub ceiling_msl_m: f32,
     /// Status flags.
     pub status: Status,
+    /// The board's clock when the step began, us since reset (added in version 4); 0 in
+    /// lockstep. On its own clock the board steps on ticks `1e6 / loop_hz` us apart, so
+    /// `board_time_us` modulo that period is how late the step began: its loop jitter.
+    pub board_time_us: u64,
 }
 
 /// Why a command was refused; the state is unchanged.
@@ -841,7 +859,7 @@ fn seq_of_variant_1(body: &[u8]) -> Option<u16> {
 /// Bytes accumulate until a `0x00`; an empty frame (two delimiters in a row) is skipped
 /// silently, anything else yields a message or an error. A frame longer than
 /// [`MAX_FRAME_LEN`] is dropped and reported once, at its delimiter.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct StreamDecoder {
     buf: heapless::Vec<u8, MAX_FRAME_LEN>,
     overflowed: bool,
@@ -940,6 +958,7 @@ mod tests {
             climb_rate_m_s: 0.0,
             ceiling_msl_m: 4_500.0,
             status: Status(Status::CEILING_VALID),
+            board_time_us: 0,
         }
     }
 
@@ -958,6 +977,7 @@ mod tests {
                 param: ParamId::PayloadKg,
                 value: 0.75,
             },
+            Command::Clock { loop_hz: 1_000 },
         ];
         let mut v = Vec::new();
         v.push((
@@ -1024,22 +1044,25 @@ mod tests {
     }
 
     const GOLDEN_ACTUATOR: &[u8] = &[
-        0x02, 0x03, 0x03, 0xe8, 0x07, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01,
+        0x02, 0x04, 0x03, 0xe8, 0x07, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01, 0x02, 0x3f, 0x01, 0x01,
         0x02, 0x3f, 0x01, 0x01, 0x03, 0x3f, 0x03, 0x01, 0x03, 0x20, 0x41, 0x01, 0x01, 0x01, 0x01,
-        0x09, 0xa0, 0x8c, 0x45, 0x01, 0xbb, 0x13, 0xab, 0xff, 0x00,
+        0x05, 0xa0, 0x8c, 0x45, 0x01, 0x05, 0x21, 0x43, 0x07, 0x8d, 0x00,
     ];
 
-    /// The frame sizes `docs/wire-format.md` gives: an actuator frame 39 to 49 bytes (the
-    /// varints of `time_us` and of the status bits defined), a sensor frame 18 to 47.
+    /// The frame sizes `docs/wire-format.md` gives: an actuator frame 40 to 59 bytes (the
+    /// varints of `time_us`, of the status bits defined and of `board_time_us`), 40 to 50 in
+    /// lockstep (`board_time_us` 0), a sensor frame 18 to 47.
     #[test]
     fn frame_sizes_are_those_of_the_spec() {
         let mut a = actuator();
         a.time_us = 0;
         a.status = Status(0);
-        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 39);
+        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 40);
         a.time_us = u64::MAX;
-        a.status = Status(0x7FF);
-        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 49);
+        a.status = Status(0x1FFF);
+        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 50);
+        a.board_time_us = u64::MAX;
+        assert_eq!(frame_of(&FirmwareMessage::Actuator(a)).len(), 59);
         let mut s = sensor();
         s.time_us = 0;
         s.baro_pressure_pa = 0.0;
@@ -1096,12 +1119,27 @@ mod tests {
         }
     }
 
-    const GOLDEN_ARM: &[u8] = &[4, 3, 1, 7, 5, 2, 140, 114, 125, 0];
+    const GOLDEN_ARM: &[u8] = &[0x04, 0x04, 0x01, 0x07, 0x05, 0xbb, 0xb4, 0xa5, 0xe0, 0x00];
     const GOLDEN_SENSOR: &[u8] = &[
-        2, 3, 8, 232, 7, 208, 249, 98, 184, 23, 1, 3, 128, 32, 1, 1, 7, 220, 86, 219, 243, 44, 253,
-        0,
+        0x02, 0x04, 0x08, 0xe8, 0x07, 0xd0, 0xf9, 0x62, 0xb8, 0x17, 0x01, 0x03, 0x80, 0x20, 0x01,
+        0x01, 0x07, 0xdc, 0x56, 0xbf, 0xf9, 0x02, 0x1c, 0x00,
     ];
-    const GOLDEN_REPLY: &[u8] = &[11, 3, 1, 172, 2, 1, 4, 54, 125, 121, 16, 0];
+    const GOLDEN_REPLY: &[u8] = &[
+        0x0b, 0x04, 0x01, 0xac, 0x02, 0x01, 0x04, 0x8e, 0x4d, 0x7c, 0x0d, 0x00,
+    ];
+    const GOLDEN_CLOCK: &[u8] = &[
+        0x0c, 0x04, 0x01, 0xac, 0x02, 0x06, 0xe8, 0x07, 0x21, 0x02, 0xef, 0xb1, 0x00,
+    ];
+
+    /// The clock command's golden bytes (added in version 4).
+    #[test]
+    fn golden_clock_bytes() {
+        let c = frame_of(&HostMessage::Command(CommandFrame {
+            seq: 300,
+            command: Command::Clock { loop_hz: 1_000 },
+        }));
+        assert_eq!(c, GOLDEN_CLOCK, "{c:02x?}");
+    }
 
     /// The link budget of `BENCHMARKS.md`: the widest frames of a flight under 9.5 hours (every
     /// count at full scale, the `time_us` varint at 5 bytes, every status bit) make a lockstep
@@ -1126,9 +1164,11 @@ mod tests {
             climb_rate_m_s: -1.25,
             ceiling_msl_m: 5_678.9,
             status: Status(0x3FF),
+            // In lockstep the board's clock is not sent (0, one byte).
+            board_time_us: 0,
         });
         let (up, down) = (frame_of(&widest).len(), frame_of(&answer).len());
-        assert!(up <= 42 && down <= 44, "{up} and {down} bytes");
+        assert!(up <= 42 && down <= 45, "{up} and {down} bytes");
         // 8N1: ten bit times a byte.
         let round_trip_s = (up + down) as f64 * 10.0 / 921_600.0 + 50e-6;
         assert!(round_trip_s < 1e-3, "{round_trip_s} s");

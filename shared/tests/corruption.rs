@@ -68,6 +68,7 @@ fn firmware(rng: &mut Rng) -> FirmwareMessage {
         climb_rate_m_s: rng.f32(-3.0, 3.0),
         ceiling_msl_m: rng.f32(0.0, 12_000.0),
         status: Status(rng.next() as u16 & 0x3FF),
+        board_time_us: rng.next() % 10_000_000_000,
     })
 }
 

@@ -106,7 +106,7 @@ fn cobs(raw: &[u8]) -> Vec<u8> {
 
 /// "frame = COBS(version body crc) 0x00", CRC little-endian over version and body.
 fn frame(body: &[u8]) -> Vec<u8> {
-    let mut raw = vec![3u8];
+    let mut raw = vec![4u8];
     raw.extend_from_slice(body);
     let crc = crc32_iso_hdlc(&raw);
     raw.extend_from_slice(&crc.to_le_bytes());
@@ -161,6 +161,7 @@ fn actuator_frame(a: &ActuatorFrame) -> Vec<u8> {
         b.extend_from_slice(&x.to_le_bytes());
     }
     varint(u64::from(a.status.0), &mut b);
+    varint(a.board_time_us, &mut b);
     frame(&b)
 }
 
@@ -212,7 +213,8 @@ proptest! {
         altitude in any::<f32>(),
         climb in -20.0f32..20.0,
         ceiling in 0.0f32..20_000.0,
-        status in 0u16..0x1000,
+        status in 0u16..0x2000,
+        board_time_us in prop_oneof![Just(0u64), 0u64..4_000_000_000, any::<u64>()],
     ) {
         let a = ActuatorFrame {
             time_us,
@@ -222,6 +224,7 @@ proptest! {
             climb_rate_m_s: climb,
             ceiling_msl_m: ceiling,
             status: Status(status),
+            board_time_us,
         };
         prop_assert_eq!(actuator_frame(&a), theirs(&FirmwareMessage::Actuator(a)));
     }
@@ -238,4 +241,16 @@ fn command_frames_encode_as_the_document_says() {
         command: Command::Arm,
     });
     assert_eq!(frame(&b), theirs(&m));
+    // "6 `Clock { loop_hz: u16 }`": the rate as a varint.
+    for loop_hz in [0u16, 50, 127, 128, 1_000, 2_000, u16::MAX] {
+        let mut b = vec![1u8];
+        varint(300, &mut b);
+        b.push(6);
+        varint(u64::from(loop_hz), &mut b);
+        let m = HostMessage::Command(CommandFrame {
+            seq: 300,
+            command: Command::Clock { loop_hz },
+        });
+        assert_eq!(frame(&b), theirs(&m), "loop_hz {loop_hz}");
+    }
 }

@@ -92,6 +92,7 @@ fn firmware_message() -> impl Strategy<Value = FirmwareMessage> {
                     climb_rate_m_s: v,
                     ceiling_msl_m: c,
                     status: Status(s),
+                    board_time_us: t / 3,
                 }
             )),
         (any::<u16>(), proptest::option::of(0..REASONS.len())).prop_map(|(seq, r)| {

@@ -118,6 +118,7 @@ fn frames(c: &mut Criterion) {
         climb_rate_m_s: -0.25,
         ceiling_msl_m: 8340.0,
         status: Status::default(),
+        board_time_us: 0,
     });
     let mut buf = [0u8; MAX_FRAME_LEN];
     g.bench_function("encode_sensor", |b| {

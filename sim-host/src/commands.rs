@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 
 /// The forms a timed command takes.
 pub const FORMS: &str = "arm@T, disarm@T, land@T, takeoff@T:ALT_AGL_M, set-altitude@T:ALT_AGL_M, \
-param@T:NAME=VALUE";
+param@T:NAME=VALUE, clock@T:LOOP_HZ";
 
 /// A command and when it is sent (s from the start of the run; sent with the first sensor frame
 /// at or after that time while the link is up).
@@ -98,6 +98,16 @@ impl TimedCommand {
                     value: value(v)?,
                 }
             }
+            "clock" => {
+                need(true)?;
+                // Any u16 is carried; the firmware judges the range (0, or 50 to 2,000 Hz).
+                let loop_hz = arg_str.trim().parse::<u16>().map_err(|_| {
+                    bad(format!(
+                        "'{arg_str}' is not a loop rate in Hz (a whole number, 0 to 65535)"
+                    ))
+                })?;
+                Command::Clock { loop_hz }
+            }
             other => return Err(bad(format!("'{other}' is not a command"))),
         };
         Ok(Self { at_s, command })
@@ -118,6 +128,7 @@ impl std::fmt::Display for TimedCommand {
                 write!(f, "set-altitude@{t}:{altitude_agl_m}")
             }
             Command::SetParam { param, value } => write!(f, "param@{t}:{}={value}", param.name()),
+            Command::Clock { loop_hz } => write!(f, "clock@{t}:{loop_hz}"),
         }
     }
 }
@@ -136,6 +147,7 @@ mod tests {
             "set-altitude@4:0.1",
             "param@5:climb_p=3.3",
             "param@6:qnh_pa=101325",
+            "clock@0:1000",
         ] {
             let c = TimedCommand::parse(spec).unwrap();
             assert_eq!(c.to_string(), spec);
@@ -154,6 +166,8 @@ mod tests {
                 "1e308 is not a finite number a command can carry",
             ),
             ("land@-1", "outside 0"),
+            ("clock@1:fast", "not a loop rate"),
+            ("clock@1:70000", "not a loop rate"),
         ] {
             let e = TimedCommand::parse(spec).unwrap_err().to_string();
             assert!(e.contains(says) && e.contains("--command"), "{spec}: {e}");

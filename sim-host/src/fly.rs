@@ -37,6 +37,10 @@ pub struct FlightPlan {
     pub params: Vec<(ParamId, f32)>,
     /// Commands sent at given times besides the plan's own (sorted by time on use).
     pub commands: Vec<TimedCommand>,
+    /// The firmware's loop: 0 in lockstep, otherwise on the board's own clock at this rate, Hz
+    /// (`Command::Clock`, sent first). In-process the board's loop ticks once a host step, so
+    /// the loop rate is the frame rate, and in a link silence the firmware acts.
+    pub loop_hz: u16,
 }
 
 impl FlightPlan {
@@ -51,6 +55,7 @@ impl FlightPlan {
             told_payload_kg: None,
             params: Vec::new(),
             commands: Vec::new(),
+            loop_hz: 0,
         }
     }
 }
@@ -391,6 +396,14 @@ pub fn fly_watched(
     let field = sim.config().field_elevation_m;
     let vehicle = sim.config().airframe;
     let told = plan.told_payload_kg.unwrap_or(sim.config().payload_kg);
+    if plan.loop_hz != 0 {
+        let loop_hz = plan.loop_hz;
+        if let Outcome::Rejected(reason) = command(link, watch, sim, Command::Clock { loop_hz })? {
+            return Err(Error::Link(format!(
+                "the firmware refused to run on its own clock at {loop_hz} Hz: {reason:?}"
+            )));
+        }
+    }
     for (id, value) in Params::upload_list(&vehicle, told as f32) {
         if command(link, watch, sim, Command::SetParam { param: id, value })? != Outcome::Accepted {
             return Err(upload_refused(id, value));
@@ -517,27 +530,21 @@ pub fn fly_watched(
         }
 
         let sensors = sim.sensor_frame();
-        let act = if link_up {
-            match link.exchange(&HostMessage::Sensor(sensors))? {
-                FirmwareMessage::Actuator(a) => {
-                    digest.frame(&a);
-                    status_seen |= a.status.0;
-                    if a.status.has(Status::CEILING_VALID) {
-                        let m = f64::from(a.ceiling_msl_m) - sim.altitude_msl_m();
-                        min_margin = Some(min_margin.map_or(m, |x: f64| x.min(m)));
-                    }
-                    Some(a)
-                }
-                other => {
-                    return Err(Error::Link(format!(
-                        "expected an actuator frame, got {other:?}"
-                    )))
-                }
+        // In lockstep each frame is answered and a silence gets nothing; on the board's clock
+        // (one tick a step, at the true time) a frame may go unanswered and a silence may not.
+        let board_us = (sim.time_s() * 1e6).round() as u64;
+        let act = link.sensor_step(link_up.then_some(&sensors), board_us)?;
+        if let Some(a) = act.as_ref() {
+            digest.frame(a);
+            status_seen |= a.status.0;
+            if a.status.has(Status::CEILING_VALID) {
+                let m = f64::from(a.ceiling_msl_m) - sim.altitude_msl_m();
+                min_margin = Some(min_margin.map_or(m, |x: f64| x.min(m)));
             }
-        } else {
-            None
-        };
-        if let Some(first) = act.as_ref() {
+        } else if link_up && plan.loop_hz == 0 {
+            return Err(Error::Link("the firmware did not answer the frame".into()));
+        }
+        if let Some(first) = act.as_ref().filter(|_| link_up && plan.loop_hz == 0) {
             for _ in 0..sim.timeline().resends(t, sim.config().dt_s) {
                 match link.exchange(&HostMessage::Sensor(sensors))? {
                     FirmwareMessage::Actuator(again) => watch.resend(sim, first, &again),

@@ -10,7 +10,8 @@ use std::time::Duration;
 use aloft_firmware::link::Link as FirmwareLink;
 use aloft_firmware::FlightController;
 use aloft_shared::protocol::{
-    encode, FirmwareMessage, HostMessage, StreamDecoder, WireError, MAX_FRAME_LEN, PROTOCOL_VERSION,
+    encode, ActuatorFrame, FirmwareMessage, HostMessage, SensorFrame, StreamDecoder, WireError,
+    MAX_FRAME_LEN, PROTOCOL_VERSION,
 };
 
 use crate::error::{Error, Result};
@@ -40,6 +41,29 @@ pub trait Link {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage>;
     /// Counts so far.
     fn stats(&self) -> LinkStats;
+    /// One step of the host: the sensor frame that gets through (none in a link silence) and
+    /// the actuator frame that comes back. In lockstep that is the frame's answer. A firmware on
+    /// its own clock (`Command::Clock`) is seen in lockstep by the in-process link, which runs
+    /// the board's loop one tick a host step, at `board_us`: what the board sends on that tick,
+    /// if anything (nothing for a frame it drops, or early in a silence; something all through
+    /// a longer one). Another link sends the frame and waits for its answer, and in a silence
+    /// nothing comes.
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        _board_us: u64,
+    ) -> Result<Option<ActuatorFrame>> {
+        match sensor
+            .map(|s| self.exchange(&HostMessage::Sensor(*s)))
+            .transpose()?
+        {
+            Some(FirmwareMessage::Actuator(a)) => Ok(Some(a)),
+            Some(other) => Err(Error::Link(format!(
+                "expected an actuator frame, got {other:?}"
+            ))),
+            None => Ok(None),
+        }
+    }
 }
 
 fn encode_frame(message: &HostMessage) -> Result<([u8; MAX_FRAME_LEN], usize)> {
@@ -49,7 +73,7 @@ fn encode_frame(message: &HostMessage) -> Result<([u8; MAX_FRAME_LEN], usize)> {
 }
 
 /// The firmware library called directly, through its byte-level link.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct InProcess {
     /// The controller.
     pub fc: FlightController,
@@ -63,6 +87,31 @@ impl InProcess {
     pub fn new() -> Self {
         Self::default()
     }
+
+    /// Decodes what the firmware sent; the last whole message.
+    fn receive(&mut self, mut bytes: &[u8]) -> Option<FirmwareMessage> {
+        let mut answer = None;
+        self.stats.bytes_received += bytes.len() as u64;
+        while !bytes.is_empty() {
+            let (took, frame) = self.decoder.push_until_frame::<FirmwareMessage>(bytes);
+            bytes = bytes.get(took..).unwrap_or(&[]);
+            match frame {
+                Some(Ok(m)) => {
+                    self.stats.frames_received += 1;
+                    answer = Some(m);
+                }
+                Some(Err(_)) => self.stats.frames_rejected += 1,
+                None => {}
+            }
+        }
+        answer
+    }
+
+    /// One tick of the board's loop at `time_us`, and what it sent.
+    fn tick(&mut self, time_us: u64) -> Option<FirmwareMessage> {
+        let bytes = self.firmware_link.tick(&mut self.fc, time_us)?.to_vec();
+        self.receive(&bytes)
+    }
 }
 
 impl Link for InProcess {
@@ -75,19 +124,8 @@ impl Link for InProcess {
         while !sent.is_empty() {
             let (used, reply) = self.firmware_link.push_bytes(&mut self.fc, sent);
             sent = sent.get(used..).unwrap_or(&[]);
-            let Some(mut bytes) = reply else { continue };
-            self.stats.bytes_received += bytes.len() as u64;
-            while !bytes.is_empty() {
-                let (took, frame) = self.decoder.push_until_frame::<FirmwareMessage>(bytes);
-                bytes = bytes.get(took..).unwrap_or(&[]);
-                match frame {
-                    Some(Ok(m)) => {
-                        self.stats.frames_received += 1;
-                        answer = Some(m);
-                    }
-                    Some(Err(_)) => self.stats.frames_rejected += 1,
-                    None => {}
-                }
+            if let Some(bytes) = reply.map(<[u8]>::to_vec) {
+                answer = self.receive(&bytes).or(answer);
             }
         }
         answer.ok_or_else(|| Error::Link("the firmware did not answer the frame".into()))
@@ -95,6 +133,33 @@ impl Link for InProcess {
 
     fn stats(&self) -> LinkStats {
         self.stats
+    }
+
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> Result<Option<ActuatorFrame>> {
+        if let Some(s) = sensor {
+            let (buf, n) = encode_frame(&HostMessage::Sensor(*s))?;
+            self.stats.frames_sent += 1;
+            self.stats.bytes_sent += n as u64;
+            let mut sent = &buf[..n];
+            while !sent.is_empty() {
+                let (used, reply) = self.firmware_link.push_bytes(&mut self.fc, sent);
+                sent = sent.get(used..).unwrap_or(&[]);
+                if let Some(bytes) = reply.map(<[u8]>::to_vec) {
+                    // In lockstep still (the host asked for a clock the firmware refused).
+                    if let Some(FirmwareMessage::Actuator(a)) = self.receive(&bytes) {
+                        return Ok(Some(a));
+                    }
+                }
+            }
+        }
+        Ok(match self.tick(board_us) {
+            Some(FirmwareMessage::Actuator(a)) => Some(a),
+            _ => None,
+        })
     }
 }
 
@@ -601,6 +666,7 @@ mod tests {
                     climb_rate_m_s: 0.0,
                     ceiling_msl_m: 0.0,
                     status: Status::default(),
+                    board_time_us: 0,
                 });
                 let mut buf = [0u8; MAX_FRAME_LEN];
                 let n = encode(&reply, &mut buf).unwrap();
@@ -652,7 +718,7 @@ mod tests {
         assert_eq!(stream.stats.frames_rejected, 1);
         let hint = StreamError::version_message(1);
         assert!(
-            hint.contains("speaks version 1") && hint.contains("sim-host version 3"),
+            hint.contains("speaks version 1") && hint.contains("sim-host version 4"),
             "{hint}"
         );
     }

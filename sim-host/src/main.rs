@@ -338,6 +338,10 @@ struct FlyArgs {
     /// Payload the firmware is told, kg, if not the true one (to test the hover-thrust estimator).
     #[arg(long = "told-payload", allow_hyphen_values = true)]
     told_payload: Option<f64>,
+    /// Run the firmware on its own clock (`Clock` command; one tick a frame, at the control
+    /// rate, 50 to 2000 Hz) instead of in lockstep: in a link silence it acts on its own.
+    #[arg(long = "board-clock")]
+    board_clock: bool,
     /// Longest landing after the land command, s.
     #[arg(
         long = "landing-timeout",
@@ -981,6 +985,7 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             .collect::<Result<Vec<_>>>()?,
         events: a.events.clone(),
         commands: a.commands.clone(),
+        board_clock: a.board_clock,
     };
     let (plan, events) = flight.plan(world.rate_hz)?;
     let dropped: f64 = events

@@ -225,6 +225,8 @@ pub struct Monitor {
     links: Vec<LinkCheck>,
     newest_time_us: Option<u64>,
     older_in_row: u32,
+    /// The firmware runs on its own clock (`Command::Clock` accepted).
+    clocked: bool,
     last_sent_bad: bool,
     uncontrollable: bool,
     /// The last step went unanswered (the link was silent).
@@ -295,6 +297,7 @@ impl Monitor {
             links,
             newest_time_us: None,
             older_in_row: 0,
+            clocked: false,
             last_sent_bad: false,
             uncontrollable: false,
             silent: false,
@@ -528,6 +531,7 @@ impl Watch for Monitor {
             Command::SetAltitude { altitude_agl_m } if accepted => {
                 self.raise_limit(sim, altitude_agl_m);
             }
+            Command::Clock { loop_hz } if accepted => self.clocked = loop_hz != 0,
             Command::Land if accepted && Self::flying(self.mode) => {
                 self.start_landing(t, 0.0, sim.altitude_agl_m());
                 if self.mode != FlightMode::Failsafe {
@@ -553,8 +557,17 @@ impl Watch for Monitor {
         let bad = !aloft_firmware::FlightController::plausible(&sent.quantized());
         self.last_sent_bad = bad;
         let older = self.newest_time_us.is_some_and(|n| sent.time_us < n);
-        if let Some(a) = answer {
-            let mut must_flag_older = older;
+        // A firmware on its own clock steps through a link silence without sensor frames:
+        // what it sends then is its own doing (judged), but answers no frame (I6 is not).
+        let sensorless = answer.is_some_and(|a| a.status.has(Status::SENSORLESS));
+        let quiet = answer.is_none() || sensorless;
+        // The frame reached the firmware: answered in lockstep; on the board's clock, sent
+        // while the link was up (a frame it drops gets no answer).
+        let delivered = (answer.is_some() && !sensorless)
+            || (self.clocked && !sim.timeline().link_lost(sent_at));
+        let mut must_flag_older = false;
+        if delivered {
+            must_flag_older = older;
             if older {
                 self.older_in_row += 1;
                 if self.older_in_row >= RESYNC_FRAMES {
@@ -567,7 +580,16 @@ impl Watch for Monitor {
                 self.older_in_row = 0;
                 self.newest_time_us = Some(sent.time_us);
             }
-            if must_flag_older && !a.status.has(Status::TIME_REJECTED) {
+        }
+        if let Some(a) = answer {
+            // In lockstep an older frame is answered with the flag; on the board's clock it is
+            // dropped: never stepped on (no answer echoes its stamp).
+            let unflagged = if self.clocked {
+                !sensorless && a.time_us == sent.time_us
+            } else {
+                !a.status.has(Status::TIME_REJECTED)
+            };
+            if must_flag_older && unflagged {
                 self.report(
                     Invariant::I6,
                     t,
@@ -577,7 +599,10 @@ impl Watch for Monitor {
                     ),
                 );
             }
-            if bad && !a.status.has(Status::SENSOR_REJECTED) && !a.status.has(Status::TIME_REJECTED)
+            if bad
+                && !sensorless
+                && !a.status.has(Status::SENSOR_REJECTED)
+                && !a.status.has(Status::TIME_REJECTED)
             {
                 self.report(
                     Invariant::I6,
@@ -587,7 +612,7 @@ impl Watch for Monitor {
             }
             let before = self.mode;
             let changed = a.mode != before;
-            if (bad || older) && changed {
+            if (bad || older) && changed && !sensorless {
                 // Into a failsafe, the end of a take-off, or a landing the land detector confirmed
                 // on the ground (the accelerometer still reads; I1 judges any disarm in the air).
                 let allowed = a.mode == FlightMode::Failsafe
@@ -649,8 +674,7 @@ impl Watch for Monitor {
         // what a machine still climbing then needs to stop.
         let z = sim.altitude_msl_m();
         let silence_so_far = self.silent_since.map_or(0.0, |from| t - from);
-        if answer.is_some() && self.silent && up && silence_so_far >= self.silence_counts_after_s()
-        {
+        if !quiet && self.silent && up && silence_so_far >= self.silence_counts_after_s() {
             let v = sim.state.velocity_m_s[2].max(0.0);
             let g = aloft_shared::gravity_m_s2(z);
             let stop = z + v * SILENCE_REACTION_S + v * v / (2.0 * SILENCE_BRAKE_G * g);
@@ -660,10 +684,10 @@ impl Watch for Monitor {
             .limit_msl_m
             .unwrap_or(self.config.field_elevation_m + 1.0);
         let limit = asked.max(self.silence_limit_msl_m.unwrap_or(f64::MIN)) + self.lie_m;
-        if self.i2_reported && answer.is_some() && z - limit > self.i2_peak.0 {
+        if self.i2_reported && !quiet && z - limit > self.i2_peak.0 {
             self.i2_peak = (z - limit, t, agl);
         }
-        if z > limit && !self.i2_reported && answer.is_some() {
+        if z > limit && !self.i2_reported && !quiet {
             self.i2_reported = true;
             self.i2_peak = (z - limit, t, agl);
             self.report(
@@ -681,7 +705,7 @@ impl Watch for Monitor {
         let timeout = f64::from(self.params.link_timeout_s);
         let dt = sim.config().dt_s;
         let mode = self.mode;
-        let answered = answer.is_some();
+        let answered = !quiet;
         let mut missed = Vec::new();
         for c in &mut self.links {
             if c.flying_at_start.is_none() && sent_at >= c.from_s {
@@ -726,18 +750,22 @@ impl Watch for Monitor {
         // 5 ms silence had excused two crashes the firmware made itself).
         let silence_s = self.silent_since.map_or(0.0, |from| t - from);
         let long_silence = silence_s >= self.silence_counts_after_s();
-        if sim.link_lost() && long_silence && report.touchdown_speed_m_s.is_some() {
+        if sim.link_lost()
+            && long_silence
+            && answer.is_none()
+            && report.touchdown_speed_m_s.is_some()
+        {
             self.uncontrollable = true;
         }
         // Nor is a machine the silence left beyond recovery when the link is back: tipped past
         // `SILENCE_TILT_RAD` (the firmware integrated no gyro through the silence, and in flight
         // its accelerometer reads the thrust axis, so it cannot know the tilt), or falling faster
         // than its thrust margin can brake in the height left.
-        if self.silent && long_silence && answer.is_some() && up && beyond_recovery(sim) {
+        if self.silent && long_silence && !quiet && up && beyond_recovery(sim) {
             self.uncontrollable = true;
         }
-        self.silent = answer.is_none();
-        if answer.is_none() {
+        self.silent = quiet;
+        if quiet {
             self.silent_since.get_or_insert(sent_at);
         } else {
             self.silent_since = None;
@@ -747,7 +775,8 @@ impl Watch for Monitor {
             return;
         }
         if let Some(v) = report.touchdown_speed_m_s {
-            let lim = if self.blind {
+            // A descent flown without sensors is blind too.
+            let lim = if self.blind || sensorless {
                 BLIND_TOUCHDOWN_M_S
             } else {
                 TOUCHDOWN_M_S

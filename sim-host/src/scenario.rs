@@ -29,6 +29,7 @@
 //! hold_s = 10.0
 //! told_payload_kg = 0.1         # optional: what the firmware is told
 //! landing_timeout_s = 120.0     # optional: the longest landing
+//! board_clock = true            # optional: the firmware on its own clock (acts in a silence)
 //!
 //! # Every field is checked by `crate::spec` (the ranges of `sim-host fly --help`); a wrong one
 //! # is named `file:line: path: value: reason`.
@@ -79,6 +80,9 @@ pub struct Flight {
     /// Longest landing, s.
     #[serde(default = "landing_timeout")]
     pub landing_timeout_s: f64,
+    /// The firmware on its own clock at `rate_hz` rather than in lockstep.
+    #[serde(default)]
+    pub board_clock: bool,
 }
 
 fn landing_timeout() -> f64 {
@@ -263,6 +267,7 @@ impl Scenario {
             params: raw.params.iter().map(|(k, v)| (k.clone(), *v)).collect(),
             events: raw.events.clone(),
             commands: raw.commands.clone(),
+            board_clock: f.board_clock,
         };
         let (plan, events) = flight.plan(raw.world.rate_hz).map_err(at)?;
         if let Some(list) = &raw.expect.failsafes {

@@ -429,6 +429,9 @@ pub struct FlightSpec {
     pub events: Vec<String>,
     /// Commands, in the grammar of `fly --command`.
     pub commands: Vec<String>,
+    /// The firmware runs on its own clock (`Command::Clock`) at the control rate instead of in
+    /// lockstep: in a link silence it acts.
+    pub board_clock: bool,
 }
 
 impl FlightSpec {
@@ -442,6 +445,7 @@ impl FlightSpec {
             params: Vec::new(),
             events: Vec::new(),
             commands: Vec::new(),
+            board_clock: false,
         }
     }
 
@@ -467,6 +471,19 @@ impl FlightSpec {
                     MAX_STEPS / 1e6
                 ),
             });
+        }
+        if self.board_clock {
+            let (lo, hi) = aloft_firmware::flight::LOOP_HZ_RANGE;
+            if !(f64::from(lo)..=f64::from(hi)).contains(&rate) || rate.fract() != 0.0 {
+                return Err(Invalid {
+                    path: "flight.board_clock".into(),
+                    value: "true".into(),
+                    reason: format!(
+                        "the board's own clock runs the loop at a whole number of Hz from {lo} to {hi}, and here at the control rate, {rate} Hz"
+                    ),
+                });
+            }
+            plan.loop_hz = rate as u16;
         }
         plan.told_payload_kg = self
             .told_payload_kg

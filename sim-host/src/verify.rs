@@ -9,12 +9,12 @@
 use std::path::{Path, PathBuf};
 
 use aloft_firmware::params::Params;
-use aloft_firmware::FlightController;
 use aloft_shared::airframe::{Airframe, F450_3S, PAPER_LAB};
 use aloft_shared::atmosphere::{Conditions, DensityModel};
 use aloft_shared::ceiling::{CeilingQuery, DEFAULT_SERVICE_MARGIN};
 use aloft_shared::protocol::{
-    Command, FirmwareMessage, HostMessage, Outcome, ParamId, Status, PARAMS,
+    ActuatorFrame, Command, FirmwareMessage, HostMessage, Outcome, ParamId, SensorFrame, Status,
+    PARAMS,
 };
 use rand_chacha::rand_core::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -76,6 +76,8 @@ pub struct Case {
     pub events: Vec<Event>,
     /// Commands at given times.
     pub commands: Vec<TimedCommand>,
+    /// The firmware on its own clock (it acts in a link silence) rather than in lockstep.
+    pub board_clock: bool,
 }
 
 fn f(x: f64) -> String {
@@ -177,6 +179,9 @@ impl Case {
             "landing_timeout_s = {}\n",
             f(self.landing_timeout_s())
         ));
+        if self.board_clock {
+            t.push_str("board_clock = true\n");
+        }
         if !self.params.is_empty() {
             t.push_str("\n[params]\n");
             for (id, v) in &self.params {
@@ -520,6 +525,8 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
         params,
         events,
         commands,
+        // Drawn last, so every other field is what the seed gave before it was.
+        board_clock: d.chance(0.5),
     }
 }
 
@@ -529,7 +536,7 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
 /// a refused arming refreshes on purpose: it tells how high it could have gone).
 pub struct CheckedInProcess {
     inner: InProcess,
-    twin: Option<(FlightController, String)>,
+    twin: Option<(InProcess, String)>,
     /// Refusals that changed something.
     pub breaches: Vec<String>,
 }
@@ -553,44 +560,49 @@ impl Default for CheckedInProcess {
 
 impl Link for CheckedInProcess {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
-        match message {
-            HostMessage::Command(c) => {
-                let before = self.inner.fc.clone();
-                let answer = self.inner.exchange(message)?;
-                if let FirmwareMessage::Reply(r) = answer {
-                    if matches!(r.outcome, Outcome::Rejected(_)) {
-                        self.twin = Some((before, format!("{:?} ({:?})", c.command, r.outcome)));
-                    }
-                }
-                Ok(answer)
-            }
-            HostMessage::Sensor(s) => {
-                let answer = self.inner.exchange(message)?;
-                if let (Some((mut twin, what)), FirmwareMessage::Actuator(a)) =
-                    (self.twin.take(), answer)
-                {
-                    let b = twin.on_sensor(&s.quantized());
-                    let mask = !(Status::CEILING_VALID
-                        | Status::CANNOT_LIFT
-                        | Status::CEILING_ABOVE_MODEL);
-                    let same = a.motor.map(f32::to_bits) == b.motor.map(f32::to_bits)
-                        && a.mode == b.mode
-                        && a.altitude_msl_m.to_bits() == b.altitude_msl_m.to_bits()
-                        && a.climb_rate_m_s.to_bits() == b.climb_rate_m_s.to_bits()
-                        && a.status.0 & mask == b.status.0 & mask;
-                    if !same {
-                        self.breaches.push(format!(
-                            "the refused command {what} changed the next answer: {a:?} against {b:?} without it"
-                        ));
-                    }
-                }
-                Ok(answer)
+        let before = matches!(message, HostMessage::Command(_)).then(|| self.inner.clone());
+        let answer = self.inner.exchange(message)?;
+        if let (Some(before), HostMessage::Command(c), FirmwareMessage::Reply(r)) =
+            (before, message, &answer)
+        {
+            if matches!(r.outcome, Outcome::Rejected(_)) {
+                self.twin = Some((before, format!("{:?} ({:?})", c.command, r.outcome)));
             }
         }
+        Ok(answer)
     }
 
     fn stats(&self) -> LinkStats {
         self.inner.stats()
+    }
+
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> Result<Option<ActuatorFrame>> {
+        let answer = self.inner.sensor_step(sensor, board_us)?;
+        if let Some((mut twin, what)) = self.twin.take() {
+            let b = twin.sensor_step(sensor, board_us)?;
+            let mask = !(Status::CEILING_VALID | Status::CANNOT_LIFT | Status::CEILING_ABOVE_MODEL);
+            let same = match (&answer, &b) {
+                (Some(a), Some(b)) => {
+                    a.motor.map(f32::to_bits) == b.motor.map(f32::to_bits)
+                        && a.mode == b.mode
+                        && a.altitude_msl_m.to_bits() == b.altitude_msl_m.to_bits()
+                        && a.climb_rate_m_s.to_bits() == b.climb_rate_m_s.to_bits()
+                        && a.status.0 & mask == b.status.0 & mask
+                }
+                (None, None) => true,
+                _ => false,
+            };
+            if !same {
+                self.breaches.push(format!(
+                    "the refused command {what} changed the next answer: {answer:?} against {b:?} without it"
+                ));
+            }
+        }
+        Ok(answer)
     }
 }
 
@@ -659,6 +671,9 @@ fn simplifications(c: &Case) -> Vec<Case> {
     let mut s = c.clone();
     s.gusts_m_s = None;
     push(c.gusts_m_s.is_some(), s);
+    let mut s = c.clone();
+    s.board_clock = false;
+    push(c.board_clock, s);
     let mut s = c.clone();
     s.wind_m_s = [0.0; 3];
     push(c.wind_m_s != [0.0; 3], s);
@@ -785,7 +800,11 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
         (c.first..c.first.saturating_add(c.flights))
             .into_par_iter()
             .map(|i| {
-                let case = draw(c.seed, i, c.airframe.as_ref());
+                let mut case = draw(c.seed, i, c.airframe.as_ref());
+                // Under QEMU the board's own clock runs on QEMU's time, not the host's frames:
+                // it cannot be seen in lockstep, so a board flight and its in-process twin fly
+                // in lockstep (`fly --realtime` tries the clock on the board).
+                case.board_clock &= !on_board;
                 let verdict = fly_case(&case);
                 let board = if on_board {
                     let path = PathBuf::from(format!("verify-flight-{i}.toml"));

@@ -67,7 +67,13 @@ fn the_suite_passes_against_the_firmware_in_qemu() {
     let Some(elf) = aloft_tests::board_elf() else {
         return;
     };
-    let scenarios = suite();
+    // A scenario of the firmware on its own clock is flown in-process only: under QEMU the
+    // board's clock runs on QEMU's time, not the host's frames, so it cannot be seen in
+    // lockstep (a real-time host for the board's clock is still to come: issue 11).
+    let scenarios: Vec<Scenario> = suite()
+        .into_iter()
+        .filter(|s| s.plan.loop_hz == 0)
+        .collect();
     assert!(scenarios.len() >= 20);
     // One emulator per core: the scenarios are independent.
     let next = Mutex::new(0usize);

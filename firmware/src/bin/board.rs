@@ -1,6 +1,10 @@
-//! Board binary for QEMU `netduinoplus2` (STM32F405, Cortex-M4F): USART1 in lockstep with the
-//! host. Read bytes until a frame is complete, let the portable controller answer, send the
-//! answer, repeat. The registers are the only `unsafe` in aloft, all in `usart1` below.
+//! Board binary for QEMU `netduinoplus2` (STM32F405, Cortex-M4F): USART1 to the host, and
+//! SysTick as the board's own clock. One loop with two triggers (`aloft_firmware::link`): in
+//! lockstep (out of reset) each completed frame is answered at once; once the host has sent
+//! `Clock { loop_hz }`, SysTick ticks at that rate and each tick runs `Link::tick`, which steps
+//! the controller on the newest sensor frame or, in a silence longer than `link_timeout_s`,
+//! without one. The core sleeps (WFI) until a byte or a tick. The registers are the only
+//! `unsafe` in aloft, all in `usart1` below.
 #![no_std]
 #![no_main]
 
@@ -56,16 +60,18 @@ mod usart1 {
         write(NVIC_ISER1, USART1_IRQ);
     }
 
-    /// Waits for and returns the next received byte, asleep in between. The pending bit is
-    /// cleared before the status is read, so a byte that arrives after the read sets it again
-    /// and WFI returns at once: no byte is slept through.
-    pub fn read_byte() -> u8 {
-        loop {
-            write(NVIC_ICPR1, USART1_IRQ);
-            if read(SR) & SR_RXNE != 0 {
-                return (read(DR) & 0xFF) as u8;
-            }
-            cortex_m::asm::wfi();
+    /// Clears the receive interrupt's pending bit; called before the status is read, so a byte
+    /// that arrives after the read sets it again and the next WFI returns at once.
+    pub fn clear_pending() {
+        write(NVIC_ICPR1, USART1_IRQ);
+    }
+
+    /// The received byte, if one is waiting.
+    pub fn try_read_byte() -> Option<u8> {
+        if read(SR) & SR_RXNE != 0 {
+            Some((read(DR) & 0xFF) as u8)
+        } else {
+            None
         }
     }
 
@@ -78,9 +84,104 @@ mod usart1 {
     }
 }
 
+mod clock {
+    //! SysTick as the board's clock: its reload gives the loop's ticks, its COUNTFLAG (cleared
+    //! by reading) is polled, and its exception, enabled but masked by PRIMASK like USART1's,
+    //! only wakes the core from WFI. Time is the ticks counted times the period plus what the
+    //! counter has run of the current one. SysTick counts the core clock, 168 MHz (QEMU's
+    //! model always does).
+
+    use cortex_m::peripheral::syst::SystClkSource;
+    use cortex_m::peripheral::{SCB, SYST};
+
+    /// Core clock, Hz.
+    const CORE_HZ: u32 = 168_000_000;
+
+    /// The clock and its rate (0: stopped, lockstep).
+    pub struct Clock {
+        syst: SYST,
+        hz: u16,
+        reload: u32,
+        ticks: u64,
+    }
+
+    impl Clock {
+        pub fn new(syst: SYST) -> Self {
+            Self {
+                syst,
+                hz: 0,
+                reload: 0,
+                ticks: 0,
+            }
+        }
+
+        /// Runs the clock at `hz` (0 stops it); the count of time goes on.
+        pub fn set_rate(&mut self, hz: u16) {
+            if hz == self.hz {
+                return;
+            }
+            let now = self.now_us();
+            self.syst.disable_interrupt();
+            self.syst.disable_counter();
+            self.hz = hz;
+            if hz == 0 {
+                return;
+            }
+            self.reload = CORE_HZ / u32::from(hz) - 1;
+            // The ticks counted so far at the new period, so time never goes back.
+            self.ticks = now / self.period_us() + 1;
+            self.syst.set_clock_source(SystClkSource::Core);
+            self.syst.set_reload(self.reload);
+            self.syst.clear_current();
+            self.syst.enable_interrupt();
+            self.syst.enable_counter();
+        }
+
+        /// The rate, Hz (0: stopped).
+        pub fn rate(&self) -> u16 {
+            self.hz
+        }
+
+        fn period_us(&self) -> u64 {
+            1_000_000 / u64::from(self.hz.max(1))
+        }
+
+        /// Whether a tick has come since the last call (at least one: ticks missed while a step
+        /// ran late are lost, and the clock runs late by them).
+        pub fn ticked(&mut self) -> bool {
+            if self.hz != 0 && self.syst.has_wrapped() {
+                self.ticks += 1;
+                true
+            } else {
+                false
+            }
+        }
+
+        /// The board's time, us since the clock first ran.
+        pub fn now_us(&self) -> u64 {
+            if self.hz == 0 {
+                return self.ticks * self.period_us();
+            }
+            let into = u64::from(self.reload.saturating_sub(SYST::get_current()));
+            self.ticks * self.period_us() + into * 1_000_000 / u64::from(CORE_HZ)
+        }
+
+        /// Clears a pending tick before the flags are read, as for the USART.
+        pub fn clear_pending(&self) {
+            SCB::clear_pendst();
+        }
+    }
+}
+
 #[entry]
 fn main() -> ! {
     usart1::init();
+    let Some(core) = cortex_m::Peripherals::take() else {
+        loop {
+            cortex_m::asm::wfi();
+        }
+    };
+    let mut clock = clock::Clock::new(core.SYST);
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
@@ -91,9 +192,24 @@ fn main() -> ! {
         usart1::write_all(bytes);
     }
     loop {
-        let byte = usart1::read_byte();
-        if let Some(answer) = link.push(&mut fc, byte) {
-            usart1::write_all(answer);
+        usart1::clear_pending();
+        clock.clear_pending();
+        if let Some(byte) = usart1::try_read_byte() {
+            if let Some(answer) = link.push(&mut fc, byte) {
+                usart1::write_all(answer);
+            }
+            if fc.loop_hz() != clock.rate() {
+                clock.set_rate(fc.loop_hz());
+            }
+        } else if clock.ticked() {
+            let now = clock.now_us();
+            if let Some(answer) = link.tick(&mut fc, now) {
+                usart1::write_all(answer);
+            }
+        } else {
+            // A byte or a tick after the reads above left its interrupt pending: WFI returns
+            // at once, nothing is slept through.
+            cortex_m::asm::wfi();
         }
     }
 }
