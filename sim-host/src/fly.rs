@@ -96,7 +96,8 @@ pub struct FlightReport {
     pub failsafes: Vec<&'static str>,
     /// The firmware's mode at the end.
     pub final_mode: &'static str,
-    /// Sensor frames sent again for want of an answer (a lossy serial line).
+    /// Sensor frames sent again for want of an answer (a lossy serial line); in real time
+    /// (`--realtime`), sensor frames the board never stepped on.
     pub frames_lost: u64,
     /// Answers discarded because they came after their frame had been sent again.
     pub frames_late: u64,
@@ -109,6 +110,17 @@ pub struct FlightReport {
     /// Least margin of the firmware's ceiling estimate over the true altitude, m (negative: the
     /// machine was above its own estimate).
     pub min_ceiling_margin_m: Option<f64>,
+    /// In real time: host steps that began more than a step after their time on the wall
+    /// clock (the host fell behind).
+    pub steps_late: u64,
+    /// Actuator frames the firmware sent without a sensor frame (its own clock stepping
+    /// through a link silence, status bit 12).
+    pub sensorless_frames: u64,
+    /// In real time: the board's loop jitter (how late a step began after its tick, from
+    /// `board_time_us`), worst and mean, us.
+    pub board_jitter_max_us: Option<u64>,
+    /// See [`FlightReport::board_jitter_max_us`].
+    pub board_jitter_mean_us: Option<f64>,
     /// What became of each of the plan's timed commands (`--command`, a scenario's `commands`),
     /// in order: the command, then `Accepted` or `Rejected(REASON)`.
     pub commands: Vec<String>,
@@ -458,6 +470,7 @@ pub fn fly_watched(
     let mut touchdown = None;
     let mut last: Option<ActuatorFrame> = None;
     let mut status_seen = 0u16;
+    let mut sensorless = 0u64;
     let mut digest = Fnv::new();
     let mut landed_since: Option<f64> = None;
     let mut landed_at: Option<f64> = None;
@@ -537,6 +550,7 @@ pub fn fly_watched(
         if let Some(a) = act.as_ref() {
             digest.frame(a);
             status_seen |= a.status.0;
+            sensorless += u64::from(a.status.has(Status::SENSORLESS));
             if a.status.has(Status::CEILING_VALID) {
                 let m = f64::from(a.ceiling_msl_m) - sim.altitude_msl_m();
                 min_margin = Some(min_margin.map_or(m, |x: f64| x.min(m)));
@@ -688,6 +702,10 @@ pub fn fly_watched(
         status_seen,
         setpoint_clamped: status_seen & aloft_shared::protocol::Status::SETPOINT_CLAMPED != 0,
         min_ceiling_margin_m: min_margin,
+        steps_late: stats.steps_late,
+        sensorless_frames: stats.sensorless_frames.max(sensorless),
+        board_jitter_max_us: (stats.jitter_frames > 0).then_some(stats.jitter_max_us),
+        board_jitter_mean_us: stats.jitter_mean_us(),
         commands: outcomes,
     })
 }

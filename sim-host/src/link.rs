@@ -33,6 +33,26 @@ pub struct LinkStats {
     pub bytes_sent: u64,
     /// Bytes received.
     pub bytes_received: u64,
+    /// In real time (`fly --realtime`): host steps that began more than a step after their
+    /// time (the host fell behind the wall clock).
+    pub steps_late: u64,
+    /// In real time: actuator frames the board sent without a sensor frame (status bit 12: its
+    /// clock stepped through a silence).
+    pub sensorless_frames: u64,
+    /// In real time: the board's loop jitter, from `board_time_us` modulo its tick period: the
+    /// worst and the sum over the frames that carry it, us.
+    pub jitter_max_us: u64,
+    /// See [`LinkStats::jitter_max_us`].
+    pub jitter_sum_us: u64,
+    /// Actuator frames the jitter was taken from.
+    pub jitter_frames: u64,
+}
+
+impl LinkStats {
+    /// The board's mean loop jitter, us, when its frames carried it.
+    pub fn jitter_mean_us(&self) -> Option<f64> {
+        (self.jitter_frames > 0).then(|| self.jitter_sum_us as f64 / self.jitter_frames as f64)
+    }
 }
 
 /// A lockstep link: one message out, one answer back.
@@ -48,6 +68,17 @@ pub trait Link {
     /// if anything (nothing for a frame it drops, or early in a silence; something all through
     /// a longer one). Another link sends the frame and waits for its answer, and in a silence
     /// nothing comes.
+    /// Flies this link in real time from now on (`fly --realtime`): each step waits for its
+    /// time on the wall clock (`step` apart), sends its sensor frame without waiting, and takes
+    /// the newest actuator frame the board sent since; the board runs on its own clock at
+    /// `loop_hz`. Only a board can: the in-process firmware has no wall clock.
+    fn set_realtime(&mut self, _step: Duration, _loop_hz: u16) -> Result<()> {
+        Err(Error::Option {
+            option: "realtime",
+            reason: "needs a board: --link qemu or serial:PATH (in-process the firmware's clock is the host's: use --board-clock)".into(),
+        })
+    }
+
     fn sensor_step(
         &mut self,
         sensor: Option<&SensorFrame>,
@@ -282,6 +313,25 @@ struct ByteStream {
     stats: LinkStats,
     timeout: Duration,
     resend: Option<Resend>,
+    /// In real time: the pacing and what the board sent.
+    pacer: Option<Pacer>,
+}
+
+/// A real-time flight's clock and what it has seen (see [`Link::set_realtime`]).
+#[derive(Clone, Copy, Debug)]
+struct Pacer {
+    /// The wall-clock instant of host time 0.
+    start: Option<std::time::Instant>,
+    /// One host step.
+    step: Duration,
+    /// The board's tick, us.
+    tick_us: u64,
+    /// The newest actuator frame not yet taken.
+    newest: Option<ActuatorFrame>,
+    /// Sensor frames sent, and those the board stepped on (echoed by an actuator frame).
+    sensor_sent: u64,
+    echoed: u64,
+    last_echo: Option<u64>,
 }
 
 /// How a lossy link recovers a sensor frame that got no answer: it sends the same frame again
@@ -332,7 +382,118 @@ impl ByteStream {
             stats: LinkStats::default(),
             timeout,
             resend: None,
+            pacer: None,
         }
+    }
+
+    /// Takes what the board sent in real time: an actuator frame is counted and kept as the
+    /// newest; anything else is returned.
+    fn record(&mut self, m: FirmwareMessage) -> Option<FirmwareMessage> {
+        let (FirmwareMessage::Actuator(a), Some(p)) = (&m, self.pacer.as_mut()) else {
+            return Some(m);
+        };
+        if a.board_time_us != 0 && p.tick_us > 0 {
+            let late = a.board_time_us % p.tick_us;
+            self.stats.jitter_max_us = self.stats.jitter_max_us.max(late);
+            self.stats.jitter_sum_us += late;
+            self.stats.jitter_frames += 1;
+        }
+        if a.status.has(aloft_shared::protocol::Status::SENSORLESS) {
+            self.stats.sensorless_frames += 1;
+        } else if p.last_echo != Some(a.time_us) {
+            p.echoed += 1;
+            p.last_echo = Some(a.time_us);
+        }
+        p.newest = Some(*a);
+        None
+    }
+
+    /// In real time, a command: sent, and its reply waited for while the board's actuator
+    /// frames go on arriving.
+    fn realtime_command(
+        &mut self,
+        message: &HostMessage,
+    ) -> std::result::Result<FirmwareMessage, StreamError> {
+        let (buf, n) = encode_frame(message).map_err(|_| StreamError::Write)?;
+        self.send(&buf[..n])?;
+        let deadline = std::time::Instant::now() + self.timeout;
+        loop {
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let m = self.next_frame(left)?;
+            if let Some(other) = self.record(m) {
+                return Ok(other);
+            }
+        }
+    }
+
+    /// One host step in real time (or in lockstep without a pacer).
+    fn step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> std::result::Result<Option<ActuatorFrame>, StreamError> {
+        let Some(p) = self.pacer.as_mut() else {
+            return match sensor {
+                Some(s) => match self.exchange(&HostMessage::Sensor(*s))? {
+                    FirmwareMessage::Actuator(a) => Ok(Some(a)),
+                    _ => Err(StreamError::Timeout),
+                },
+                None => Ok(None),
+            };
+        };
+        let now = std::time::Instant::now();
+        let at = Duration::from_micros(board_us);
+        let start = *p.start.get_or_insert(now.checked_sub(at).unwrap_or(now));
+        let due = start + at;
+        let step = p.step;
+        match due.checked_duration_since(now) {
+            Some(wait) => std::thread::sleep(wait),
+            None if now.duration_since(due) > step => self.stats.steps_late += 1,
+            None => {}
+        }
+        if let Some(s) = sensor {
+            let (buf, n) =
+                encode_frame(&HostMessage::Sensor(*s)).map_err(|_| StreamError::Write)?;
+            self.send(&buf[..n])?;
+            if let Some(p) = self.pacer.as_mut() {
+                p.sensor_sent += 1;
+            }
+        }
+        loop {
+            match self.frames.try_recv() {
+                Ok(Ok(m)) => {
+                    self.stats.frames_received += 1;
+                    let _ = self.record(m);
+                }
+                Ok(Err(WireError::Version(v))) => return Err(StreamError::Version(v)),
+                Ok(Err(_)) => self.stats.frames_rejected += 1,
+                Err(mpsc::TryRecvError::Empty) => break,
+                Err(mpsc::TryRecvError::Disconnected) => return Err(StreamError::Closed),
+            }
+        }
+        self.stats.bytes_received += self.bytes_rx.try_iter().sum::<u64>();
+        Ok(self.pacer.as_mut().and_then(|p| p.newest.take()))
+    }
+
+    /// The counts, with a real-time flight's sensor frames the board never stepped on as lost.
+    fn stats(&self) -> LinkStats {
+        let mut s = self.stats;
+        if let Some(p) = &self.pacer {
+            s.frames_lost = p.sensor_sent.saturating_sub(p.echoed);
+        }
+        s
+    }
+
+    fn set_realtime(&mut self, step: Duration, loop_hz: u16) {
+        self.pacer = Some(Pacer {
+            start: None,
+            step,
+            tick_us: 1_000_000 / u64::from(loop_hz.max(1)),
+            newest: None,
+            sensor_sent: 0,
+            echoed: 0,
+            last_echo: None,
+        });
     }
 
     /// The next valid frame within `timeout`; corrupt frames are counted and skipped.
@@ -375,6 +536,9 @@ impl ByteStream {
         &mut self,
         message: &HostMessage,
     ) -> std::result::Result<FirmwareMessage, StreamError> {
+        if self.pacer.is_some() {
+            return self.realtime_command(message);
+        }
         let (buf, n) = encode_frame(message).map_err(|_| StreamError::Write)?;
         let (HostMessage::Sensor(sensor), Some(resend)) = (message, self.resend) else {
             self.send(&buf[..n])?;
@@ -502,7 +666,25 @@ impl Link for Qemu {
     }
 
     fn stats(&self) -> LinkStats {
-        self.stream.stats
+        self.stream.stats()
+    }
+
+    fn set_realtime(&mut self, step: Duration, loop_hz: u16) -> Result<()> {
+        self.stream.set_realtime(step, loop_hz);
+        Ok(())
+    }
+
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> Result<Option<ActuatorFrame>> {
+        self.stream.step(sensor, board_us).map_err(|e| match e {
+            StreamError::Write => self.died("stopped reading"),
+            StreamError::Timeout => self.died("did not answer within 5 s"),
+            StreamError::Version(v) => self.died(&StreamError::version_message(v)),
+            StreamError::Closed => self.died("closed its output"),
+        })
     }
 }
 
@@ -620,7 +802,22 @@ impl Link for Serial {
     }
 
     fn stats(&self) -> LinkStats {
-        self.stream.stats
+        self.stream.stats()
+    }
+
+    fn set_realtime(&mut self, step: Duration, loop_hz: u16) -> Result<()> {
+        // In real time nothing is resent: a frame late is a frame lost.
+        self.stream.resend = None;
+        self.stream.set_realtime(step, loop_hz);
+        Ok(())
+    }
+
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> Result<Option<ActuatorFrame>> {
+        self.stream.step(sensor, board_us).map_err(|e| self.fail(e))
     }
 }
 

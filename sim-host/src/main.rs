@@ -34,7 +34,7 @@ enum Cmd {
     /// Attainable altitude over a grid of control voltage, payload, field elevation and ISA deviation.
     Ara(AraArgs),
     /// Fly the firmware: take off to a target, hold, land, over a link.
-    Fly(FlyArgs),
+    Fly(Box<FlyArgs>),
     /// The firmware's onboard ceiling estimate for a machine on a field on a day.
     Estimate(EstimateArgs),
     /// Run host-in-the-loop scenario files and judge them; exit status 1 if any fails.
@@ -271,6 +271,9 @@ struct AraArgs {
     format: Format,
 }
 
+/// The board's loop rate in a real-time flight (`fly --realtime`), Hz.
+const REALTIME_LOOP_HZ: u16 = 1_000;
+
 #[derive(Args)]
 struct FlyArgs {
     #[command(flatten)]
@@ -340,8 +343,21 @@ struct FlyArgs {
     told_payload: Option<f64>,
     /// Run the firmware on its own clock (`Clock` command; one tick a frame, at the control
     /// rate, 50 to 2000 Hz) instead of in lockstep: in a link silence it acts on its own.
-    #[arg(long = "board-clock")]
+    #[arg(long = "board-clock", conflicts_with = "realtime")]
     board_clock: bool,
+    /// Fly a board in real time, hardware-in-the-loop: the firmware on its own clock (a
+    /// 1000 Hz loop), the plant paced to the wall clock at RATE_HZ sensor frames a second
+    /// (default 250; it is the control rate, in place of --rate-hz), frames sent without
+    /// waiting for answers. Needs --link qemu or serial:PATH. Reports late steps, frames the
+    /// board never stepped on, and the board's loop jitter.
+    #[arg(
+        long = "realtime",
+        num_args = 0..=1,
+        default_missing_value = "250",
+        value_name = "RATE_HZ",
+        conflicts_with = "rate_hz"
+    )]
+    realtime: Option<f64>,
     /// Longest landing after the land command, s.
     #[arg(
         long = "landing-timeout",
@@ -942,6 +958,14 @@ fn run_ara(a: AraArgs) -> Result<String> {
 }
 
 fn run_fly(a: FlyArgs) -> Result<String> {
+    if let Some(rate) = a.realtime.filter(|r| !(50.0..=1_000.0).contains(r)) {
+        return Err(Error::Option {
+            option: "realtime",
+            reason: format!(
+                "{rate} frames a second is outside 50 to 1000 (the board's loop runs at {REALTIME_LOOP_HZ} Hz)"
+            ),
+        });
+    }
     let m = &a.machine;
     let frame = airframes::resolve(&m.airframe)?;
     let wind = ara::parse_list("wind", &a.wind, (spec::WIND.min, spec::WIND.max))?;
@@ -968,7 +992,7 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         },
         sensor_errors: a.sensor_errors,
         seed: a.seed,
-        rate_hz: a.rate_hz,
+        rate_hz: a.realtime.unwrap_or(a.rate_hz),
         battery_capacity_ah: a.battery_capacity_ah,
         battery_resistance_ohm: a.battery_resistance_ohm,
         battery_charge: a.battery_charge,
@@ -987,7 +1011,10 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         commands: a.commands.clone(),
         board_clock: a.board_clock,
     };
-    let (plan, events) = flight.plan(world.rate_hz)?;
+    let (mut plan, events) = flight.plan(world.rate_hz)?;
+    if a.realtime.is_some() {
+        plan.loop_hz = REALTIME_LOOP_HZ;
+    }
     let dropped: f64 = events
         .iter()
         .map(|e| match e {
@@ -1011,6 +1038,12 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
     sim.set_timeline(Timeline::new(events));
     let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
+    if let Some(rate) = a.realtime {
+        link.set_realtime(
+            std::time::Duration::from_secs_f64(1.0 / rate),
+            REALTIME_LOOP_HZ,
+        )?;
+    }
     let mut log_file = create_log(a.log.as_deref())?;
     if let Some(p) = &a.plot {
         sim_host::plot::PlotKind::of("plot", p)?;
@@ -1038,7 +1071,13 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         })?;
     }
     // What a script reading the figures might miss, said once on stderr.
-    let ended_s = report.sim_steps as f64 / a.rate_hz;
+    let ended_s = report.sim_steps as f64 / world.rate_hz;
+    if a.realtime.is_some() && (report.steps_late > 0 || report.frames_lost > 0) {
+        eprintln!(
+            "sim-host: warning: in real time {} host steps ran late and the board stepped on {} fewer sensor frames than were sent",
+            report.steps_late, report.frames_lost
+        );
+    }
     for (start, text) in starts.iter().filter(|(s, _)| *s > ended_s) {
         eprintln!(
             "sim-host: warning: event {text} begins at {start} s, after the flight ended at {ended_s:.1} s"
@@ -1370,7 +1409,7 @@ fn main() -> ExitCode {
     // The text to print and whether every check passed (only `scenario` checks).
     let result = match cli.command {
         Cmd::Ara(a) => run_ara(a).map(|t| (t, true)),
-        Cmd::Fly(a) => run_fly(a).map(|t| (t, true)),
+        Cmd::Fly(a) => run_fly(*a).map(|t| (t, true)),
         Cmd::Estimate(a) => run_estimate(a).map(|t| (t, true)),
         Cmd::Scenario(a) => run_scenarios(a),
         Cmd::Atmosphere(a) => run_atmosphere(a).map(|t| (t, true)),

@@ -249,6 +249,7 @@ pub fn flag_for(path: &str) -> String {
         _ => match base {
             "world.noise" => "no-noise".into(),
             "world.sensor_errors" => "sensor-errors".into(),
+            "flight.board_clock" => "board-clock".into(),
             "airframe" | "vehicle" => "airframe".into(),
             other => other.replace(['.', '_'], "-"),
         },

@@ -176,6 +176,15 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("ara --format xml", 2, &["--format", "xml"]),
         // fly: the world.
         case("fly --payload -1", 2, &["--payload", "-1 kg", "0 to 100"]),
+        // The board's own clock and real time.
+        case("fly --realtime", 2, &["--realtime", "needs a board", "--board-clock"]),
+        case("fly --link qemu --realtime 20", 2, &["--realtime", "20", "50 to 1000"]),
+        case("fly --link qemu --realtime nan", 2, &["--realtime", "NaN"]),
+        case("fly --realtime 250 --rate-hz 500", 2, &["--realtime", "--rate-hz"]),
+        case("fly --board-clock --realtime", 2, &["--board-clock", "--realtime"]),
+        case("fly --board-clock --rate-hz 5000", 2, &["--board-clock", "50 to 2000", "5000 Hz"]),
+        case("fly --command clock@1:fast", 2, &["--command", "not a loop rate"]),
+        case("fly --command clock@0.5:5 --duration 1", 0, &["Rejected(OutOfRange)"]),
         case("fly --payload nan", 2, &["--payload", "NaN"]),
         case("fly --payload 1e308", 2, &["--payload"]),
         case("fly --field-elevation 30000", 2, &["--field-elevation", "30000"]),

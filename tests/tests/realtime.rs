@@ -1,0 +1,108 @@
+//! The board's own clock, in real time: the firmware under QEMU without `-icount` (its SysTick
+//! runs on the host's clock), the plant paced to the wall clock at 250 frames a second, frames
+//! sent without waiting for answers (`fly --realtime`). Link silences of 1 s and 5 s in a
+//! hover, held back by the host, are flown by the board itself: while no frame reaches it, it
+//! keeps sending actuator frames, without sensors (status bit 12), in the link-loss failsafe;
+//! and the flight ends safely (the safety monitor judges I3 and I8, among the others).
+
+use std::path::Path;
+use std::sync::Mutex;
+use std::time::Duration;
+
+use aloft_shared::protocol::{
+    ActuatorFrame, FirmwareMessage, FlightMode, HostMessage, SensorFrame, Status,
+};
+use sim_host::link::{Link, LinkStats, Qemu};
+use sim_host::scenario::{self, Scenario};
+
+/// A link that keeps every actuator frame with the host time it came at.
+struct Recording<'a> {
+    inner: Qemu,
+    frames: &'a Mutex<Vec<(f64, ActuatorFrame)>>,
+}
+
+impl Link for Recording<'_> {
+    fn exchange(&mut self, message: &HostMessage) -> sim_host::error::Result<FirmwareMessage> {
+        self.inner.exchange(message)
+    }
+
+    fn stats(&self) -> LinkStats {
+        self.inner.stats()
+    }
+
+    fn set_realtime(&mut self, step: Duration, loop_hz: u16) -> sim_host::error::Result<()> {
+        self.inner.set_realtime(step, loop_hz)
+    }
+
+    fn sensor_step(
+        &mut self,
+        sensor: Option<&SensorFrame>,
+        board_us: u64,
+    ) -> sim_host::error::Result<Option<ActuatorFrame>> {
+        let a = self.inner.sensor_step(sensor, board_us)?;
+        if let Some(a) = a {
+            self.frames
+                .lock()
+                .unwrap()
+                .push((board_us as f64 * 1e-6, a));
+        }
+        Ok(a)
+    }
+}
+
+fn silence_in_the_hover(elf: &Path, from_s: f64, to_s: f64) {
+    let text = format!(
+        "name = \"a silence of {} s in the hover, in real time\"\n\
+         events = [\"link-loss@{from_s}..{to_s}\"]\n\
+         [world]\nrate_hz = 250.0\n\
+         [flight]\ntarget_alt_m = 5.0\nhold_s = 14.0\n\
+         [expect]\nlanded = true\nmax_touchdown_m_s = 0.5\nfailsafes = [\"link_lost\"]\ninvariants = true\n",
+        to_s - from_s
+    );
+    let mut s = Scenario::parse(&text, Path::new("realtime.toml")).expect("a scenario");
+    s.plan.loop_hz = 1_000;
+    let frames = Mutex::new(Vec::new());
+    let mut link = Recording {
+        inner: Qemu::spawn(elf).expect("QEMU starts"),
+        frames: &frames,
+    };
+    link.set_realtime(Duration::from_millis(4), 1_000)
+        .expect("a board flies in real time");
+    let v = scenario::run(&s, &mut link);
+    let frames = frames.into_inner().unwrap();
+    let silent: Vec<&ActuatorFrame> = frames
+        .iter()
+        .filter(|(t, _)| *t > from_s + 0.1 && *t < to_s)
+        .map(|(_, a)| a)
+        .collect();
+    // The board spoke all through the silence, on its own clock, without sensor frames...
+    assert!(
+        silent.len() as f64 > 0.8 * (to_s - from_s - 0.1) * 250.0,
+        "{} frames in a {} s silence",
+        silent.len(),
+        to_s - from_s
+    );
+    assert!(silent.iter().all(|a| a.status.has(Status::SENSORLESS)));
+    // ... and entered the link-loss failsafe on that clock, within 0.2 s of the timeout.
+    let failsafe = frames
+        .iter()
+        .find(|(_, a)| a.mode == FlightMode::Failsafe && a.status.has(Status::LINK_LOST));
+    let entered = failsafe.map(|(t, _)| *t).expect("the link-loss failsafe");
+    assert!(
+        entered > from_s + 0.4 && entered < from_s + 0.5 + 0.2,
+        "entered at {entered} s, the silence began at {from_s} s"
+    );
+    assert!(silent.iter().any(|a| a.board_time_us > 0));
+    assert!(v.pass(), "{v:#?}");
+}
+
+#[test]
+fn silences_of_one_and_five_seconds_are_flown_on_the_boards_clock() {
+    let Some(elf) = aloft_tests::board_elf() else {
+        return;
+    };
+    std::thread::scope(|scope| {
+        scope.spawn(|| silence_in_the_hover(&elf, 8.0, 9.0));
+        scope.spawn(|| silence_in_the_hover(&elf, 8.0, 13.0));
+    });
+}
