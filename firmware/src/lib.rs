@@ -8,6 +8,7 @@
 pub mod altitude;
 pub mod attitude;
 pub mod blind;
+pub mod board;
 pub mod ceiling;
 pub mod clock;
 pub mod estimator;

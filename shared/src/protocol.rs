@@ -752,8 +752,61 @@ pub enum FirmwareMessage {
     /// Answer to a command.
     Reply(CommandReply),
     /// Sent once after reset, when the controller is ready for its first frame (bytes sent
-    /// before it may be lost while the UART starts).
-    Ready,
+    /// before it may be lost while the UART starts), with why it reset (added in version 4).
+    Ready {
+        /// The reset's cause, from the MCU's reset flags.
+        reset_cause: ResetCause,
+    },
+}
+
+/// Why the board last reset, from its reset flags (RCC_CSR on the STM32F4; added in version 4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum ResetCause {
+    /// No flag set: QEMU's reset-flag register is a stub that reads 0.
+    Unknown,
+    /// Power on.
+    PowerOn,
+    /// The reset pin (a button, a debugger).
+    Pin,
+    /// The firmware asked for it.
+    Software,
+    /// The independent watchdog: the control loop stopped feeding it (hung).
+    IndependentWatchdog,
+    /// The window watchdog.
+    WindowWatchdog,
+    /// A low-power mode's reset.
+    LowPower,
+    /// The supply fell below the brown-out level.
+    Brownout,
+}
+
+impl ResetCause {
+    /// Every cause, in wire order.
+    pub const ALL: [ResetCause; 8] = [
+        ResetCause::Unknown,
+        ResetCause::PowerOn,
+        ResetCause::Pin,
+        ResetCause::Software,
+        ResetCause::IndependentWatchdog,
+        ResetCause::WindowWatchdog,
+        ResetCause::LowPower,
+        ResetCause::Brownout,
+    ];
+
+    /// Its name in `snake_case`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Unknown => "unknown",
+            Self::PowerOn => "power_on",
+            Self::Pin => "pin",
+            Self::Software => "software",
+            Self::IndependentWatchdog => "independent_watchdog",
+            Self::WindowWatchdog => "window_watchdog",
+            Self::LowPower => "low_power",
+            Self::Brownout => "brownout",
+        }
+    }
 }
 
 /// Encodes a message as one frame, delimiter included, into `out`; returns its length.

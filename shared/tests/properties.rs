@@ -8,8 +8,8 @@ use aloft_shared::ceiling::CeilingQuery;
 use aloft_shared::dynamics::{climb_to_ceiling, mix, unmix, Air, DynamicCeiling, Plant, Rotation};
 use aloft_shared::protocol::{
     decode, encode, ActuatorFrame, Command, CommandFrame, CommandReply, FirmwareMessage,
-    FlightMode, HostMessage, Outcome, ParamId, RejectReason, SensorFrame, Status, StreamDecoder,
-    MAX_FRAME_LEN,
+    FlightMode, HostMessage, Outcome, ParamId, RejectReason, ResetCause, SensorFrame, Status,
+    StreamDecoder, MAX_FRAME_LEN,
 };
 use proptest::prelude::*;
 
@@ -101,7 +101,9 @@ fn firmware_message() -> impl Strategy<Value = FirmwareMessage> {
                 outcome: r.map_or(Outcome::Accepted, |i| Outcome::Rejected(REASONS[i])),
             })
         }),
-        Just(FirmwareMessage::Ready),
+        (0..ResetCause::ALL.len()).prop_map(|i| FirmwareMessage::Ready {
+            reset_cause: ResetCause::ALL[i]
+        }),
     ]
 }
 

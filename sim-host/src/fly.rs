@@ -121,6 +121,9 @@ pub struct FlightReport {
     pub board_jitter_max_us: Option<u64>,
     /// See [`FlightReport::board_jitter_max_us`].
     pub board_jitter_mean_us: Option<f64>,
+    /// Why the board last reset, from its `Ready` frame (`power_on`, `independent_watchdog`,
+    /// ...; `unknown` under QEMU, whose reset flags read 0; none in-process).
+    pub board_reset_cause: Option<&'static str>,
     /// What became of each of the plan's timed commands (`--command`, a scenario's `commands`),
     /// in order: the command, then `Accepted` or `Rejected(REASON)`.
     pub commands: Vec<String>,
@@ -706,6 +709,7 @@ pub fn fly_watched(
         sensorless_frames: stats.sensorless_frames.max(sensorless),
         board_jitter_max_us: (stats.jitter_frames > 0).then_some(stats.jitter_max_us),
         board_jitter_mean_us: stats.jitter_mean_us(),
+        board_reset_cause: stats.reset_cause.map(|c| c.name()),
         commands: outcomes,
     })
 }

@@ -46,6 +46,9 @@ pub struct LinkStats {
     pub jitter_sum_us: u64,
     /// Actuator frames the jitter was taken from.
     pub jitter_frames: u64,
+    /// Why the board last reset, from its `Ready` frame (a board met after its start, on a
+    /// serial port, may not send one).
+    pub reset_cause: Option<aloft_shared::protocol::ResetCause>,
 }
 
 impl LinkStats {
@@ -625,8 +628,11 @@ impl Qemu {
         };
         // The board announces itself once its UART is up; bytes sent earlier could be lost.
         match link.stream.next_frame(Duration::from_secs(20)) {
-            Ok(FirmwareMessage::Ready) => {
-                link.stream.stats = LinkStats::default();
+            Ok(FirmwareMessage::Ready { reset_cause }) => {
+                link.stream.stats = LinkStats {
+                    reset_cause: Some(reset_cause),
+                    ..LinkStats::default()
+                };
                 Ok(link)
             }
             Ok(other) => Err(Error::Link(format!(
@@ -766,12 +772,15 @@ impl Serial {
                     return Ok(link);
                 }
                 // A Ready frame from a board that just started: wait for the reply too.
-                Ok(FirmwareMessage::Ready) => {
+                Ok(FirmwareMessage::Ready { reset_cause }) => {
                     if let Ok(FirmwareMessage::Reply(r)) =
                         link.stream.next_frame(Duration::from_secs(2))
                     {
                         if r.seq == 0xFFFF {
-                            link.stream.stats = LinkStats::default();
+                            link.stream.stats = LinkStats {
+                                reset_cause: Some(reset_cause),
+                                ..LinkStats::default()
+                            };
                             return Ok(link);
                         }
                     }

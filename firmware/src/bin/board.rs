@@ -1,85 +1,98 @@
-//! Board binary for QEMU `netduinoplus2` (STM32F405, Cortex-M4F): USART1 to the host, and
-//! SysTick as the board's own clock. One loop with two triggers (`aloft_firmware::link`): in
-//! lockstep (out of reset) each completed frame is answered at once; once the host has sent
-//! `Clock { loop_hz }`, SysTick ticks at that rate and each tick runs `Link::tick`, which steps
-//! the controller on the newest sensor frame or, in a silence longer than `link_timeout_s`,
-//! without one. The core sleeps (WFI) until a byte or a tick. The registers are the only
-//! `unsafe` in aloft, all in `usart1` below.
+//! The board binary (STM32F405, Cortex-M4F): USART1 to the host, SysTick as the board's own
+//! clock, and, on a real flight controller, the clock tree and the watchdog. Two builds of one
+//! firmware (`aloft_firmware::board`):
+//!
+//! - `--features board`: QEMU 7.2's `netduinoplus2`. Its RCC, flash interface, PWR and GPIO are
+//!   stubs that read 0, so the clock bring-up is skipped (it would wait for ready bits for
+//!   ever); the core runs on the reset clock (QEMU's SysTick counts 168 MHz whatever RCC says);
+//!   the watchdog is a stub there too and is left off.
+//! - `--features board,f405`: a real STM32F405 flight controller (`board::MATEK_F405`): the
+//!   8 MHz crystal and the PLL to 168 MHz (APB2 84 MHz), USART1 on PA9/PA10 at 921,600 baud,
+//!   and the independent watchdog, fed by the loop, so that a hung loop resets the board
+//!   instead of holding the motors' last command.
+//!
+//! One loop with two triggers (`aloft_firmware::link`): in lockstep (out of reset) each
+//! completed frame is answered at once; once the host has sent `Clock { loop_hz }`, SysTick
+//! ticks at that rate and each tick runs `Link::tick`, which steps the controller on the newest
+//! sensor frame or, in a link silence, without one. The core sleeps (WFI) until a byte or a
+//! tick. The `Ready` frame tells the host why the board reset. The registers are reached
+//! through the `stm32f4` PAC and `cortex-m`; this file is the only `unsafe` in aloft.
 #![no_std]
 #![no_main]
 
+use aloft_firmware::board;
 use aloft_firmware::link::Link;
 use aloft_firmware::FlightController;
 use aloft_shared::protocol::{encode, FirmwareMessage, MAX_FRAME_LEN};
 use cortex_m_rt::entry;
+use stm32f4::stm32f405 as pac;
+
+/// The core clock SysTick counts, Hz: the PLL's on the real board; QEMU's model always counts
+/// 168 MHz.
+const CORE_HZ: u32 = 168_000_000;
 
 mod usart1 {
-    //! A driver for USART1 of the STM32F4 (reference manual RM0090, section 30.6) that sleeps
-    //! between received bytes: the receive interrupt is enabled in the USART and the NVIC but
-    //! masked by PRIMASK, so it is never taken and only wakes the core from WFI (a pending
-    //! interrupt ends WFI whatever PRIMASK says, in ARMv7-M and in QEMU). Under QEMU a sleeping
-    //! vCPU stops polling the status register, which took the emulator's global lock on every
-    //! read and a host core with it.
+    //! USART1 (RM0090 section 30.6), sleeping between received bytes: the receive interrupt is
+    //! enabled in the USART and the NVIC but masked by PRIMASK, so it is never taken and only
+    //! wakes the core from WFI (a pending interrupt ends WFI whatever PRIMASK says, in ARMv7-M
+    //! and in QEMU). Under QEMU a sleeping vCPU stops polling the status register, which took
+    //! the emulator's global lock on every read and a host core with it.
 
-    const RCC_APB2ENR: *mut u32 = 0x4002_3844 as *mut u32;
-    const RCC_APB2ENR_USART1EN: u32 = 1 << 4;
-    const BASE: usize = 0x4001_1000;
-    const SR: *mut u32 = BASE as *mut u32;
-    const DR: *mut u32 = (BASE + 0x04) as *mut u32;
-    const BRR: *mut u32 = (BASE + 0x08) as *mut u32;
-    const CR1: *mut u32 = (BASE + 0x0C) as *mut u32;
-    const SR_RXNE: u32 = 1 << 5;
-    const SR_TXE: u32 = 1 << 7;
-    const CR1_UE: u32 = 1 << 13;
-    const CR1_TE: u32 = 1 << 3;
-    const CR1_RE: u32 = 1 << 2;
-    const CR1_RXNEIE: u32 = 1 << 5;
-    /// NVIC set-enable and clear-pending registers for interrupts 32 to 63; USART1 is 37.
-    const NVIC_ISER1: *mut u32 = 0xE000_E104 as *mut u32;
-    const NVIC_ICPR1: *mut u32 = 0xE000_E284 as *mut u32;
-    const USART1_IRQ: u32 = 1 << (37 - 32);
+    use super::pac;
+    use cortex_m::peripheral::NVIC;
 
-    fn read(reg: *mut u32) -> u32 {
-        // SAFETY: `reg` is one of the USART1/RCC/NVIC registers above, always mapped on the
-        // STM32F405.
-        unsafe { core::ptr::read_volatile(reg) }
+    /// The UART, clocked and enabled.
+    pub struct Usart1 {
+        regs: pac::USART1,
     }
 
-    fn write(reg: *mut u32, value: u32) {
-        // SAFETY: as in `read`; these registers accept any 32-bit write.
-        unsafe { core::ptr::write_volatile(reg, value) }
-    }
-
-    /// Clocks and enables USART1 at 921,600 baud (84 MHz APB2; QEMU ignores the rate).
-    pub fn init() {
-        write(RCC_APB2ENR, read(RCC_APB2ENR) | RCC_APB2ENR_USART1EN);
-        // 84 MHz / (16 * 921600) = 5.697: mantissa 5, fraction 11/16.
-        write(BRR, (5 << 4) | 11);
-        cortex_m::interrupt::disable();
-        write(CR1, CR1_UE | CR1_TE | CR1_RE | CR1_RXNEIE);
-        write(NVIC_ISER1, USART1_IRQ);
-    }
-
-    /// Clears the receive interrupt's pending bit; called before the status is read, so a byte
-    /// that arrives after the read sets it again and the next WFI returns at once.
-    pub fn clear_pending() {
-        write(NVIC_ICPR1, USART1_IRQ);
-    }
-
-    /// The received byte, if one is waiting.
-    pub fn try_read_byte() -> Option<u8> {
-        if read(SR) & SR_RXNE != 0 {
-            Some((read(DR) & 0xFF) as u8)
-        } else {
-            None
+    impl Usart1 {
+        /// Clocks USART1 and starts it with a baud-rate register value.
+        pub fn new(regs: pac::USART1, rcc: &pac::RCC, brr: u16) -> Self {
+            rcc.apb2enr().modify(|_, w| w.usart1en().set_bit());
+            // SAFETY: BRR takes any 16-bit divider (`board::usart_brr`).
+            regs.brr().write(|w| unsafe { w.bits(brr) });
+            cortex_m::interrupt::disable();
+            regs.cr1().write(|w| {
+                w.ue()
+                    .set_bit()
+                    .te()
+                    .set_bit()
+                    .re()
+                    .set_bit()
+                    .rxneie()
+                    .set_bit()
+            });
+            // SAFETY: the interrupt is unmasked in the NVIC only: PRIMASK, set above, keeps it
+            // from being taken (no handler runs; it only wakes WFI).
+            unsafe { NVIC::unmask(pac::Interrupt::USART1) };
+            Self { regs }
         }
-    }
 
-    /// Sends bytes, waiting for the transmit register each time.
-    pub fn write_all(bytes: &[u8]) {
-        for b in bytes {
-            while read(SR) & SR_TXE == 0 {}
-            write(DR, u32::from(*b));
+        /// Clears the receive interrupt's pending bit; called before the status is read, so a
+        /// byte that arrives after the read sets it again and the next WFI returns at once.
+        pub fn clear_pending(&self) {
+            NVIC::unpend(pac::Interrupt::USART1);
+        }
+
+        /// The received byte, if one is waiting.
+        pub fn try_read_byte(&self) -> Option<u8> {
+            if self.regs.sr().read().rxne().bit_is_set() {
+                Some((self.regs.dr().read().dr().bits() & 0xFF) as u8)
+            } else {
+                None
+            }
+        }
+
+        /// Sends bytes, waiting for the transmit register each time.
+        pub fn write_all(&self, bytes: &[u8]) {
+            for b in bytes {
+                while self.regs.sr().read().txe().bit_is_clear() {}
+                // SAFETY: DR takes any 9-bit value.
+                self.regs
+                    .dr()
+                    .write(|w| unsafe { w.dr().bits(u16::from(*b)) });
+            }
         }
     }
 }
@@ -88,14 +101,12 @@ mod clock {
     //! SysTick as the board's clock: its reload gives the loop's ticks, its COUNTFLAG (cleared
     //! by reading) is polled, and its exception, enabled but masked by PRIMASK like USART1's,
     //! only wakes the core from WFI. Time is the ticks counted times the period plus what the
-    //! counter has run of the current one. SysTick counts the core clock, 168 MHz (QEMU's
-    //! model always does).
+    //! counter has run of the current one.
 
     use cortex_m::peripheral::syst::SystClkSource;
     use cortex_m::peripheral::{SCB, SYST};
 
-    /// Core clock, Hz.
-    const CORE_HZ: u32 = 168_000_000;
+    use super::CORE_HZ;
 
     /// The clock and its rate (0: stopped, lockstep).
     pub struct Clock {
@@ -127,7 +138,7 @@ mod clock {
             if hz == 0 {
                 return;
             }
-            self.reload = CORE_HZ / u32::from(hz) - 1;
+            self.reload = aloft_firmware::board::systick_reload(CORE_HZ, hz);
             // The ticks counted so far at the new period, so time never goes back.
             self.ticks = now / self.period_us() + 1;
             self.syst.set_clock_source(SystClkSource::Core);
@@ -173,38 +184,162 @@ mod clock {
     }
 }
 
+#[cfg(feature = "f405")]
+mod f405 {
+    //! The real board's bring-up (RM0090 sections 5, 6, 7, 8 and 21) with the register values
+    //! of `aloft_firmware::board`. Every wait for a ready bit is bounded: a crystal that does not
+    //! start leaves the board on the 16 MHz HSI (the UART's divider then follows it), rather
+    //! than hung before it can say anything.
+
+    use aloft_firmware::board::{self, BoardConfig};
+
+    use super::pac;
+
+    /// Polls of a ready bit before giving up (about 10 ms at 16 MHz; HSE starts in 2 ms).
+    const READY_POLLS: u32 = 40_000;
+
+    fn wait(mut ready: impl FnMut() -> bool) -> bool {
+        (0..READY_POLLS).any(|_| ready())
+    }
+
+    /// Brings the clocks up; returns APB2's clock, Hz.
+    pub fn clocks(rcc: &pac::RCC, flash: &pac::FLASH, pwr: &pac::PWR, c: &BoardConfig) -> u32 {
+        let Ok(plan) = board::clock_plan(c) else {
+            return board::HSI_HZ;
+        };
+        rcc.cr().modify(|_, w| w.hseon().set_bit());
+        if !wait(|| rcc.cr().read().hserdy().bit_is_set()) {
+            rcc.cr().modify(|_, w| w.hseon().clear_bit());
+            return board::HSI_HZ;
+        }
+        // Voltage scale 1, needed above 144 MHz.
+        rcc.apb1enr().modify(|_, w| w.pwren().set_bit());
+        pwr.cr().modify(|_, w| w.vos().set_bit());
+        // SAFETY: the values are RM0090's fields (`board::clock_plan`, host-tested); the wait
+        // states go in before the clock rises.
+        flash.acr().write(|w| unsafe { w.bits(plan.flash_acr) });
+        rcc.cfgr().write(|w| unsafe { w.bits(plan.cfgr & !0b11) });
+        rcc.pllcfgr().write(|w| unsafe { w.bits(plan.pllcfgr) });
+        rcc.cr().modify(|_, w| w.pllon().set_bit());
+        if !wait(|| rcc.cr().read().pllrdy().bit_is_set()) {
+            return board::HSI_HZ;
+        }
+        rcc.cfgr().write(|w| unsafe { w.bits(plan.cfgr) });
+        if !wait(|| rcc.cfgr().read().bits() & 0b1100 == 0b1000) {
+            return board::HSI_HZ;
+        }
+        plan.pclk2_hz
+    }
+
+    /// USART1's pins: PA9 TX and PA10 RX in alternate function 7.
+    pub fn pins(rcc: &pac::RCC, gpio: &pac::GPIOA, c: &BoardConfig) {
+        let Ok(p) = board::pin_plan(c) else {
+            return;
+        };
+        rcc.ahb1enr().modify(|_, w| w.gpioaen().set_bit());
+        // SAFETY: each write changes only the two pins' fields (`board::pin_plan`).
+        gpio.afrh()
+            .modify(|r, w| unsafe { w.bits((r.bits() & !p.afrh.0) | p.afrh.1) });
+        gpio.ospeedr()
+            .modify(|r, w| unsafe { w.bits((r.bits() & !p.ospeedr.0) | p.ospeedr.1) });
+        gpio.pupdr()
+            .modify(|r, w| unsafe { w.bits((r.bits() & !p.pupdr.0) | p.pupdr.1) });
+        gpio.moder()
+            .modify(|r, w| unsafe { w.bits((r.bits() & !p.moder.0) | p.moder.1) });
+    }
+
+    /// The independent watchdog, started: once running it cannot be stopped (RM0090 21.3.2).
+    pub fn watchdog(iwdg: &pac::IWDG, c: &BoardConfig) {
+        let (pr, rlr) = board::watchdog_plan(c.watchdog_ms);
+        // SAFETY: the key values of RM0090 21.4.1; PR and RLR in their ranges.
+        iwdg.kr().write(|w| unsafe { w.bits(0x5555) });
+        iwdg.pr().write(|w| unsafe { w.bits(pr) });
+        iwdg.rlr().write(|w| unsafe { w.bits(rlr) });
+        iwdg.kr().write(|w| unsafe { w.bits(0xAAAA) });
+        iwdg.kr().write(|w| unsafe { w.bits(0xCCCC) });
+    }
+
+    /// Feeds the watchdog.
+    pub fn feed(iwdg: &pac::IWDG) {
+        // SAFETY: the reload key.
+        iwdg.kr().write(|w| unsafe { w.bits(0xAAAA) });
+    }
+}
+
+/// The clock's rate while the loop is in lockstep: none under QEMU (the core sleeps until a
+/// byte); on the real board 1 kHz, so that the loop wakes to feed the watchdog.
+#[cfg(not(feature = "f405"))]
+const IDLE_TICK_HZ: u16 = 0;
+#[cfg(feature = "f405")]
+const IDLE_TICK_HZ: u16 = 1_000;
+
 #[entry]
 fn main() -> ! {
-    usart1::init();
-    let Some(core) = cortex_m::Peripherals::take() else {
+    let (Some(core), Some(dp)) = (cortex_m::Peripherals::take(), pac::Peripherals::take()) else {
         loop {
             cortex_m::asm::wfi();
         }
     };
+    #[cfg_attr(not(feature = "f405"), allow(unused_variables))]
+    let pac::Peripherals {
+        RCC: rcc,
+        USART1: usart1_regs,
+        FLASH: flash,
+        PWR: pwr,
+        GPIOA: gpioa,
+        IWDG: iwdg,
+        ..
+    } = dp;
+    // Why the board reset, then the flags cleared for the next time.
+    let reset_cause = board::reset_cause(rcc.csr().read().bits());
+    rcc.csr().modify(|_, w| w.rmvf().set_bit());
+    #[cfg(feature = "f405")]
+    let uart_clock = {
+        let pclk2 = f405::clocks(&rcc, &flash, &pwr, &board::MATEK_F405);
+        f405::pins(&rcc, &gpioa, &board::MATEK_F405);
+        f405::watchdog(&iwdg, &board::MATEK_F405);
+        pclk2
+    };
+    // QEMU ignores the divider; the reset clock is the HSI's.
+    #[cfg(not(feature = "f405"))]
+    let uart_clock = board::HSI_HZ;
+    let brr = board::usart_brr(uart_clock, board::MATEK_F405.baud)
+        .ok()
+        .and_then(|b| u16::try_from(b).ok())
+        .unwrap_or(0x5B);
+    let uart = usart1::Usart1::new(usart1_regs, &rcc, brr);
     let mut clock = clock::Clock::new(core.SYST);
+    clock.set_rate(IDLE_TICK_HZ);
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
-    if let Some(bytes) = encode(&FirmwareMessage::Ready, &mut hello)
+    if let Some(bytes) = encode(&FirmwareMessage::Ready { reset_cause }, &mut hello)
         .ok()
         .and_then(|n| hello.get(..n))
     {
-        usart1::write_all(bytes);
+        uart.write_all(bytes);
     }
     loop {
-        usart1::clear_pending();
+        #[cfg(feature = "f405")]
+        f405::feed(&iwdg);
+        uart.clear_pending();
         clock.clear_pending();
-        if let Some(byte) = usart1::try_read_byte() {
+        if let Some(byte) = uart.try_read_byte() {
             if let Some(answer) = link.push(&mut fc, byte) {
-                usart1::write_all(answer);
+                uart.write_all(answer);
             }
-            if fc.loop_hz() != clock.rate() {
-                clock.set_rate(fc.loop_hz());
+            let want = if fc.loop_hz() != 0 {
+                fc.loop_hz()
+            } else {
+                IDLE_TICK_HZ
+            };
+            if want != clock.rate() {
+                clock.set_rate(want);
             }
         } else if clock.ticked() {
             let now = clock.now_us();
             if let Some(answer) = link.tick(&mut fc, now) {
-                usart1::write_all(answer);
+                uart.write_all(answer);
             }
         } else {
             // A byte or a tick after the reads above left its interrupt pending: WFI returns
@@ -214,12 +349,14 @@ fn main() -> ! {
     }
 }
 
-/// A panic ends the emulation with a failure status (and on a real board, stops here). The
-/// release binary is checked to contain no panic path at all (see `.ci/run`).
+/// A panic ends the emulation with a failure status (and on a real board, stops here until
+/// the watchdog resets it). The release binary is checked to contain no panic path at all (see
+/// `.ci/run`).
 #[panic_handler]
 fn panic(_: &core::panic::PanicInfo) -> ! {
+    #[cfg(not(feature = "f405"))]
     cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
     loop {
-        cortex_m::asm::bkpt();
+        cortex_m::asm::wfi();
     }
 }
