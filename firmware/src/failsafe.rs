@@ -35,6 +35,7 @@ const BATTERY_FILTER_S: f32 = 0.5;
 
 /// Why the controller is in `Failsafe`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub enum FailsafeCause {
     /// Sensor frames stopped for longer than the link timeout.
     LinkLoss,

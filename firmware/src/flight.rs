@@ -632,6 +632,7 @@ impl FlightController {
             (self.tipped_s - 0.25 * dt).max(0.0)
         };
         if self.tipped_s >= TERMINATE_AFTER_S && self.apply(ModeEvent::AttitudeLost).is_ok() {
+            log_warn!("attitude lost: tipped past 60 degrees, flight terminated");
             self.status.set(Status::ATTITUDE_LOST, true);
             return;
         }
@@ -668,6 +669,9 @@ impl FlightController {
             return;
         }
         let entering = self.mode != FlightMode::Failsafe;
+        if self.failsafe != Some(cause) {
+            log_warn!("failsafe: {} in mode {}", cause, self.mode);
+        }
         if let Ok(actions) = self.apply(ModeEvent::Failsafe) {
             if entering {
                 self.setpoint_msl_m = self.altitude.altitude_m();
@@ -922,6 +926,9 @@ impl FlightController {
     /// changes nothing.
     fn apply(&mut self, event: ModeEvent) -> Result<Actions, RejectReason> {
         let t = transition(self.mode, event)?;
+        if t.mode != self.mode {
+            log_info!("mode {} -> {}", self.mode, t.mode);
+        }
         self.mode = t.mode;
         let a = t.actions;
         if a.reset_landing {
@@ -1013,6 +1020,7 @@ impl FlightController {
             }
             Err(r) => {
                 self.counters.commands_rejected = self.counters.commands_rejected.wrapping_add(1);
+                log_info!("refused {} (seq {}): {}", c.command, c.seq, r);
                 Outcome::Rejected(r)
             }
         };

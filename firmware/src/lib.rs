@@ -5,6 +5,9 @@
 #![forbid(unsafe_code)]
 #![deny(missing_docs)]
 
+#[macro_use]
+mod log;
+
 pub mod altitude;
 pub mod attitude;
 pub mod blind;

@@ -283,6 +283,117 @@ pub const BUILD_FIRMWARE: &str =
 pub struct Qemu {
     child: Child,
     stream: ByteStream,
+    /// The board's log, when it is read (`Qemu::spawn_logged`).
+    log: Option<LogTail>,
+}
+
+/// What the board logs, each line with the host's time, s, of the last sensor frame sent
+/// before it came.
+pub type LogSink = Box<dyn FnMut(f64, String) + Send>;
+
+/// The thread that reads the board's log: QEMU writes the semihosting console (the board's
+/// `defmt` frames, `firmware/src/bin/board.rs`) to a file, which the thread follows and decodes
+/// with the ELF's `defmt` table.
+struct LogTail {
+    path: PathBuf,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    /// The host's time of the last sensor frame sent, us.
+    now_us: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl LogTail {
+    fn start(elf: &Path, mut sink: LogSink) -> Result<Self> {
+        use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+        use std::sync::Arc;
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        let bytes = std::fs::read(elf).map_err(|source| Error::Io {
+            path: elf.to_path_buf(),
+            source,
+        })?;
+        // Checked here, so that a firmware without a log table is said at once.
+        match defmt_decoder::Table::parse(&bytes) {
+            Ok(Some(_)) => {}
+            Ok(None) => {
+                return Err(Error::Option {
+                    option: "firmware-log",
+                    reason: format!("{} has no defmt log table", elf.display()),
+                })
+            }
+            Err(e) => {
+                return Err(Error::Option {
+                    option: "firmware-log",
+                    reason: format!("{}: {e}", elf.display()),
+                })
+            }
+        }
+        let path = std::env::temp_dir().join(format!(
+            "aloft-board-log-{}-{}.defmt",
+            std::process::id(),
+            NEXT.fetch_add(1, Ordering::Relaxed)
+        ));
+        std::fs::write(&path, b"").map_err(|source| Error::Io {
+            path: path.clone(),
+            source,
+        })?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let now_us = Arc::new(AtomicU64::new(0));
+        let (file, done, clock) = (path.clone(), stop.clone(), now_us.clone());
+        let thread = std::thread::spawn(move || {
+            let Ok(Some(table)) = defmt_decoder::Table::parse(&bytes) else {
+                return;
+            };
+            let mut decoder = table.new_stream_decoder();
+            let Ok(mut f) = std::fs::File::open(&file) else {
+                return;
+            };
+            let mut buf = [0u8; 4096];
+            loop {
+                let stopping = done.load(Ordering::Acquire);
+                let n = f.read(&mut buf).unwrap_or(0);
+                if n == 0 {
+                    if stopping {
+                        return;
+                    }
+                    std::thread::sleep(Duration::from_millis(10));
+                    continue;
+                }
+                decoder.received(&buf[..n]);
+                loop {
+                    match decoder.decode() {
+                        Ok(frame) => {
+                            let t = clock.load(Ordering::Relaxed) as f64 * 1e-6;
+                            sink(t, frame.display(false).to_string());
+                        }
+                        Err(defmt_decoder::DecodeError::UnexpectedEof) => break,
+                        Err(defmt_decoder::DecodeError::Malformed) => {
+                            sink(
+                                clock.load(Ordering::Relaxed) as f64 * 1e-6,
+                                "(a malformed log frame)".into(),
+                            );
+                            break;
+                        }
+                    }
+                }
+            }
+        });
+        Ok(Self {
+            path,
+            stop,
+            now_us,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl Drop for LogTail {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+        let _ = std::fs::remove_file(&self.path);
+    }
 }
 
 /// Why a byte stream failed.
@@ -571,6 +682,16 @@ impl ByteStream {
 impl Qemu {
     /// Starts QEMU on `elf`. Fails with instructions when QEMU or the ELF is missing.
     pub fn spawn(elf: &Path) -> Result<Self> {
+        Self::spawn_with(elf, None)
+    }
+
+    /// Starts QEMU on `elf` and reads the board's log: each decoded line goes to `sink` with
+    /// the host's time of the last sensor frame sent (`fly --firmware-log`).
+    pub fn spawn_logged(elf: &Path, sink: LogSink) -> Result<Self> {
+        Self::spawn_with(elf, Some(sink))
+    }
+
+    fn spawn_with(elf: &Path, sink: Option<LogSink>) -> Result<Self> {
         if !elf.exists() {
             return Err(Error::Link(format!(
                 "firmware ELF {} not found; build it with `{BUILD_FIRMWARE}` (needs `rustup target add thumbv7em-none-eabihf`), or pass --firmware ELF",
@@ -591,10 +712,18 @@ impl Qemu {
                 ),
             });
         }
+        // The board's log goes to a chardev of its own, never to the UART's stdio: a file the
+        // log thread follows, or nothing.
+        let log = sink.map(|s| LogTail::start(elf, s)).transpose()?;
+        let console = match &log {
+            Some(l) => format!("file,id=semilog,path={}", l.path.display()),
+            None => "null,id=semilog".to_string(),
+        };
         let mut child = Command::new("qemu-system-arm")
             .args(["-M", "netduinoplus2", "-display", "none", "-monitor", "none"])
             .args(["-chardev", "stdio,id=uart,signal=off", "-serial", "chardev:uart"])
-            .args(["-semihosting-config", "enable=on,target=native"])
+            .args(["-chardev", &console])
+            .args(["-semihosting-config", "enable=on,target=native,chardev=semilog"])
             .args(
                 std::env::var("ALOFT_QEMU_ARGS")
                     .unwrap_or_default()
@@ -625,6 +754,7 @@ impl Qemu {
         let mut link = Self {
             child,
             stream: ByteStream::new(Box::new(stdin), Box::new(stdout), Duration::from_secs(5)),
+            log,
         };
         // The board announces itself once its UART is up; bytes sent earlier could be lost.
         match link.stream.next_frame(Duration::from_secs(20)) {
@@ -640,6 +770,14 @@ impl Qemu {
             ))),
             Err(StreamError::Version(v)) => Err(link.died(&StreamError::version_message(v))),
             Err(_) => Err(link.died("did not boot (no Ready frame within 20 s)")),
+        }
+    }
+
+    /// Keeps the host's time of a sensor frame for the log's lines.
+    fn note_time(&self, message: &HostMessage) {
+        if let (Some(l), HostMessage::Sensor(s)) = (&self.log, message) {
+            l.now_us
+                .store(s.time_us, std::sync::atomic::Ordering::Relaxed);
         }
     }
 
@@ -663,6 +801,7 @@ impl Qemu {
 
 impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
+        self.note_time(message);
         self.stream.exchange(message).map_err(|e| match e {
             StreamError::Write => self.died("stopped reading"),
             StreamError::Timeout => self.died("did not answer within 5 s"),
@@ -685,6 +824,9 @@ impl Link for Qemu {
         sensor: Option<&SensorFrame>,
         board_us: u64,
     ) -> Result<Option<ActuatorFrame>> {
+        if let Some(s) = sensor {
+            self.note_time(&HostMessage::Sensor(*s));
+        }
         self.stream.step(sensor, board_us).map_err(|e| match e {
             StreamError::Write => self.died("stopped reading"),
             StreamError::Timeout => self.died("did not answer within 5 s"),

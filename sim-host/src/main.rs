@@ -358,6 +358,11 @@ struct FlyArgs {
         conflicts_with = "rate_hz"
     )]
     realtime: Option<f64>,
+    /// Print the board's own log lines (start-up, mode changes, failsafes, refused commands;
+    /// `defmt`, decoded with the firmware ELF's table) on stderr as they come, each with the
+    /// host's time of the last frame sent. Needs --link qemu.
+    #[arg(long = "firmware-log")]
+    firmware_log: bool,
     /// Longest landing after the land command, s.
     #[arg(
         long = "landing-timeout",
@@ -1037,7 +1042,23 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .collect();
     let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
     sim.set_timeline(Timeline::new(events));
-    let mut link = LinkSpec::parse(&a.link, a.firmware.as_deref())?.open()?;
+    let spec = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
+    let mut link = match (&spec, a.firmware_log) {
+        (LinkSpec::Qemu(elf), true) => Box::new(sim_host::link::Qemu::spawn_logged(
+            elf,
+            Box::new(|t, line| eprintln!("board [{t:.3} s] {line}")),
+        )?),
+        (_, true) => {
+            return Err(Error::Option {
+                option: "firmware-log",
+                reason: format!(
+                    "needs --link qemu (the link is {}: a real board's log would come over RTT, which is not read yet)",
+                    a.link
+                ),
+            })
+        }
+        (_, false) => spec.open()?,
+    };
     if let Some(rate) = a.realtime {
         link.set_realtime(
             std::time::Duration::from_secs_f64(1.0 / rate),

@@ -184,6 +184,87 @@ mod clock {
     }
 }
 
+mod logger {
+    //! The `defmt` logger: frames encoded by `defmt::Encoder` and written, under QEMU, to the
+    //! semihosting console (`sim-host` points it at a chardev of its own, never the UART's
+    //! stdio); on the real board they are dropped (RTT is not built yet). The firmware runs with
+    //! interrupts masked and no handlers, so a log call can never interrupt another: the
+    //! encoder needs no lock beyond a flag that makes a nested call (there are none) a no-op
+    //! rather than a corrupt frame.
+
+    use core::cell::UnsafeCell;
+    use core::sync::atomic::{AtomicBool, Ordering};
+
+    #[defmt::global_logger]
+    struct Logger;
+
+    struct State {
+        taken: AtomicBool,
+        nested: AtomicBool,
+        encoder: UnsafeCell<defmt::Encoder>,
+    }
+
+    // SAFETY: one core, no interrupt handlers: the state is only ever touched by the main loop,
+    // between `acquire` and `release` (guarded by `taken`).
+    unsafe impl Sync for State {}
+
+    static STATE: State = State {
+        taken: AtomicBool::new(false),
+        nested: AtomicBool::new(false),
+        encoder: UnsafeCell::new(defmt::Encoder::new()),
+    };
+
+    fn emit(bytes: &[u8]) {
+        // One byte a trap with SYS_WRITEC, the semihosting console's own call: QEMU sends it to
+        // the console's chardev (`-semihosting-config chardev=`), where a `write` to the `:tt`
+        // file went to QEMU's own stdout, the UART's stream. Log lines are rare and short.
+        #[cfg(not(feature = "f405"))]
+        for b in bytes {
+            // SAFETY: SYS_WRITEC reads the one byte its argument points at.
+            unsafe {
+                cortex_m_semihosting::syscall1(
+                    cortex_m_semihosting::nr::WRITEC,
+                    b as *const u8 as usize,
+                );
+            }
+        }
+        #[cfg(feature = "f405")]
+        let _ = bytes;
+    }
+
+    // SAFETY: `acquire` and `release` pair up (defmt's contract); `taken` keeps the encoder
+    // exclusive.
+    unsafe impl defmt::Logger for Logger {
+        fn acquire() {
+            if STATE.taken.swap(true, Ordering::Acquire) {
+                STATE.nested.store(true, Ordering::Relaxed);
+                return;
+            }
+            // SAFETY: exclusive, as above.
+            unsafe { (*STATE.encoder.get()).start_frame(emit) }
+        }
+
+        unsafe fn flush() {}
+
+        unsafe fn release() {
+            if STATE.nested.swap(false, Ordering::Relaxed) {
+                return;
+            }
+            // SAFETY: exclusive until `taken` is cleared below.
+            unsafe { (*STATE.encoder.get()).end_frame(emit) };
+            STATE.taken.store(false, Ordering::Release);
+        }
+
+        unsafe fn write(bytes: &[u8]) {
+            if STATE.nested.load(Ordering::Relaxed) {
+                return;
+            }
+            // SAFETY: exclusive, as above.
+            unsafe { (*STATE.encoder.get()).write(bytes, emit) }
+        }
+    }
+}
+
 #[cfg(feature = "f405")]
 mod f405 {
     //! The real board's bring-up (RM0090 sections 5, 6, 7, 8 and 21) with the register values
@@ -266,6 +347,12 @@ mod f405 {
     }
 }
 
+/// Which build this is, for the start-up line.
+#[cfg(not(feature = "f405"))]
+const BUILD: &str = "qemu netduinoplus2";
+#[cfg(feature = "f405")]
+const BUILD: &str = board::MATEK_F405.name;
+
 /// The clock's rate while the loop is in lockstep: none under QEMU (the core sleeps until a
 /// byte); on the real board 1 kHz, so that the loop wakes to feed the watchdog.
 #[cfg(not(feature = "f405"))]
@@ -310,6 +397,12 @@ fn main() -> ! {
     let uart = usart1::Usart1::new(usart1_regs, &rcc, brr);
     let mut clock = clock::Clock::new(core.SYST);
     clock.set_rate(IDLE_TICK_HZ);
+    defmt::info!(
+        "aloft board up ({}): reset cause {}, USART1 BRR {=u16:#x}",
+        BUILD,
+        reset_cause,
+        brr
+    );
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
@@ -346,6 +439,17 @@ fn main() -> ! {
             // at once, nothing is slept through.
             cortex_m::asm::wfi();
         }
+    }
+}
+
+/// `defmt`'s own panic hook (for its `panic!` and `unwrap!`, which nothing here uses): it would
+/// otherwise link `core::panicking`. Ends as a panic does.
+#[defmt::panic_handler]
+fn defmt_panic() -> ! {
+    #[cfg(not(feature = "f405"))]
+    cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_FAILURE);
+    loop {
+        cortex_m::asm::wfi();
     }
 }
 

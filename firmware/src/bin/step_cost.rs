@@ -21,6 +21,19 @@ use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m_rt::entry;
 use cortex_m_semihosting::{debug, hprintln};
 
+/// The controller's log lines are dropped here: this binary prints its figures over semihosting
+/// as text, which `defmt` frames would corrupt.
+#[defmt::global_logger]
+struct Discard;
+
+// SAFETY: nothing is shared: every call does nothing.
+unsafe impl defmt::Logger for Discard {
+    fn acquire() {}
+    unsafe fn flush() {}
+    unsafe fn release() {}
+    unsafe fn write(_: &[u8]) {}
+}
+
 const RELOAD: u32 = 0x00FF_FFFF;
 /// Stack region painted to find the deepest use, bytes below the stack pointer at entry.
 const PAINT_BYTES: u32 = 32 * 1024;
