@@ -187,7 +187,7 @@ mod clock {
 mod logger {
     //! The `defmt` logger: frames encoded by `defmt::Encoder` and written, under QEMU, to the
     //! semihosting console (`sim-host` points it at a chardev of its own, never the UART's
-    //! stdio); on the real board they are dropped (RTT is not built yet). The firmware runs with
+    //! stdio); on the real board to RTT's up channel 0, which a debug probe reads (`rtt`). The firmware runs with
     //! interrupts masked and no handlers, so a log call can never interrupt another: the
     //! encoder needs no lock beyond a flag that makes a nested call (there are none) a no-op
     //! rather than a corrupt frame.
@@ -229,7 +229,7 @@ mod logger {
             }
         }
         #[cfg(feature = "f405")]
-        let _ = bytes;
+        super::rtt::write(bytes);
     }
 
     // SAFETY: `acquire` and `release` pair up (defmt's contract); `taken` keeps the encoder
@@ -261,6 +261,84 @@ mod logger {
             }
             // SAFETY: exclusive, as above.
             unsafe { (*STATE.encoder.get()).write(bytes, emit) }
+        }
+    }
+}
+
+#[cfg(feature = "f405")]
+mod rtt {
+    //! SEGGER's RTT on the real board, written here rather than taken from `defmt-rtt` (whose
+    //! re-entrancy checks panic: this firmware has no panic path): a control block in RAM that
+    //! a debug probe finds by its id (`probe-rs run`, `probe-rs attach` decode the `defmt`
+    //! frames with the ELF), one up channel named `defmt`, 1 KiB, in the mode that drops a write
+    //! the buffer has no room for (the loop never waits for a probe, or for the lack of one).
+
+    use core::sync::atomic::{compiler_fence, Ordering};
+
+    const SIZE: usize = 1024;
+
+    #[repr(C)]
+    struct Up {
+        name: *const u8,
+        buffer: *mut u8,
+        size: u32,
+        write: u32,
+        read: u32,
+        flags: u32,
+    }
+
+    #[repr(C)]
+    struct ControlBlock {
+        id: [u8; 16],
+        max_up: u32,
+        max_down: u32,
+        up: Up,
+    }
+
+    static mut BUFFER: [u8; SIZE] = [0; SIZE];
+
+    /// The control block, at the symbol a probe looks for.
+    #[no_mangle]
+    static mut _SEGGER_RTT: ControlBlock = ControlBlock {
+        id: *b"SEGGER RTT\0\0\0\0\0\0",
+        max_up: 1,
+        max_down: 0,
+        up: Up {
+            name: c"defmt".as_ptr().cast(),
+            buffer: core::ptr::addr_of_mut!(BUFFER) as *mut u8,
+            size: SIZE as u32,
+            write: 0,
+            read: 0,
+            // SEGGER_RTT_MODE_NO_BLOCK_SKIP.
+            flags: 0,
+        },
+    };
+
+    /// Appends bytes to the up channel, or drops them all when it has no room.
+    pub fn write(bytes: &[u8]) {
+        let cb = core::ptr::addr_of_mut!(_SEGGER_RTT);
+        // SAFETY: one core, no interrupt handlers: only the logger writes here (inside its
+        // `acquire`..`release`); the probe only reads the buffer and writes `read`, which is
+        // read volatile.
+        unsafe {
+            let write = (*cb).up.write as usize % SIZE;
+            let read = core::ptr::read_volatile(core::ptr::addr_of!((*cb).up.read)) as usize % SIZE;
+            let free = if read > write {
+                read - write - 1
+            } else {
+                SIZE - 1 - write + read
+            };
+            if bytes.len() > free {
+                return;
+            }
+            let base = core::ptr::addr_of_mut!(BUFFER) as *mut u8;
+            let mut at = write;
+            for b in bytes {
+                base.add(at).write_volatile(*b);
+                at = (at + 1) % SIZE;
+            }
+            compiler_fence(Ordering::SeqCst);
+            core::ptr::write_volatile(core::ptr::addr_of_mut!((*cb).up.write), at as u32);
         }
     }
 }
