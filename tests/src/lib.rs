@@ -82,11 +82,15 @@ impl QemuOnPty {
                 "-monitor",
                 "none",
             ])
+            // The board's log (semihosting console) to nothing: by default QEMU writes it to
+            // stderr.
             .args([
                 "-serial",
                 "pty",
+                "-chardev",
+                "null,id=semilog",
                 "-semihosting-config",
-                "enable=on,target=native",
+                "enable=on,target=native,chardev=semilog",
             ])
             .arg("-kernel")
             .arg(elf)

@@ -55,7 +55,7 @@ fn silence_in_the_hover(elf: &Path, from_s: f64, to_s: f64) {
         "name = \"a silence of {} s in the hover, in real time\"\n\
          events = [\"link-loss@{from_s}..{to_s}\"]\n\
          [world]\nrate_hz = 250.0\n\
-         [flight]\ntarget_alt_m = 5.0\nhold_s = 14.0\n\
+         [flight]\ntarget_alt_m = 10.0\nhold_s = 14.0\n\
          [expect]\nlanded = true\nmax_touchdown_m_s = 0.5\nfailsafes = [\"link_lost\"]\ninvariants = true\n",
         to_s - from_s
     );
@@ -93,6 +93,30 @@ fn silence_in_the_hover(elf: &Path, from_s: f64, to_s: f64) {
         "entered at {entered} s, the silence began at {from_s} s"
     );
     assert!(silent.iter().any(|a| a.board_time_us > 0));
+    // Hold, then land: through the failsafe's hold (3 s from the timeout) the dead-reckoned
+    // climb rate stays near zero; a silence that outlasts it descends.
+    let hold_ends = from_s + 0.5 + 3.0;
+    let (held, after): (Vec<(f64, &ActuatorFrame)>, Vec<(f64, &ActuatorFrame)>) = frames
+        .iter()
+        .filter(|(t, _)| *t > from_s + 1.0 && *t < to_s)
+        .map(|(t, a)| (*t, a))
+        .partition(|(t, _)| *t < hold_ends);
+    assert!(
+        held.iter()
+            .all(|(_, a)| a.mode == FlightMode::Failsafe && a.climb_rate_m_s.abs() < 0.3),
+        "not holding in the silence"
+    );
+    if to_s > hold_ends + 1.0 {
+        let late: Vec<f32> = after
+            .iter()
+            .filter(|(t, _)| *t > hold_ends + 1.0)
+            .map(|(_, a)| a.climb_rate_m_s)
+            .collect();
+        assert!(
+            !late.is_empty() && late.iter().all(|v| *v < -0.2),
+            "no descent after the hold: {late:?}"
+        );
+    }
     assert!(v.pass(), "{v:#?}");
 }
 
