@@ -1098,6 +1098,16 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             "sim-host: warning: in real time {} host steps ran late and the board stepped on {} fewer sensor frames than were sent",
             report.steps_late, report.frames_lost
         );
+        // A link or a host that cannot keep the rate feeds the board stale frames: the flight
+        // is then the link's, not the controller's (QEMU's UART takes one byte a pass of its
+        // main loop: 250 frames a second keep up here, 500 lost a quarter and crashed).
+        let sent = report.frames_sent.max(1) as f64;
+        if report.frames_lost as f64 > 0.05 * sent || report.steps_late as f64 > 0.05 * sent {
+            eprintln!(
+                "sim-host: warning: the real-time link could not keep {} frames a second (more than 5 % lost or late): this flight does not test the controller; lower the rate",
+                a.realtime.unwrap_or_default()
+            );
+        }
     }
     for (start, text) in starts.iter().filter(|(s, _)| *s > ended_s) {
         eprintln!(
