@@ -161,6 +161,8 @@ pub struct AltitudeEstimator {
     origin_m: f32,
     p: [[f32; 3]; 3],
     tuning: AltitudeFilterTuning,
+    /// The climb rate the next initialisation starts from (`restart_with_climb`).
+    seed_climb_m_s: Option<f32>,
     initialised: bool,
     rejections: u32,
 }
@@ -173,6 +175,7 @@ impl AltitudeEstimator {
             origin_m: 0.0,
             p: [[0.0; 3]; 3],
             tuning,
+            seed_climb_m_s: None,
             initialised: false,
             rejections: 0,
         }
@@ -185,7 +188,8 @@ impl AltitudeEstimator {
 
     fn init(&mut self, altitude_m: f32) {
         self.origin_m = libm::roundf(altitude_m);
-        self.x = [altitude_m - self.origin_m, 0.0, self.x[2]];
+        let climb = self.seed_climb_m_s.take().unwrap_or(0.0);
+        self.x = [altitude_m - self.origin_m, climb, self.x[2]];
         let b = self.tuning.baro_noise_m;
         self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
         self.initialised = true;
@@ -274,6 +278,16 @@ impl AltitudeEstimator {
     pub fn restart(&mut self) {
         self.initialised = false;
         self.rejections = 0;
+        self.seed_climb_m_s = None;
+    }
+
+    /// As [`AltitudeEstimator::restart`], but the next barometer sample starts the climb rate
+    /// at `climb_m_s` rather than at rest: after a silence flown on a dead-reckoned estimate,
+    /// whose height may be far off (a payload dropped in it) but whose climb rate is what the
+    /// loop was flying (from rest, a descent's return cut the thrust).
+    pub fn restart_with_climb(&mut self, climb_m_s: f32) {
+        self.restart();
+        self.seed_climb_m_s = climb_m_s.is_finite().then_some(climb_m_s);
     }
 
     /// Moves the altitude by `dh_m` (keeps everything else): used when the altitude datum

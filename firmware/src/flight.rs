@@ -362,6 +362,7 @@ impl FlightController {
             }
         };
         self.counters.sensor_frames = self.counters.sensor_frames.wrapping_add(1);
+        let dead_reckoned = self.sensorless;
         if self.sensorless {
             // Sensors again after a silence flown on the board's clock: the landing goes on
             // on them (a barometer fault later starts its own blind descent).
@@ -371,8 +372,16 @@ impl FlightController {
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
-            // The prediction did not run through the gap: start again from the barometer.
-            self.altitude.restart();
+            // The prediction did not run through the gap: start again from the barometer
+            // (after a silence the board's clock dead-reckoned, from the climb rate it flew: from
+            // rest, the loop cut the thrust in a descent, and repeated short returns crashed;
+            // keeping the dead-reckoned height, a payload dropped in the silence climbed away).
+            if dead_reckoned {
+                self.altitude
+                    .restart_with_climb(self.altitude.climb_rate_m_s());
+            } else {
+                self.altitude.restart();
+            }
             if self.airborne() {
                 self.enter_failsafe(FailsafeCause::LinkLoss);
             }
@@ -502,9 +511,32 @@ impl FlightController {
         let rotor_n = clamp(0.25 * thrust_n, rotor_min, rotor_max);
         let thrust = self.thrust();
         let rho = self.density_kg_m3;
-        self.motor = [thrust.command_for(rotor_n, rho); 4];
-        self.status
-            .set(Status::THRUST_SATURATED, rotor_n >= rotor_max);
+        // The trim the attitude loop had learnt (its integrals: a weak motor's, an offset
+        // centre of mass) is held; without a gyro there is no error to act on. Equal commands
+        // had dropped it: a motor at 90 % rolled the machine to 72 degrees in a 0.6 s silence
+        // and it hit the ground at 10 m/s (now 0.10 m/s). Open loop, any balance drifts: a
+        // motor weakened a second before a 5 s silence, whose trim the integrals had not yet
+        // learnt, still rolls the machine over (so does lockstep's held command). Holding the
+        // last step's whole torque (its proportional and rate terms too) was tried and was
+        // worse (seed 1: 44 failing against 41).
+        let trim = self.attitude_ctl.torques(
+            [0.0; 3],
+            [0.0, 0.0],
+            [0.0; 3],
+            self.params.inertia_kg_m2,
+            dt,
+            false,
+        );
+        let mixer = Mixer {
+            arm_length_m: self.params.arm_length_m,
+            yaw_arm_m: self.params.yaw_arm_m,
+        };
+        let mixed = mixer.mix(4.0 * rotor_n, trim, rotor_min, thrust.command_max_n(rho));
+        self.motor = mixed.thrust_n.map(|t| thrust.command_for(t, rho));
+        self.status.set(
+            Status::THRUST_SATURATED,
+            mixed.saturated || rotor_n >= rotor_max,
+        );
         if mass > 0.0 {
             let accel = 4.0 * rotor_n * inflow / mass - g - integral;
             if accel.is_finite() {
@@ -1110,6 +1142,10 @@ impl FlightController {
                     self.refresh_ceiling();
                 }
                 Ok(())
+            }
+            (Command::Arm | Command::TakeOff { .. }, _) if self.sensorless => {
+                // On the board's clock in a link silence: no sensor frame to fly on.
+                Err(RejectReason::SensorsNotReady)
             }
             (Command::Arm, _) => {
                 // The mode table says whether arming is possible now; the preflight checks

@@ -111,11 +111,17 @@ impl Link {
         Some(answer)
     }
 
-    /// Keeps a sensor frame for the next tick, unless it is not newer than the last one (a
-    /// resend, or an older frame); a run of [`crate::clock::TIME_RESYNC_FRAMES`] older ones is
-    /// a restarted host clock, which is then followed.
+    /// Keeps a sensor frame for the next tick, unless it is not newer than the last one: a
+    /// resend (the same stamp; a stuck host clock so leaves the board in a silence, which it
+    /// flies) or an older frame; a run of [`crate::clock::TIME_RESYNC_FRAMES`] older ones is a
+    /// restarted host clock, which is then followed.
     fn keep(&mut self, s: SensorFrame) {
-        if self.last_stamp.is_some_and(|t| s.time_us <= t) {
+        if self.last_stamp == Some(s.time_us) {
+            // A resend (or a stuck host clock: then the board sees a silence, and flies it).
+            self.frames_dropped = self.frames_dropped.wrapping_add(1);
+            return;
+        }
+        if self.last_stamp.is_some_and(|t| s.time_us < t) {
             self.frames_dropped = self.frames_dropped.wrapping_add(1);
             self.stale_run = self.stale_run.saturating_add(1);
             if self.stale_run < crate::clock::TIME_RESYNC_FRAMES {
@@ -282,8 +288,38 @@ mod tests {
         assert!(tick(&mut link, &mut fc, 61_000).is_some());
         // Disarmed: no failsafe, the motors stay off.
         assert_eq!(s.motor, [0.0; 4]);
-        // The clock is chosen on the ground only.
+        // No arming without sensors: the link is silent.
+        match send(
+            &mut link,
+            &mut fc,
+            &HostMessage::Command(CommandFrame {
+                seq: 12,
+                command: Command::Arm,
+            }),
+        ) {
+            Some(FirmwareMessage::Reply(r)) => {
+                assert_eq!(r.outcome, Outcome::Rejected(RejectReason::SensorsNotReady))
+            }
+            other => panic!("{other:?}"),
+        }
+        // Resends do not count towards a restarted host clock: four of them and four older
+        // frames are all dropped; the fifth older one is followed.
         assert!(send(&mut link, &mut fc, &at_rest(70_000)).is_none());
+        tick(&mut link, &mut fc, 61_500).expect("a step");
+        let dropped = link.frames_dropped;
+        for _ in 0..4 {
+            assert!(send(&mut link, &mut fc, &at_rest(70_000)).is_none());
+        }
+        for t in [60_000, 60_001, 60_002, 60_003] {
+            assert!(send(&mut link, &mut fc, &at_rest(t)).is_none());
+        }
+        assert_eq!(link.frames_dropped, dropped + 8);
+        assert!(tick(&mut link, &mut fc, 61_600).is_none_or(|a| a.status.has(Status::SENSORLESS)));
+        assert!(send(&mut link, &mut fc, &at_rest(60_004)).is_none());
+        let a = tick(&mut link, &mut fc, 61_700).expect("the restarted clock followed");
+        assert_eq!(a.time_us, 60_004);
+        // The clock is chosen on the ground only.
+        assert!(send(&mut link, &mut fc, &at_rest(80_000)).is_none());
         tick(&mut link, &mut fc, 62_000).expect("a step");
         match send(
             &mut link,

@@ -663,6 +663,11 @@ pub fn fly_watched(
             Some((errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64).sqrt())
         }
     });
+    // A board left on its own clock streams frames for ever: back to lockstep (refused, and
+    // harmless, if it is still armed).
+    if plan.loop_hz != 0 {
+        command(link, watch, sim, Command::Clock { loop_hz: 0 })?;
+    }
     let stats = link.stats();
     let last =
         last.ok_or_else(|| Error::Link("the firmware never answered a sensor frame".into()))?;

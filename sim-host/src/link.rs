@@ -907,28 +907,32 @@ impl Serial {
         });
         // A leading delimiter ends whatever half frame the board may hold.
         let _ = link.stream.writer.write_all(&[0]);
+        // A board left on its own clock by an earlier run streams actuator frames: they are
+        // passed over while the ping's reply is waited for.
+        let (buf, n) = encode_frame(&ping)?;
         for _ in 0..3 {
-            match link.stream.exchange(&ping) {
-                Ok(FirmwareMessage::Reply(r)) if r.seq == 0xFFFF => {
-                    link.stream.stats = LinkStats::default();
-                    return Ok(link);
-                }
-                // A Ready frame from a board that just started: wait for the reply too.
-                Ok(FirmwareMessage::Ready { reset_cause }) => {
-                    if let Ok(FirmwareMessage::Reply(r)) =
-                        link.stream.next_frame(Duration::from_secs(2))
-                    {
-                        if r.seq == 0xFFFF {
-                            link.stream.stats = LinkStats {
-                                reset_cause: Some(reset_cause),
-                                ..LinkStats::default()
-                            };
-                            return Ok(link);
-                        }
+            if link.stream.send(&buf[..n]).is_err() {
+                break;
+            }
+            let deadline = std::time::Instant::now() + Duration::from_secs(5);
+            loop {
+                let left = deadline.saturating_duration_since(std::time::Instant::now());
+                match link.stream.next_frame(left) {
+                    Ok(FirmwareMessage::Reply(r)) if r.seq == 0xFFFF => {
+                        link.stream.stats = LinkStats {
+                            reset_cause: link.stream.stats.reset_cause,
+                            ..LinkStats::default()
+                        };
+                        return Ok(link);
                     }
+                    // A board that just started: its reset's cause, then the reply.
+                    Ok(FirmwareMessage::Ready { reset_cause }) => {
+                        link.stream.stats.reset_cause = Some(reset_cause);
+                    }
+                    Ok(_) => {}
+                    Err(StreamError::Timeout) => break,
+                    Err(e) => return Err(link.fail(e)),
                 }
-                Ok(_) | Err(StreamError::Timeout) => continue,
-                Err(e) => return Err(link.fail(e)),
             }
         }
         Err(Error::Link(format!(

@@ -1043,6 +1043,15 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
     sim.set_timeline(Timeline::new(events));
     let spec = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
+    if a.board_clock && !matches!(spec, LinkSpec::InProcess) {
+        return Err(Error::Option {
+            option: "board-clock",
+            reason: format!(
+                "runs the in-process firmware on its own clock, one tick a frame; a board ({}) on its own clock is flown in real time: --realtime",
+                a.link
+            ),
+        });
+    }
     let mut link = match (&spec, a.firmware_log) {
         (LinkSpec::Qemu(elf), true) => Box::new(sim_host::link::Qemu::spawn_logged(
             elf,
@@ -1225,6 +1234,17 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
         s.plan.params.extend(extra.iter().copied());
     }
     let spec = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
+    if let Some(s) = scenarios.iter().find(|s| s.plan.loop_hz != 0) {
+        if !matches!(spec, LinkSpec::InProcess) {
+            return Err(Error::Option {
+                option: "link",
+                reason: format!(
+                    "{} flies the firmware on its own clock (board_clock = true), which only the in-process link can run in lockstep; a board on its own clock is flown in real time (`fly --realtime`)",
+                    s.path.display()
+                ),
+            });
+        }
+    }
     // Fail early, once, with the message that says how to get QEMU or the ELF, or what is wrong
     // with the port.
     drop(spec.open()?);

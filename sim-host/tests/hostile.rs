@@ -185,6 +185,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("fly --board-clock --rate-hz 5000", 2, &["--board-clock", "50 to 2000", "5000 Hz"]),
         case("fly --command clock@1:fast", 2, &["--command", "not a loop rate"]),
         case("fly --firmware-log", 2, &["--firmware-log", "needs --link qemu", "in-process"]),
+        case("fly --board-clock --link qemu", 2, &["--board-clock", "--realtime"]),
+        case("fly --link qemu --realtime=-5", 2, &["--realtime", "-5", "50 to 1000"]),
         case("fly --command clock@0.5:5 --duration 1", 0, &["Rejected(OutOfRange)"]),
         case("fly --payload nan", 2, &["--payload", "NaN"]),
         case("fly --payload 1e308", 2, &["--payload"]),

@@ -96,7 +96,8 @@ fn silence_in_the_hover(elf: &Path, from_s: f64, to_s: f64) {
     // Hold, then land: through the failsafe's hold (3 s from the timeout) the dead-reckoned
     // climb rate stays near zero; a silence that outlasts it descends.
     let hold_ends = from_s + 0.5 + 3.0;
-    let (held, after): (Vec<(f64, &ActuatorFrame)>, Vec<(f64, &ActuatorFrame)>) = frames
+    type Timed<'a> = Vec<(f64, &'a ActuatorFrame)>;
+    let (held, after): (Timed, Timed) = frames
         .iter()
         .filter(|(t, _)| *t > from_s + 1.0 && *t < to_s)
         .map(|(t, a)| (*t, a))

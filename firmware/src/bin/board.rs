@@ -113,6 +113,8 @@ mod clock {
         syst: SYST,
         hz: u16,
         reload: u32,
+        /// The time when the rate was last set, us, and the ticks since.
+        base_us: u64,
         ticks: u64,
     }
 
@@ -122,6 +124,7 @@ mod clock {
                 syst,
                 hz: 0,
                 reload: 0,
+                base_us: 0,
                 ticks: 0,
             }
         }
@@ -131,7 +134,11 @@ mod clock {
             if hz == self.hz {
                 return;
             }
-            let now = self.now_us();
+            // Time goes on from where it is (it stands still while the clock is stopped):
+            // counted at the old period until now, at the new one from here. (Counting the old
+            // ticks at a stopped clock's period had multiplied the time by a thousand.)
+            self.base_us = self.now_us();
+            self.ticks = 0;
             self.syst.disable_interrupt();
             self.syst.disable_counter();
             self.hz = hz;
@@ -139,8 +146,10 @@ mod clock {
                 return;
             }
             self.reload = aloft_firmware::board::systick_reload(CORE_HZ, hz);
-            // The ticks counted so far at the new period, so time never goes back.
-            self.ticks = now / self.period_us() + 1;
+            // Ticks fall on multiples of the period (less than one ahead of the time), so that
+            // `board_time_us` modulo the period is a step's lateness.
+            let period = self.period_us();
+            self.base_us = self.base_us.div_ceil(period) * period;
             self.syst.set_clock_source(SystClkSource::Core);
             self.syst.set_reload(self.reload);
             self.syst.clear_current();
@@ -171,10 +180,10 @@ mod clock {
         /// The board's time, us since the clock first ran.
         pub fn now_us(&self) -> u64 {
             if self.hz == 0 {
-                return self.ticks * self.period_us();
+                return self.base_us;
             }
             let into = u64::from(self.reload.saturating_sub(SYST::get_current()));
-            self.ticks * self.period_us() + into * 1_000_000 / u64::from(CORE_HZ)
+            self.base_us + self.ticks * self.period_us() + into * 1_000_000 / u64::from(CORE_HZ)
         }
 
         /// Clears a pending tick before the flags are read, as for the USART.
