@@ -773,6 +773,16 @@ impl Qemu {
         }
     }
 
+    /// What a stream error says of the emulator.
+    fn fail(&mut self, e: StreamError) -> Error {
+        match e {
+            StreamError::Write => self.died("stopped reading"),
+            StreamError::Timeout => self.died("did not answer within 5 s"),
+            StreamError::Version(v) => self.died(&StreamError::version_message(v)),
+            StreamError::Closed => self.died("closed its output"),
+        }
+    }
+
     /// Keeps the host's time of a sensor frame for the log's lines.
     fn note_time(&self, message: &HostMessage) {
         if let (Some(l), HostMessage::Sensor(s)) = (&self.log, message) {
@@ -802,12 +812,7 @@ impl Qemu {
 impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
         self.note_time(message);
-        self.stream.exchange(message).map_err(|e| match e {
-            StreamError::Write => self.died("stopped reading"),
-            StreamError::Timeout => self.died("did not answer within 5 s"),
-            StreamError::Version(v) => self.died(&StreamError::version_message(v)),
-            StreamError::Closed => self.died("closed its output"),
-        })
+        self.stream.exchange(message).map_err(|e| self.fail(e))
     }
 
     fn stats(&self) -> LinkStats {
@@ -827,12 +832,7 @@ impl Link for Qemu {
         if let Some(s) = sensor {
             self.note_time(&HostMessage::Sensor(*s));
         }
-        self.stream.step(sensor, board_us).map_err(|e| match e {
-            StreamError::Write => self.died("stopped reading"),
-            StreamError::Timeout => self.died("did not answer within 5 s"),
-            StreamError::Version(v) => self.died(&StreamError::version_message(v)),
-            StreamError::Closed => self.died("closed its output"),
-        })
+        self.stream.step(sensor, board_us).map_err(|e| self.fail(e))
     }
 }
 
