@@ -91,8 +91,15 @@ const ATTITUDE_TAU_FLYING_S: f32 = 20.0;
 const REFINE_EVERY_S: f32 = 0.1;
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
 const HOVER_MIN_AGL_M: f32 = 1.0;
-/// Climb rate above which hover samples are not used (drag and inflow), m/s.
-const HOVER_MAX_RATE_M_S: f32 = 0.5;
+/// Climb rate above which hover samples are not used, m/s: the thrust model carries the rotors'
+/// inflow; the body's drag at 2 m/s is about 1 % of the hover thrust (a machine told light that
+/// climbed through its whole take-off faster than 0.5 m/s never learnt its mass).
+const HOVER_MAX_RATE_M_S: f32 = 2.0;
+/// ... and while the specific force is within this share of gravity: a machine braking hard
+/// passes through a slow climb rate too, on a thrust far from the hover's, where any error of
+/// the motor-lag model is most of the thrust (braking from a 4 m/s climb at idle, the estimator
+/// took 1.89 kg for 0.82 kg, and the machine fell to the ground at 9.6 m/s).
+const HOVER_MAX_ACCEL_SHARE: f32 = 0.3;
 
 /// Gravity at an altitude, m/s^2, in `f32` (the inverse-square law of
 /// `aloft_shared::gravity_m_s2`, which is `f64`: the board has no double-precision unit), held
@@ -638,6 +645,7 @@ impl FlightController {
             && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
             && self.altitude.climb_rate_m_s().abs() < HOVER_MAX_RATE_M_S
+            && (specific_force_z - G0).abs() < HOVER_MAX_ACCEL_SHARE * G0
             && self.attitude.tilt_cosine() > 0.95
             && !self.status.has(Status::THRUST_SATURATED);
         if steady {
