@@ -17,10 +17,19 @@ use crate::math::clamp;
 
 /// Descent rate the first phase flies for on the inertial climb rate, m/s.
 pub const TARGET_RATE_M_S: f32 = 0.6;
-/// Length of the first phase, s.
+/// Least length of the first phase, s.
 pub const CALIBRATE_S: f32 = 4.0;
-/// The thrust held is averaged over the end of the first phase, s.
+/// The thrust held is averaged over the end of the first phase, s, while the inertial climb
+/// rate has stayed within [`SETTLED_M_S`] of the target all that time ...
 pub const AVERAGE_S: f32 = 1.5;
+/// ... (m/s): the first phase goes on until it has (a fault in a fast descent, with a slow
+/// loop, still swung between 0.5 and 1.1 m/s at 4 s; the thrust held then carried it down at
+/// 1.3 m/s) ...
+pub const SETTLED_M_S: f32 = 0.15;
+/// ... or until this time, s, when the thrust held is the loop's low-passed over
+/// [`AVERAGE_S`] (the inertial climb rate drifts by its bias error times this: 0.12 m/s for
+/// 0.01 m/s^2).
+pub const MAX_CALIBRATE_S: f32 = 12.0;
 /// The descent rate a blind descent's height is budgeted at, m/s.
 pub const EXPECTED_RATE_M_S: f32 = 0.5;
 /// The slowest rate a blind descent is taken to fly, m/s, and the time added to its height at
@@ -57,6 +66,12 @@ const MIN_SHARE: f32 = 0.92;
 /// the fault times the share that carries the weight at the target rate by the inflow model):
 /// an inertial solution gone wrong cannot make it hover or drop.
 const REFERENCE_BAND: (f32, f32) = (0.75, 1.1);
+/// The band when the first phase settled (the inertial climb rate held at the target for
+/// [`AVERAGE_S`]): the thrust that held it is then off by the accelerometer's bias error over
+/// gravity (1 % for 0.1 m/s^2), while the reference carries the loop's integral at the fault,
+/// which in a fast descent on a slow loop was 18 % low (the band's top then carried the
+/// descent down at 1.3 m/s).
+const SETTLED_BAND: (f32, f32) = (0.7, 1.3);
 
 /// A blind descent under way.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -65,6 +80,8 @@ pub struct BlindDescent {
     from_agl_m: f32,
     sum_n_s: f32,
     sum_s: f32,
+    /// The loop's thrust low-passed over [`AVERAGE_S`], N (none before the first step).
+    loop_lp_n: Option<f32>,
     held_n: Option<f32>,
     /// Low-pass of the inertial climb rate in the second phase, m/s.
     climb_lp_m_s: f32,
@@ -80,6 +97,7 @@ impl BlindDescent {
             from_agl_m: from_agl_m.max(0.0),
             sum_n_s: 0.0,
             sum_s: 0.0,
+            loop_lp_n: None,
             held_n: None,
             climb_lp_m_s: 0.0,
             climb_trim: 0.0,
@@ -124,21 +142,30 @@ impl BlindDescent {
     pub fn step(&mut self, loop_n: f32, reference_n: f32, climb_m_s: f32, dt_s: f32) -> f32 {
         let dt = clamp(dt_s, 0.0, 1.0);
         self.elapsed_s += dt;
-        let (lo, hi) = REFERENCE_BAND;
+        if self.held_n.is_none() && loop_n.is_finite() {
+            let lp = self.loop_lp_n.get_or_insert(loop_n);
+            *lp += (loop_n - *lp) * clamp(dt / AVERAGE_S, 0.0, 1.0);
+        }
+        let settled = (climb_m_s + TARGET_RATE_M_S).abs() < SETTLED_M_S;
         let held = match self.held_n {
             Some(h) => h,
-            None if self.elapsed_s < CALIBRATE_S => {
-                if self.elapsed_s > CALIBRATE_S - AVERAGE_S && loop_n.is_finite() {
+            None if self.elapsed_s < MAX_CALIBRATE_S
+                && !(self.elapsed_s >= CALIBRATE_S && self.sum_s >= AVERAGE_S) =>
+            {
+                if !settled {
+                    self.sum_n_s = 0.0;
+                    self.sum_s = 0.0;
+                } else if self.elapsed_s > CALIBRATE_S - AVERAGE_S && loop_n.is_finite() {
                     self.sum_n_s += loop_n * dt;
                     self.sum_s += dt;
                 }
                 return loop_n;
             }
             None => {
-                let mean = if self.sum_s > 0.0 {
-                    self.sum_n_s / self.sum_s
+                let ((lo, hi), mean) = if self.sum_s >= AVERAGE_S {
+                    (SETTLED_BAND, self.sum_n_s / self.sum_s)
                 } else {
-                    reference_n
+                    (REFERENCE_BAND, self.loop_lp_n.unwrap_or(reference_n))
                 };
                 let h = if reference_n.is_finite() && reference_n > 0.0 {
                     clamp(mean, lo * reference_n, hi * reference_n)
@@ -201,12 +228,29 @@ mod tests {
         assert_eq!(d.step(99.0, 10.5, -0.6, dt), d.held_n().unwrap());
         let held = d.held_n().expect("held");
         assert!((held - 10.0).abs() < 0.05, "{held}");
-        // An inertial solution gone wrong is bounded by the reference.
+        // A settled loop's thrust far from the reference is bounded by the settled band ...
         let mut wild = BlindDescent::new(20.0);
         for _ in 0..500 {
             wild.step(30.0, 10.0, -0.6, dt);
         }
-        assert_eq!(wild.held_n(), Some(11.0));
+        assert_eq!(wild.held_n(), Some(SETTLED_BAND.1 * 10.0));
+        // ... and one that never settled flies the loop to the longest first phase, then holds
+        // the loop's low-passed thrust within the reference's narrower band.
+        let mut swinging = BlindDescent::new(20.0);
+        let mut t = 0.0;
+        while swinging.calibrating() {
+            let v = if (t as u32).is_multiple_of(2) { -0.2 } else { -1.0 };
+            swinging.step(10.5, 10.0, v, dt);
+            t += dt;
+            assert!(t < MAX_CALIBRATE_S + 0.1);
+        }
+        assert!(t >= MAX_CALIBRATE_S - dt, "{t}");
+        assert!((swinging.held_n().unwrap() - 10.5).abs() < 1e-3);
+        let mut wild = BlindDescent::new(20.0);
+        while wild.calibrating() {
+            wild.step(30.0, 10.0, -2.0, dt);
+        }
+        assert_eq!(wild.held_n(), Some(REFERENCE_BAND.1 * 10.0));
         // Late, the thrust falls slowly, never below its floor.
         let mut late = BlindDescent::new(1.0);
         let mut last = f32::INFINITY;

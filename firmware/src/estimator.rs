@@ -164,6 +164,8 @@ pub struct AltitudeEstimator {
     /// The climb rate the next initialisation starts from (`restart_with_climb`).
     seed_climb_m_s: Option<f32>,
     initialised: bool,
+    /// Whether a barometer sample has ever initialised it (a restart keeps the bias's variance).
+    ever_initialised: bool,
     rejections: u32,
 }
 
@@ -177,6 +179,7 @@ impl AltitudeEstimator {
             tuning,
             seed_climb_m_s: None,
             initialised: false,
+            ever_initialised: false,
             rejections: 0,
         }
     }
@@ -188,10 +191,24 @@ impl AltitudeEstimator {
 
     fn init(&mut self, altitude_m: f32) {
         self.origin_m = libm::roundf(altitude_m);
-        let climb = self.seed_climb_m_s.take().unwrap_or(0.0);
-        self.x = [altitude_m - self.origin_m, climb, self.x[2]];
+        let seed = self.seed_climb_m_s.take();
+        self.x = [altitude_m - self.origin_m, seed.unwrap_or(0.0), self.x[2]];
         let b = self.tuning.baro_noise_m;
-        self.p = [[b * b, 0.0, 0.0], [0.0, 0.25, 0.0], [0.0, 0.0, 0.04]];
+        // A restart keeps what the bias was known to (the accelerometer has not changed); the
+        // climb rate is known to 0.5 m/s when seeded or at the first start (at rest), to 2 m/s
+        // when not (after a gap in flight: from its 0.04 the bias took up a 2 m/s descent
+        // taken for rest as 0.1 m/s^2, and an inertial solution drifted on it).
+        let (climb_var, bias_var) = if self.ever_initialised {
+            (if seed.is_some() { 0.25 } else { 4.0 }, self.p[2][2])
+        } else {
+            (0.25, 0.04)
+        };
+        self.p = [
+            [b * b, 0.0, 0.0],
+            [0.0, climb_var, 0.0],
+            [0.0, 0.0, bias_var],
+        ];
+        self.ever_initialised = true;
         self.initialised = true;
         self.rejections = 0;
     }

@@ -45,6 +45,9 @@ use crate::thrust::{MotorLag, ThrustModel};
 pub const IDLE_COMMAND: f32 = 0.08;
 /// Longest step the controller integrates over, s (a longer gap is taken as this).
 pub const MAX_STEP_S: f32 = 0.02;
+/// A gap between sensor frames longer than this, s, restarts the altitude filter on the
+/// barometer (one longer than `link_timeout_s` is a link loss).
+const PREDICTION_GAP_S: f32 = 5.0 * MAX_STEP_S;
 /// Altitude error under which take-off becomes hold, m.
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
@@ -377,13 +380,19 @@ impl FlightController {
             self.blind = None;
         }
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
+        let restarted = gap_s > PREDICTION_GAP_S;
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
             // The prediction did not run through the gap: start again from the barometer
             // (after a silence the board's clock dead-reckoned, from the climb rate it flew: from
             // rest, the loop cut the thrust in a descent, and repeated short returns crashed;
             // keeping the dead-reckoned height, a payload dropped in the silence climbed away).
-            if dead_reckoned {
+            if dead_reckoned || gap_s.is_infinite() {
+                // (An infinite gap is a host clock taken as restarted after a run of older
+                // stamps: frames kept coming, only their stamps broke, and the machine still
+                // flies the climb rate it had; from rest, a descent at 2 m/s was taken for a
+                // standstill, the filter's bias took up the difference, and a barometer that
+                // froze then left a blind descent on it climbing.)
                 self.altitude
                     .restart_with_climb(self.altitude.climb_rate_m_s());
             } else {
@@ -392,6 +401,14 @@ impl FlightController {
             if self.airborne() {
                 self.enter_failsafe(FailsafeCause::LinkLoss);
             }
+        } else if gap_s > PREDICTION_GAP_S {
+            // A gap shorter than the timeout but longer than the prediction's step: the
+            // filter did not move through it, so the barometer would jump by what the machine
+            // flew (12 m after 2.8 s of a climb in lockstep, refused by the innovation gate and
+            // taken for a barometer fault). Start again from the barometer, with the climb rate
+            // the motors were holding.
+            self.altitude
+                .restart_with_climb(self.altitude.climb_rate_m_s());
         }
         let imu_ok = Self::imu_plausible(s);
         let baro_ok = Self::baro_plausible(s);
@@ -408,6 +425,12 @@ impl FlightController {
         if imu_ok {
             self.estimate(s, baro_ok, dt);
             self.last_sensor = Some(*s);
+        }
+        if restarted && self.mode == FlightMode::Failsafe && self.altitude.is_initialised() {
+            // The failsafe's hold began on the estimate from before the gap, which the restart
+            // has just replaced with the barometer's: hold where the machine is (held at the old
+            // estimate, a machine that climbed 12.6 m through a 3.2 s silence dived back).
+            self.setpoint_msl_m = self.altitude.altitude_m();
         }
         self.supervise(dt);
         self.control(dt);
