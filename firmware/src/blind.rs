@@ -239,7 +239,11 @@ mod tests {
         let mut swinging = BlindDescent::new(20.0);
         let mut t = 0.0;
         while swinging.calibrating() {
-            let v = if (t as u32).is_multiple_of(2) { -0.2 } else { -1.0 };
+            let v = if (t as u32).is_multiple_of(2) {
+                -0.2
+            } else {
+                -1.0
+            };
             swinging.step(10.5, 10.0, v, dt);
             t += dt;
             assert!(t < MAX_CALIBRATE_S + 0.1);

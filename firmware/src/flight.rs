@@ -148,6 +148,7 @@ pub struct FlightController {
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
+
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
     /// The altitude loop's integral sampled every [`INTEGRAL_SAMPLE_S`] while the barometer is
@@ -210,6 +211,7 @@ impl FlightController {
             refine_s: 0.0,
             tipped_s: 0.0,
             thrust_force_lp: [0.0; 2],
+
             was_landing: false,
             integral_history: ([0.0; 2], 0.0),
             status: Status(Status::ON_GROUND),
@@ -380,14 +382,18 @@ impl FlightController {
             self.blind = None;
         }
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
-        let restarted = gap_s > PREDICTION_GAP_S;
+        // Without a barometer there is nothing to restart the altitude filter on: it goes on
+        // inertially (restarted, it waited for a barometer sample that never came, its climb
+        // rate stood at the last value, and a blind descent climbed to 67 m on it).
+        let restartable = !self.baro.failed();
+        let restarted = restartable && gap_s > PREDICTION_GAP_S;
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
             // The prediction did not run through the gap: start again from the barometer
             // (after a silence the board's clock dead-reckoned, from the climb rate it flew: from
             // rest, the loop cut the thrust in a descent, and repeated short returns crashed;
             // keeping the dead-reckoned height, a payload dropped in the silence climbed away).
-            if dead_reckoned || gap_s.is_infinite() {
+            if restartable && (dead_reckoned || gap_s.is_infinite()) {
                 // (An infinite gap is a host clock taken as restarted after a run of older
                 // stamps: frames kept coming, only their stamps broke, and the machine still
                 // flies the climb rate it had; from rest, a descent at 2 m/s was taken for a
@@ -395,13 +401,13 @@ impl FlightController {
                 // froze then left a blind descent on it climbing.)
                 self.altitude
                     .restart_with_climb(self.altitude.climb_rate_m_s());
-            } else {
+            } else if restartable {
                 self.altitude.restart();
             }
             if self.airborne() {
                 self.enter_failsafe(FailsafeCause::LinkLoss);
             }
-        } else if gap_s > PREDICTION_GAP_S {
+        } else if restarted {
             // A gap shorter than the timeout but longer than the prediction's step: the
             // filter did not move through it, so the barometer would jump by what the machine
             // flew (12 m after 2.8 s of a climb in lockstep, refused by the innovation gate and

@@ -316,3 +316,41 @@ fn an_updraft_near_the_ground_is_not_taken_for_the_ground() {
         assert!(h < 0.05, "seed {seed}: disarmed {h} m above the ground");
     }
 }
+
+/// A link lost after the barometer failed: there is no barometer to restart the altitude
+/// filter on, so it goes on inertially and its climb rate keeps following the machine (it was
+/// restarted, waited for a barometer sample that never came, and held its last climb rate for
+/// the rest of the flight, on the ground too: a blind descent on it climbed to 67 m).
+#[test]
+fn a_link_lost_without_a_barometer_leaves_the_inertial_solution_running() {
+    let mut sim = world(0.0, &["baro-freeze@6..60", "link-loss@14..15.5"]);
+    let mut still_since: Option<f64> = None;
+    let mut worst: f64 = 0.0;
+    let r = fly_observed(
+        &mut sim,
+        &mut InProcess::new(),
+        &FlightPlan::new(10.0, 30.0),
+        None,
+        &mut |sim, answer| {
+            let t = sim.time_s();
+            let still = sim.state.velocity_m_s.iter().all(|v| v.abs() < 1e-3);
+            still_since = match still_since {
+                Some(t0) if still => Some(t0),
+                None if still && t > 16.0 => Some(t),
+                _ => None,
+            };
+            if let Some(a) = answer {
+                let grounded_s = still_since.map_or(0.0, |t0| t - t0);
+                if grounded_s > 1.0 && a.mode != FlightMode::Disarmed {
+                    worst = worst.max(f64::from(a.climb_rate_m_s).abs());
+                }
+            }
+        },
+    )
+    .expect("flight completes");
+    assert!(r.landed, "{r:?}");
+    assert!(
+        worst < 0.2,
+        "standing after the silence, the estimate read a climb rate of {worst} m/s"
+    );
+}
