@@ -73,6 +73,15 @@ const REFERENCE_BAND: (f32, f32) = (0.75, 1.1);
 /// descent down at 1.3 m/s).
 const SETTLED_BAND: (f32, f32) = (0.7, 1.3);
 
+/// The thrust held is scaled by the measured mass once that has fallen below this share of the
+/// mass measured when it was first held: a payload dropped. Never up, and not for less (the mass is measured through the thrust model, whose inflow follows the inertial
+/// climb rate: scaled for any change, a drifting inertial solution held descents aloft, and
+/// they were not down in time) ...
+const MASS_DEADBAND: f32 = 0.85;
+/// From then on the thrust held follows the measured mass (a gust's dip does not ratchet it
+/// down), between this share and the whole.
+const MASS_FLOOR: f32 = 0.4;
+
 /// A blind descent under way.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BlindDescent {
@@ -87,6 +96,11 @@ pub struct BlindDescent {
     climb_lp_m_s: f32,
     /// Share taken off the thrust held because the descent climbed.
     climb_trim: f32,
+    /// The mass the accelerometer measured when the thrust was first held, kg (none when it
+    /// could not: then the thrust held is not scaled).
+    mass0_kg: Option<f32>,
+    /// Whether the measured mass has fallen below the deadband.
+    mass_dropped: bool,
 }
 
 impl BlindDescent {
@@ -101,6 +115,8 @@ impl BlindDescent {
             held_n: None,
             climb_lp_m_s: 0.0,
             climb_trim: 0.0,
+            mass0_kg: None,
+            mass_dropped: false,
         }
     }
 
@@ -138,8 +154,21 @@ impl BlindDescent {
 
     /// One step: `loop_n` is the altitude loop's thrust this step (on the inertial climb rate),
     /// `reference_n` the thrust the model expects at the target rate, `climb_m_s` the inertial
-    /// climb rate; returns the thrust to fly.
-    pub fn step(&mut self, loop_n: f32, reference_n: f32, climb_m_s: f32, dt_s: f32) -> f32 {
+    /// climb rate, `mass_kg` the mass the accelerometer measures (the thrust model's thrust over
+    /// the specific force, low-passed; `NaN` without sensors); returns the thrust to fly.
+    ///
+    /// Once held, the thrust follows a fall of the measured mass ([`MASS_DEADBAND`]): a payload
+    /// dropped in the descent shows at once as a larger specific force for the same thrust
+    /// (half the mass dropped climbed 10 to 20 m over what was asked, the climb trim being
+    /// slow).
+    pub fn step(
+        &mut self,
+        loop_n: f32,
+        reference_n: f32,
+        climb_m_s: f32,
+        mass_kg: f32,
+        dt_s: f32,
+    ) -> f32 {
         let dt = clamp(dt_s, 0.0, 1.0);
         self.elapsed_s += dt;
         if self.held_n.is_none() && loop_n.is_finite() {
@@ -173,6 +202,7 @@ impl BlindDescent {
                     mean
                 };
                 self.held_n = Some(h);
+                self.mass0_kg = (mass_kg.is_finite() && mass_kg > 0.0).then_some(mass_kg);
                 self.climb_lp_m_s = if climb_m_s.is_finite() {
                     climb_m_s
                 } else {
@@ -200,7 +230,23 @@ impl BlindDescent {
             CLIMB_TRIM_MAX,
         );
         let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
-        held * (1.0 - FALL_PER_S * late).max(MIN_SHARE) * (1.0 + gust - self.climb_trim)
+        let mass_share = match self.mass0_kg {
+            Some(m0) if mass_kg.is_finite() => {
+                if mass_kg < MASS_DEADBAND * m0 {
+                    self.mass_dropped = true;
+                }
+                if self.mass_dropped {
+                    // A payload dropped: the thrust held follows the mass, never above it.
+                    clamp(mass_kg / m0, MASS_FLOOR, 1.0)
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        };
+        held * mass_share
+            * (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+            * (1.0 + gust - self.climb_trim)
     }
 }
 
@@ -216,7 +262,7 @@ mod tests {
         while d.calibrating() {
             // The loop's thrust settles from 14 N to 10 N.
             let loop_n = if t < 2.0 { 14.0 } else { 10.0 };
-            let flown = d.step(loop_n, 10.5, -0.6, dt);
+            let flown = d.step(loop_n, 10.5, -0.6, f32::NAN, dt);
             if d.calibrating() {
                 assert_eq!(flown, loop_n);
             }
@@ -225,13 +271,13 @@ mod tests {
         }
         assert!(t >= CALIBRATE_S - dt);
         // From then on the loop's thrust no longer matters.
-        assert_eq!(d.step(99.0, 10.5, -0.6, dt), d.held_n().unwrap());
+        assert_eq!(d.step(99.0, 10.5, -0.6, f32::NAN, dt), d.held_n().unwrap());
         let held = d.held_n().expect("held");
         assert!((held - 10.0).abs() < 0.05, "{held}");
         // A settled loop's thrust far from the reference is bounded by the settled band ...
         let mut wild = BlindDescent::new(20.0);
         for _ in 0..500 {
-            wild.step(30.0, 10.0, -0.6, dt);
+            wild.step(30.0, 10.0, -0.6, f32::NAN, dt);
         }
         assert_eq!(wild.held_n(), Some(SETTLED_BAND.1 * 10.0));
         // ... and one that never settled flies the loop to the longest first phase, then holds
@@ -244,7 +290,7 @@ mod tests {
             } else {
                 -1.0
             };
-            swinging.step(10.5, 10.0, v, dt);
+            swinging.step(10.5, 10.0, v, f32::NAN, dt);
             t += dt;
             assert!(t < MAX_CALIBRATE_S + 0.1);
         }
@@ -252,14 +298,14 @@ mod tests {
         assert!((swinging.held_n().unwrap() - 10.5).abs() < 1e-3);
         let mut wild = BlindDescent::new(20.0);
         while wild.calibrating() {
-            wild.step(30.0, 10.0, -2.0, dt);
+            wild.step(30.0, 10.0, -2.0, f32::NAN, dt);
         }
         assert_eq!(wild.held_n(), Some(REFERENCE_BAND.1 * 10.0));
         // Late, the thrust falls slowly, never below its floor.
         let mut late = BlindDescent::new(1.0);
         let mut last = f32::INFINITY;
         for _ in 0..100_000 {
-            let f = late.step(10.0, 10.0, -0.6, dt);
+            let f = late.step(10.0, 10.0, -0.6, f32::NAN, dt);
             assert!(f <= last + 1e-6 && f >= MIN_SHARE * 10.0 - 1e-4);
             last = f;
         }
@@ -272,14 +318,14 @@ mod tests {
         let dt = 0.01;
         let held = |d: &mut BlindDescent| {
             while d.calibrating() {
-                d.step(10.0, 10.0, -0.6, dt);
+                d.step(10.0, 10.0, -0.6, f32::NAN, dt);
             }
         };
         let mut gusty = BlindDescent::new(100.0);
         held(&mut gusty);
         let mut most: f32 = 0.0;
         for _ in 0..100 {
-            most = most.max(gusty.step(10.0, 10.0, -1.1, dt));
+            most = most.max(gusty.step(10.0, 10.0, -1.1, f32::NAN, dt));
         }
         assert!(most > 10.5, "a 0.5 m/s sink met with {most} N");
         let mut drifting = BlindDescent::new(100.0);
@@ -288,7 +334,7 @@ mod tests {
         let mut last = 0.0;
         for _ in 0..2000 {
             v -= 0.01 * dt;
-            last = drifting.step(10.0, 10.0, v, dt);
+            last = drifting.step(10.0, 10.0, v, f32::NAN, dt);
         }
         assert!(
             (last - 10.0).abs() < 0.1,
@@ -304,17 +350,17 @@ mod tests {
         assert!(!d.calibrating());
         // Until its height at the expected rate (10 s) the thrust is held.
         for _ in 0..990 {
-            assert_eq!(d.step(99.0, 10.0, f32::NAN, dt), 10.0);
+            assert_eq!(d.step(99.0, 10.0, f32::NAN, f32::NAN, dt), 10.0);
         }
         let mut last = 10.0;
         for _ in 0..10_000 {
-            let f = d.step(99.0, 10.0, f32::NAN, dt);
+            let f = d.step(99.0, 10.0, f32::NAN, f32::NAN, dt);
             assert!(f <= last && f >= MIN_SHARE * 10.0 - 1e-4, "{f}");
             last = f;
         }
         assert!(last < 9.5);
         assert_eq!(
-            BlindDescent::sensorless(5.0, f32::NAN).step(1.0, 1.0, f32::NAN, dt),
+            BlindDescent::sensorless(5.0, f32::NAN).step(1.0, 1.0, f32::NAN, f32::NAN, dt),
             0.0
         );
     }
@@ -325,29 +371,68 @@ mod tests {
         let dt = 0.01;
         let mut d = BlindDescent::new(100.0);
         while d.calibrating() {
-            d.step(10.0, 10.0, -0.6, dt);
+            d.step(10.0, 10.0, -0.6, f32::NAN, dt);
         }
         let mut last = 0.0;
         for _ in 0..2000 {
-            last = d.step(10.0, 10.0, 1.0, dt);
+            last = d.step(10.0, 10.0, 1.0, f32::NAN, dt);
         }
         assert!(last < 9.0, "climbing at 1 m/s for 20 s still held {last} N");
         assert!(last >= 10.0 * (1.0 - CLIMB_TRIM_MAX - GUST_MAX_SHARE) - 1e-3);
         // A payload dropped: climbing at 3 m/s, the thrust falls to a half within 10 s ...
         let mut d = BlindDescent::new(100.0);
         while d.calibrating() {
-            d.step(10.0, 10.0, -0.6, dt);
+            d.step(10.0, 10.0, -0.6, f32::NAN, dt);
         }
         for _ in 0..1000 {
-            last = d.step(10.0, 10.0, 3.0, dt);
+            last = d.step(10.0, 10.0, 3.0, f32::NAN, dt);
         }
         assert!(last < 6.0, "climbing at 3 m/s for 10 s still held {last} N");
         // ... and gives it back, never above the thrust held, once it descends fast.
         for _ in 0..5000 {
-            last = d.step(10.0, 10.0, -2.0, dt);
+            last = d.step(10.0, 10.0, -2.0, f32::NAN, dt);
             assert!(last <= 10.0 * (1.0 + GUST_MAX_SHARE) + 1e-3);
         }
         assert!(last > 9.0, "descending at 2 m/s still trimmed to {last} N");
+    }
+
+    /// A payload dropped shows as a fall of the measured mass: the thrust held follows it
+    /// down; a mass that wanders within the deadband, or grows, changes nothing.
+    #[test]
+    fn a_dropped_payload_scales_the_thrust_held_and_nothing_else_does() {
+        let dt = 0.01;
+        let mut d = BlindDescent::new(100.0);
+        while d.calibrating() {
+            d.step(10.0, 10.0, -0.6, 2.0, dt);
+        }
+        let mut last = 0.0;
+        for k in 0..1000 {
+            let wander = 2.0 * (1.0 + 0.1 * ((k % 7) as f32 / 7.0 - 0.5));
+            last = d.step(10.0, 10.0, -0.6, wander, dt);
+        }
+        assert!((last - 10.0).abs() < 1e-3, "{last}");
+        for _ in 0..200 {
+            last = d.step(10.0, 10.0, -0.6, 3.0, dt);
+        }
+        assert!(
+            (last - 10.0).abs() < 1e-3,
+            "a heavier reading raised it to {last}"
+        );
+        // Half the mass dropped, measured through a low-pass.
+        let mut m = 2.0f32;
+        for _ in 0..300 {
+            m += (1.0 - m) * dt / 0.25;
+            last = d.step(10.0, 10.0, -0.6, m, dt);
+        }
+        assert!((last - 5.0).abs() < 0.1, "after the drop it held {last} N");
+        // A gust's dip of the measured mass after it does not ratchet the thrust down.
+        for _ in 0..50 {
+            d.step(10.0, 10.0, -0.6, 0.8, dt);
+        }
+        for _ in 0..50 {
+            last = d.step(10.0, 10.0, -0.6, 1.0, dt);
+        }
+        assert!((last - 5.0).abs() < 0.1, "after a dip it held {last} N");
     }
 
     #[test]
@@ -355,7 +440,7 @@ mod tests {
         let mut d = BlindDescent::new(f32::NAN);
         for k in 0..1000 {
             let x = if k % 3 == 0 { f32::NAN } else { 5.0 };
-            let f = d.step(x, 8.0, x, 0.01);
+            let f = d.step(x, 8.0, x, x, 0.01);
             if !d.calibrating() {
                 assert!(f.is_finite(), "{f}");
             }

@@ -541,7 +541,7 @@ impl FlightController {
                 let descent = self
                     .blind
                     .get_or_insert(BlindDescent::sensorless(agl, reference_n));
-                descent.step(reference_n, reference_n, f32::NAN, dt)
+                descent.step(reference_n, reference_n, f32::NAN, f32::NAN, dt)
             }
         };
         let rotor_n = clamp(0.25 * thrust_n, rotor_min, rotor_max);
@@ -872,7 +872,14 @@ impl FlightController {
             let reference_n = hover_n * self.blind_share(mass);
             let descent = self.blind.get_or_insert(BlindDescent::new(agl));
             let climb = self.altitude.climb_rate_m_s();
-            out.thrust_n = descent.step(out.thrust_n * tilt, reference_n, climb, dt) / tilt;
+            let [thrust_lp, force_lp] = self.thrust_force_lp;
+            let measured_kg = if force_lp > 0.1 * G0 {
+                thrust_lp / force_lp
+            } else {
+                f32::NAN
+            };
+            out.thrust_n =
+                descent.step(out.thrust_n * tilt, reference_n, climb, measured_kg, dt) / tilt;
         }
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
