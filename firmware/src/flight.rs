@@ -45,6 +45,8 @@ use crate::thrust::{MotorLag, ThrustModel};
 pub const IDLE_COMMAND: f32 = 0.08;
 /// Longest step the controller integrates over, s (a longer gap is taken as this).
 pub const MAX_STEP_S: f32 = 0.02;
+/// The braking a landing's climb-rate loop may ask for, m/s^2.
+const LANDING_MAX_ACCEL_UP_M_S2: f32 = G0;
 /// A gap between sensor frames longer than this, s, restarts the altitude filter on the
 /// barometer (one longer than `link_timeout_s` is a link loss).
 const PREDICTION_GAP_S: f32 = 5.0 * MAX_STEP_S;
@@ -148,6 +150,8 @@ pub struct FlightController {
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
+    /// The climb-rate setpoint of the last control step, m/s.
+    last_climb_setpoint_m_s: f32,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -211,6 +215,7 @@ impl FlightController {
             refine_s: 0.0,
             tipped_s: 0.0,
             thrust_force_lp: [0.0; 2],
+            last_climb_setpoint_m_s: 0.0,
 
             was_landing: false,
             integral_history: ([0.0; 2], 0.0),
@@ -326,6 +331,31 @@ impl FlightController {
     /// with the hover induced velocity of this mass here.
     fn inflow_factor(&self, mass_kg: f32) -> f32 {
         let climb = self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine();
+        inflow_factor(
+            0.25 * mass_kg * G0,
+            self.density_kg_m3,
+            self.params.disk_area_m2,
+            climb,
+        )
+    }
+
+    /// The inflow factor the climb-rate loop flies on: at the climb rate flown or the one
+    /// asked for, whichever is nearer rest (none when they differ in sign). The rotors' inflow
+    /// goes with the air through them, the estimate with the ground: in a downdraft the machine
+    /// sinks faster than asked with the air, the model at the measured rate took the rotors for
+    /// stronger the faster it sank, and the loop gave less thrust as it fell (a landing in
+    /// gusts of 15 m/s touched down at 4 m/s); in an updraft, alike, it climbed on.
+    fn control_inflow_factor(&self, mass_kg: f32) -> f32 {
+        let tilt = self.attitude.tilt_cosine();
+        let flown = self.altitude.climb_rate_m_s() * tilt;
+        let asked = self.last_climb_setpoint_m_s * tilt;
+        let climb = if flown * asked <= 0.0 {
+            0.0
+        } else if flown.abs() < asked.abs() {
+            flown
+        } else {
+            asked
+        };
         inflow_factor(
             0.25 * mass_kg * G0,
             self.density_kg_m3,
@@ -822,12 +852,20 @@ impl FlightController {
         gains.climb_p = climb_p;
         gains.climb_i = climb_i;
         let mass = self.flying_mass_kg();
-        let inflow = self.inflow_factor(mass);
+        let inflow = self.control_inflow_factor(mass);
         let blind = self.mode == FlightMode::Failsafe
             && self.baro.failed()
             && !matches!(target, VerticalTarget::Altitude(_));
         let tilt = clamp(self.attitude.tilt_cosine(), 0.5, 1.0);
         let landing = !matches!(target, VerticalTarget::Altitude(_));
+        // A landing that sinks faster than it asks brakes with up to a g: near the ground there
+        // is no room for the manoeuvre limit of a climb (in a downdraft a landing held at 0.6 g
+        // of braking touched down at 1.1 m/s with three times its weight in thrust to spare).
+        self.altitude_ctl.gains.max_accel_up_m_s2 = if landing {
+            LANDING_MAX_ACCEL_UP_M_S2
+        } else {
+            crate::altitude::AltitudeGains::default().max_accel_up_m_s2
+        };
         if landing && !self.was_landing {
             self.reseat_integral(mass);
         }
@@ -881,6 +919,7 @@ impl FlightController {
             out.thrust_n =
                 descent.step(out.thrust_n * tilt, reference_n, climb, measured_kg, dt) / tilt;
         }
+        self.last_climb_setpoint_m_s = out.climb_setpoint_m_s;
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
         }

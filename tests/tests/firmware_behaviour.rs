@@ -354,3 +354,38 @@ fn a_link_lost_without_a_barometer_leaves_the_inertial_solution_running() {
         "standing after the silence, the estimate read a climb rate of {worst} m/s"
     );
 }
+
+/// A link lost in lockstep during a climb: the motors hold the climb through the silence, and
+/// the failsafe's hold is set where the restarted estimate puts the machine when the link is
+/// back (set on the estimate from before the gap, it went back down by what it had climbed
+/// unseen, 10 m here, at the descent rate).
+#[test]
+fn after_a_link_lost_in_a_climb_the_failsafe_holds_where_the_machine_is() {
+    let mut cfg = SimConfig::new(F450_3S);
+    cfg.noise = sim_host::sim::SensorNoise::NONE;
+    let mut sim = Sim::new(cfg).expect("valid configuration");
+    sim.set_timeline(Timeline::new(vec![
+        Event::parse("link-loss@4..6.5").expect("valid event")
+    ]));
+    let (mut lowest, mut highest) = (f64::INFINITY, f64::NEG_INFINITY);
+    let r = fly_observed(
+        &mut sim,
+        &mut InProcess::new(),
+        &FlightPlan::new(30.0, 20.0),
+        None,
+        &mut |sim, _| {
+            // Braked from the climb, then holding (for 3 s from the return).
+            if (7.5..9.4).contains(&sim.time_s()) {
+                let h = sim.state.position_m[2];
+                lowest = lowest.min(h);
+                highest = highest.max(h);
+            }
+        },
+    )
+    .expect("flight completes");
+    assert_eq!(r.failsafes, ["link_lost"], "{r:?}");
+    assert!(
+        highest - lowest < 1.0,
+        "the hold went from {highest:.1} m down to {lowest:.1} m"
+    );
+}
