@@ -47,6 +47,15 @@ pub enum Error {
     /// A plot could not be drawn.
     #[error("plot: {0}")]
     Plot(String),
+    /// A campaign report given to `merge` is invalid, or the reports are not all the shards
+    /// of one campaign.
+    #[error("{file}: {reason}")]
+    Report {
+        /// The report's file (or `merge` for the reports together).
+        file: String,
+        /// What is wrong.
+        reason: String,
+    },
     /// A scenario file is invalid.
     #[error("{file}{}: {field}: {reason}", if *line > 0 { format!(":{line}") } else { String::new() })]
     Scenario {

@@ -16,6 +16,7 @@ pub mod output;
 pub mod paper;
 pub mod plot;
 pub mod progress;
+pub mod report;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;

@@ -51,6 +51,9 @@ enum Cmd {
     /// for the safety invariants I1-I8 (docs/safety.md); failing flights are shrunk and saved as
     /// scenario files; exit status 1 on any violation.
     Verify(VerifyArgs),
+    /// Merge the JSON reports of the shards of one `verify` campaign (`--shard K/N`) into the
+    /// campaign's report; exit status 1 on more failing flights than allowed.
+    Merge(MergeArgs),
 }
 
 #[derive(Args)]
@@ -169,6 +172,26 @@ struct VerifyArgs {
     /// remain open: more failing flights than this is a regression); default 0.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
     allow_failing: usize,
+    /// Fly only shard K of N of the campaign (flight `first + j` when `j mod N = K - 1`), for
+    /// a CI matrix or a job array; `sim-host merge` joins the shards' JSON reports.
+    #[arg(long, default_value = "1/1")]
+    shard: String,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = Format::Table)]
+    format: Format,
+}
+
+#[derive(Args)]
+struct MergeArgs {
+    /// The JSON reports of `verify --shard K/N --format json`, one per shard (1 to N).
+    #[arg(required = true)]
+    reports: Vec<PathBuf>,
+    /// Exit 0 while at most this many flights fail (default: what the shards allowed).
+    #[arg(long, allow_hyphen_values = true)]
+    allow_failing: Option<u64>,
+    /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
+    #[arg(long)]
+    junit: Option<PathBuf>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -436,7 +459,7 @@ fn density_model(name: &str) -> Result<DensityModel> {
 
 /// Runs the safety campaign; the report and whether no flight failed.
 fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
-    use sim_host::monitor::Invariant;
+    use sim_host::report::{Head, Report};
     use sim_host::verify::{self, Campaign};
     if a.first.checked_add(a.flights).is_none() {
         return Err(Error::Option {
@@ -493,6 +516,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
             source,
         })?;
     }
+    let shard = sim_host::report::Shard::parse(&a.shard)?;
     let campaign = Campaign {
         flights: a.flights,
         first: a.first,
@@ -501,193 +525,54 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         link,
         jobs,
         save_failures: a.save_failures.clone(),
+        shard,
     };
-    let bar = sim_host::progress::Progress::new(a.flights as usize, "flights");
+    let bar = sim_host::progress::Progress::new(shard.count(a.flights) as usize, "flights");
     let started = std::time::Instant::now();
     let results = verify::run(&campaign, &|| bar.tick())?;
     drop(bar);
-    let wall = started.elapsed().as_secs_f64();
-    let mut per = [0usize; 8];
-    let mut flights_per = [0usize; 8];
-    for r in &results {
-        for (i, n) in r.verdict.violation_counts.iter().enumerate() {
-            per[i] += n;
-            flights_per[i] += usize::from(*n > 0);
-        }
-    }
-    let refused = results
-        .iter()
-        .filter(|r| r.verdict.criteria.iter().any(|c| c.name == "arm" && c.pass))
-        .count();
-    let errors = results.iter().filter(|r| r.verdict.error.is_some()).count();
-    let uncontrollable = results.iter().filter(|r| r.verdict.uncontrollable).count();
-    let unequal = results
-        .iter()
-        .filter(|r| r.board.as_ref().is_some_and(|(_, same)| !same))
-        .count();
-    let failed: Vec<_> = results.iter().filter(|r| r.failed()).collect();
-    let mut summary = Table::new(&["invariant", "what", "flights_failing", "violations"]);
-    for inv in Invariant::ALL {
-        summary.push(vec![
-            Cell::Text(inv.id().into()),
-            Cell::Text(inv.title().into()),
-            Cell::Int(flights_per[inv as usize] as i64),
-            Cell::Int(per[inv as usize] as i64),
-        ]);
-    }
-    let mut failures = Table::new(&["flight", "invariants", "first_violation", "saved"]);
-    for r in &failed {
-        let v = r.shrunk.as_ref().map_or(&r.verdict, |(_, v)| v);
-        let ids: Vec<&str> = Invariant::ALL
-            .into_iter()
-            .filter(|i| v.violation_counts[*i as usize] > 0)
-            .map(|i| i.id())
-            .collect();
-        let first = v
-            .violations
-            .first()
-            .map(|x| x.to_string())
-            .or_else(|| r.verdict.error.clone())
-            .or_else(|| {
-                r.board.as_ref().map(|(b, same)| {
-                    b.error.clone().unwrap_or_else(|| {
-                        format!("the board's frames differ from in-process: {same}")
-                    })
-                })
-            })
-            .unwrap_or_default();
-        failures.push(vec![
-            Cell::Int(r.case.index as i64),
-            Cell::Text(ids.join(" ")),
-            Cell::Text(first),
-            Cell::Text(
-                r.saved
-                    .as_ref()
-                    .map_or(String::new(), |p| p.display().to_string()),
-            ),
-        ]);
-    }
-    let rate = results.len() as f64 / wall.max(1e-9);
+    let report = Report::of(
+        &Head {
+            seed: a.seed,
+            link: a.link.clone(),
+            first: a.first,
+            campaign_flights: a.flights,
+            shard,
+            allowed_failing: a.allow_failing as u64,
+            wall_time_s: started.elapsed().as_secs_f64(),
+        },
+        &results,
+    );
     if let Some(path) = &a.junit {
-        let verdicts: Vec<scenario::Verdict> = failed
-            .iter()
-            .map(|r| {
-                r.shrunk
-                    .as_ref()
-                    .map_or(r.verdict.clone(), |(_, v)| v.clone())
-            })
-            .collect();
-        let mut all = verdicts;
-        for inv in Invariant::ALL {
-            all.push(scenario::Verdict {
-                criteria: vec![scenario::Criterion {
-                    name: "flights failing".into(),
-                    limit: format!("0 of {}", results.len()),
-                    measured: flights_per[inv as usize].to_string(),
-                    pass: flights_per[inv as usize] == 0,
-                }],
-                ..scenario::Verdict::new(format!("{} {}", inv.id(), inv.title()), "verify")
-            });
-        }
-        std::fs::write(
-            path,
-            scenario::junit(&format!("aloft verify (seed {})", a.seed), &all),
-        )
-        .map_err(|source| Error::Io {
-            path: path.clone(),
-            source,
-        })?;
+        write_file(path, &report.junit())?;
     }
-    let ok = failed.len() <= a.allow_failing;
-    let text = match a.format {
-        Format::Json => {
-            let doc = serde_json::json!({
-                "flights": results.len(),
-                "seed": a.seed,
-                "link": a.link,
-                "refused_to_arm": refused,
-                "errors": errors,
-                "uncontrollable": uncontrollable,
-                "board_differs": unequal,
-                "wall_time_s": wall,
-                "flights_per_s": rate,
-                "failing": failed.len(),
-                "allowed_failing": a.allow_failing,
-                "invariants": serde_json::from_str::<serde_json::Value>(&summary.render(Format::Json, false)).unwrap_or_default(),
-                "failures": serde_json::from_str::<serde_json::Value>(&failures.render(Format::Json, false)).unwrap_or_default(),
-            });
-            format!("{doc:#}\n")
-        }
-        Format::Csv => {
-            // Three tables separated by a blank line: the campaign's figures (the keys of the
-            // JSON), the invariants, the failing flights.
-            let mut campaign = Table::new(&[
-                "flights",
-                "seed",
-                "link",
-                "refused_to_arm",
-                "errors",
-                "uncontrollable",
-                "board_differs",
-                "wall_time_s",
-                "flights_per_s",
-                "failing",
-                "allowed_failing",
-            ]);
-            campaign.push(vec![
-                Cell::Int(results.len() as i64),
-                Cell::Text(a.seed.to_string()),
-                Cell::Text(a.link.clone()),
-                Cell::Int(refused as i64),
-                Cell::Int(errors as i64),
-                Cell::Int(uncontrollable as i64),
-                Cell::Int(unequal as i64),
-                Cell::Given(wall),
-                Cell::Given(rate),
-                Cell::Int(failed.len() as i64),
-                Cell::Int(a.allow_failing as i64),
-            ]);
-            format!(
-                "{}\n{}\n{}",
-                campaign.render(Format::Csv, false),
-                summary.render(Format::Csv, false),
-                failures.render(Format::Csv, false)
-            )
-        }
-        f => {
-            let mut t = format!(
-                "{} flights (seed {}, {} link): {} refused to arm with a reason, {} made uncontrollable by a fault (I3 not judged after it), {} errors, {} failing; {:.1} s, {:.0} flights/s\n\n",
-                results.len(),
-                a.seed,
-                a.link,
-                refused,
-                uncontrollable,
-                errors,
-                failed.len(),
-                wall,
-                rate
-            );
-            t.push_str(&summary.render(f, false));
-            if !failed.is_empty() {
-                t.push('\n');
-                t.push_str(&failures.render(f, false));
-            }
-            if a.allow_failing > 0 {
-                t.push_str(&format!(
-                    "\n{} failing flights against at most {} allowed: {}\n",
-                    failed.len(),
-                    a.allow_failing,
-                    if ok {
-                        "within the ratchet"
-                    } else {
-                        "a regression"
-                    }
-                ));
-            }
-            t
-        }
-    };
-    Ok((text, ok))
+    Ok((report.render(a.format), report.ok()))
+}
+
+fn write_file(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).map_err(|source| Error::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Merges the shards' reports of one campaign; the report and whether it is within its ratchet.
+fn run_merge(a: MergeArgs) -> Result<(String, bool)> {
+    use sim_host::report::Report;
+    let mut reports = Vec::with_capacity(a.reports.len());
+    for path in &a.reports {
+        let text = sim_host::error::read_text(path, 64 << 20, "a campaign report")?;
+        let report: Report = serde_json::from_str(&text).map_err(|e| Error::Report {
+            file: path.display().to_string(),
+            reason: format!("not a report of `verify --format json`: {e}"),
+        })?;
+        reports.push((path.display().to_string(), report));
+    }
+    let merged = Report::merge(&reports, a.allow_failing)?;
+    if let Some(path) = &a.junit {
+        write_file(path, &merged.junit())?;
+    }
+    Ok((merged.render(a.format), merged.ok()))
 }
 
 fn run_paper(a: PaperArgs) -> Result<String> {
@@ -1467,6 +1352,7 @@ fn main() -> ExitCode {
         Cmd::Calibrate(a) => run_calibrate(a).map(|t| (t, true)),
         Cmd::Paper(a) => run_paper(a).map(|t| (t, true)),
         Cmd::Verify(a) => run_verify(a),
+        Cmd::Merge(a) => run_merge(a),
     };
     match result {
         Ok((text, all_passed)) => {

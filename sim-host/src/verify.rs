@@ -747,6 +747,8 @@ pub struct Campaign {
     pub jobs: usize,
     /// Where failing flights are saved, shrunk.
     pub save_failures: Option<PathBuf>,
+    /// The part of the flights this run flies (`--shard K/N`).
+    pub shard: crate::report::Shard,
 }
 
 /// One flight's result in the campaign.
@@ -799,6 +801,7 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
     let results: Vec<Result<FlightResult>> = pool.install(|| {
         (c.first..c.first.saturating_add(c.flights))
             .into_par_iter()
+            .filter(|i| c.shard.owns(i - c.first))
             .map(|i| {
                 let mut case = draw(c.seed, i, c.airframe.as_ref());
                 // Under QEMU the board's own clock runs on QEMU's time, not the host's frames:
@@ -1001,6 +1004,7 @@ mod tests {
                 link: LinkSpec::InProcess,
                 jobs,
                 save_failures: None,
+                shard: crate::report::Shard::WHOLE,
             };
             run(&c, &|| {})
                 .unwrap()

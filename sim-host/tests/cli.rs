@@ -592,3 +592,98 @@ fn ara_takes_throttles_as_shares_of_the_maximum_voltage() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--throttles: 1.5 is outside the allowed range 0 to 1"));
 }
+
+/// A campaign split into shards (`verify --shard K/N`) and merged (`sim-host merge`) gives the
+/// report of one run: the same flights, counts, invariants and failing flights; only the wall
+/// time, the rate and the shard differ. Shards that are not one campaign's are refused.
+#[test]
+fn four_shards_merged_equal_one_run() {
+    let dir = std::env::temp_dir().join(format!("aloft-shards-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "verify",
+            "--flights",
+            "60",
+            "--seed",
+            "7",
+            "--format",
+            "json",
+        ];
+        args.extend_from_slice(extra);
+        let o = sim_host(&args);
+        assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
+        stdout(&o)
+    };
+    let parse = |t: &str| serde_json::from_str::<serde_json::Value>(t).expect("JSON");
+    let whole = parse(&run(&[]));
+    let mut files = Vec::new();
+    for k in 1..=4 {
+        let text = run(&["--shard", &format!("{k}/4")]);
+        let shard = parse(&text);
+        assert_eq!(shard["flights"], 15, "{shard}");
+        assert_eq!(shard["shard"], format!("{k}/4"));
+        let path = dir.join(format!("s{k}.json"));
+        std::fs::write(&path, text).unwrap();
+        files.push(path.display().to_string());
+    }
+    let mut args = vec!["merge", "--format", "json"];
+    args.extend(files.iter().map(String::as_str));
+    let o = sim_host(&args);
+    let merged = parse(&stdout(&o));
+    let failing = whole["failing"].as_u64().unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(i32::from(failing > 0)),
+        "{}",
+        stderr(&o)
+    );
+    for (key, value) in whole.as_object().unwrap() {
+        if ["wall_time_s", "flights_per_s", "shard"].contains(&key.as_str()) {
+            continue;
+        }
+        assert_eq!(&merged[key], value, "{key}");
+    }
+    assert_eq!(merged["shard"], "1-4/4");
+    // A shard missing, a shard twice, another campaign's shard.
+    let o = sim_host(&["merge", &files[0], &files[1], &files[3]]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("shards missing of 4: 3/4"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&["merge", &files[0], &files[0], &files[2], &files[3]]);
+    assert!(stderr(&o).contains("shard 1/4 is also"), "{}", stderr(&o));
+    let other = dir.join("other.json");
+    let o = sim_host(&[
+        "verify",
+        "--flights",
+        "60",
+        "--seed",
+        "8",
+        "--shard",
+        "2/4",
+        "--format",
+        "json",
+    ]);
+    std::fs::write(&other, stdout(&o)).unwrap();
+    let o = sim_host(&[
+        "merge",
+        &files[0],
+        &other.display().to_string(),
+        &files[2],
+        &files[3],
+    ]);
+    assert!(
+        stderr(&o).contains("field 'seed' is 8, but 7"),
+        "{}",
+        stderr(&o)
+    );
+    for bad in ["0/4", "5/4", "2", "x/y"] {
+        let o = sim_host(&["verify", "--flights", "4", "--shard", bad]);
+        assert_eq!(o.status.code(), Some(2), "{bad}");
+        assert!(stderr(&o).contains("--shard"), "{bad}: {}", stderr(&o));
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
