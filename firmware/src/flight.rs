@@ -45,6 +45,26 @@ use crate::thrust::{MotorLag, ThrustModel};
 pub const IDLE_COMMAND: f32 = 0.08;
 /// Longest step the controller integrates over, s (a longer gap is taken as this).
 pub const MAX_STEP_S: f32 = 0.02;
+/// A barometric altitude that moves by more than this between two samples, m, jumped (an
+/// offset, a spike): no machine moves so fast.
+const BARO_MAX_STEP_M: f32 = 1.5;
+/// The filter refusing a barometer that has not jumped for this long, s (shorter than the
+/// barometer fault's `BARO_FAULT_S`), is restarted on it.
+const BARO_RESYNC_S: f32 = 0.15;
+
+/// The altitude filter's run of refused barometer samples.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct BaroResync {
+    /// The last plausible sample's altitude, m.
+    prev_alt_m: Option<f32>,
+    /// How long the filter has refused the barometer, s.
+    refused_s: f32,
+    /// The barometric altitude when the refusals began, m.
+    from_alt_m: f32,
+    /// Whether the barometer jumped since the refusals began.
+    jumped: bool,
+}
+
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
 const LANDING_MAX_ACCEL_UP_M_S2: f32 = G0;
 /// A gap between sensor frames longer than this, s, restarts the altitude filter on the
@@ -150,6 +170,8 @@ pub struct FlightController {
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
+    /// The filter's refusals of the barometer (see `estimate`).
+    baro_resync: BaroResync,
     /// The climb-rate setpoint of the last control step, m/s.
     last_climb_setpoint_m_s: f32,
 
@@ -216,6 +238,7 @@ impl FlightController {
             tipped_s: 0.0,
             thrust_force_lp: [0.0; 2],
             last_climb_setpoint_m_s: 0.0,
+            baro_resync: BaroResync::default(),
 
             was_landing: false,
             integral_history: ([0.0; 2], 0.0),
@@ -659,13 +682,43 @@ impl FlightController {
             accel_up,
             dt,
         );
+        if !baro_ok {
+            self.baro_resync.prev_alt_m = None;
+        }
         let usable = baro_ok && !self.baro.failed() && {
             let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
+            let jumped = self
+                .baro_resync
+                .prev_alt_m
+                .is_some_and(|prev| (baro_alt - prev).abs() > BARO_MAX_STEP_M);
+            self.baro_resync.prev_alt_m = Some(baro_alt);
             match self.altitude.update_baro(baro_alt) {
-                BaroUpdate::Accepted => true,
+                BaroUpdate::Accepted => {
+                    self.baro_resync.refused_s = 0.0;
+                    self.baro_resync.jumped = false;
+                    true
+                }
                 BaroUpdate::Reset => !self.airborne(),
                 BaroUpdate::Rejected => {
                     self.counters.baro_rejected = self.counters.baro_rejected.wrapping_add(1);
+                    let airborne = self.airborne();
+                    let r = &mut self.baro_resync;
+                    if r.refused_s == 0.0 {
+                        r.from_alt_m = baro_alt;
+                    }
+                    r.refused_s += dt;
+                    r.jumped |= jumped;
+                    if airborne && !r.jumped && r.refused_s >= BARO_RESYNC_S {
+                        // The barometer moved smoothly all the while the filter refused it:
+                        // the filter is what went wrong (an impact the accelerometer clipped
+                        // left it descending at 13 m/s on the ground; the barometer was
+                        // declared failed and a blind descent on that climbed to 172 m).
+                        // Start again from the barometer, at the rate it read.
+                        let climb = (baro_alt - r.from_alt_m) / r.refused_s;
+                        r.refused_s = 0.0;
+                        self.altitude.restart_with_climb(climb);
+                        log_warn!("altitude filter restarted on the barometer");
+                    }
                     false
                 }
             }
