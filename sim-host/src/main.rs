@@ -535,6 +535,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         &Head {
             seed: a.seed,
             link: a.link.clone(),
+            airframe: a.airframe.clone(),
             first: a.first,
             campaign_flights: a.flights,
             shard,

@@ -104,6 +104,9 @@ pub struct Report {
     pub seed: u64,
     /// The link.
     pub link: String,
+    /// The only airframe flown (`verify --airframe`), none for the whole envelope.
+    #[serde(default)]
+    pub airframe: Option<String>,
     /// The campaign's first flight.
     #[serde(default)]
     pub first: u64,
@@ -143,6 +146,8 @@ pub struct Head {
     pub seed: u64,
     /// Link as given.
     pub link: String,
+    /// `--airframe` as given.
+    pub airframe: Option<String>,
     /// First flight.
     pub first: u64,
     /// The campaign's flights (all shards).
@@ -211,6 +216,7 @@ impl Report {
             flights,
             seed: head.seed,
             link: head.link.clone(),
+            airframe: head.airframe.clone(),
             first: head.first,
             campaign_flights: head.campaign_flights,
             shard: head.shard.to_string(),
@@ -238,6 +244,87 @@ impl Report {
     /// Whether the failing flights are within the ratchet.
     pub fn ok(&self) -> bool {
         self.failing <= self.allowed_failing
+    }
+
+    /// Whether a shard's report holds together: its counts within its flights, its failing
+    /// flights its own (each once, of this shard of this campaign) and as many as it says, its
+    /// invariants the eight of I1-I8, its times finite. A report is read from a file, and an
+    /// edited one must not merge into a wrong verdict.
+    fn check(&self, shard: Shard) -> std::result::Result<(), String> {
+        let within = |field: &str, v: u64| {
+            if v <= self.flights {
+                Ok(())
+            } else {
+                Err(format!(
+                    "field '{field}' is {v}, more than its {} flights",
+                    self.flights
+                ))
+            }
+        };
+        within("refused_to_arm", self.refused_to_arm)?;
+        within("errors", self.errors)?;
+        within("uncontrollable", self.uncontrollable)?;
+        within("board_differs", self.board_differs)?;
+        within("failing", self.failing)?;
+        if self.failing != self.failures.len() as u64 {
+            return Err(format!(
+                "field 'failing' is {}, but 'failures' lists {} flights",
+                self.failing,
+                self.failures.len()
+            ));
+        }
+        let ids: Vec<&str> = Invariant::ALL.iter().map(|i| i.id()).collect();
+        let rows: Vec<&str> = self
+            .invariants
+            .iter()
+            .map(|r| r.invariant.as_str())
+            .collect();
+        if rows != ids {
+            return Err(format!(
+                "field 'invariants' lists {}, not {}",
+                rows.join(" "),
+                ids.join(" ")
+            ));
+        }
+        for row in &self.invariants {
+            within(
+                &format!("invariants.{}.flights_failing", row.invariant),
+                row.flights_failing,
+            )?;
+        }
+        let mut last = None;
+        for f in &self.failures {
+            let j = f
+                .flight
+                .checked_sub(self.first)
+                .filter(|j| *j < self.campaign_flights);
+            if !j.is_some_and(|j| shard.owns(j)) {
+                return Err(format!(
+                    "field 'failures' names flight {}, not one of shard {shard} of flights {} to {}",
+                    f.flight,
+                    self.first,
+                    self.first.saturating_add(self.campaign_flights.saturating_sub(1))
+                ));
+            }
+            if last.is_some_and(|l| f.flight <= l) {
+                return Err(format!(
+                    "field 'failures' names flight {} twice or out of order",
+                    f.flight
+                ));
+            }
+            last = Some(f.flight);
+        }
+        for (field, v) in [
+            ("wall_time_s", self.wall_time_s),
+            ("flights_per_s", self.flights_per_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!(
+                    "field '{field}' is {v}, not a time or rate (finite, >= 0)"
+                ));
+            }
+        }
+        Ok(())
     }
 
     /// Merges the reports of all `N` shards of one campaign into its report. Each report must
@@ -281,6 +368,11 @@ impl Report {
             };
             same("seed", &r.seed, &head.seed)?;
             same("link", &r.link, &head.link)?;
+            let airframe = |r: &Report| r.airframe.clone().unwrap_or_else(|| "(all)".into());
+            same("airframe", &airframe(r), &airframe(head))?;
+            if allowed_failing.is_none() {
+                same("allowed_failing", &r.allowed_failing, &head.allowed_failing)?;
+            }
             same("first", &r.first, &head.first)?;
             same(
                 "campaign_flights",
@@ -303,9 +395,7 @@ impl Report {
                     ),
                 ));
             }
-            if r.invariants.len() != head.invariants.len() {
-                return Err(bad(name, "its invariants are not the others'".into()));
-            }
+            r.check(s).map_err(|reason| bad(name, reason))?;
         }
         let missing: Vec<String> = seen
             .iter()
@@ -339,6 +429,7 @@ impl Report {
             flights: sum(&|r| r.flights),
             seed: head.seed,
             link: head.link.clone(),
+            airframe: head.airframe.clone(),
             first: head.first,
             campaign_flights: head.campaign_flights,
             shard: format!("1-{n}/{n}"),

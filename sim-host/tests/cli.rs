@@ -680,6 +680,24 @@ fn four_shards_merged_equal_one_run() {
         "{}",
         stderr(&o)
     );
+    // A report edited so that it no longer holds together.
+    let mut edited = parse(&std::fs::read_to_string(&files[2]).unwrap());
+    edited["refused_to_arm"] = serde_json::json!(1_000_000);
+    let edited_path = dir.join("edited.json");
+    std::fs::write(&edited_path, edited.to_string()).unwrap();
+    let o = sim_host(&[
+        "merge",
+        &files[0],
+        &files[1],
+        &edited_path.display().to_string(),
+        &files[3],
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("field 'refused_to_arm' is 1000000, more than its 15 flights"),
+        "{}",
+        stderr(&o)
+    );
     for bad in ["0/4", "5/4", "2", "x/y"] {
         let o = sim_host(&["verify", "--flights", "4", "--shard", bad]);
         assert_eq!(o.status.code(), Some(2), "{bad}");
