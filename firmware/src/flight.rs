@@ -63,6 +63,8 @@ struct BaroResync {
     from_alt_m: f32,
     /// Whether the barometer jumped since the refusals began.
     jumped: bool,
+    /// Restarted on the ground: the next accepted sample sets the ground too (armed).
+    rehome: bool,
 }
 
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
@@ -696,6 +698,11 @@ impl FlightController {
                 BaroUpdate::Accepted => {
                     self.baro_resync.refused_s = 0.0;
                     self.baro_resync.jumped = false;
+                    if core::mem::take(&mut self.baro_resync.rehome)
+                        && self.mode == FlightMode::Preflight
+                    {
+                        self.home_msl_m = self.altitude.altitude_m();
+                    }
                     true
                 }
                 BaroUpdate::Reset => !self.airborne(),
@@ -708,7 +715,17 @@ impl FlightController {
                     }
                     r.refused_s += dt;
                     r.jumped |= jumped;
-                    if airborne && !r.jumped && r.refused_s >= BARO_RESYNC_S {
+                    if !airborne && r.refused_s >= BARO_RESYNC_S {
+                        // On its legs the machine does not move: a barometer the filter keeps
+                        // refusing has stepped (an offset), and it is the datum there. Start
+                        // again from it and, armed on the ground, take the ground from it
+                        // (refused until the filter's own reset half a second later, the step
+                        // came after the arming's ground: a machine told 10 m flew to 5 m and
+                        // landed at 2 m/s on a ground it took for 5 m lower).
+                        r.refused_s = 0.0;
+                        r.rehome = true;
+                        self.altitude.restart_with_climb(0.0);
+                    } else if airborne && !r.jumped && r.refused_s >= BARO_RESYNC_S {
                         // The barometer moved smoothly all the while the filter refused it:
                         // the filter is what went wrong (an impact the accelerometer clipped
                         // left it descending at 13 m/s on the ground; the barometer was
@@ -1207,6 +1224,11 @@ impl FlightController {
         // The latest frame must be whole: an arming on a frame whose IMU or battery reading was
         // refused would rest on the one before.
         if self.status.has(Status::SENSOR_REJECTED) {
+            return Err(RejectReason::SensorsNotReady);
+        }
+        // Nor while the altitude filter refuses the barometer (a step it has not yet been
+        // restarted on): the ground would be taken from the estimate before the step.
+        if self.baro_resync.refused_s > 0.0 {
             return Err(RejectReason::SensorsNotReady);
         }
         let p = self.last_sensor.map_or(f32::NAN, |s| s.baro_pressure_pa);

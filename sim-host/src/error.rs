@@ -125,7 +125,7 @@ fn explain(r: aloft_shared::protocol::RejectReason) -> &'static str {
              rotor disks, yaw arm against the arm length) or a field its altimeter cannot read \
              with this QNH; see docs/safety.md, arming"
         }
-        R::SensorsNotReady => "no whole, plausible sensor frame yet",
+        R::SensorsNotReady => "no whole, plausible sensor frame just now: none yet, the last one refused, the barometer refused by the altitude filter, or, on the board's clock, none for 50 ms",
         R::FailsafeActive => "a failsafe is flying the machine",
         R::BatteryLow => "the battery is below battery_critical_v (--battery-voltage)",
         R::BatteryHigh => {
