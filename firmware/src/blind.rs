@@ -101,6 +101,8 @@ pub struct BlindDescent {
     mass0_kg: Option<f32>,
     /// Whether the measured mass has fallen below the deadband.
     mass_dropped: bool,
+    /// The mass the accelerometer measured at the descent's first step, kg.
+    mass_start_kg: Option<f32>,
 }
 
 impl BlindDescent {
@@ -117,6 +119,7 @@ impl BlindDescent {
             climb_trim: 0.0,
             mass0_kg: None,
             mass_dropped: false,
+            mass_start_kg: None,
         }
     }
 
@@ -171,6 +174,9 @@ impl BlindDescent {
     ) -> f32 {
         let dt = clamp(dt_s, 0.0, 1.0);
         self.elapsed_s += dt;
+        if self.mass_start_kg.is_none() && mass_kg.is_finite() && mass_kg > 0.0 {
+            self.mass_start_kg = Some(mass_kg);
+        }
         if self.held_n.is_none() && loop_n.is_finite() {
             let lp = self.loop_lp_n.get_or_insert(loop_n);
             *lp += (loop_n - *lp) * clamp(dt / AVERAGE_S, 0.0, 1.0);
@@ -196,6 +202,17 @@ impl BlindDescent {
                 } else {
                     (REFERENCE_BAND, self.loop_lp_n.unwrap_or(reference_n))
                 };
+                // The reference is the hover thrust known before the fault: a payload dropped
+                // in the first phase (the measured mass fell past the deadband) lowers it too
+                // (its band's floor held a thrust the loop no longer needed, and the descent
+                // climbed from 5 m to 15 m).
+                let dropped = match self.mass_start_kg {
+                    Some(m) if mass_kg.is_finite() && mass_kg < MASS_DEADBAND * m => {
+                        clamp(mass_kg / m, MASS_FLOOR, 1.0)
+                    }
+                    _ => 1.0,
+                };
+                let reference_n = reference_n * dropped;
                 let h = if reference_n.is_finite() && reference_n > 0.0 {
                     clamp(mean, lo * reference_n, hi * reference_n)
                 } else {
