@@ -461,22 +461,23 @@ fn density_model(name: &str) -> Result<DensityModel> {
 fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
     use sim_host::report::{Head, Report};
     use sim_host::verify::{self, Campaign};
-    if a.first.checked_add(a.flights).is_none() {
+    if !(1..=1_000_000).contains(&a.flights) {
+        return Err(Error::Option {
+            option: "flights",
+            reason: format!("{} flights: 1 to 1,000,000", a.flights),
+        });
+    }
+    // The last flight flown is `first + flights - 1`, which may be the last number there is.
+    if a.first.checked_add(a.flights - 1).is_none() {
         return Err(Error::Option {
             option: "first",
             reason: format!(
-                "flights {} to {} + {} run past the last flight number {}",
+                "flights {} to {} + {} - 1 run past the last flight number {}",
                 a.first,
                 a.first,
                 a.flights,
                 u64::MAX
             ),
-        });
-    }
-    if !(1..=1_000_000).contains(&a.flights) {
-        return Err(Error::Option {
-            option: "flights",
-            reason: format!("{} flights: 1 to 1,000,000", a.flights),
         });
     }
     let jobs = match a.jobs {

@@ -799,9 +799,9 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
             reason: e.to_string(),
         })?;
     let results: Vec<Result<FlightResult>> = pool.install(|| {
-        (c.first..c.first.saturating_add(c.flights))
+        (c.first..=c.first.saturating_add(c.flights.saturating_sub(1)))
             .into_par_iter()
-            .filter(|i| c.shard.owns(i - c.first))
+            .filter(|i| i - c.first < c.flights && c.shard.owns(i - c.first))
             .map(|i| {
                 let mut case = draw(c.seed, i, c.airframe.as_ref());
                 // Under QEMU the board's own clock runs on QEMU's time, not the host's frames:

@@ -705,3 +705,20 @@ fn four_shards_merged_equal_one_run() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The last flight number there is can be flown (`--first` u64::MAX with one flight).
+#[test]
+fn the_last_flight_number_is_a_flight() {
+    let o = sim_host(&[
+        "verify",
+        "--first",
+        "18446744073709551615",
+        "--flights",
+        "1",
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.code().is_some_and(|c| c <= 1), "{}", stderr(&o));
+    let report: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
+    assert_eq!(report["flights"], 1);
+}

@@ -270,7 +270,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("calibrate --points /nonexistent-aloft.csv", 2, &["/nonexistent-aloft.csv"]),
         // verify.
         case("verify --flights 0", 2, &["--flights"]),
-        case("verify --first 18446744073709551615 --flights 1", 2, &["--first"]),
+        // The last flight number is a flight; one past it is not.
+        case("verify --first 18446744073709551615 --flights 2", 2, &["--first"]),
         case("fly --link qemu --firmware /etc/hostname", 2, &["--firmware", "not an ELF"]),
         case("verify --flights -5", 2, &["--flights"]),
         case("verify --flights 10 --jobs 1000", 2, &["--jobs", "1 to 256"]),
