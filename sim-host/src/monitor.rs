@@ -750,10 +750,13 @@ impl Watch for Monitor {
         // 5 ms silence had excused two crashes the firmware made itself).
         let silence_s = self.silent_since.map_or(0.0, |from| t - from);
         let long_silence = silence_s >= self.silence_counts_after_s();
-        if sim.link_lost()
-            && long_silence
-            && answer.is_none()
+        // In lockstep a touchdown in the step whose frame is the first answered after the
+        // silence is the silence's too: the firmware had that one frame, sent 10 mm above the ground, to act
+        // on (a machine tipped 60 degrees by a 4 s silence struck at 9.1 m/s 4 ms after the link
+        // was back; fresh seed 806086353, flight 13).
+        if long_silence
             && report.touchdown_speed_m_s.is_some()
+            && ((sim.link_lost() && answer.is_none()) || (self.silent && !self.clocked))
         {
             self.uncontrollable = true;
         }
