@@ -355,12 +355,19 @@ impl FlightController {
     /// Share of the static thrust the rotors keep at the estimated climb rate (induced inflow),
     /// with the hover induced velocity of this mass here.
     fn inflow_factor(&self, mass_kg: f32) -> f32 {
-        let climb = self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine();
+        self.inflow_at(
+            mass_kg,
+            self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine(),
+        )
+    }
+
+    /// Share of the static thrust the rotors keep at a climb rate through their disks, m/s.
+    fn inflow_at(&self, mass_kg: f32, climb_m_s: f32) -> f32 {
         inflow_factor(
             0.25 * mass_kg * G0,
             self.density_kg_m3,
             self.params.disk_area_m2,
-            climb,
+            climb_m_s,
         )
     }
 
@@ -381,23 +388,13 @@ impl FlightController {
         } else {
             asked
         };
-        inflow_factor(
-            0.25 * mass_kg * G0,
-            self.density_kg_m3,
-            self.params.disk_area_m2,
-            climb,
-        )
+        self.inflow_at(mass_kg, climb)
     }
 
     /// The share of the hover thrust that carries the weight in a descent at the blind
     /// descent's rate: the inverse of the rotors' inflow gain at that rate.
     fn blind_share(&self, mass_kg: f32) -> f32 {
-        let gain = inflow_factor(
-            0.25 * mass_kg * G0,
-            self.density_kg_m3,
-            self.params.disk_area_m2,
-            -crate::blind::TARGET_RATE_M_S,
-        );
+        let gain = self.inflow_at(mass_kg, -crate::blind::TARGET_RATE_M_S);
         if gain > 1.001 {
             clamp(1.0 / gain, BLIND_SHARE_BAND.0, BLIND_SHARE_BAND.1)
         } else {
