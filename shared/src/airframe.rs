@@ -6,7 +6,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::rotor::{Motor, Rotor};
+use crate::rotor::{Motor, Propulsion, Rotor};
 use crate::G0_M_S2;
 
 /// One airframe: everything the plant and the controller need to know about the machine.
@@ -19,6 +19,9 @@ pub struct Airframe {
     pub arm_length_m: f64,
     /// Principal moments of inertia about body x, y, z, kg m^2.
     pub inertia_kg_m2: [f64; 3],
+    /// The motor law (`"paper"`, the default, or `"brushless"`).
+    #[serde(default)]
+    pub propulsion: Propulsion,
     /// The four identical rotors.
     pub rotor: Rotor,
     /// The four identical motors and drivers.
@@ -50,6 +53,12 @@ pub enum AirframeField {
     MotorTimeConstant,
     /// `motor.max_voltage_v`
     MaxVoltage,
+    /// `motor.kv_rpm_per_v`
+    Kv,
+    /// `motor.resistance_ohm`
+    Resistance,
+    /// `motor.no_load_current_a`
+    NoLoadCurrent,
     /// `drag_area_m2`
     DragArea,
     /// The payload carried, kg.
@@ -69,6 +78,9 @@ impl AirframeField {
             Self::SpeedPerVolt => "motor.speed_per_volt",
             Self::MotorTimeConstant => "motor.time_constant_s",
             Self::MaxVoltage => "motor.max_voltage_v",
+            Self::Kv => "motor.kv_rpm_per_v",
+            Self::Resistance => "motor.resistance_ohm",
+            Self::NoLoadCurrent => "motor.no_load_current_a",
             Self::DragArea => "drag_area_m2",
             Self::Payload => "payload_kg",
         }
@@ -89,8 +101,52 @@ pub struct AirframeError {
     pub max: f64,
 }
 
+/// What each propulsion reads from `[motor]`, for the errors that name a field of the other.
+const PROPULSION_FIELDS: &str = "propulsion = \"paper\" reads motor.speed_per_volt; \
+     propulsion = \"brushless\" reads motor.kv_rpm_per_v, motor.resistance_ohm and \
+     motor.no_load_current_a";
+
+impl AirframeError {
+    /// A field given that the airframe's propulsion does not read.
+    fn not_read(field: AirframeField, value: f64) -> Self {
+        Self {
+            field,
+            value,
+            min: f64::NAN,
+            max: f64::NAN,
+        }
+    }
+
+    /// A field the airframe's propulsion needs and that is missing.
+    fn missing(field: AirframeField, min: f64, max: f64) -> Self {
+        Self {
+            field,
+            value: f64::NAN,
+            min,
+            max,
+        }
+    }
+}
+
 impl core::fmt::Display for AirframeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        if self.min.is_nan() {
+            return write!(
+                f,
+                "{} = {} is not read with this propulsion ({PROPULSION_FIELDS})",
+                self.field.name(),
+                self.value
+            );
+        }
+        if self.value.is_nan() && self.min < self.max {
+            return write!(
+                f,
+                "{} is missing: give a value from {} to {} ({PROPULSION_FIELDS})",
+                self.field.name(),
+                self.min,
+                self.max
+            );
+        }
         write!(
             f,
             "{} = {} is outside the allowed range {} to {}",
@@ -128,6 +184,13 @@ pub const MAX_PAYLOAD_KG: f64 = 100.0;
 /// arm length that the controller flies (about 0.07 on the presets): outside it the yaw loop's
 /// torques map to rotor thrusts wrong by more than a factor of ten.
 pub const YAW_ARM_SHARE: (f64, f64) = (0.005, 0.5);
+
+/// Range of a brushless motor's `K_v`, rpm per volt (heavy-lift 50 KV to micro 10,000 KV).
+pub const KV_RPM_PER_V: (f64, f64) = (10.0, 20_000.0);
+/// Range of a brushless motor's series resistance, ohm.
+pub const RESISTANCE_OHM: (f64, f64) = (1e-4, 20.0);
+/// Range of a brushless motor's no-load current, A.
+pub const NO_LOAD_CURRENT_A: (f64, f64) = (0.0, 100.0);
 
 /// Highest motor (and battery) voltage of an airframe and of a flight, V.
 pub const MAX_VOLTAGE_V: f64 = 100.0;
@@ -168,13 +231,102 @@ impl Airframe {
             YAW_ARM_SHARE.0 * per_share,
             YAW_ARM_SHARE.1 * per_share,
         )?;
-        check_range(F::SpeedPerVolt, self.motor.speed_per_volt, 0.1, 10_000.0)?;
+        self.validate_motor_law()?;
         check_range(F::MotorTimeConstant, self.motor.time_constant_s, 1e-3, 2.0)?;
         check_range(F::MaxVoltage, self.motor.max_voltage_v, 0.1, MAX_VOLTAGE_V)?;
         for d in self.drag_area_m2 {
             check_range(F::DragArea, d, 0.0, 50.0)?;
         }
         Ok(())
+    }
+
+    /// The fields of `[motor]` that the propulsion reads are given and in range, the others
+    /// absent.
+    fn validate_motor_law(&self) -> Result<(), AirframeError> {
+        use AirframeField as F;
+        let m = &self.motor;
+        let brushless = [
+            (F::Kv, m.kv_rpm_per_v, KV_RPM_PER_V),
+            (F::Resistance, m.resistance_ohm, RESISTANCE_OHM),
+            (F::NoLoadCurrent, m.no_load_current_a, NO_LOAD_CURRENT_A),
+        ];
+        match self.propulsion {
+            Propulsion::Paper => {
+                if let Some((field, Some(v), _)) = brushless.iter().find(|b| b.1.is_some()) {
+                    return Err(AirframeError::not_read(*field, *v));
+                }
+                check_range(F::SpeedPerVolt, m.speed_per_volt, 0.1, 10_000.0)
+            }
+            Propulsion::Brushless => {
+                if m.speed_per_volt != 0.0 {
+                    return Err(AirframeError::not_read(F::SpeedPerVolt, m.speed_per_volt));
+                }
+                for (field, value, (lo, hi)) in brushless {
+                    match value {
+                        None => return Err(AirframeError::missing(field, lo, hi)),
+                        Some(v) => check_range(field, v, lo, hi)?,
+                    }
+                }
+                // The motor must turn below its top voltage: the no-load current's drop
+                // `I_0 R` leaves at least half of it.
+                let drop = m.no_load_current_a.unwrap_or(0.0) * m.resistance_ohm.unwrap_or(0.0);
+                check_range(F::NoLoadCurrent, drop / m.max_voltage_v, 0.0, 0.5).map_err(|_| {
+                    AirframeError {
+                        field: F::NoLoadCurrent,
+                        value: m.no_load_current_a.unwrap_or(0.0),
+                        min: 0.0,
+                        max: 0.5 * m.max_voltage_v / m.resistance_ohm.unwrap_or(1.0),
+                    }
+                })
+            }
+        }
+    }
+
+    /// The steady rotor speed at a density and control voltage, rad/s (the motor's law under
+    /// the rotor's load).
+    pub fn steady_speed_rad_s(&self, density_kg_m3: f64, voltage_v: f64) -> f64 {
+        self.motor.steady_speed_loaded_rad_s(
+            self.propulsion,
+            voltage_v,
+            self.rotor.load_nm_s2(density_kg_m3),
+        )
+    }
+
+    /// The steady hover at a density carrying `weight_n` (N) on a pack at `bus_v` (V): `None`
+    /// when the motors cannot carry it below their top voltage (or the pack's).
+    ///
+    /// Each rotor carries a quarter of the weight (eq. 5 inverted for its speed); the motor's
+    /// voltage and current follow from its law ([`Propulsion`]); the pack gives their power at
+    /// `bus_v` (the ESC's duty is the throttle; its loss is in the series resistance).
+    pub fn hover(&self, density_kg_m3: f64, weight_n: f64, bus_v: f64) -> Option<HoverPoint> {
+        let speed = self.rotor.speed_for_thrust(density_kg_m3, 0.25 * weight_n);
+        if !(speed > 0.0 && bus_v > 0.0) {
+            return None;
+        }
+        let load = self.rotor.load_nm_s2(density_kg_m3);
+        let (motor_v, motor_a, power_w) = match (self.propulsion, self.motor.winding()) {
+            (Propulsion::Brushless, Some(w)) => {
+                let v = w.voltage_for_speed_v(speed, load);
+                let i = w.current_a(speed, load);
+                (v, i, 4.0 * v * i)
+            }
+            _ => {
+                let v = speed / self.motor.speed_per_volt;
+                let p = 4.0 * load * speed * speed * speed / crate::rotor::PAPER_DRIVE_EFFICIENCY;
+                (v, p / (4.0 * v), p)
+            }
+        };
+        if !(motor_v <= self.motor.max_voltage_v && motor_v <= bus_v) {
+            return None;
+        }
+        Some(HoverPoint {
+            throttle: motor_v / bus_v,
+            speed_rad_s: speed,
+            motor_voltage_v: motor_v,
+            motor_current_a: motor_a,
+            power_w,
+            battery_current_a: power_w / bus_v,
+        })
     }
 
     /// Total mass with a payload, kg (the payload is checked against `0..=MAX_PAYLOAD_KG`).
@@ -186,22 +338,55 @@ impl Airframe {
     /// Steady thrust of all four rotors at a control voltage and density, N (eq. 5 with the
     /// motor's steady speed).
     pub fn steady_thrust_n(&self, density_kg_m3: f64, voltage_v: f64) -> f64 {
-        4.0 * self
-            .rotor
-            .thrust_n(density_kg_m3, self.motor.steady_speed_rad_s(voltage_v))
+        4.0 * self.rotor.thrust_n(
+            density_kg_m3,
+            self.steady_speed_rad_s(density_kg_m3, voltage_v),
+        )
     }
 
     /// Thrust of one rotor per unit density at full voltage, N per kg/m^3: the one number the
-    /// flight controller needs to turn a thrust into a throttle (`T = rho k throttle^2`).
+    /// flight controller needs to turn a thrust into a throttle (`T = rho k throttle^2`). With
+    /// a brushless motor it is taken at sea-level density, where the law holds exactly; higher
+    /// up the motor spins faster than the law says, so the controller's estimate is low there.
     pub fn thrust_gain_n_per_kg_m3(&self) -> f64 {
+        let rho = match self.propulsion {
+            Propulsion::Paper => 1.0,
+            Propulsion::Brushless => crate::atmosphere::RHO0_KG_M3,
+        };
         self.rotor
-            .thrust_n(1.0, self.motor.steady_speed_rad_s(self.motor.max_voltage_v))
+            .thrust_n(rho, self.steady_speed_rad_s(rho, self.motor.max_voltage_v))
+            / rho
     }
 
     /// Thrust-to-weight ratio at full voltage with a payload at a density (standard gravity).
     pub fn thrust_to_weight(&self, density_kg_m3: f64, payload_kg: f64) -> f64 {
         self.steady_thrust_n(density_kg_m3, self.motor.max_voltage_v)
             / ((self.mass_kg + payload_kg) * G0_M_S2)
+    }
+}
+
+/// A steady hover ([`Airframe::hover`]).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct HoverPoint {
+    /// Control voltage over the pack's voltage (the ESC's duty), 0 to 1.
+    pub throttle: f64,
+    /// Rotor speed, rad/s.
+    pub speed_rad_s: f64,
+    /// Voltage each ESC applies to its motor, V.
+    pub motor_voltage_v: f64,
+    /// Current through each motor, A.
+    pub motor_current_a: f64,
+    /// Electrical power of the four drives, W.
+    pub power_w: f64,
+    /// Current from the pack, A.
+    pub battery_current_a: f64,
+}
+
+impl HoverPoint {
+    /// Minutes of hover on `capacity_ah` of which the share `usable` may be drawn (at this
+    /// current throughout: the pack's sag is not counted).
+    pub fn endurance_min(&self, capacity_ah: f64, usable: f64) -> f64 {
+        60.0 * capacity_ah * usable / self.battery_current_a
     }
 }
 
@@ -219,16 +404,13 @@ pub const PAPER_LAB: Airframe = Airframe {
     mass_kg: 1.2,
     arm_length_m: 0.2475,
     inertia_kg_m2: [0.0060, 0.0060, 0.0117],
+    propulsion: Propulsion::Paper,
     rotor: Rotor {
         radius_m: 0.127,
         thrust_coefficient: 0.5,
         torque_coefficient: 0.0655,
     },
-    motor: Motor {
-        speed_per_volt: 26.3,
-        time_constant_s: 0.05,
-        max_voltage_v: 5.0,
-    },
+    motor: Motor::paper(26.3, 0.05, 5.0),
     drag_area_m2: [0.05, 0.05, 0.10],
 };
 
@@ -248,16 +430,13 @@ pub const F450_3S: Airframe = Airframe {
     mass_kg: 0.95,
     arm_length_m: 0.225,
     inertia_kg_m2: [0.0110, 0.0110, 0.0220],
+    propulsion: Propulsion::Paper,
     rotor: Rotor {
         radius_m: 0.127,
         thrust_coefficient: 0.0142,
         torque_coefficient: 0.00186,
     },
-    motor: Motor {
-        speed_per_volt: 67.6,
-        time_constant_s: 0.04,
-        max_voltage_v: 11.1,
-    },
+    motor: Motor::paper(67.6, 0.04, 11.1),
     drag_area_m2: [0.04, 0.04, 0.08],
 };
 
@@ -271,8 +450,10 @@ pub fn preset(name: &str) -> Option<&'static Airframe> {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
     use crate::atmosphere::RHO0_KG_M3;
+    use std::string::ToString;
 
     #[test]
     fn presets_are_valid() {
@@ -314,6 +495,128 @@ mod tests {
             AirframeField::Payload
         );
         assert_eq!(PAPER_LAB.total_mass_kg(0.5), Ok(1.7));
+    }
+
+    /// The f450-3s with a brushless motor (`airframes/f450-3s-brushless.toml`).
+    const F450_BRUSHLESS: Airframe = Airframe {
+        propulsion: Propulsion::Brushless,
+        motor: Motor {
+            speed_per_volt: 0.0,
+            time_constant_s: 0.04,
+            max_voltage_v: 11.1,
+            kv_rpm_per_v: Some(920.0),
+            resistance_ohm: Some(0.248),
+            no_load_current_a: Some(0.5),
+        },
+        ..F450_3S
+    };
+
+    #[test]
+    fn each_propulsion_reads_its_own_motor_fields() {
+        assert_eq!(F450_BRUSHLESS.validate(), Ok(()));
+        let mut a = F450_3S;
+        a.motor.kv_rpm_per_v = Some(920.0);
+        let e = a.validate().unwrap_err();
+        assert_eq!(e.field, AirframeField::Kv);
+        let text = e.to_string();
+        assert!(
+            text.contains("motor.kv_rpm_per_v = 920 is not read")
+                && text.contains("propulsion = \"brushless\" reads"),
+            "{text}"
+        );
+        let mut a = F450_BRUSHLESS;
+        a.motor.resistance_ohm = None;
+        let text = a.validate().unwrap_err().to_string();
+        assert!(
+            text.contains("motor.resistance_ohm is missing: give a value from 0.0001 to 20"),
+            "{text}"
+        );
+        let mut a = F450_BRUSHLESS;
+        a.motor.speed_per_volt = 67.6;
+        assert_eq!(a.validate().unwrap_err().field, AirframeField::SpeedPerVolt);
+        let mut a = F450_BRUSHLESS;
+        a.motor.kv_rpm_per_v = Some(f64::NAN);
+        assert_eq!(a.validate().unwrap_err().field, AirframeField::Kv);
+        // A no-load drop I_0 R over half the top voltage: the motor would hardly turn.
+        let mut a = F450_BRUSHLESS;
+        a.motor.no_load_current_a = Some(30.0);
+        let e = a.validate().unwrap_err();
+        assert_eq!(e.field, AirframeField::NoLoadCurrent);
+        assert!((e.max - 0.5 * 11.1 / 0.248).abs() < 1e-9, "{e}");
+    }
+
+    /// The brushless f450 turns at the paper preset's speed at sea level and full voltage (its
+    /// resistance is chosen so), and loses less thrust with height than density alone: at
+    /// 4,000 m (ISA density ratio 0.669) it keeps the share the motor equation gives, found
+    /// here by bisection on `V - omega / K_v - R (I_0 + K_v c omega^2)`.
+    #[test]
+    fn brushless_thrust_falls_slower_than_density() {
+        let isa = crate::atmosphere::Isa::standard();
+        let rho4 = isa.density_kg_m3(4_000.0);
+        let sigma = rho4 / RHO0_KG_M3;
+        assert!((sigma - 0.669).abs() < 1e-3, "{sigma}");
+        let w0 = F450_BRUSHLESS.steady_speed_rad_s(RHO0_KG_M3, 11.1);
+        assert!((w0 / (67.6 * 11.1) - 1.0).abs() < 1e-3, "{w0}");
+        let t0 = F450_BRUSHLESS.steady_thrust_n(RHO0_KG_M3, 11.1);
+        let t4 = F450_BRUSHLESS.steady_thrust_n(rho4, 11.1);
+        // By bisection on the motor equation.
+        let w = F450_BRUSHLESS.motor.winding().unwrap();
+        let c = F450_BRUSHLESS.rotor.load_nm_s2(rho4);
+        let f = |om: f64| {
+            11.1 - om / w.kv_rad_s_per_v
+                - w.resistance_ohm * (w.no_load_current_a + w.kv_rad_s_per_v * c * om * om)
+        };
+        let (mut lo, mut hi) = (0.0, w.kv_rad_s_per_v * 11.1);
+        for _ in 0..100 {
+            let mid = 0.5 * (lo + hi);
+            if f(mid) > 0.0 {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        let expected = 4.0 * F450_BRUSHLESS.rotor.thrust_n(rho4, lo) / t0;
+        assert!(
+            (t4 / t0 - expected).abs() < 1e-9,
+            "{} vs {expected}",
+            t4 / t0
+        );
+        // The paper's law keeps exactly the density ratio; the motor keeps 0.72 of it.
+        let paper = F450_3S.steady_thrust_n(rho4, 11.1) / F450_3S.steady_thrust_n(RHO0_KG_M3, 11.1);
+        assert!((paper - sigma).abs() < 1e-12);
+        assert!(t4 / t0 > sigma + 0.04, "{} vs {sigma}", t4 / t0);
+    }
+
+    #[test]
+    fn hover_balances_the_weight_by_each_law() {
+        let weight = 1.45 * G0_M_S2;
+        // The paper's law: the shaft power over the drive efficiency, the throttle the voltage
+        // that turns the rotor at the speed that carries a quarter of the weight.
+        let h = F450_3S.hover(RHO0_KG_M3, weight, 11.1).unwrap();
+        let w = F450_3S.rotor.speed_for_thrust(RHO0_KG_M3, weight / 4.0);
+        assert!((F450_3S.rotor.thrust_n(RHO0_KG_M3, h.speed_rad_s) - weight / 4.0).abs() < 1e-9);
+        assert!((h.throttle - w / 67.6 / 11.1).abs() < 1e-12);
+        let shaft = 4.0 * F450_3S.rotor.torque_nm(RHO0_KG_M3, w) * w;
+        assert!((h.power_w - shaft / crate::rotor::PAPER_DRIVE_EFFICIENCY).abs() < 1e-9);
+        assert!((h.battery_current_a * 11.1 - h.power_w).abs() < 1e-9);
+        // Brushless: the motor's own V and I, and its voltage turns it at that speed.
+        let b = F450_BRUSHLESS.hover(RHO0_KG_M3, weight, 11.1).unwrap();
+        assert_eq!(b.speed_rad_s, h.speed_rad_s);
+        assert!((b.power_w - 4.0 * b.motor_voltage_v * b.motor_current_a).abs() < 1e-9);
+        let again = F450_BRUSHLESS.steady_speed_rad_s(RHO0_KG_M3, b.motor_voltage_v);
+        assert!((again - b.speed_rad_s).abs() < 1e-9);
+        // The electrical power exceeds the shaft power by the copper and no-load losses.
+        let copper = 4.0 * b.motor_current_a * b.motor_current_a * 0.248;
+        let iron = 4.0 * 0.5 * (b.motor_voltage_v - b.motor_current_a * 0.248);
+        assert!((b.power_w - shaft - copper - iron).abs() < 1e-6, "{b:?}");
+        // Higher up it needs more throttle and more power (induced power grows as 1/sqrt(rho)).
+        let up = F450_BRUSHLESS.hover(0.8, weight, 11.1).unwrap();
+        assert!(up.throttle > b.throttle && up.power_w > b.power_w);
+        // Too heavy for the top voltage, or no pack: no hover.
+        assert_eq!(F450_BRUSHLESS.hover(RHO0_KG_M3, 10.0 * weight, 11.1), None);
+        assert_eq!(F450_3S.hover(RHO0_KG_M3, weight, 0.0), None);
+        assert_eq!(F450_3S.hover(RHO0_KG_M3, f64::NAN, 11.1), None);
+        assert!((b.endurance_min(2.2, 0.8) - 60.0 * 1.76 / b.battery_current_a).abs() < 1e-9);
     }
 
     #[test]

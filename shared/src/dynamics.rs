@@ -305,13 +305,20 @@ impl Plant {
         }
 
         let motor = &a.motor;
+        let load = a.rotor.load_nm_s2(rho);
         State {
             position_m: vel,
             velocity_m_s: accel,
             attitude_rad: att_rates,
             body_rate_rad_s: ang,
-            rotor_speed_rad_s: [0, 1, 2, 3]
-                .map(|i| motor.acceleration_rad_s2(s.rotor_speed_rad_s[i], control_v[i])),
+            rotor_speed_rad_s: [0, 1, 2, 3].map(|i| {
+                motor.acceleration_loaded_rad_s2(
+                    a.propulsion,
+                    s.rotor_speed_rad_s[i],
+                    control_v[i],
+                    load,
+                )
+            }),
         }
     }
 

@@ -34,6 +34,12 @@ impl Rotor {
         density_kg_m3 * self.torque_coefficient * self.disk_area_m2() * tip * tip * self.radius_m
     }
 
+    /// The torque law as `Q = c omega^2`: `c = rho C_Q A R^3`, N m s^2 (the motor's load).
+    pub fn load_nm_s2(&self, density_kg_m3: f64) -> f64 {
+        let r = self.radius_m;
+        density_kg_m3 * self.torque_coefficient * self.disk_area_m2() * r * r * r
+    }
+
     /// Torque per unit thrust, m: `Q / T = R C_Q / C_T` (the yaw arm of the mixer).
     pub fn torque_per_thrust_m(&self) -> f64 {
         self.radius_m * self.torque_coefficient / self.thrust_coefficient
@@ -72,28 +78,174 @@ pub fn climb_thrust_factor(
     v_h / (half + libm::sqrt(half * half + v_h * v_h))
 }
 
-/// A motor and its driver: the steady speed is proportional to the applied control voltage and
-/// the speed follows it with a first-order lag.
+/// How a motor's steady speed follows the voltage its driver applies.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Propulsion {
+    /// The paper's law: the steady speed is `speed_per_volt` times the voltage, whatever the
+    /// load (so thrust at a voltage is proportional to density; Tables 2-3 are computed so).
+    #[default]
+    Paper,
+    /// A brushless DC motor behind its ESC: `V = omega / K_v + I R` and `I = I_0 + K_v Q`,
+    /// with `Q` the propeller's torque (eq. 5's `C_Q` law). Thinner air lowers the torque, the
+    /// current and the resistive drop, so the motor spins faster at the same voltage.
+    Brushless,
+}
+
+impl Propulsion {
+    /// The name used in airframe files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Paper => "paper",
+            Self::Brushless => "brushless",
+        }
+    }
+}
+
+/// By the paper's law the motor has no electrical model: its electrical power is taken as the
+/// rotors' shaft power over this efficiency (ESC and motor together).
+pub const PAPER_DRIVE_EFFICIENCY: f64 = 0.75;
+
+/// Revolutions per minute per volt to radians per second per volt.
+pub const RPM_TO_RAD_S: f64 = PI / 30.0;
+
+/// A motor and its driver. With [`Propulsion::Paper`] the steady speed is proportional to the
+/// control voltage; with [`Propulsion::Brushless`] it solves the motor's equations under the
+/// propeller's load. Either way the speed follows its steady value with a first-order lag.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Motor {
-    /// Steady rotor speed per volt of control voltage, rad/s/V.
+    /// Steady rotor speed per volt of control voltage, rad/s/V (the paper's law only; absent,
+    /// 0, with a brushless motor).
+    #[serde(default, skip_serializing_if = "is_zero")]
     pub speed_per_volt: f64,
     /// Time constant of the speed response, s.
     pub time_constant_s: f64,
     /// Highest control voltage the driver accepts, V (commands above are clipped).
     pub max_voltage_v: f64,
+    /// Brushless: speed constant `K_v`, rpm per volt of back-EMF (the motor's name, e.g. 920).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub kv_rpm_per_v: Option<f64>,
+    /// Brushless: resistance in series with the windings, ohm (winding `R_m` plus the ESC's
+    /// and the wiring's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resistance_ohm: Option<f64>,
+    /// Brushless: no-load current `I_0`, A (iron and friction losses, taken as constant).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub no_load_current_a: Option<f64>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
+}
+
+/// The electrical constants of a brushless motor, SI.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Winding {
+    /// Speed constant, rad/s per volt (`K_t = 1 / K_v` N m per A).
+    pub kv_rad_s_per_v: f64,
+    /// Series resistance, ohm.
+    pub resistance_ohm: f64,
+    /// No-load current, A.
+    pub no_load_current_a: f64,
+}
+
+impl Winding {
+    /// Steady speed at a voltage under a load torque `c omega^2` (`c` in N m s^2), rad/s.
+    ///
+    /// From `V = omega / K_v + R (I_0 + K_v c omega^2)`: `a omega^2 + omega - b = 0` with
+    /// `a = K_v^2 R c`, `b = K_v (V - I_0 R)`; the positive root, written
+    /// `2 b / (1 + sqrt(1 + 4 a b))` so that it holds as `R` goes to zero (`omega = K_v V`).
+    /// Below `I_0 R` the motor does not turn.
+    pub fn steady_speed_rad_s(&self, voltage_v: f64, load_nm_s2: f64) -> f64 {
+        let kv = self.kv_rad_s_per_v;
+        let r = self.resistance_ohm;
+        let b = kv * (voltage_v - self.no_load_current_a * r);
+        if b.is_nan() || b <= 0.0 {
+            return 0.0;
+        }
+        let a = kv * kv * r * load_nm_s2.max(0.0);
+        2.0 * b / (1.0 + libm::sqrt(1.0 + 4.0 * a * b))
+    }
+
+    /// Current through the motor turning at `speed_rad_s` under the load `c omega^2`, A:
+    /// `I_0 + K_v Q` (the torque balance; 0 at rest).
+    pub fn current_a(&self, speed_rad_s: f64, load_nm_s2: f64) -> f64 {
+        if speed_rad_s <= 0.0 {
+            return 0.0;
+        }
+        self.no_load_current_a + self.kv_rad_s_per_v * load_nm_s2 * speed_rad_s * speed_rad_s
+    }
+
+    /// Voltage that turns the motor at `speed_rad_s` under the load, V (the inverse of
+    /// [`Winding::steady_speed_rad_s`]).
+    pub fn voltage_for_speed_v(&self, speed_rad_s: f64, load_nm_s2: f64) -> f64 {
+        speed_rad_s / self.kv_rad_s_per_v
+            + self.resistance_ohm * self.current_a(speed_rad_s.max(1e-12), load_nm_s2)
+    }
 }
 
 impl Motor {
-    /// Steady speed for a control voltage (clipped to `0..=max_voltage_v`), rad/s.
+    /// A motor by the paper's law (no brushless constants).
+    pub const fn paper(speed_per_volt: f64, time_constant_s: f64, max_voltage_v: f64) -> Self {
+        Self {
+            speed_per_volt,
+            time_constant_s,
+            max_voltage_v,
+            kv_rpm_per_v: None,
+            resistance_ohm: None,
+            no_load_current_a: None,
+        }
+    }
+
+    /// The brushless constants, when all three are given.
+    pub fn winding(&self) -> Option<Winding> {
+        Some(Winding {
+            kv_rad_s_per_v: self.kv_rpm_per_v? * RPM_TO_RAD_S,
+            resistance_ohm: self.resistance_ohm?,
+            no_load_current_a: self.no_load_current_a?,
+        })
+    }
+
+    /// Steady speed for a control voltage (clipped to `0..=max_voltage_v`) by the paper's law,
+    /// rad/s.
     pub fn steady_speed_rad_s(&self, voltage_v: f64) -> f64 {
         self.speed_per_volt * voltage_v.max(0.0).min(self.max_voltage_v)
     }
 
-    /// Rate of change of the speed under a control voltage, rad/s^2 (the first-order lag).
+    /// Steady speed for a control voltage (clipped to `0..=max_voltage_v`) under a load torque
+    /// `c omega^2` (N m s^2; see [`Rotor::load_nm_s2`]), by the law `propulsion` names, rad/s.
+    pub fn steady_speed_loaded_rad_s(
+        &self,
+        propulsion: Propulsion,
+        voltage_v: f64,
+        load_nm_s2: f64,
+    ) -> f64 {
+        match (propulsion, self.winding()) {
+            (Propulsion::Brushless, Some(w)) => {
+                w.steady_speed_rad_s(voltage_v.max(0.0).min(self.max_voltage_v), load_nm_s2)
+            }
+            _ => self.steady_speed_rad_s(voltage_v),
+        }
+    }
+
+    /// Rate of change of the speed under a control voltage, rad/s^2 (the first-order lag), by
+    /// the paper's law.
     pub fn acceleration_rad_s2(&self, speed_rad_s: f64, voltage_v: f64) -> f64 {
         (self.steady_speed_rad_s(voltage_v) - speed_rad_s) / self.time_constant_s
+    }
+
+    /// Rate of change of the speed under a control voltage and a load (see
+    /// [`Motor::steady_speed_loaded_rad_s`]), rad/s^2.
+    pub fn acceleration_loaded_rad_s2(
+        &self,
+        propulsion: Propulsion,
+        speed_rad_s: f64,
+        voltage_v: f64,
+        load_nm_s2: f64,
+    ) -> f64 {
+        (self.steady_speed_loaded_rad_s(propulsion, voltage_v, load_nm_s2) - speed_rad_s)
+            / self.time_constant_s
     }
 }
 
@@ -155,13 +307,98 @@ mod tests {
         assert!((ratio - ROTOR.torque_per_thrust_m()).abs() < 1e-15);
     }
 
+    const WINDING: Winding = Winding {
+        kv_rad_s_per_v: 96.0,
+        resistance_ohm: 0.25,
+        no_load_current_a: 0.5,
+    };
+
+    #[test]
+    fn brushless_speed_solves_the_motor_equation() {
+        let c = ROTOR.load_nm_s2(1.225);
+        for v in [0.5, 3.0, 11.1, 25.0] {
+            let w = WINDING.steady_speed_rad_s(v, c);
+            let i = WINDING.current_a(w, c);
+            // V = omega / K_v + I R, I = I_0 + K_v c omega^2.
+            let residual = v - w / WINDING.kv_rad_s_per_v - WINDING.resistance_ohm * i;
+            assert!(residual.abs() < 1e-12 * v, "{v} V: {residual}");
+            assert!((WINDING.voltage_for_speed_v(w, c) - v).abs() < 1e-12 * v);
+        }
+        // Below the no-load current's drop it does not turn; without resistance it is K_v V.
+        assert_eq!(WINDING.steady_speed_rad_s(0.1, c), 0.0);
+        assert_eq!(WINDING.steady_speed_rad_s(f64::NAN, c), 0.0);
+        let ideal = Winding {
+            resistance_ohm: 0.0,
+            ..WINDING
+        };
+        assert_eq!(ideal.steady_speed_rad_s(10.0, c), 960.0);
+        // The load is eq. (5)'s torque law: Q = c omega^2.
+        assert!((c * 700.0 * 700.0 - ROTOR.torque_nm(1.225, 700.0)).abs() < 1e-15);
+    }
+
+    /// The closed form for `I_0 = 0`: with `x = 4 a b` the speed is `2 b / (1 + sqrt(1 + x))`
+    /// and `x` is proportional to density. A loaded motor with `x = 3` at sea level turns at
+    /// `2b/3`; at a quarter of the density `x = 3/4` and it turns at `2b / (1 + sqrt(7)/2)`, so
+    /// its thrust falls to `(1/4) (3 / (1 + sqrt(7)/2))^2 = 0.417` of sea level's, not to the
+    /// density ratio 0.25.
+    #[test]
+    fn thinner_air_unloads_the_motor_by_the_closed_form() {
+        let kv = 100.0;
+        let v = 10.0;
+        let b = kv * v;
+        // a = K_v^2 R c with c = rho k: pick R so that 4 a b = 3 at rho = 1.
+        let k = ROTOR.load_nm_s2(1.0);
+        let r = 3.0 / (4.0 * kv * kv * k * b);
+        let w = Winding {
+            kv_rad_s_per_v: kv,
+            resistance_ohm: r,
+            no_load_current_a: 0.0,
+        };
+        let w1 = w.steady_speed_rad_s(v, ROTOR.load_nm_s2(1.0));
+        let w4 = w.steady_speed_rad_s(v, ROTOR.load_nm_s2(0.25));
+        assert!((w1 - 2.0 * b / 3.0).abs() < 1e-9, "{w1}");
+        assert!(
+            (w4 - 2.0 * b / (1.0 + 7f64.sqrt() / 2.0)).abs() < 1e-9,
+            "{w4}"
+        );
+        let ratio = ROTOR.thrust_n(0.25, w4) / ROTOR.thrust_n(1.0, w1);
+        let expected = 0.25 * (3.0 / (1.0 + 7f64.sqrt() / 2.0)).powi(2);
+        assert!((ratio - expected).abs() < 1e-12, "{ratio} vs {expected}");
+        assert!((expected - 0.417).abs() < 1e-3);
+    }
+
+    #[test]
+    fn the_paper_law_ignores_the_load_and_brushless_needs_its_constants() {
+        let paper = Motor::paper(70.0, 0.05, 11.1);
+        for load in [0.0, 1e-7, 1.0] {
+            assert_eq!(
+                paper.steady_speed_loaded_rad_s(Propulsion::Paper, 10.0, load),
+                700.0
+            );
+        }
+        // Brushless without its constants falls back to the paper's law (validation refuses
+        // such an airframe before it flies).
+        assert_eq!(
+            paper.steady_speed_loaded_rad_s(Propulsion::Brushless, 10.0, 1e-7),
+            700.0
+        );
+        let bl = Motor {
+            speed_per_volt: 0.0,
+            kv_rpm_per_v: Some(920.0),
+            resistance_ohm: Some(0.0),
+            no_load_current_a: Some(0.0),
+            ..paper
+        };
+        let w = bl.steady_speed_loaded_rad_s(Propulsion::Brushless, 20.0, 1e-7);
+        assert!(
+            (w - 920.0 * RPM_TO_RAD_S * 11.1).abs() < 1e-9,
+            "clipped to 11.1 V: {w}"
+        );
+    }
+
     #[test]
     fn motor_lag_settles_to_steady_speed() {
-        let m = Motor {
-            speed_per_volt: 70.0,
-            time_constant_s: 0.05,
-            max_voltage_v: 11.1,
-        };
+        let m = Motor::paper(70.0, 0.05, 11.1);
         assert_eq!(m.steady_speed_rad_s(20.0), 70.0 * 11.1);
         assert_eq!(m.steady_speed_rad_s(-3.0), 0.0);
         // Explicit Euler over 10 time constants reaches the steady speed.

@@ -53,6 +53,7 @@ fn grid(voltages: Vec<f64>, payloads: Vec<f64>, fields: Vec<f64>, devs: Vec<f64>
         qnh_pa: 101_325.0,
         density: DensityModel::Isa,
         service_margin: 1.15,
+        battery: None,
     }
 }
 

@@ -1,7 +1,7 @@
 //! Altitude-Range-Analysis: attainable altitude over a grid of control voltage, payload, field
 //! elevation and ISA deviation.
 
-use aloft_shared::airframe::Airframe;
+use aloft_shared::airframe::{Airframe, HoverPoint};
 use aloft_shared::atmosphere::{Conditions, DensityModel, DensityProfile};
 use aloft_shared::ceiling::{Ceiling, CeilingQuery, Limit};
 use aloft_shared::dynamics::{climb_to_ceiling, Air, DynamicCeiling, Plant};
@@ -24,6 +24,27 @@ pub const COLUMNS: [&str; 8] = [
     "can_lift",
 ];
 
+/// The hover columns after the SPEC ones: the steady hover at the field (throttle of the
+/// airframe's top voltage, the pack's current, the drives' power, the minutes a battery lasts)
+/// and the pack's current and minutes at the service ceiling.
+pub const HOVER_COLUMNS: [&str; 6] = [
+    "hover_throttle",
+    "hover_current_a",
+    "hover_power_w",
+    "hover_endurance_min",
+    "service_hover_current_a",
+    "service_endurance_min",
+];
+
+/// A battery for the endurance columns.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EnduranceBattery {
+    /// Capacity, A h.
+    pub capacity_ah: f64,
+    /// Share of it that may be drawn, 0 to 1.
+    pub usable: f64,
+}
+
 /// The grid and the model.
 #[derive(Clone, Debug)]
 pub struct AraGrid {
@@ -41,6 +62,8 @@ pub struct AraGrid {
     pub density: DensityModel,
     /// Service-ceiling margin.
     pub service_margin: f64,
+    /// The battery the endurance columns are for (`None`: they stay empty).
+    pub battery: Option<EnduranceBattery>,
 }
 
 /// One cell's answer.
@@ -58,6 +81,27 @@ pub struct AraCell {
     pub ceiling: Ceiling,
     /// The highest point of the climb (dynamic method only), m above mean sea level.
     pub peak_msl_m: Option<f64>,
+    /// The steady hover at the field on a pack at the motors' top voltage (`None`: it cannot
+    /// hover there).
+    pub hover: Option<HoverPoint>,
+    /// The steady hover at the service ceiling.
+    pub service_hover: Option<HoverPoint>,
+    /// The battery of the endurance columns.
+    pub battery: Option<EnduranceBattery>,
+}
+
+/// The steady hover of `mass_kg` at an altitude, on a pack at the motors' top voltage.
+pub fn hover_at(
+    airframe: &Airframe,
+    profile: &DensityProfile,
+    mass_kg: f64,
+    altitude_m: f64,
+) -> Option<HoverPoint> {
+    airframe.hover(
+        profile.density_kg_m3(altitude_m),
+        mass_kg * aloft_shared::gravity_m_s2(altitude_m),
+        airframe.motor.max_voltage_v,
+    )
 }
 
 /// How the attainable altitude is found.
@@ -303,6 +347,10 @@ impl AraGrid {
                     }
                 };
                 progress.tick();
+                let service_hover = match ceiling.service() {
+                    Some(Limit::Msl(h)) => hover_at(airframe, &profile, mass, h),
+                    _ => None,
+                };
                 Ok(AraCell {
                     voltage: v,
                     payload_kg: payload,
@@ -310,6 +358,9 @@ impl AraGrid {
                     isa_dev_k: dev,
                     ceiling,
                     peak_msl_m,
+                    hover: hover_at(airframe, &profile, mass, field),
+                    service_hover,
+                    battery: self.battery,
                 })
             })
             .collect()
@@ -332,6 +383,7 @@ fn limit_cell(limit: Option<Limit>, minus: f64) -> Cell {
 pub fn table(cells: &[AraCell]) -> Table {
     let dynamic = cells.iter().any(|c| c.peak_msl_m.is_some());
     let mut columns = COLUMNS.to_vec();
+    columns.extend(HOVER_COLUMNS);
     if dynamic {
         columns.push("peak_msl_m");
     }
@@ -347,6 +399,21 @@ pub fn table(cells: &[AraCell]) -> Table {
             limit_cell(c.ceiling.service(), 0.0),
             Cell::Bool(c.ceiling.can_lift()),
         ];
+        let endurance = |h: Option<HoverPoint>| {
+            Cell::opt(
+                h.zip(c.battery)
+                    .map(|(h, b)| h.endurance_min(b.capacity_ah, b.usable)),
+                1,
+            )
+        };
+        row.extend([
+            Cell::opt(c.hover.map(|h| h.throttle), 3),
+            Cell::opt(c.hover.map(|h| h.battery_current_a), 2),
+            Cell::opt(c.hover.map(|h| h.power_w), 1),
+            endurance(c.hover),
+            Cell::opt(c.service_hover.map(|h| h.battery_current_a), 2),
+            endurance(c.service_hover),
+        ]);
         if dynamic {
             row.push(Cell::opt(c.peak_msl_m, 1));
         }
@@ -446,6 +513,7 @@ mod tests {
             qnh_pa: 101_325.0,
             density: DensityModel::Isa,
             service_margin: 1.15,
+            battery: None,
         };
         let cells = grid.solve_static(&PAPER_LAB).unwrap();
         assert_eq!(cells.len(), 4);
@@ -453,8 +521,10 @@ mod tests {
         assert!(cells[1].ceiling.can_lift());
         let csv = table(&cells).render(crate::output::Format::Csv, false);
         let mut lines = csv.lines();
-        assert_eq!(lines.next().unwrap(), COLUMNS.join(","));
-        assert!(lines.next().unwrap().ends_with(",,,,false"));
+        let mut header = COLUMNS.to_vec();
+        header.extend(HOVER_COLUMNS);
+        assert_eq!(lines.next().unwrap(), header.join(","));
+        assert!(lines.next().unwrap().contains(",,,,false,"));
         let chart = chart(&cells, "paper-lab");
         assert_eq!(chart.series.len(), 2, "one curve per field");
         assert_eq!(chart.series[1].name, "field 1000 m");

@@ -1,6 +1,9 @@
 //! A lithium-polymer battery: open-circuit voltage against state of charge, internal
 //! resistance (the voltage sags with the current) and a capacity that the motors drain.
 
+use aloft_shared::airframe::Airframe;
+use aloft_shared::rotor::Propulsion;
+
 use crate::error::{Error, Result};
 
 /// Open-circuit voltage of one LiPo cell against its state of charge (0 to 1), V: a typical
@@ -23,9 +26,43 @@ const OCV_PER_CELL: [(f64, f64); 12] = [
 /// Nominal voltage of one LiPo cell, V (how packs are named: 3S = 11.1 V).
 pub const NOMINAL_CELL_V: f64 = 3.7;
 
-/// Efficiency from battery to shaft (ESC and motor together): the electrical power is the
-/// rotors' mechanical power over this.
-pub const DRIVE_EFFICIENCY: f64 = 0.75;
+/// Efficiency from battery to shaft (ESC and motor together) by the paper's law: the
+/// electrical power is the rotors' mechanical power over this.
+pub const DRIVE_EFFICIENCY: f64 = aloft_shared::rotor::PAPER_DRIVE_EFFICIENCY;
+
+/// Electrical power the four drives take from the battery, W, with the rotors at these speeds
+/// under these control voltages. By the paper's law the motor has no electrical model: the
+/// rotors' shaft power over [`DRIVE_EFFICIENCY`]. A brushless motor takes `V I` with
+/// `I = I_0 + K_v Q` at its speed (the ESC's loss is in its series resistance); a motor
+/// braking (its current negative) returns nothing.
+pub fn electrical_power_w(
+    airframe: &Airframe,
+    density_kg_m3: f64,
+    speeds_rad_s: &[f64; 4],
+    voltages_v: &[f64; 4],
+) -> f64 {
+    let rotor = airframe.rotor;
+    match (airframe.propulsion, airframe.motor.winding()) {
+        (Propulsion::Brushless, Some(w)) => {
+            let load = rotor.load_nm_s2(density_kg_m3);
+            speeds_rad_s
+                .iter()
+                .zip(voltages_v)
+                .map(|(&s, &v)| {
+                    let v = v.max(0.0).min(airframe.motor.max_voltage_v);
+                    (v * w.current_a(s, load)).max(0.0)
+                })
+                .sum()
+        }
+        _ => {
+            let shaft_w: f64 = speeds_rad_s
+                .iter()
+                .map(|&s| rotor.torque_nm(density_kg_m3, s) * s.abs())
+                .sum();
+            shaft_w / DRIVE_EFFICIENCY
+        }
+    }
+}
 
 /// The pack's fixed properties.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -289,6 +289,14 @@ struct AraArgs {
     /// .svg or .png file.
     #[arg(long)]
     plot: Option<PathBuf>,
+    /// Battery capacity, A h, for the endurance columns (hover_endurance_min at the field,
+    /// service_endurance_min at the service ceiling; empty without it). The hover columns
+    /// take the pack at the motors' top voltage, without its sag.
+    #[arg(long = "battery-capacity-ah", allow_hyphen_values = true)]
+    battery_capacity_ah: Option<f64>,
+    /// Share of the capacity that may be drawn, above 0 and at most 1.
+    #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
+    usable: f64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -789,6 +797,27 @@ fn render_sections(tables: &[(&str, Table)], format: Format) -> String {
     }
 }
 
+/// The battery of the endurance columns, its capacity and usable share checked.
+fn endurance_battery(
+    capacity_ah: Option<f64>,
+    usable: f64,
+) -> Result<Option<ara::EnduranceBattery>> {
+    if !(usable > 0.0 && usable <= 1.0) {
+        return Err(Error::Option {
+            option: "usable",
+            reason: format!("{} must be above 0 and at most 1", spec::show(usable)),
+        });
+    }
+    capacity_ah
+        .map(|c| {
+            Ok(ara::EnduranceBattery {
+                capacity_ah: spec::BATTERY_CAPACITY.check(c)?,
+                usable,
+            })
+        })
+        .transpose()
+}
+
 fn run_ara(a: AraArgs) -> Result<String> {
     let frame = airframes::resolve(&a.airframe)?;
     let method = a.method;
@@ -838,6 +867,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
         qnh_pa: a.qnh_pa,
         density,
         service_margin: a.service_margin,
+        battery: endurance_battery(a.battery_capacity_ah, a.usable)?,
     };
     if let Some(p) = &a.plot {
         sim_host::plot::PlotKind::of("plot", p)?;

@@ -170,6 +170,7 @@ pub fn tables(cal: &Calibrated, method: Method) -> Result<Vec<PaperCell>> {
         qnh_pa: Conditions::STANDARD.qnh_pa,
         density,
         service_margin: DEFAULT_SERVICE_MARGIN,
+        battery: None,
     };
     let sim = grid(cal.fit.density).solve(&cal.airframe, method)?;
     let isa = grid(DensityModel::Isa).solve(&cal.airframe, Method::Static)?;
@@ -356,6 +357,7 @@ pub fn fig7(cal: &Calibrated, cells: &[PaperCell]) -> Result<Chart> {
                 qnh_pa: Conditions::STANDARD.qnh_pa,
                 density: cal.fit.density,
                 service_margin: DEFAULT_SERVICE_MARGIN,
+                battery: None,
             };
             let curve = grid
                 .solve(&cal.airframe, Method::Static)?

@@ -9,7 +9,7 @@ use rand_chacha::rand_core::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::battery::{Battery, BatterySpec, DRIVE_EFFICIENCY};
+use crate::battery::{Battery, BatterySpec};
 use crate::error::{Error, Result};
 use crate::events::Timeline;
 use crate::sensors::{quantize, Lag, SensorErrors};
@@ -367,14 +367,13 @@ impl Sim {
         self.step += 1;
         if let Some(b) = self.battery.as_mut() {
             let rho = self.density.density_kg_m3(self.state.position_m[2]);
-            let rotor = self.config.airframe.rotor;
-            let shaft_w: f64 = self
-                .state
-                .rotor_speed_rad_s
-                .iter()
-                .map(|&w| rotor.torque_nm(rho, w) * w.abs())
-                .sum();
-            b.draw(shaft_w / DRIVE_EFFICIENCY, self.config.dt_s);
+            let power_w = crate::battery::electrical_power_w(
+                &self.config.airframe,
+                rho,
+                &self.state.rotor_speed_rad_s,
+                &self.voltages,
+            );
+            b.draw(power_w, self.config.dt_s);
         }
         // The stop, spread over whole samples so that they add up to the touchdown speed.
         self.contact = match (report.touchdown_speed_m_s, self.contact) {

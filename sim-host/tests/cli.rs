@@ -55,9 +55,11 @@ fn ara_csv_has_the_spec_columns_and_monotonic_ceilings() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = stdout(&o);
     let mut lines = text.lines();
+    // The SPEC's columns first, in its order; the hover columns after them.
     assert_eq!(
         lines.next().unwrap(),
-        "voltage,payload_kg,field_elevation_m,isa_dev_k,ceiling_msl_m,ceiling_agl_m,service_ceiling_msl_m,can_lift"
+        "voltage,payload_kg,field_elevation_m,isa_dev_k,ceiling_msl_m,ceiling_agl_m,service_ceiling_msl_m,can_lift,\
+         hover_throttle,hover_current_a,hover_power_w,hover_endurance_min,service_hover_current_a,service_endurance_min"
     );
     let ceilings: Vec<f64> = lines
         .filter_map(|l| l.split(',').nth(4).and_then(|c| c.parse().ok()))

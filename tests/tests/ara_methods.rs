@@ -51,6 +51,7 @@ fn static_and_dynamic_agree_on_the_papers_grid() {
         qnh_pa: 101_325.0,
         density: DensityModel::Isa,
         service_margin: 1.15,
+        battery: None,
     };
     // 1 V and 2 V cannot lift the preset; 3 V lifts 0.5 kg without the service margin.
     let worst = worst_difference(&PAPER_LAB, &grid, 11);
@@ -71,6 +72,7 @@ fn static_and_dynamic_agree_over_fields_and_days() {
         qnh_pa: 101_325.0,
         density: DensityModel::Isa,
         service_margin: 1.15,
+        battery: None,
     };
     let worst = worst_difference(&F450_3S, &grid, 72);
     eprintln!(

@@ -223,6 +223,7 @@ fn the_onboard_estimate_agrees_with_the_dynamic_truth_within_one_percent() {
         qnh_pa: 101_325.0,
         density: DensityModel::Isa,
         service_margin: 1.15,
+        battery: None,
     };
     let cells = grid.solve(&F450_3S, Method::Dynamic).unwrap();
     assert_eq!(cells.len(), 27);
