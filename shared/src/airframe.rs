@@ -547,7 +547,7 @@ mod tests {
 
     /// The brushless f450 turns at the paper preset's speed at sea level and full voltage (its
     /// resistance is chosen so), and loses less thrust with height than density alone: at
-    /// 4,000 m (ISA density ratio 0.669) it keeps the share the motor equation gives, found
+    /// 4,000 m (ISA density ratio 0.669) it keeps the share the motor equation gives (0.789), found
     /// here by bisection on `V - omega / K_v - R (I_0 + K_v c omega^2)`.
     #[test]
     fn brushless_thrust_falls_slower_than_density() {
@@ -581,10 +581,10 @@ mod tests {
             "{} vs {expected}",
             t4 / t0
         );
-        // The paper's law keeps exactly the density ratio; the motor keeps 0.72 of it.
+        // The paper's law keeps exactly the density ratio; the motor keeps 0.789.
         let paper = F450_3S.steady_thrust_n(rho4, 11.1) / F450_3S.steady_thrust_n(RHO0_KG_M3, 11.1);
         assert!((paper - sigma).abs() < 1e-12);
-        assert!(t4 / t0 > sigma + 0.04, "{} vs {sigma}", t4 / t0);
+        assert!((t4 / t0 - 0.789).abs() < 1e-3, "{} vs {sigma}", t4 / t0);
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! and total decoding, the atmosphere's monotony, the rotation's orthonormality, the mixer and
 //! its inverse, and the static ceiling against the dynamic plant.
 
-use aloft_shared::airframe::F450_3S;
+use aloft_shared::airframe::{Airframe, F450_3S};
 use aloft_shared::atmosphere::{Conditions, DensityModel, MAX_ALTITUDE_M, MIN_ALTITUDE_M};
 use aloft_shared::ceiling::CeilingQuery;
 use aloft_shared::dynamics::{climb_to_ceiling, mix, unmix, Air, DynamicCeiling, Plant, Rotation};
@@ -11,6 +11,7 @@ use aloft_shared::protocol::{
     FlightMode, HostMessage, Outcome, ParamId, RejectReason, ResetCause, SensorFrame, Status,
     StreamDecoder, MAX_FRAME_LEN,
 };
+use aloft_shared::rotor::{Motor, Propulsion};
 use proptest::prelude::*;
 
 fn any_f32() -> impl Strategy<Value = f32> {
@@ -301,12 +302,30 @@ proptest! {
         field in 0.0f64..4_000.0,
         dev in -20.0f64..20.0,
         share in 0.7f64..1.0,
+        brushless in proptest::option::of((0.05f64..0.4, 0.0f64..1.5)),
     ) {
+        // The f450-3s by the paper's law, or with a 920 KV brushless motor of a drawn series
+        // resistance and no-load current.
+        let airframe = match brushless {
+            None => F450_3S,
+            Some((r, i0)) => Airframe {
+                propulsion: Propulsion::Brushless,
+                motor: Motor {
+                    speed_per_volt: 0.0,
+                    kv_rpm_per_v: Some(920.0),
+                    resistance_ohm: Some(r),
+                    no_load_current_a: Some(i0),
+                    ..F450_3S.motor
+                },
+                ..F450_3S
+            },
+        };
+        prop_assert_eq!(airframe.validate(), Ok(()));
         let density = DensityModel::Isa.profile(Conditions::new(101_325.0, dev).unwrap());
-        let mass = F450_3S.mass_kg + payload;
-        let volts = share * F450_3S.motor.max_voltage_v;
+        let mass = airframe.mass_kg + payload;
+        let volts = share * airframe.motor.max_voltage_v;
         let stat = CeilingQuery {
-            airframe: &F450_3S,
+            airframe: &airframe,
             mass_kg: mass,
             control_voltage_v: volts,
             field_elevation_m: field,
@@ -315,7 +334,7 @@ proptest! {
         }
         .solve();
         let plant = Plant {
-            airframe: F450_3S,
+            airframe,
             mass_kg: mass,
             density,
             ground_msl_m: field,

@@ -724,3 +724,58 @@ fn the_last_flight_number_is_a_flight() {
     let report: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("JSON");
     assert_eq!(report["flights"], 1);
 }
+
+/// The brushless example airframe: the same full-throttle thrust as f450-3s at sea level, a
+/// higher ceiling (thinner air unloads the motor), and hover columns that follow the air: more
+/// throttle, current and power at 4,000 m, and the endurance the capacity gives at that current.
+#[test]
+fn a_brushless_airframe_reaches_higher_and_hovers_shorter_up_high() {
+    let file = format!(
+        "{}/../airframes/f450-3s-brushless.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let rows = |airframe: &str| -> Vec<Vec<String>> {
+        let o = sim_host(&[
+            "ara",
+            "--airframe",
+            airframe,
+            "--throttles",
+            "1",
+            "--payloads",
+            "0.5",
+            "--field-elevations",
+            "0,4000",
+            "--battery-capacity-ah",
+            "2.2",
+            "--format",
+            "csv",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        stdout(&o)
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').map(String::from).collect())
+            .collect()
+    };
+    let num = |r: &[String], i: usize| -> f64 { r[i].parse().unwrap_or(f64::NAN) };
+    let brushless = rows(&file);
+    let paper = rows("f450-3s");
+    assert_eq!(brushless.len(), 2);
+    // ceiling_msl_m is column 4; hover_throttle 8, hover_current_a 9, hover_power_w 10,
+    // hover_endurance_min 11.
+    assert!(
+        num(&brushless[0], 4) > num(&paper[0], 4) + 1_000.0,
+        "{brushless:?} vs {paper:?}"
+    );
+    let (low, high) = (&brushless[0], &brushless[1]);
+    for col in [8, 9, 10] {
+        assert!(
+            num(high, col) > num(low, col),
+            "column {col}: {low:?} {high:?}"
+        );
+    }
+    for r in [low, high] {
+        let minutes = 60.0 * 2.2 * 0.8 / num(r, 9);
+        assert!((num(r, 11) - minutes).abs() < 0.06, "{r:?}");
+    }
+}
