@@ -13,7 +13,10 @@ use aloft_shared::atmosphere::{
 
 use crate::math::{clamp, sqrt};
 use crate::params::Params;
+use crate::thrust::ThrustModel;
 
+/// Temperature fall from sea level to the tropopause, K (`L H_trop`).
+const TROP_DROP_K: f32 = (LAPSE_K_M * aloft_shared::atmosphere::TROPOPAUSE_GP_M) as f32;
 /// Exponent `g0 / (R L)` of the troposphere's pressure law.
 const N_TROPO: f32 = (aloft_shared::G0_M_S2 / (R_AIR_J_KG_K * LAPSE_K_M)) as f32;
 
@@ -98,7 +101,15 @@ impl CeilingEstimator {
             return self.estimate;
         }
         // Sea-level temperature of a standard-lapse atmosphere through (p, T) with this QNH.
-        let t_sl = temperature_k * libm::powf(params.qnh_pa / pressure_pa, 1.0 / N_TROPO);
+        // Above the tropopause the lapse law does not hold: there the air is at the tropopause's
+        // temperature, `T_sl - L H_trop`, and the field is above the tropopause when its
+        // pressure is below the tropopause's of that day (a field at 12 km was put at 12.4 km).
+        let mut t_sl = temperature_k * libm::powf(params.qnh_pa / pressure_pa, 1.0 / N_TROPO);
+        let above = temperature_k + TROP_DROP_K;
+        let p_trop = params.qnh_pa * libm::powf(temperature_k / above, N_TROPO);
+        if pressure_pa < p_trop {
+            t_sl = above;
+        }
         let isa_dev = clamp(
             t_sl - T0_K as f32,
             ISA_DEV_RANGE_K.0 as f32,
@@ -115,8 +126,15 @@ impl CeilingEstimator {
         let elevation = self.table.altitude_for_pressure(pressure_pa);
         let rho_field = pressure_pa / (R_AIR_J_KG_K as f32 * temperature_k);
         let mass = params.total_mass_kg();
-        let gain = params.thrust_gain * battery_factor * battery_factor;
-        let hover = sqrt(mass * gravity(elevation) / (4.0 * gain * rho_field));
+        let model = Self::model(params, battery_factor);
+        // By the paper's law in the operations it always had, so that such a machine flies bit
+        // for bit as before the brushless law.
+        let hover = if model.is_paper() {
+            let gain = params.thrust_gain * battery_factor * battery_factor;
+            sqrt(mass * gravity(elevation) / (4.0 * gain * rho_field))
+        } else {
+            model.command_unclamped(0.25 * mass * gravity(elevation), rho_field)
+        };
         let field = Field {
             elevation_m: elevation,
             isa_dev_k: isa_dev,
@@ -124,8 +142,20 @@ impl CeilingEstimator {
             hover_command: hover,
         };
         self.field = Some(field);
-        self.estimate = self.solve(&field, gain, mass, params.service_margin);
+        self.estimate = self.solve(&field, &model, mass, params.service_margin);
         self.estimate
+    }
+
+    /// The thrust model the estimate is made with: the parameters' gain and motor, and the
+    /// battery's thrust factor.
+    fn model(params: &Params, battery_factor: f32) -> ThrustModel {
+        ThrustModel {
+            gain: params.thrust_gain,
+            battery_factor,
+            motor_load: 0.0,
+            no_load_share: 0.0,
+        }
+        .with_motor(params.motor_load, params.no_load_share)
     }
 
     /// Refines the estimate in flight with a measured effective mass (from the hover-thrust
@@ -137,21 +167,25 @@ impl CeilingEstimator {
         battery_factor: f32,
     ) -> CeilingEstimate {
         if let Some(field) = self.field {
-            let gain = params.thrust_gain * battery_factor * battery_factor;
-            self.estimate = self.solve(&field, gain, mass_kg, params.service_margin);
+            let model = Self::model(params, battery_factor);
+            self.estimate = self.solve(&field, &model, mass_kg, params.service_margin);
         }
         self.estimate
     }
 
     /// The altitude where full thrust is `margin` times the weight, m, or `None` above the model.
-    fn crossing(&self, gain: f32, mass_kg: f32, margin: f32) -> Option<f32> {
-        let k4 = 4.0 * gain;
+    fn crossing(&self, model: &ThrustModel, mass_kg: f32, margin: f32) -> Option<f32> {
         let top_rho = self.table.top_density_kg_m3();
         // Gravity falls with height: two fixed-point passes settle it to millimetres.
         let mut g = gravity(0.0);
         let mut h = 0.0;
+        let k4 = 4.0 * model.gain * model.battery_factor * model.battery_factor;
         for _ in 0..3 {
-            let rho_req = margin * mass_kg * g / k4;
+            let rho_req = if model.is_paper() {
+                margin * mass_kg * g / k4
+            } else {
+                model.density_for_rotor_max(0.25 * margin * mass_kg * g)
+            };
             if rho_req < top_rho {
                 return None;
             }
@@ -161,18 +195,29 @@ impl CeilingEstimator {
         Some(h)
     }
 
-    fn solve(&self, field: &Field, gain: f32, mass_kg: f32, margin: f32) -> CeilingEstimate {
+    fn solve(
+        &self,
+        field: &Field,
+        model: &ThrustModel,
+        mass_kg: f32,
+        margin: f32,
+    ) -> CeilingEstimate {
         let weight = mass_kg * gravity(field.elevation_m);
-        let tw = 4.0 * gain * field.density_kg_m3 / weight;
+        let tw = if model.is_paper() {
+            let gain = model.gain * model.battery_factor * model.battery_factor;
+            4.0 * gain * field.density_kg_m3 / weight
+        } else {
+            4.0 * model.rotor_max_n(field.density_kg_m3) / weight
+        };
         if tw.is_nan() || tw <= 1.0 {
             return CeilingEstimate::CannotLift {
                 thrust_to_weight: if tw.is_finite() { tw } else { 0.0 },
             };
         }
         let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
-        let absolute = self.crossing(gain, mass_kg, 1.0);
+        let absolute = self.crossing(model, mass_kg, 1.0);
         let service = if tw > margin {
-            Some(self.crossing(gain, mass_kg, margin).unwrap_or(top))
+            Some(self.crossing(model, mass_kg, margin).unwrap_or(top))
         } else {
             None
         };
@@ -228,20 +273,45 @@ mod tests {
         .solve()
     }
 
+    /// On both motor laws (the f450-3s with a 920 KV brushless motor as in
+    /// `airframes/f450-3s-brushless.toml`, and with a stiffer one), over fields from -500 m to
+    /// 12 km, days from ISA-40 to ISA+40 and QNH from 95 to 105 kPa.
     #[test]
     fn agrees_with_the_static_solver_across_fields_and_days() {
+        let brushless = |r: f64, i0: f64| {
+            let mut a = F450_3S;
+            a.propulsion = aloft_shared::rotor::Propulsion::Brushless;
+            a.motor.speed_per_volt = 0.0;
+            a.motor.kv_rpm_per_v = Some(920.0);
+            a.motor.resistance_ohm = Some(r);
+            a.motor.no_load_current_a = Some(i0);
+            a
+        };
+        let (b1, b2) = (brushless(0.248, 0.5), brushless(0.08, 1.0));
         for (a, payload) in [
             (&F450_3S, 0.0),
             (&F450_3S, 1.0),
             (&PAPER_LAB, 0.5),
             (&PAPER_LAB, 1.0),
+            (&b1, 0.0),
+            (&b1, 1.0),
+            (&b2, 0.5),
         ] {
-            for field in [0.0, 1_500.0, 4_000.0] {
-                for dev in [-20.0, 0.0, 20.0] {
-                    let cond = Conditions::new(101_325.0, dev).unwrap();
+            for (field, dev, qnh) in [
+                (-500.0, -40.0, 105_000.0),
+                (0.0, 0.0, 101_325.0),
+                (0.0, 40.0, 95_000.0),
+                (1_500.0, -20.0, 101_325.0),
+                (4_000.0, 20.0, 99_000.0),
+                (8_000.0, -40.0, 103_000.0),
+                (12_000.0, 0.0, 101_325.0),
+            ] {
+                {
+                    let cond = Conditions::new(qnh, dev).unwrap();
                     let air = Isa::new(cond).at(field);
                     let mut params = Params::for_airframe(a);
                     params.payload_kg = payload as f32;
+                    params.qnh_pa = qnh as f32;
                     let mut est = CeilingEstimator::default();
                     let got = est.preflight(
                         &params,

@@ -336,6 +336,7 @@ impl FlightController {
             self.battery.voltage(),
             self.params.battery_nominal_v,
         )
+        .with_motor(self.params.motor_load, self.params.no_load_share)
     }
 
     /// Thrust of one rotor at full command now, N: density and battery compensated.

@@ -346,7 +346,7 @@ mod tests {
     #[test]
     fn an_unparseable_command_is_refused_as_unsupported_with_its_seq() {
         let bodies: [&[u8]; 4] = [
-            &[1, 0x72, 5, 21, 0, 0, 0x80, 0x3f], // SetParam of parameter 21
+            &[1, 0x72, 5, 23, 0, 0, 0x80, 0x3f], // SetParam of parameter 23
             &[1, 0x74, 9],                       // command variant 9
             &[1, 0xac, 0x02, 0, 0],              // Arm with a trailing byte, seq 300
             &[1, 0x05, 1, 0, 0],                 // TakeOff with its f32 cut short

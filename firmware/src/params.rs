@@ -45,11 +45,23 @@ pub struct Params {
     pub climb_i: f32,
     /// Disk area of one rotor, m^2, for the induced-inflow compensation (0: off).
     pub disk_area_m2: f32,
+    /// A brushless motor's load at sea level and full command (0: the paper's law; see
+    /// [`crate::thrust::ThrustModel`]).
+    pub motor_load: f32,
+    /// A brushless motor's no-load drop over the nominal battery voltage.
+    pub no_load_share: f32,
 }
 
 impl Params {
     /// Parameters of an airframe with no payload and default limits.
+    #[inline(always)]
     pub fn for_airframe(a: &Airframe) -> Self {
+        let (motor_load, no_load_share) = match a.propulsion {
+            aloft_shared::rotor::Propulsion::Paper => (0.0, 0.0),
+            aloft_shared::rotor::Propulsion::Brushless => {
+                (a.motor_load() as f32, a.no_load_share() as f32)
+            }
+        };
         Self {
             mass_kg: a.mass_kg as f32,
             payload_kg: 0.0,
@@ -70,6 +82,8 @@ impl Params {
             climb_p: 4.0,
             climb_i: 1.5,
             disk_area_m2: a.rotor.disk_area_m2() as f32,
+            motor_load,
+            no_load_share,
         }
     }
 
@@ -78,15 +92,15 @@ impl Params {
         self.mass_kg + self.payload_kg
     }
 
-    /// The allowed range of a parameter (from its declaration in [`PARAMS`]).
+    /// The allowed range of a parameter (from its declaration in `PARAMS`, through `LIMITS`).
     pub fn range(id: ParamId) -> (f32, f32) {
-        let spec = id.spec();
-        (spec.min, spec.max)
+        let limits = id.limits();
+        (limits.min, limits.max)
     }
 
-    /// Whether a parameter may change in flight (from its declaration in [`PARAMS`]).
+    /// Whether a parameter may change in flight (from its declaration in `PARAMS`).
     pub fn settable_in_flight(id: ParamId) -> bool {
-        id.spec().in_flight
+        id.limits().in_flight
     }
 
     /// A parameter's value.
@@ -118,6 +132,8 @@ impl Params {
             ParamId::ClimbP => &mut self.climb_p,
             ParamId::ClimbI => &mut self.climb_i,
             ParamId::DiskAreaM2 => &mut self.disk_area_m2,
+            ParamId::MotorLoad => &mut self.motor_load,
+            ParamId::NoLoadShare => &mut self.no_load_share,
         }
     }
 
@@ -133,10 +149,12 @@ impl Params {
     }
 
     /// The commands that load an airframe and payload into a controller (what a ground
-    /// station sends before flight).
-    pub fn upload_list(a: &Airframe, payload_kg: f32) -> [(ParamId, f32); 12] {
+    /// station sends before flight): the motor's constants only for a brushless motor (the
+    /// paper's law is their reset value, 0).
+    pub fn upload_list(a: &Airframe, payload_kg: f32) -> impl Iterator<Item = (ParamId, f32)> {
         let p = Self::for_airframe(a);
-        [
+        let motor = p.motor_load > 0.0 || p.no_load_share > 0.0;
+        let list = [
             (ParamId::MassKg, p.mass_kg),
             (ParamId::PayloadKg, payload_kg),
             (ParamId::ThrustGain, p.thrust_gain),
@@ -149,7 +167,10 @@ impl Params {
             (ParamId::BatteryNominalV, p.battery_nominal_v),
             (ParamId::BatteryCriticalV, p.battery_critical_v),
             (ParamId::DiskAreaM2, p.disk_area_m2),
-        ]
+            (ParamId::MotorLoad, p.motor_load),
+            (ParamId::NoLoadShare, p.no_load_share),
+        ];
+        list.into_iter().take(if motor { 14 } else { 12 })
     }
 }
 
@@ -274,13 +295,28 @@ mod tests {
 
     #[test]
     fn upload_list_reproduces_the_airframe() {
-        let a = aloft_shared::airframe::F450_3S;
-        let mut p = Params::default();
-        for (id, v) in Params::upload_list(&a, 0.25) {
-            p.set(id, v).unwrap();
+        let paper = aloft_shared::airframe::F450_3S;
+        let mut brushless = paper;
+        brushless.propulsion = aloft_shared::rotor::Propulsion::Brushless;
+        brushless.motor.speed_per_volt = 0.0;
+        brushless.motor.kv_rpm_per_v = Some(920.0);
+        brushless.motor.resistance_ohm = Some(0.248);
+        brushless.motor.no_load_current_a = Some(0.5);
+        assert_eq!(brushless.validate(), Ok(()));
+        for (a, n) in [(paper, 12), (brushless, 14)] {
+            let mut p = Params::default();
+            let mut sent = 0;
+            for (id, v) in Params::upload_list(&a, 0.25) {
+                p.set(id, v).unwrap();
+                sent += 1;
+            }
+            assert_eq!(sent, n);
+            let mut want = Params::for_airframe(&a);
+            want.payload_kg = 0.25;
+            assert_eq!(p, want);
         }
-        let mut want = Params::for_airframe(&a);
-        want.payload_kg = 0.25;
-        assert_eq!(p, want);
+        let p = Params::for_airframe(&brushless);
+        assert!((p.motor_load - 2.30).abs() < 0.01, "{}", p.motor_load);
+        assert!((p.no_load_share - 0.5 * 0.248 / 11.1).abs() < 1e-6);
     }
 }

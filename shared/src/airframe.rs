@@ -358,6 +358,35 @@ impl Airframe {
             / rho
     }
 
+    /// A brushless motor's load at sea-level density and full voltage, `x0 = 4 a b` of
+    /// [`crate::rotor::Winding::steady_speed_rad_s`] (0 by the paper's law): the one number
+    /// that, with [`Airframe::no_load_share`] and the thrust gain, gives the flight controller
+    /// the motor's thrust at any density and command in closed form.
+    pub fn motor_load(&self) -> f64 {
+        match (self.propulsion, self.motor.winding()) {
+            (Propulsion::Brushless, Some(w)) => {
+                let kv = w.kv_rad_s_per_v;
+                let a = kv
+                    * kv
+                    * w.resistance_ohm
+                    * self.rotor.load_nm_s2(crate::atmosphere::RHO0_KG_M3);
+                let b = kv * (self.motor.max_voltage_v - w.no_load_current_a * w.resistance_ohm);
+                4.0 * a * b
+            }
+            _ => 0.0,
+        }
+    }
+
+    /// A brushless motor's no-load drop `I_0 R` over its top voltage (0 by the paper's law).
+    pub fn no_load_share(&self) -> f64 {
+        match (self.propulsion, self.motor.winding()) {
+            (Propulsion::Brushless, Some(w)) => {
+                w.no_load_current_a * w.resistance_ohm / self.motor.max_voltage_v
+            }
+            _ => 0.0,
+        }
+    }
+
     /// Thrust-to-weight ratio at full voltage with a payload at a density (standard gravity).
     pub fn thrust_to_weight(&self, density_kg_m3: f64, payload_kg: f64) -> f64 {
         self.steady_thrust_n(density_kg_m3, self.motor.max_voltage_v)

@@ -252,11 +252,16 @@ pub enum ParamId {
     ClimbI,
     /// Disk area of one rotor, m^2, for the induced-inflow compensation (0 switches it off).
     DiskAreaM2,
+    /// A brushless motor's load at sea-level density and full command (dimensionless; 0: the
+    /// speed is proportional to the voltage).
+    MotorLoad,
+    /// A brushless motor's no-load drop `I_0 R` over the nominal battery voltage.
+    NoLoadShare,
 }
 
 impl ParamId {
     /// Every parameter, in wire order.
-    pub const ALL: [ParamId; 21] = [
+    pub const ALL: [ParamId; 23] = [
         ParamId::MassKg,
         ParamId::PayloadKg,
         ParamId::ThrustGain,
@@ -278,6 +283,8 @@ impl ParamId {
         ParamId::ClimbP,
         ParamId::ClimbI,
         ParamId::DiskAreaM2,
+        ParamId::MotorLoad,
+        ParamId::NoLoadShare,
     ];
 
     /// The parameter's row of [`PARAMS`].
@@ -285,6 +292,15 @@ impl ParamId {
         match PARAMS.get(self as usize) {
             Some(spec) => spec,
             None => &PARAMS[0],
+        }
+    }
+
+    /// The parameter's range and whether it may change in flight (from [`LIMITS`]: what the
+    /// flight controller reads, without the names and docs of [`PARAMS`]).
+    pub fn limits(self) -> ParamLimits {
+        match LIMITS.get(self as usize) {
+            Some(limits) => *limits,
+            None => LIMITS[0],
         }
     }
 
@@ -324,6 +340,37 @@ pub struct ParamSpec {
     pub doc: &'static str,
 }
 
+/// A parameter's range and whether it may change in flight ([`ParamSpec`] without its words).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ParamLimits {
+    /// Smallest allowed value.
+    pub min: f32,
+    /// Largest allowed value.
+    pub max: f32,
+    /// Whether it may change while the machine is armed and flying.
+    pub in_flight: bool,
+}
+
+/// [`PARAMS`] without the names, units and docs, computed from it at compile time: the flight
+/// controller reads this, so its flash holds no text it never sends (1.3 kB).
+pub const LIMITS: [ParamLimits; PARAMS.len()] = {
+    let mut out = [ParamLimits {
+        min: 0.0,
+        max: 0.0,
+        in_flight: false,
+    }; PARAMS.len()];
+    let mut i = 0;
+    while i < PARAMS.len() {
+        out[i] = ParamLimits {
+            min: PARAMS[i].min,
+            max: PARAMS[i].max,
+            in_flight: PARAMS[i].in_flight,
+        };
+        i += 1;
+    }
+    out
+};
+
 const fn param(
     id: ParamId,
     name: &'static str,
@@ -344,7 +391,7 @@ const fn param(
 }
 
 /// Every parameter, in wire order (the index is the `ParamId` variant).
-pub const PARAMS: [ParamSpec; 21] = [
+pub const PARAMS: [ParamSpec; 23] = [
     param(
         ParamId::MassKg,
         "mass_kg",
@@ -512,6 +559,22 @@ pub const PARAMS: [ParamSpec; 21] = [
         (0.0, 10.0),
         false,
         "disk area of one rotor, for the inflow compensation (0: off)",
+    ),
+    param(
+        ParamId::MotorLoad,
+        "motor_load",
+        "",
+        (0.0, 1_000.0),
+        false,
+        "brushless motor's load 4 K_v^3 R c (V_nom - I_0 R) at sea level, c = rho0 C_Q A R_b^3 (0: speed proportional to voltage)",
+    ),
+    param(
+        ParamId::NoLoadShare,
+        "no_load_share",
+        "",
+        (0.0, 0.5),
+        false,
+        "brushless motor's no-load drop I_0 R over the nominal battery voltage",
     ),
 ];
 

@@ -93,7 +93,7 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
     let mut link = InProcess::new();
     let mut seq = 0u16;
     let mut upload: Vec<(ParamId, f32)> =
-        Params::upload_list(&q.airframe, q.payload_kg as f32).to_vec();
+        Params::upload_list(&q.airframe, q.payload_kg as f32).collect();
     upload.push((ParamId::QnhPa, q.conditions.qnh_pa as f32));
     for (param, value) in upload {
         seq += 1;

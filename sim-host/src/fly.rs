@@ -203,6 +203,12 @@ fn airframe_fields(id: ParamId) -> &'static str {
         ParamId::MotorTimeConstantS => "motor.time_constant_s",
         ParamId::BatteryNominalV | ParamId::BatteryCriticalV => "motor.max_voltage_v",
         ParamId::DiskAreaM2 => "rotor.radius_m",
+        ParamId::MotorLoad => {
+            "motor.kv_rpm_per_v, motor.resistance_ohm, motor.no_load_current_a, rotor.torque_coefficient, rotor.radius_m, motor.max_voltage_v"
+        }
+        ParamId::NoLoadShare => {
+            "motor.no_load_current_a, motor.resistance_ohm, motor.max_voltage_v"
+        }
         _ => "the airframe",
     }
 }
