@@ -269,7 +269,31 @@ fn random_airframe(d: &mut Draw) -> Airframe {
     a.motor.time_constant_s *= d.range(0.6, 1.6);
     // Keep the thrust/weight of the preset within reach: the motor gain follows the mass.
     a.motor.speed_per_volt *= (m.sqrt() / r).clamp(0.6, 1.6) * d.range(0.9, 1.15);
+    if d.chance(0.5) {
+        a = brushless_twin(&a, d.range(0.05, 0.35), d.range(0.0, 0.03));
+    }
     a
+}
+
+/// The airframe with a brushless motor that turns at the paper law's speed at sea level and full
+/// voltage (the same full-throttle thrust there), its series resistance dropping `drop` of the
+/// top voltage at that load and its no-load current `no_load` of it (`no_load < drop`). From
+/// `omega = K_v (V - I R)`, `I = I_0 + K_v c omega^2`: `K_v = omega / (V (1 - drop))`, and with
+/// `I R = drop V`, `I_0 R = no_load V`, `I = K_v c omega^2 / (1 - no_load / drop)`.
+pub fn brushless_twin(a: &Airframe, drop: f64, no_load: f64) -> Airframe {
+    let v = a.motor.max_voltage_v;
+    let omega = a.motor.speed_per_volt * v;
+    let c = a.rotor.load_nm_s2(aloft_shared::atmosphere::RHO0_KG_M3);
+    let kv = omega / (v * (1.0 - drop));
+    let current = kv * c * omega * omega / (1.0 - no_load / drop);
+    let resistance = drop * v / current;
+    let mut b = *a;
+    b.propulsion = aloft_shared::rotor::Propulsion::Brushless;
+    b.motor.speed_per_volt = 0.0;
+    b.motor.kv_rpm_per_v = Some(kv / aloft_shared::rotor::RPM_TO_RAD_S);
+    b.motor.resistance_ohm = Some(resistance);
+    b.motor.no_load_current_a = Some(no_load * v / resistance);
+    b
 }
 
 /// The heaviest payload that lifts at a field with this battery, kg (0 if none).
@@ -863,6 +887,26 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A brushless twin is valid and gives its paper twin's thrust at sea level and full
+    /// voltage, and more than it higher up.
+    #[test]
+    fn a_brushless_twin_keeps_the_sea_level_thrust() {
+        use aloft_shared::atmosphere::RHO0_KG_M3;
+        for a in [F450_3S, PAPER_LAB] {
+            for (drop, no_load) in [(0.05, 0.0), (0.2, 0.01), (0.35, 0.03)] {
+                let b = brushless_twin(&a, drop, no_load);
+                assert_eq!(b.validate(), Ok(()), "{b:?}");
+                let v = a.motor.max_voltage_v;
+                let (t0, t1) = (
+                    a.steady_thrust_n(RHO0_KG_M3, v),
+                    b.steady_thrust_n(RHO0_KG_M3, v),
+                );
+                assert!((t1 / t0 - 1.0).abs() < 1e-9, "{t1} vs {t0}");
+                assert!(b.steady_thrust_n(0.7, v) > a.steady_thrust_n(0.7, v));
+            }
+        }
+    }
 
     /// A drawn flight's scenario text reads back to the same scenario, so a saved failure
     /// replays what was flown.
