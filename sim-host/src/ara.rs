@@ -399,13 +399,7 @@ pub fn table(cells: &[AraCell]) -> Table {
             limit_cell(c.ceiling.service(), 0.0),
             Cell::Bool(c.ceiling.can_lift()),
         ];
-        let endurance = |h: Option<HoverPoint>| {
-            Cell::opt(
-                h.zip(c.battery)
-                    .map(|(h, b)| h.endurance_min(b.capacity_ah, b.usable)),
-                1,
-            )
-        };
+        let endurance = |h: Option<HoverPoint>| crate::estimate::endurance(h, c.battery);
         row.extend([
             Cell::opt(c.hover.map(|h| h.throttle), 3),
             Cell::opt(c.hover.map(|h| h.battery_current_a), 2),

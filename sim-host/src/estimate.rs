@@ -5,19 +5,20 @@
 
 use aloft_firmware::ceiling::CeilingEstimate;
 use aloft_firmware::params::Params;
-use aloft_shared::airframe::Airframe;
+use aloft_shared::airframe::{Airframe, HoverPoint};
 use aloft_shared::atmosphere::{Conditions, DensityModel};
 use aloft_shared::protocol::{
     Command, CommandFrame, FirmwareMessage, HostMessage, Outcome, ParamId, RejectReason,
 };
 
+use crate::ara::EnduranceBattery;
 use crate::error::{Error, Result};
 use crate::link::{InProcess, Link};
 use crate::output::{Cell, Table};
 use crate::sim::{SensorNoise, Sim, SimConfig};
 
 /// The JSON keys and CSV columns of `sim-host estimate` (SPEC section 5, then extras).
-pub const COLUMNS: [&str; 10] = [
+pub const COLUMNS: [&str; 15] = [
     "can_lift",
     "ceiling_msl_m",
     "ceiling_agl_m",
@@ -28,6 +29,11 @@ pub const COLUMNS: [&str; 10] = [
     "field_elevation_est_m",
     "isa_dev_est_k",
     "arm_refused",
+    "hover_current_a",
+    "hover_power_w",
+    "hover_endurance_min",
+    "service_hover_current_a",
+    "service_endurance_min",
 ];
 
 /// What to estimate for.
@@ -43,6 +49,8 @@ pub struct EstimateQuery {
     pub conditions: Conditions,
     /// Battery voltage, V.
     pub battery_v: f64,
+    /// The battery of the endurance columns (`None`: they stay empty).
+    pub battery: Option<EnduranceBattery>,
 }
 
 /// The firmware's answer.
@@ -69,6 +77,13 @@ pub struct EstimateReport {
     /// Why the firmware would refuse to arm on this machine, field and battery (`None`: it
     /// would arm): the estimate stands, but `fly` would not take off.
     pub arm_refused: Option<RejectReason>,
+    /// The steady hover at the field on this battery by the host's propulsion model (the
+    /// firmware does not estimate currents): `None` where it cannot hover.
+    pub hover: Option<HoverPoint>,
+    /// The same at the firmware's service ceiling.
+    pub service_hover: Option<HoverPoint>,
+    /// The battery of the endurance columns.
+    pub battery: Option<EnduranceBattery>,
 }
 
 fn ask(link: &mut InProcess, seq: u16, command: Command) -> Result<Outcome> {
@@ -144,7 +159,19 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
             return Err(Error::Link("the firmware has no estimate".into()));
         }
     };
+    let profile = DensityModel::Isa.profile(q.conditions);
+    let mass = q.airframe.mass_kg + q.payload_kg;
+    let hover_at = |h: f64| {
+        q.airframe.hover(
+            profile.density_kg_m3(h),
+            mass * aloft_shared::gravity_m_s2(h),
+            q.battery_v,
+        )
+    };
     Ok(EstimateReport {
+        hover: hover_at(q.field_elevation_m),
+        service_hover: service.filter(|_| can_lift).and_then(hover_at),
+        battery: q.battery,
         can_lift,
         ceiling_msl_m: absolute,
         service_ceiling_msl_m: service,
@@ -177,8 +204,23 @@ pub fn table(r: &EstimateReport) -> Table {
         Cell::opt(r.isa_dev_est_k, 2),
         r.arm_refused
             .map_or(Cell::Empty, |reason| Cell::Text(format!("{reason:?}"))),
+        Cell::opt(r.hover.map(|h| h.battery_current_a), 2),
+        Cell::opt(r.hover.map(|h| h.power_w), 1),
+        endurance(r.hover, r.battery),
+        Cell::opt(r.service_hover.map(|h| h.battery_current_a), 2),
+        endurance(r.service_hover, r.battery),
     ]);
     t
+}
+
+/// Minutes of hover on the battery, a cell (empty without a battery or a hover).
+pub fn endurance(hover: Option<HoverPoint>, battery: Option<EnduranceBattery>) -> Cell {
+    Cell::opt(
+        hover
+            .zip(battery)
+            .map(|(h, b)| h.endurance_min(b.capacity_ah, b.usable)),
+        1,
+    )
 }
 
 #[cfg(test)]
@@ -193,6 +235,7 @@ mod tests {
             field_elevation_m: field,
             conditions: Conditions::new(101_325.0, dev).unwrap(),
             battery_v: F450_3S.motor.max_voltage_v,
+            battery: None,
         }
     }
 

@@ -21,5 +21,6 @@ pub mod scenario;
 pub mod sensors;
 pub mod sim;
 pub mod spec;
+pub mod stand;
 pub mod turbulence;
 pub mod verify;

@@ -78,8 +78,25 @@ struct CalibrateArgs {
     /// Measured points (CSV): voltage, payload_kg, and one of altitude_pct, ceiling_agl_m,
     /// ceiling_msl_m (empty where the machine cannot lift); optional location, table,
     /// field_elevation_m, isa_dev_k. Lines starting with # are comments.
-    #[arg(long)]
-    points: PathBuf,
+    #[arg(
+        long,
+        required_unless_present = "thrust_stand",
+        conflicts_with = "thrust_stand"
+    )]
+    points: Option<PathBuf>,
+    /// A thrust-stand table (CSV) instead: throttle (0 to 1), voltage_v (the pack's), current_a
+    /// (the pack's), rpm, thrust_n or thrust_g, optional density_kg_m3; fits a brushless motor
+    /// (K_v, resistance, no-load current) and the propeller's C_T and C_Q for the airframe's
+    /// rotor radius.
+    #[arg(long = "thrust-stand")]
+    thrust_stand: Option<PathBuf>,
+    /// Air density of the stand's rows without density_kg_m3, kg/m^3.
+    #[arg(long = "stand-density", default_value_t = aloft_shared::atmosphere::RHO0_KG_M3, allow_hyphen_values = true)]
+    stand_density: f64,
+    /// With --thrust-stand: write the airframe with the fitted motor and propeller (the rest
+    /// from --airframe) to this TOML file.
+    #[arg(long, requires = "thrust_stand")]
+    out: Option<PathBuf>,
     /// Airframe preset name or TOML file (its gain and mass are the starting values).
     #[arg(long, default_value = "paper-lab")]
     airframe: String,
@@ -201,6 +218,14 @@ struct MergeArgs {
 struct EstimateArgs {
     #[command(flatten)]
     machine: MachineArgs,
+    /// Battery capacity, A h, for the endurance columns (hover_endurance_min at the field,
+    /// service_endurance_min at the service ceiling; empty without it). The hover current and
+    /// power are the host's propulsion model's at --battery-voltage, without the pack's sag.
+    #[arg(long = "battery-capacity-ah", allow_hyphen_values = true)]
+    battery_capacity_ah: Option<f64>,
+    /// Share of the capacity that may be drawn, above 0 and at most 1.
+    #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
+    usable: f64,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -665,10 +690,66 @@ fn run_paper(a: PaperArgs) -> Result<String> {
     Ok(text)
 }
 
+/// `calibrate --thrust-stand`: the motor and propeller fitted to a stand's table.
+fn run_stand_fit(a: &CalibrateArgs, path: &std::path::Path) -> Result<String> {
+    use sim_host::stand;
+    let frame = airframes::resolve(&a.airframe)?;
+    if !(0.01..=2.0).contains(&a.stand_density) {
+        return Err(Error::Option {
+            option: "stand-density",
+            reason: format!(
+                "{} kg/m^3 is outside 0.01 to 2",
+                spec::show(a.stand_density)
+            ),
+        });
+    }
+    let origin = path.display().to_string();
+    let rows = stand::read_stand(path, a.stand_density)?;
+    let fit = stand::fit(&rows, frame.airframe.rotor.radius_m, &origin)?;
+    let airframe = fit.airframe(&frame.airframe);
+    airframe.validate().map_err(|e| Error::Airframe {
+        origin: format!("the fit of {origin}"),
+        reason: e.to_string(),
+    })?;
+    if let Some(out) = &a.out {
+        let text = toml::to_string(&airframe).map_err(|e| Error::Airframe {
+            origin: out.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let head = format!(
+            "# Fitted by `sim-host calibrate --thrust-stand {origin}` ({} rows) on the {} airframe.\n",
+            rows.len(),
+            a.airframe
+        );
+        std::fs::write(out, head + &text).map_err(|e| Error::Io {
+            path: out.clone(),
+            source: e,
+        })?;
+    }
+    let (params, residuals) = fit.tables();
+    Ok(render_sections(
+        &[
+            ("Parameters", params),
+            ("Residuals (measured - model)", residuals),
+        ],
+        a.format,
+    ))
+}
+
 fn run_calibrate(a: CalibrateArgs) -> Result<String> {
     use sim_host::calibrate::{self, Param, Setup};
+    let points = match (&a.points, &a.thrust_stand) {
+        (_, Some(stand)) => return run_stand_fit(&a, stand),
+        (Some(p), None) => p.clone(),
+        (None, None) => {
+            return Err(Error::Option {
+                option: "points",
+                reason: "give --points or --thrust-stand".into(),
+            })
+        }
+    };
     let frame = airframes::resolve(&a.airframe)?;
-    let set = calibrate::read_points(&a.points)?;
+    let set = calibrate::read_points(&points)?;
     let densities = if a.density == "all" {
         DensityModel::ALL.to_vec()
     } else {
@@ -1264,6 +1345,7 @@ fn run_estimate(a: EstimateArgs) -> Result<String> {
             m.battery_voltage
                 .unwrap_or(frame.airframe.motor.max_voltage_v),
         )?,
+        battery: endurance_battery(a.battery_capacity_ah, a.usable)?,
     };
     let report = estimate::estimate(&q)?;
     if let Some(r) = report.arm_refused {

@@ -779,3 +779,60 @@ fn a_brushless_airframe_reaches_higher_and_hovers_shorter_up_high() {
         assert!((num(r, 11) - minutes).abs() < 0.06, "{r:?}");
     }
 }
+
+/// A thrust-stand table fitted end to end: the motor and propeller within a few standard errors
+/// of the model that made the (noisy, synthetic) table, and an airframe file `ara` flies.
+#[test]
+fn a_thrust_stand_table_gives_a_brushless_airframe() {
+    let dir = std::env::temp_dir().join(format!("aloft-stand-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("fitted.toml");
+    let table = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../docs/data/stand-920kv-10x4.5.csv"
+    );
+    let o = sim_host(&[
+        "calibrate",
+        "--thrust-stand",
+        table,
+        "--airframe",
+        "f450-3s",
+        "--out",
+        out.to_str().unwrap(),
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+    let truth = [
+        ("rotor.thrust_coefficient", 0.0142),
+        ("rotor.torque_coefficient", 0.00186),
+        ("motor.kv_rpm_per_v", 920.0),
+        ("motor.resistance_ohm", 0.248),
+        ("motor.no_load_current_a", 0.5),
+    ];
+    let params = v["parameters"].as_array().unwrap();
+    for (name, want) in truth {
+        let p = params.iter().find(|p| p["parameter"] == name).unwrap();
+        let (value, se) = (
+            p["value"].as_f64().unwrap(),
+            p["standard_error"].as_f64().unwrap(),
+        );
+        assert!(
+            (value - want).abs() < 4.0 * se,
+            "{name}: {value} +- {se} vs {want}"
+        );
+    }
+    let o = sim_host(&[
+        "ara",
+        "--airframe",
+        out.to_str().unwrap(),
+        "--throttles",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // --out without --thrust-stand is refused by the parser.
+    let o = sim_host(&["calibrate", "--points", table, "--out", "x.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}

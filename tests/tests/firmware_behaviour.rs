@@ -212,6 +212,19 @@ fn the_ceiling_is_refined_within_two_percent_five_seconds_into_the_hover_with_a_
 
 #[test]
 fn the_onboard_estimate_agrees_with_the_dynamic_truth_within_one_percent() {
+    // By the paper's law and with a brushless motor (`airframes/f450-3s-brushless.toml`).
+    let mut brushless = F450_3S;
+    brushless.propulsion = aloft_shared::rotor::Propulsion::Brushless;
+    brushless.motor.speed_per_volt = 0.0;
+    brushless.motor.kv_rpm_per_v = Some(920.0);
+    brushless.motor.resistance_ohm = Some(0.248);
+    brushless.motor.no_load_current_a = Some(0.5);
+    for airframe in [F450_3S, brushless] {
+        estimate_against_dynamic(&airframe);
+    }
+}
+
+fn estimate_against_dynamic(airframe: &aloft_shared::airframe::Airframe) {
     let payloads = [0.0, 0.3, 0.6];
     let fields = [0.0, 2_000.0, 4_000.0];
     let devs = [-20.0, 0.0, 20.0];
@@ -225,16 +238,17 @@ fn the_onboard_estimate_agrees_with_the_dynamic_truth_within_one_percent() {
         service_margin: 1.15,
         battery: None,
     };
-    let cells = grid.solve(&F450_3S, Method::Dynamic).unwrap();
+    let cells = grid.solve(airframe, Method::Dynamic).unwrap();
     assert_eq!(cells.len(), 27);
     let mut worst = 0.0f64;
     for c in &cells {
         let est = estimate(&EstimateQuery {
-            airframe: F450_3S,
+            airframe: *airframe,
             payload_kg: c.payload_kg,
             field_elevation_m: c.field_elevation_m,
             conditions: Conditions::new(101_325.0, c.isa_dev_k).unwrap(),
             battery_v: F450_3S.motor.max_voltage_v,
+            battery: None,
         })
         .unwrap();
         assert_eq!(est.can_lift, c.ceiling.can_lift(), "{c:?} {est:?}");
@@ -256,7 +270,8 @@ fn the_onboard_estimate_agrees_with_the_dynamic_truth_within_one_percent() {
         }
     }
     eprintln!(
-        "worst estimate-vs-dynamic difference {:.4} %",
+        "{:?}: worst estimate-vs-dynamic difference {:.4} %",
+        airframe.propulsion,
         100.0 * worst
     );
 }
