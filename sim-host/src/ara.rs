@@ -6,11 +6,13 @@ use aloft_shared::atmosphere::{Conditions, DensityModel, DensityProfile};
 use aloft_shared::ceiling::{Ceiling, CeilingQuery, Limit};
 use aloft_shared::dynamics::{climb_to_ceiling, Air, DynamicCeiling, Plant};
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::output::{Cell, Table};
 use crate::plot::{Chart, Series};
 use crate::progress::Progress;
+use crate::report::Shard;
 
 /// The ARA columns (SPEC section 5).
 pub const COLUMNS: [&str; 8] = [
@@ -254,6 +256,8 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
 
 /// Most cells of a grid the static solver takes at once (about a second of work a 100,000).
 pub const MAX_STATIC_CELLS: usize = 1_000_000;
+/// Most cells of a whole grid, split into shards or not (10^9).
+pub const MAX_GRID_CELLS: usize = 1_000_000_000;
 /// Most cells of a grid the dynamic method takes at once (a climb each, about 0.25 s of one
 /// core: a minute on two).
 pub const MAX_DYNAMIC_CELLS: usize = 500;
@@ -270,18 +274,32 @@ impl AraGrid {
         .fold(self.voltages.len(), |n, k| n.saturating_mul(*k))
     }
 
-    /// Refuses a grid larger than the method takes at once, naming its size.
-    pub fn check_size(&self, method: Method) -> Result<()> {
+    /// Refuses a grid whose share for `shard` is larger than the method takes at once, naming
+    /// its size.
+    pub fn check_size(&self, method: Method, shard: Shard) -> Result<()> {
         let limit = match method {
             Method::Static => MAX_STATIC_CELLS,
             Method::Dynamic => MAX_DYNAMIC_CELLS,
         };
         let n = self.len();
-        if n > limit {
+        if n > MAX_GRID_CELLS {
             return Err(Error::Option {
                 option: "voltages/--payloads/--field-elevations/--isa-dev",
                 reason: format!(
-                    "the grid has {} x {} x {} x {} = {} cells; the {} method takes at most {limit} at once",
+                    "the grid has {} cells; at most {MAX_GRID_CELLS} even split into shards",
+                    if n == usize::MAX {
+                        "too many".to_string()
+                    } else {
+                        n.to_string()
+                    },
+                ),
+            });
+        }
+        if shard.count(n as u64) > limit as u64 {
+            return Err(Error::Option {
+                option: "voltages/--payloads/--field-elevations/--isa-dev",
+                reason: format!(
+                    "the grid has {} x {} x {} x {} = {} cells; the {} method takes at most {limit} at once (split it with --shard K/N)",
                     self.voltages.len(),
                     self.payloads_kg.len(),
                     self.field_elevations_m.len(),
@@ -307,9 +325,25 @@ impl AraGrid {
     /// Solves every cell by a method, in parallel on all cores; the cells come in grid order
     /// (ISA deviation, field, payload, voltage, the last fastest).
     pub fn solve(&self, airframe: &Airframe, method: Method) -> Result<Vec<AraCell>> {
-        self.check_size(method)?;
+        Ok(self
+            .solve_shard(airframe, method, Shard::WHOLE)?
+            .into_iter()
+            .map(|(_, c)| c)
+            .collect())
+    }
+
+    /// Solves the cells of one shard (cell `j` of the grid order is shard `k`'s when
+    /// `j mod n = k - 1`), each with its index in the grid.
+    pub fn solve_shard(
+        &self,
+        airframe: &Airframe,
+        method: Method,
+        shard: Shard,
+    ) -> Result<Vec<(u64, AraCell)>> {
+        self.check_size(method, shard)?;
         crate::spec::QNH.check(self.qnh_pa)?;
-        let mut jobs = Vec::with_capacity(self.len());
+        let mut jobs = Vec::with_capacity(shard.count(self.len() as u64) as usize);
+        let mut j = 0u64;
         for &dev in &self.isa_devs_k {
             let conditions = Conditions::new(self.qnh_pa, dev)
                 .map_err(crate::spec::Invalid::from_atmosphere(self.qnh_pa))?;
@@ -321,14 +355,17 @@ impl AraGrid {
                         reason: e.to_string(),
                     })?;
                     for &v in &self.voltages {
-                        jobs.push((dev, profile, field, payload, mass, v));
+                        if shard.owns(j) {
+                            jobs.push((j, (dev, profile, field, payload, mass, v)));
+                        }
+                        j += 1;
                     }
                 }
             }
         }
         let progress = Progress::new(jobs.len(), "cells");
         jobs.par_iter()
-            .map(|&(dev, profile, field, payload, mass, v)| {
+            .map(|&(j, (dev, profile, field, payload, mass, v))| {
                 let (ceiling, peak_msl_m) = match method {
                     Method::Static => (
                         CeilingQuery {
@@ -351,19 +388,159 @@ impl AraGrid {
                     Some(Limit::Msl(h)) => hover_at(airframe, &profile, mass, h),
                     _ => None,
                 };
-                Ok(AraCell {
-                    voltage: v,
-                    payload_kg: payload,
-                    field_elevation_m: field,
-                    isa_dev_k: dev,
-                    ceiling,
-                    peak_msl_m,
-                    hover: hover_at(airframe, &profile, mass, field),
-                    service_hover,
-                    battery: self.battery,
-                })
+                Ok((
+                    j,
+                    AraCell {
+                        voltage: v,
+                        payload_kg: payload,
+                        field_elevation_m: field,
+                        isa_dev_k: dev,
+                        ceiling,
+                        peak_msl_m,
+                        hover: hover_at(airframe, &profile, mass, field),
+                        service_hover,
+                        battery: self.battery,
+                    },
+                ))
             })
             .collect()
+    }
+}
+
+/// What `ara --shard K/N --format json` writes: one shard's rows of a grid, each with its index
+/// in the grid order, and what the grid is, so that `sim-host merge` can check that the shards
+/// are of one grid and put its table together.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AraShard {
+    /// [`SHARD_KIND`].
+    pub kind: String,
+    /// This shard, `K/N`.
+    pub shard: String,
+    /// Cells of the whole grid.
+    pub cells: u64,
+    /// The grid: the airframe, every list, the day, the model and the method.
+    pub grid: serde_json::Value,
+    /// The table's columns.
+    pub columns: Vec<String>,
+    /// This shard's rows, each with its cell's index in the grid order.
+    pub rows: Vec<(u64, Vec<Cell>)>,
+}
+
+/// The `kind` of an [`AraShard`].
+pub const SHARD_KIND: &str = "ara-shard";
+
+impl AraGrid {
+    /// What the grid is, for [`AraShard::grid`].
+    pub fn describe(&self, airframe: &Airframe, method: Method) -> serde_json::Value {
+        serde_json::json!({
+            "airframe": airframe,
+            "voltages": self.voltages,
+            "payloads_kg": self.payloads_kg,
+            "field_elevations_m": self.field_elevations_m,
+            "isa_devs_k": self.isa_devs_k,
+            "qnh_pa": self.qnh_pa,
+            "density": format!("{:?}", self.density),
+            "service_margin": self.service_margin,
+            "battery": self.battery.map(|b| [b.capacity_ah, b.usable]),
+            "method": method.name(),
+        })
+    }
+}
+
+impl AraShard {
+    /// The shard of `grid`'s solved cells.
+    pub fn of(
+        grid: &AraGrid,
+        airframe: &Airframe,
+        method: Method,
+        shard: Shard,
+        cells: &[(u64, AraCell)],
+    ) -> Self {
+        let only: Vec<AraCell> = cells.iter().map(|(_, c)| *c).collect();
+        let t = table(&only, method);
+        Self {
+            kind: SHARD_KIND.into(),
+            shard: shard.to_string(),
+            cells: grid.len() as u64,
+            grid: grid.describe(airframe, method),
+            columns: t.columns,
+            rows: cells.iter().map(|(j, _)| *j).zip(t.rows).collect(),
+        }
+    }
+
+    /// The table of the whole grid from all `N` shards of it (each once, all of one grid); the
+    /// names (files) name the shards in errors.
+    pub fn merge(shards: &[(String, AraShard)]) -> Result<Table> {
+        let bad = |name: &str, reason: String| Error::Report {
+            file: name.into(),
+            reason,
+        };
+        let Some((first_name, first)) = shards.first() else {
+            return Err(bad("merge", "no shards to merge".into()));
+        };
+        let parse = |name: &str, s: &AraShard| {
+            Shard::parse(&s.shard).map_err(|_| bad(name, format!("shard '{}' is not K/N", s.shard)))
+        };
+        let n = parse(first_name, first)?.n;
+        let mut seen = vec![false; n as usize];
+        let mut rows: Vec<(u64, Vec<Cell>)> = Vec::with_capacity(first.cells as usize);
+        for (name, s) in shards {
+            let sh = parse(name, s)?;
+            let differs = |what: &str| {
+                bad(
+                    name,
+                    format!("is of another grid than {first_name}: its {what} differs"),
+                )
+            };
+            if s.kind != SHARD_KIND {
+                return Err(bad(name, format!("is a '{}', not an ARA shard", s.kind)));
+            }
+            if sh.n != n {
+                return Err(differs("shard count"));
+            }
+            if s.grid != first.grid {
+                return Err(differs("grid (airframe, lists, day, model or method)"));
+            }
+            if s.cells != first.cells || s.columns != first.columns {
+                return Err(differs("size or columns"));
+            }
+            let slot = &mut seen[(sh.k - 1) as usize];
+            if *slot {
+                return Err(bad(name, format!("shard {} is given twice", s.shard)));
+            }
+            *slot = true;
+            if s.rows.len() as u64 != sh.count(s.cells) {
+                return Err(bad(
+                    name,
+                    format!(
+                        "has {} rows; shard {} of {} cells has {}",
+                        s.rows.len(),
+                        s.shard,
+                        s.cells,
+                        sh.count(s.cells)
+                    ),
+                ));
+            }
+            for (j, row) in &s.rows {
+                if !sh.owns(*j) || *j >= s.cells || row.len() != s.columns.len() {
+                    return Err(bad(
+                        name,
+                        format!("row of cell {j} is not shard {}'s", s.shard),
+                    ));
+                }
+                rows.push((*j, row.clone()));
+            }
+        }
+        if let Some(k) = seen.iter().position(|s| !s) {
+            return Err(bad("merge", format!("shard {}/{n} is missing", k + 1)));
+        }
+        rows.sort_by_key(|(j, _)| *j);
+        let columns: Vec<&str> = first.columns.iter().map(String::as_str).collect();
+        let mut t = Table::new(&columns);
+        for (_, row) in rows {
+            t.push(row);
+        }
+        Ok(t)
     }
 }
 
@@ -378,10 +555,10 @@ fn limit_cell(limit: Option<Limit>, minus: f64) -> Cell {
     }
 }
 
-/// The cells as a table with the SPEC columns (and `peak_msl_m` after them when the cells
-/// come from the dynamic method).
-pub fn table(cells: &[AraCell]) -> Table {
-    let dynamic = cells.iter().any(|c| c.peak_msl_m.is_some());
+/// The cells as a table with the SPEC columns, the hover columns, and `peak_msl_m` after them
+/// for the dynamic method.
+pub fn table(cells: &[AraCell], method: Method) -> Table {
+    let dynamic = method == Method::Dynamic;
     let mut columns = COLUMNS.to_vec();
     columns.extend(HOVER_COLUMNS);
     if dynamic {
@@ -513,7 +690,7 @@ mod tests {
         assert_eq!(cells.len(), 4);
         assert!(!cells[0].ceiling.can_lift());
         assert!(cells[1].ceiling.can_lift());
-        let csv = table(&cells).render(crate::output::Format::Csv, false);
+        let csv = table(&cells, Method::Static).render(crate::output::Format::Csv, false);
         let mut lines = csv.lines();
         let mut header = COLUMNS.to_vec();
         header.extend(HOVER_COLUMNS);

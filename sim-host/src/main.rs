@@ -200,7 +200,8 @@ struct VerifyArgs {
 
 #[derive(Args)]
 struct MergeArgs {
-    /// The JSON reports of `verify --shard K/N --format json`, one per shard (1 to N).
+    /// The JSON reports of `verify --shard K/N --format json`, one per shard (1 to N); or the
+    /// shards of `ara --shard K/N --format json`, merged into the grid's table.
     #[arg(required = true)]
     reports: Vec<PathBuf>,
     /// Exit 0 while at most this many flights fail (default: what the shards allowed).
@@ -322,6 +323,11 @@ struct AraArgs {
     /// Share of the capacity that may be drawn, above 0 and at most 1.
     #[arg(long, default_value_t = 0.8, allow_hyphen_values = true)]
     usable: f64,
+    /// Solve only shard K of N of the grid (cell j of the grid order when j mod N = K - 1);
+    /// with --format json it writes the shard for `sim-host merge`, which puts the grid's
+    /// table together.
+    #[arg(long)]
+    shard: Option<String>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
     format: Format,
@@ -595,13 +601,42 @@ fn write_file(path: &Path, text: &str) -> Result<()> {
 fn run_merge(a: MergeArgs) -> Result<(String, bool)> {
     use sim_host::report::Report;
     let mut reports = Vec::with_capacity(a.reports.len());
+    let mut shards = Vec::new();
     for path in &a.reports {
-        let text = sim_host::error::read_text(path, 64 << 20, "a campaign report")?;
+        let text = sim_host::error::read_text(path, 1 << 30, "a campaign report or ARA shard")?;
+        // An ARA shard names its kind; a campaign report does not.
+        let kind = serde_json::from_str::<serde_json::Value>(&text)
+            .ok()
+            .and_then(|v| v.get("kind").and_then(|k| k.as_str()).map(String::from));
+        if kind.as_deref() == Some(ara::SHARD_KIND) {
+            let shard: ara::AraShard = serde_json::from_str(&text).map_err(|e| Error::Report {
+                file: path.display().to_string(),
+                reason: format!("not a shard of `ara --shard K/N --format json`: {e}"),
+            })?;
+            shards.push((path.display().to_string(), shard));
+            continue;
+        }
         let report: Report = serde_json::from_str(&text).map_err(|e| Error::Report {
             file: path.display().to_string(),
             reason: format!("not a report of `verify --format json`: {e}"),
         })?;
         reports.push((path.display().to_string(), report));
+    }
+    if !shards.is_empty() {
+        if !reports.is_empty() {
+            return Err(Error::Option {
+                option: "reports",
+                reason: "mixes campaign reports and ARA shards; merge each kind on its own".into(),
+            });
+        }
+        if a.junit.is_some() || a.allow_failing.is_some() {
+            return Err(Error::Option {
+                option: "junit",
+                reason: "--junit and --allow-failing are for campaign reports, not ARA shards"
+                    .into(),
+            });
+        }
+        return Ok((ara::AraShard::merge(&shards)?.render(a.format, false), true));
     }
     let merged = Report::merge(&reports, a.allow_failing)?;
     if let Some(path) = &a.junit {
@@ -953,11 +988,33 @@ fn run_ara(a: AraArgs) -> Result<String> {
     if let Some(p) = &a.plot {
         sim_host::plot::PlotKind::of("plot", p)?;
     }
+    if let Some(text) = &a.shard {
+        let shard = sim_host::report::Shard::parse(text)?;
+        if a.plot.is_some() {
+            return Err(Error::Option {
+                option: "plot",
+                reason: "draws the whole grid: run without --shard (or merge the shards' tables)"
+                    .into(),
+            });
+        }
+        let cells = grid.solve_shard(&frame.airframe, method, shard)?;
+        if a.format == Format::Json {
+            let part = ara::AraShard::of(&grid, &frame.airframe, method, shard, &cells);
+            let mut text = serde_json::to_string_pretty(&part).map_err(|e| Error::Option {
+                option: "shard",
+                reason: format!("the shard does not write as JSON: {e}"),
+            })?;
+            text.push('\n');
+            return Ok(text);
+        }
+        let only: Vec<_> = cells.into_iter().map(|(_, c)| c).collect();
+        return Ok(ara::table(&only, method).render(a.format, false));
+    }
     let cells = grid.solve(&frame.airframe, method)?;
     if let Some(p) = &a.plot {
         sim_host::plot::write("plot", p, &[ara::chart(&cells, &a.airframe)])?;
     }
-    Ok(ara::table(&cells).render(a.format, false))
+    Ok(ara::table(&cells, method).render(a.format, false))
 }
 
 fn run_fly(a: FlyArgs) -> Result<String> {

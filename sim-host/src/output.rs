@@ -17,7 +17,7 @@ pub enum Format {
 }
 
 /// One cell.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Cell {
     /// A number printed with this many decimals.
     Num(f64, usize),

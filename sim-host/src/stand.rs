@@ -266,7 +266,10 @@ pub fn fit(points: &[StandPoint], radius_m: f64, origin: &str) -> Result<StandFi
     let (ci, ci_se, ri) = least_squares(&xi, &yi).ok_or_else(undetermined)?;
     let (cv, cv_se, rv) = least_squares(&xv, &yv).ok_or_else(undetermined)?;
     let (inv_kv, resistance) = (cv[0], cv[1]);
-    if [inv_kv, ct[0], ci[1]].iter().any(|v| v.is_nan() || *v <= 0.0) {
+    if [inv_kv, ct[0], ci[1]]
+        .iter()
+        .any(|v| v.is_nan() || *v <= 0.0)
+    {
         return Err(bad(format!(
             "the fit is not a motor and propeller: 1/K_v = {inv_kv:.3e} V s, C_T = {:.3e}, \
              K_v C_Q = {:.3e} (each must be positive): check the columns' units",

@@ -836,3 +836,73 @@ fn a_thrust_stand_table_gives_a_brushless_airframe() {
     assert_eq!(o.status.code(), Some(2));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// An ARA grid split into four shards and merged prints the table of one run, byte for byte,
+/// in every format; a missing or repeated shard, or a shard of another grid, is refused.
+#[test]
+fn four_ara_shards_merged_equal_one_run() {
+    let dir = std::env::temp_dir().join(format!("aloft-ara-shards-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let grid = [
+        "ara",
+        "--airframe",
+        "f450-3s",
+        "--throttles",
+        "0.6:1:0.1",
+        "--payloads",
+        "0,0.5,1",
+        "--field-elevations",
+        "0,2000,4000",
+        "--battery-capacity-ah",
+        "2.2",
+    ];
+    let mut files = Vec::new();
+    for k in 1..=4 {
+        let shard = format!("{k}/4");
+        let mut args = grid.to_vec();
+        args.extend(["--shard", &shard, "--format", "json"]);
+        let o = sim_host(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let path = dir.join(format!("ara-{k}.json"));
+        std::fs::write(&path, stdout(&o)).unwrap();
+        files.push(path.to_str().unwrap().to_string());
+    }
+    for format in ["table", "csv", "json"] {
+        let mut args = grid.to_vec();
+        args.extend(["--format", format]);
+        let whole = sim_host(&args);
+        let mut merge = vec!["merge", "--format", format];
+        // In any order.
+        merge.extend(files.iter().rev().map(String::as_str));
+        let merged = sim_host(&merge);
+        assert!(merged.status.success(), "{}", stderr(&merged));
+        assert_eq!(stdout(&whole), stdout(&merged), "{format}");
+    }
+    let missing = sim_host(&["merge", &files[0], &files[1], &files[2]]);
+    assert_eq!(missing.status.code(), Some(2));
+    assert!(
+        stderr(&missing).contains("shard 4/4 is missing"),
+        "{}",
+        stderr(&missing)
+    );
+    let twice = sim_host(&["merge", &files[0], &files[0], &files[1], &files[2]]);
+    assert!(stderr(&twice).contains("given twice"), "{}", stderr(&twice));
+    let mut args = grid.to_vec();
+    args[4] = "0.5:1:0.1";
+    args.extend(["--shard", "4/4", "--format", "json"]);
+    let other = dir.join("other.json");
+    std::fs::write(&other, stdout(&sim_host(&args))).unwrap();
+    let mixed = sim_host(&[
+        "merge",
+        &files[0],
+        &files[1],
+        &files[2],
+        other.to_str().unwrap(),
+    ]);
+    assert!(
+        stderr(&mixed).contains("another grid"),
+        "{}",
+        stderr(&mixed)
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
