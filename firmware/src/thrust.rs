@@ -57,8 +57,16 @@ impl ThrustModel {
     /// range; both 0 is the paper's law).
     pub fn with_motor(self, motor_load: f32, no_load_share: f32) -> Self {
         Self {
-            motor_load: clamp(motor_load, 0.0, 1_000.0),
-            no_load_share: clamp(no_load_share, 0.0, 0.5),
+            motor_load: clamp(
+                motor_load,
+                0.0,
+                aloft_shared::airframe::MAX_MOTOR_LOAD as f32,
+            ),
+            no_load_share: clamp(
+                no_load_share,
+                0.0,
+                aloft_shared::airframe::MAX_NO_LOAD_SHARE as f32,
+            ),
             ..self
         }
     }
@@ -231,7 +239,7 @@ mod tests {
     /// command and battery, and its inverse gives the command back.
     #[test]
     fn a_brushless_motor_follows_the_hosts_motor_equation() {
-        for (r, i0) in [(0.248, 0.5), (0.05, 0.0), (0.4, 1.5)] {
+        for (r, i0) in [(0.248, 0.5), (0.05, 0.0), (0.4, 1.5), (0.7, 1.5)] {
             let a = brushless(r, i0);
             let p = crate::params::Params::for_airframe(&a);
             for bf in [0.8f32, 1.0, 1.1] {

@@ -87,7 +87,25 @@ impl AirframeField {
     }
 }
 
-/// An airframe parameter outside its allowed range.
+/// What is wrong with an airframe parameter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "defmt", derive(defmt::Format))]
+pub enum AirframeProblem {
+    /// Outside `min..=max` (or not a number).
+    Range,
+    /// Needed by the airframe's propulsion and not given.
+    Missing,
+    /// Given, and not read by the airframe's propulsion.
+    NotRead,
+    /// The no-load current's drop `I_0 R` (`value` A times the resistance) is more than
+    /// [`MAX_NO_LOAD_SHARE`] of the top voltage: `min` is the drop, V, `max` the top voltage.
+    NoLoadDrop,
+    /// The motor's load at sea level and full voltage (`value`) is beyond the flight
+    /// controller's range `min..=max`: its series resistance would drop most of the voltage.
+    MotorLoad,
+}
+
+/// An airframe parameter that is wrong, and how.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "defmt", derive(defmt::Format))]
 pub struct AirframeError {
@@ -99,6 +117,8 @@ pub struct AirframeError {
     pub min: f64,
     /// Largest allowed value.
     pub max: f64,
+    /// What is wrong.
+    pub problem: AirframeProblem,
 }
 
 /// What each propulsion reads from `[motor]`, for the errors that name a field of the other.
@@ -114,6 +134,7 @@ impl AirframeError {
             value,
             min: f64::NAN,
             max: f64::NAN,
+            problem: AirframeProblem::NotRead,
         }
     }
 
@@ -124,37 +145,42 @@ impl AirframeError {
             value: f64::NAN,
             min,
             max,
+            problem: AirframeProblem::Missing,
         }
     }
 }
 
 impl core::fmt::Display for AirframeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        if self.min.is_nan() {
-            return write!(
+        let name = self.field.name();
+        let (value, min, max) = (self.value, self.min, self.max);
+        match self.problem {
+            AirframeProblem::NotRead => write!(
                 f,
-                "{} = {} is not read with this propulsion ({PROPULSION_FIELDS})",
-                self.field.name(),
-                self.value
-            );
-        }
-        if self.value.is_nan() && self.min < self.max {
-            return write!(
+                "{name} = {value} is not read with this propulsion ({PROPULSION_FIELDS})"
+            ),
+            AirframeProblem::Missing => write!(
                 f,
-                "{} is missing: give a value from {} to {} ({PROPULSION_FIELDS})",
-                self.field.name(),
-                self.min,
-                self.max
-            );
+                "{name} is missing: give a value from {min} to {max} ({PROPULSION_FIELDS})"
+            ),
+            AirframeProblem::NoLoadDrop => write!(
+                f,
+                "{name} = {value} A drops {min:.3} V across motor.resistance_ohm, more than \
+                 {} % of motor.max_voltage_v = {max} V (the motor would hardly turn)",
+                MAX_NO_LOAD_SHARE * 100.0
+            ),
+            AirframeProblem::MotorLoad => write!(
+                f,
+                "{name}: the motor's load at sea level and full voltage, 4 K_v^3 R c (V - I_0 R) \
+                 with c = rho0 C_Q A R_b^3, is {value:.1}, beyond the flight controller's {min} \
+                 to {max} (at {max} the resistance drops three quarters of the voltage: lower \
+                 motor.resistance_ohm or motor.kv_rpm_per_v, or use a smaller propeller)"
+            ),
+            AirframeProblem::Range => write!(
+                f,
+                "{name} = {value} is outside the allowed range {min} to {max}"
+            ),
         }
-        write!(
-            f,
-            "{} = {} is outside the allowed range {} to {}",
-            self.field.name(),
-            self.value,
-            self.min,
-            self.max
-        )
     }
 }
 
@@ -173,9 +199,18 @@ pub fn check_range(
             value,
             min,
             max,
+            problem: AirframeProblem::Range,
         })
     }
 }
+
+/// Most a brushless motor's no-load drop `I_0 R` may be of its top voltage (the flight
+/// controller's `no_load_share` range; typical motors are at 1 to 3 %).
+pub const MAX_NO_LOAD_SHARE: f64 = 0.1;
+/// Most a brushless motor's load `x0` ([`Airframe::motor_load`]) may be: the flight
+/// controller's `motor_load` range. At `x0` the loaded motor turns at `2 / (1 + sqrt(1 + x0))`
+/// of its no-load speed: 50 is a quarter of it (the example's 2.3 is 70 %).
+pub const MAX_MOTOR_LOAD: f64 = 50.0;
 
 /// Largest payload any airframe is asked to carry, kg.
 pub const MAX_PAYLOAD_KG: f64 = 100.0;
@@ -267,17 +302,30 @@ impl Airframe {
                         Some(v) => check_range(field, v, lo, hi)?,
                     }
                 }
-                // The motor must turn below its top voltage: the no-load current's drop
-                // `I_0 R` leaves at least half of it.
-                let drop = m.no_load_current_a.unwrap_or(0.0) * m.resistance_ohm.unwrap_or(0.0);
-                check_range(F::NoLoadCurrent, drop / m.max_voltage_v, 0.0, 0.5).map_err(|_| {
-                    AirframeError {
+                // The motor must turn well below its top voltage, and its load stay within
+                // the flight controller's model.
+                let i0 = m.no_load_current_a.unwrap_or(0.0);
+                let drop = i0 * m.resistance_ohm.unwrap_or(0.0);
+                if drop.is_nan() || drop > MAX_NO_LOAD_SHARE * m.max_voltage_v {
+                    return Err(AirframeError {
                         field: F::NoLoadCurrent,
-                        value: m.no_load_current_a.unwrap_or(0.0),
+                        value: i0,
+                        min: drop,
+                        max: m.max_voltage_v,
+                        problem: AirframeProblem::NoLoadDrop,
+                    });
+                }
+                let load = self.motor_load();
+                if load.is_nan() || load > MAX_MOTOR_LOAD {
+                    return Err(AirframeError {
+                        field: F::Resistance,
+                        value: load,
                         min: 0.0,
-                        max: 0.5 * m.max_voltage_v / m.resistance_ohm.unwrap_or(1.0),
-                    }
-                })
+                        max: MAX_MOTOR_LOAD,
+                        problem: AirframeProblem::MotorLoad,
+                    });
+                }
+                Ok(())
             }
         }
     }
@@ -566,12 +614,40 @@ mod tests {
         let mut a = F450_BRUSHLESS;
         a.motor.kv_rpm_per_v = Some(f64::NAN);
         assert_eq!(a.validate().unwrap_err().field, AirframeField::Kv);
-        // A no-load drop I_0 R over half the top voltage: the motor would hardly turn.
+        // A no-load drop I_0 R over a tenth of the top voltage: the motor would hardly turn.
         let mut a = F450_BRUSHLESS;
         a.motor.no_load_current_a = Some(30.0);
         let e = a.validate().unwrap_err();
         assert_eq!(e.field, AirframeField::NoLoadCurrent);
-        assert!((e.max - 0.5 * 11.1 / 0.248).abs() < 1e-9, "{e}");
+        let text = e.to_string();
+        assert!(
+            text.contains("= 30 A drops 7.440 V")
+                && text.contains("10 % of motor.max_voltage_v = 11.1 V"),
+            "{text}"
+        );
+        // A motor whose resistance drops most of the voltage: beyond the controller's model.
+        let mut a = F450_BRUSHLESS;
+        a.motor.kv_rpm_per_v = Some(6_000.0);
+        a.motor.resistance_ohm = Some(0.1);
+        let e = a.validate().unwrap_err();
+        assert_eq!(e.problem, AirframeProblem::MotorLoad);
+        assert!(
+            e.to_string()
+                .contains("beyond the flight controller's 0 to 50"),
+            "{e}"
+        );
+        // A NaN is out of range, not missing.
+        let mut a = F450_BRUSHLESS;
+        a.mass_kg = f64::NAN;
+        let text = a.validate().unwrap_err().to_string();
+        assert!(text.contains("mass_kg = NaN is outside"), "{text}");
+        let mut a = F450_BRUSHLESS;
+        a.motor.kv_rpm_per_v = Some(f64::NAN);
+        let text = a.validate().unwrap_err().to_string();
+        assert!(
+            text.contains("motor.kv_rpm_per_v = NaN is outside"),
+            "{text}"
+        );
     }
 
     /// The brushless f450 turns at the paper preset's speed at sea level and full voltage (its

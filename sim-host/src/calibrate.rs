@@ -612,6 +612,16 @@ pub fn fit(set: &PointSet, setup: &Setup) -> Result<Fit> {
         if free[..i].contains(p) {
             return Err(bad(format!("{} is named twice", p.name())));
         }
+        if *p == Param::SpeedPerVolt
+            && setup.airframe.propulsion != aloft_shared::rotor::Propulsion::Paper
+        {
+            return Err(bad(
+                "speed_per_volt is the paper's law, and this airframe has propulsion = \
+                 \"brushless\": fit its motor with --thrust-stand, or name the parameters to \
+                 fit here with --fit (mass_kg, norm_m, field:LOCATION)"
+                    .into(),
+            ));
+        }
         if setup.fixed.iter().any(|(f, _)| f == p) {
             return Err(bad(format!("{} is both fitted and set", p.name())));
         }

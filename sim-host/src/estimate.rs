@@ -191,13 +191,20 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
 /// The report as a one-row table.
 pub fn table(r: &EstimateReport) -> Table {
     let mut t = Table::new(&COLUMNS);
-    let agl = |h: Option<f64>| h.map(|h| h - r.field_elevation_m);
+    // A ceiling at the model's top is above it (the firmware gives the top): `>20000` as `ara`
+    // prints it.
+    let top = aloft_shared::atmosphere::MAX_ALTITUDE_M;
+    let limit = |msl: Option<f64>, minus: f64| match msl {
+        Some(h) if h >= top - 0.5 => Cell::Text(format!(">{}", top - minus)),
+        h => Cell::opt(h.map(|h| h - minus), 1),
+    };
+    let field = r.field_elevation_m;
     t.push(vec![
         Cell::Bool(r.can_lift),
-        Cell::opt(r.ceiling_msl_m, 1),
-        Cell::opt(agl(r.ceiling_msl_m), 1),
-        Cell::opt(r.service_ceiling_msl_m, 1),
-        Cell::opt(agl(r.service_ceiling_msl_m), 1),
+        limit(r.ceiling_msl_m, 0.0),
+        limit(r.ceiling_msl_m, field),
+        limit(r.service_ceiling_msl_m, 0.0),
+        limit(r.service_ceiling_msl_m, field),
         Cell::opt(r.hover_throttle, 4),
         Cell::Num(r.thrust_to_weight, 4),
         Cell::opt(r.field_elevation_est_m, 1),
@@ -219,7 +226,7 @@ pub fn endurance(hover: Option<HoverPoint>, battery: Option<EnduranceBattery>) -
         hover
             .zip(battery)
             .map(|(h, b)| h.endurance_min(b.capacity_ah, b.usable)),
-        1,
+        2,
     )
 }
 

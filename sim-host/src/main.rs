@@ -924,6 +924,12 @@ fn endurance_battery(
             reason: format!("{} must be above 0 and at most 1", spec::show(usable)),
         });
     }
+    if capacity_ah.is_none() && usable != 0.8 {
+        eprintln!(
+            "sim-host: warning: --usable has no effect without --battery-capacity-ah (the \
+             endurance columns stay empty)"
+        );
+    }
     capacity_ah
         .map(|c| {
             Ok(ara::EnduranceBattery {

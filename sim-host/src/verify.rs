@@ -371,11 +371,14 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
     let qnh_pa = Draw::round(d.range(95_000.0, 105_000.0), 1.0);
     let c = conditions(isa_dev_k, qnh_pa);
     let nominal = airframe.motor.max_voltage_v;
+    // Within the CLI's range even for an airframe rated near its top (100 V): a draw above it
+    // was a flight the world refused, counted as failing.
     let battery_v = match d.below(10) {
         0 => Draw::round(d.range(0.0, 100.0), 0.01),
         1 => Draw::round(d.range(0.5, 1.5) * nominal, 0.01),
         _ => Draw::round(d.range(0.9, 1.135) * nominal, 0.01),
-    };
+    }
+    .min(crate::spec::BATTERY_V.max);
     // Payload from 0 to the heaviest that lifts at the lowest field (a few beyond), then the
     // field from -500 m to 500 m below that payload's absolute ceiling.
     let heaviest = max_payload_kg(&airframe, c, -500.0, battery_v);
@@ -887,6 +890,20 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An airframe rated near 100 V never draws a battery beyond the CLI's range (an outside
+    /// tester found 6 of 20 flights refused by the world at 123 V).
+    #[test]
+    fn a_high_voltage_airframe_draws_batteries_in_range() {
+        let mut a = F450_3S;
+        a.motor.max_voltage_v = 100.0;
+        a.motor.speed_per_volt = 7.5;
+        let only = (String::new(), a);
+        for i in 0..500 {
+            let c = draw(1, i, Some(&only));
+            assert!(c.battery_v <= 100.0, "flight {i}: {} V", c.battery_v);
+        }
+    }
 
     /// A brushless twin is valid and gives its paper twin's thrust at sea level and full
     /// voltage, and more than it higher up.
