@@ -114,6 +114,10 @@ const INTEGRAL_SAMPLE_S: f32 = 0.5;
 const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
 /// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
 const ATTITUDE_TAU_FLYING_S: f32 = 20.0;
+/// Fastest the ceiling guard's limit rises while it clamps, m/s ...
+const GUARD_RISE_M_S: f32 = 0.2;
+/// ... and falls, m/s (the battery's sag at full thrust dips the estimate for a second or two).
+const GUARD_FALL_M_S: f32 = 1.0;
 /// Interval of the in-flight ceiling refinement, s.
 const REFINE_EVERY_S: f32 = 0.1;
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
@@ -169,6 +173,12 @@ pub struct FlightController {
     refine_s: f32,
     /// Time the attitude has been tipped past `TERMINATE_TILT_COS` in flight, s.
     tipped_s: f32,
+    /// Where the ceiling guard holds the machine since the estimate found the service margin
+    /// met nowhere above the field, m above mean sea level (`None`: it is met).
+    no_margin_msl_m: Option<f32>,
+    /// The ceiling guard's limit while it clamps the setpoint, m above mean sea level: it only
+    /// falls until the request is below it again.
+    guard_msl_m: Option<f32>,
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
@@ -238,6 +248,8 @@ impl FlightController {
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
             tipped_s: 0.0,
+            no_margin_msl_m: None,
+            guard_msl_m: None,
             thrust_force_lp: [0.0; 2],
             last_climb_setpoint_m_s: 0.0,
             baro_resync: BaroResync::default(),
@@ -1167,15 +1179,39 @@ impl FlightController {
     }
 
     /// The altitude setpoint for a request above the take-off point, with the ceiling guard:
-    /// never above the service ceiling less a margin.
+    /// never above the service ceiling less a margin. Should the estimate, refined in flight,
+    /// find the margin met nowhere above the field (or no lift at all), the machine climbs no
+    /// higher than where it was then: the margin is largest low down. (It used to fall back to
+    /// the absolute ceiling: an F450 with 0.5 kg from a 6,400 m field, 99 m below its service
+    /// ceiling, learnt a few grams more at the clamp and climbed on at full throttle, 100 m past
+    /// it, found by an outside tester.) While the guard clamps, its limit rises no faster than
+    /// [`GUARD_RISE_M_S`]: the estimate refined at the clamp learns its mass while braking and
+    /// climbing at full thrust, and a limit that followed it up walked the same machine 90 m
+    /// past its service ceiling in a minute. It falls no faster than [`GUARD_FALL_M_S`]: held
+    /// at its lowest instead, a limit pulled down by a battery sagging at full thrust took a
+    /// machine back to the ground in hold.
     fn guarded_setpoint(&mut self, altitude_agl_m: f32) -> f32 {
         let wanted = self.home_msl_m + altitude_agl_m;
-        let limit = match self.ceiling.ceilings_msl_m() {
-            Some((_, Some(service))) => service - CEILING_GUARD_M,
-            Some((absolute, None)) => absolute - CEILING_GUARD_M,
-            None => f32::MAX,
+        let estimated = match (self.ceiling.estimate, self.ceiling.ceilings_msl_m()) {
+            (_, Some((_, Some(service)))) => {
+                self.no_margin_msl_m = None;
+                service - CEILING_GUARD_M
+            }
+            (CeilingEstimate::Unknown, _) => f32::MAX,
+            _ => {
+                let here = self.altitude.altitude_m().max(self.home_msl_m);
+                *self.no_margin_msl_m.get_or_insert(here)
+            }
         };
+        let limit = self.guard_msl_m.map_or(estimated, |held| {
+            clamp(
+                estimated,
+                held - GUARD_FALL_M_S * REFINE_EVERY_S,
+                held + GUARD_RISE_M_S * REFINE_EVERY_S,
+            )
+        });
         let clamped = wanted > limit;
+        self.guard_msl_m = clamped.then_some(limit);
         self.status.set(Status::SETPOINT_CLAMPED, clamped);
         if clamped {
             limit.max(self.home_msl_m)
@@ -1252,6 +1288,8 @@ impl FlightController {
         self.blind = None;
         self.land.reset();
         self.tipped_s = 0.0;
+        self.no_margin_msl_m = None;
+        self.guard_msl_m = None;
         self.status.set(Status::ATTITUDE_LOST, false);
         self.was_landing = false;
         self.battery.restart_timer();
