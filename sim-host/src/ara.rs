@@ -426,6 +426,32 @@ pub struct AraShard {
     pub rows: Vec<(u64, Vec<Cell>)>,
 }
 
+/// Cell `j`'s voltage, payload, field and ISA deviation by a grid's description (the voltage
+/// fastest), `None` when the description does not hold them.
+fn grid_inputs(grid: &serde_json::Value, j: u64) -> Option<[f64; 4]> {
+    let list = |key: &str| -> Option<Vec<f64>> {
+        grid.get(key)?
+            .as_array()?
+            .iter()
+            .map(|v| v.as_f64())
+            .collect()
+    };
+    let (v, p, f, d) = (
+        list("voltages")?,
+        list("payloads_kg")?,
+        list("field_elevations_m")?,
+        list("isa_devs_k")?,
+    );
+    let j = usize::try_from(j).ok()?;
+    let (nv, np, nf) = (v.len().max(1), p.len().max(1), f.len().max(1));
+    Some([
+        *v.get(j % nv)?,
+        *p.get((j / nv) % np)?,
+        *f.get((j / (nv * np)) % nf)?,
+        *d.get(j / (nv * np * nf))?,
+    ])
+}
+
 /// The `kind` of an [`AraShard`].
 pub const SHARD_KIND: &str = "ara-shard";
 
@@ -527,6 +553,22 @@ impl AraShard {
                         name,
                         format!("row of cell {j} is not shard {}'s", s.shard),
                     ));
+                }
+                // The row's inputs are its cell's in the grid (the answers cannot be checked
+                // without solving them again).
+                if let Some(inputs) = grid_inputs(&first.grid, *j) {
+                    let given: Vec<Cell> = inputs.iter().map(|x| Cell::Given(*x)).collect();
+                    if row.get(..4) != Some(&given[..]) {
+                        return Err(bad(
+                            name,
+                            format!(
+                                "row of cell {j} does not give that cell's voltage, payload, \
+                                 field and ISA deviation ({inputs:?})"
+                            ),
+                        ));
+                    }
+                } else {
+                    return Err(bad(name, "its grid does not list its cells' inputs".into()));
                 }
                 rows.push((*j, row.clone()));
             }

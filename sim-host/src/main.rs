@@ -90,8 +90,9 @@ struct CalibrateArgs {
     /// rotor radius.
     #[arg(long = "thrust-stand")]
     thrust_stand: Option<PathBuf>,
-    /// Air density of the stand's rows without density_kg_m3, kg/m^3.
-    #[arg(long = "stand-density", default_value_t = aloft_shared::atmosphere::RHO0_KG_M3, allow_hyphen_values = true)]
+    /// Air density of the stand's rows without density_kg_m3, kg/m^3, 0.01 to 2 (default the
+    /// standard sea level's, 1.225).
+    #[arg(long = "stand-density", default_value_t = aloft_shared::atmosphere::RHO0_KG_M3, hide_default_value = true, allow_hyphen_values = true)]
     stand_density: f64,
     /// With --thrust-stand: write the airframe with the fitted motor and propeller (the rest
     /// from --airframe) to this TOML file.
@@ -618,7 +619,7 @@ fn run_merge(a: MergeArgs) -> Result<(String, bool)> {
         }
         let report: Report = serde_json::from_str(&text).map_err(|e| Error::Report {
             file: path.display().to_string(),
-            reason: format!("not a report of `verify --format json`: {e}"),
+            reason: format!("neither a report of `verify --format json` nor a shard of `ara --shard K/N --format json`: {e}"),
         })?;
         reports.push((path.display().to_string(), report));
     }
@@ -626,7 +627,7 @@ fn run_merge(a: MergeArgs) -> Result<(String, bool)> {
         if !reports.is_empty() {
             return Err(Error::Option {
                 option: "reports",
-                reason: "mixes campaign reports and ARA shards; merge each kind on its own".into(),
+                reason: "mix campaign reports and ARA shards; merge each kind on its own".into(),
             });
         }
         if a.junit.is_some() || a.allow_failing.is_some() {
@@ -738,8 +739,43 @@ fn run_stand_fit(a: &CalibrateArgs, path: &std::path::Path) -> Result<String> {
             ),
         });
     }
+    // What the ceiling fit reads means nothing here: refuse it rather than ignore it.
+    let unused = [
+        ("fit", a.fit.is_some()),
+        ("set", !a.set.is_empty()),
+        ("density", a.density != "isa"),
+        ("reject", a.reject != 4.0),
+        ("qnh", a.qnh_pa != 101_325.0),
+    ];
+    if let Some((option, _)) = unused.iter().find(|(_, given)| *given) {
+        return Err(Error::Option {
+            option,
+            reason: "is for --points (a ceiling fit), not --thrust-stand".into(),
+        });
+    }
     let origin = path.display().to_string();
+    if let Some(out) = &a.out {
+        let same = |p: &std::path::Path| std::fs::canonicalize(p).ok();
+        if out == path || (same(out).is_some() && same(out) == same(path)) {
+            return Err(Error::Option {
+                option: "out",
+                reason: format!("{} is the stand's table itself", out.display()),
+            });
+        }
+    }
     let rows = stand::read_stand(path, a.stand_density)?;
+    let top = rows
+        .iter()
+        .map(|r| r.throttle * r.voltage_v)
+        .fold(0.0, f64::max);
+    if top > frame.airframe.motor.max_voltage_v * 1.001 {
+        eprintln!(
+            "sim-host: warning: the stand drove the motor at up to {top:.2} V, above the {} \
+             airframe's motor.max_voltage_v = {} V, which the fitted airframe keeps (give \
+             --airframe of the stand's pack)",
+            a.airframe, frame.airframe.motor.max_voltage_v
+        );
+    }
     let fit = stand::fit(&rows, frame.airframe.rotor.radius_m, &origin)?;
     let airframe = fit.airframe(&frame.airframe);
     airframe.validate().map_err(|e| Error::Airframe {
@@ -775,6 +811,12 @@ fn run_calibrate(a: CalibrateArgs) -> Result<String> {
     use sim_host::calibrate::{self, Param, Setup};
     let points = match (&a.points, &a.thrust_stand) {
         (_, Some(stand)) => return run_stand_fit(&a, stand),
+        (Some(_), None) if a.stand_density != aloft_shared::atmosphere::RHO0_KG_M3 => {
+            return Err(Error::Option {
+                option: "stand-density",
+                reason: "is for --thrust-stand, not --points".into(),
+            })
+        }
         (Some(p), None) => p.clone(),
         (None, None) => {
             return Err(Error::Option {

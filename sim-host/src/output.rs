@@ -16,6 +16,10 @@ pub enum Format {
     Markdown,
 }
 
+/// Most decimals a number prints with (a cell read from a file may ask for any number: four
+/// billion made the formatter panic in `merge`, found by an outside tester).
+pub const MAX_DECIMALS: usize = 17;
+
 /// One cell.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub enum Cell {
@@ -42,7 +46,10 @@ impl Cell {
 
     fn plain(&self) -> String {
         match self {
-            Cell::Num(v, d) => format!("{v:.d$}"),
+            Cell::Num(v, d) => {
+                let d = (*d).min(MAX_DECIMALS);
+                format!("{v:.d$}")
+            }
             // -0 is 0 (an input of -0 is the same value).
             Cell::Given(v) => format!("{}", if *v == 0.0 { 0.0 } else { *v }),
             Cell::Int(i) => i.to_string(),
@@ -56,6 +63,7 @@ impl Cell {
         match self {
             Cell::Num(v, d) => {
                 // Round to the printed precision so JSON and CSV agree.
+                let d = (*d).min(MAX_DECIMALS);
                 let s = format!("{v:.d$}");
                 s.parse::<f64>()
                     .ok()

@@ -276,6 +276,16 @@ pub fn fit(points: &[StandPoint], radius_m: f64, origin: &str) -> Result<StandFi
             ct[0], ci[1]
         )));
     }
+    // A no-load current fitted below zero by more than its noise is not a motor (a current
+    // column that is not the pack's, or the throttle not the ESC's duty); within its noise it
+    // is none, and printed and written as 0 alike.
+    let (i0, i0_se) = (ci[0], ci_se[0]);
+    if i0 < -2.0 * i0_se {
+        return Err(bad(format!(
+            "the no-load current fits {i0:.3} +- {i0_se:.3} A, below zero: current_a must be \
+             the pack's current into the ESC and throttle its duty (0 to 1)"
+        )));
+    }
     let kv = 1.0 / inv_kv;
     let kv_se = cv_se[0] / (inv_kv * inv_kv);
     let cq = ci[1] / kv;
@@ -313,8 +323,8 @@ pub fn fit(points: &[StandPoint], radius_m: f64, origin: &str) -> Result<StandFi
             },
             Fitted {
                 name: "motor.no_load_current_a",
-                value: ci[0],
-                standard_error: ci_se[0],
+                value: i0.max(0.0),
+                standard_error: i0_se,
                 unit: "A",
             },
         ],
@@ -333,8 +343,7 @@ impl StandFit {
         a.motor.speed_per_volt = 0.0;
         a.motor.kv_rpm_per_v = Some(p(2));
         a.motor.resistance_ohm = Some(p(3));
-        // A fit a hair below zero is no current at all.
-        a.motor.no_load_current_a = Some(p(4).max(0.0));
+        a.motor.no_load_current_a = Some(p(4));
         a
     }
 
@@ -460,6 +469,22 @@ mod tests {
         assert!(e.contains("outside the allowed range 0 to 1"), "{e}");
         let e = err("throttle,voltage_v,current_a,rpm,thrust_n\n0.5,11,1,6000,3\n");
         assert!(e.contains("at least 4"), "{e}");
+        // A negative no-load current beyond its noise is refused, not written as 0.
+        let neg: String = table(11.1, |_, _| 0.0)
+            .lines()
+            .enumerate()
+            .map(|(i, l)| {
+                if i == 0 {
+                    return format!("{l}\n");
+                }
+                let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                // 1 A less in the motor at every throttle: I_0 = -0.5 A.
+                format!("{},{},{},{},{}\n", f[0], f[1], f[2] - f[0], f[3], f[4])
+            })
+            .collect();
+        let rows = parse_stand(&neg, "s.csv", RHO0_KG_M3).unwrap();
+        let e = fit(&rows, 0.127, "s.csv").unwrap_err().to_string();
+        assert!(e.contains("below zero"), "{e}");
         // Rows at one throttle cannot tell K_v from R.
         let one = "throttle,voltage_v,current_a,rpm,thrust_n\n".to_string()
             + &"0.5,11,5,6000,3\n".repeat(5);

@@ -831,9 +831,22 @@ fn a_thrust_stand_table_gives_a_brushless_airframe() {
         "1",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    // --out without --thrust-stand is refused by the parser.
+    // --out without --thrust-stand is refused by the parser; so are the ceiling fit's options
+    // with it, and an --out that is the table itself.
     let o = sim_host(&["calibrate", "--points", table, "--out", "x.toml"]);
     assert_eq!(o.status.code(), Some(2));
+    let o = sim_host(&["calibrate", "--thrust-stand", table, "--fit", "mass_kg"]);
+    assert!(
+        stderr(&o).contains("--fit: is for --points"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&["calibrate", "--thrust-stand", table, "--out", table]);
+    assert!(
+        stderr(&o).contains("the stand's table itself"),
+        "{}",
+        stderr(&o)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -904,5 +917,37 @@ fn four_ara_shards_merged_equal_one_run() {
         "{}",
         stderr(&mixed)
     );
+    // Hand-edited shards (found by an outside tester): a row moved to another cell's index, and
+    // a precision no formatter takes (it panicked).
+    let text = std::fs::read_to_string(&files[1]).unwrap();
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["rows"][0][0] = serde_json::json!(5);
+    let moved = dir.join("moved.json");
+    std::fs::write(&moved, v.to_string()).unwrap();
+    let o = sim_host(&[
+        "merge",
+        &files[0],
+        moved.to_str().unwrap(),
+        &files[2],
+        &files[3],
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stdout(&o));
+    assert!(
+        stderr(&o).contains("does not give that cell's"),
+        "{}",
+        stderr(&o)
+    );
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["rows"][0][1][4] = serde_json::json!({"Num": [0.53, 4_000_000_000u64]});
+    let wide = dir.join("wide.json");
+    std::fs::write(&wide, v.to_string()).unwrap();
+    let o = sim_host(&[
+        "merge",
+        &files[0],
+        wide.to_str().unwrap(),
+        &files[2],
+        &files[3],
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
