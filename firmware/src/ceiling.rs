@@ -278,15 +278,7 @@ mod tests {
     /// 12 km, days from ISA-40 to ISA+40 and QNH from 95 to 105 kPa.
     #[test]
     fn agrees_with_the_static_solver_across_fields_and_days() {
-        let brushless = |r: f64, i0: f64| {
-            let mut a = F450_3S;
-            a.propulsion = aloft_shared::rotor::Propulsion::Brushless;
-            a.motor.speed_per_volt = 0.0;
-            a.motor.kv_rpm_per_v = Some(920.0);
-            a.motor.resistance_ohm = Some(r);
-            a.motor.no_load_current_a = Some(i0);
-            a
-        };
+        let brushless = |r: f64, i0: f64| F450_3S.with_brushless(920.0, r, i0);
         let (b1, b2) = (brushless(0.248, 0.5), brushless(0.08, 1.0));
         for (a, payload) in [
             (&F450_3S, 0.0),

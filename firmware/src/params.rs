@@ -296,12 +296,7 @@ mod tests {
     #[test]
     fn upload_list_reproduces_the_airframe() {
         let paper = aloft_shared::airframe::F450_3S;
-        let mut brushless = paper;
-        brushless.propulsion = aloft_shared::rotor::Propulsion::Brushless;
-        brushless.motor.speed_per_volt = 0.0;
-        brushless.motor.kv_rpm_per_v = Some(920.0);
-        brushless.motor.resistance_ohm = Some(0.248);
-        brushless.motor.no_load_current_a = Some(0.5);
+        let brushless = aloft_shared::airframe::F450_3S_BRUSHLESS;
         assert_eq!(brushless.validate(), Ok(()));
         for (a, n) in [(paper, 12), (brushless, 14)] {
             let mut p = Params::default();

@@ -225,12 +225,7 @@ mod tests {
 
     /// The f450-3s with a 920 KV brushless motor (`airframes/f450-3s-brushless.toml`).
     fn brushless(resistance_ohm: f64, no_load_current_a: f64) -> Airframe {
-        let mut a = F450_3S;
-        a.propulsion = aloft_shared::rotor::Propulsion::Brushless;
-        a.motor.speed_per_volt = 0.0;
-        a.motor.kv_rpm_per_v = Some(920.0);
-        a.motor.resistance_ohm = Some(resistance_ohm);
-        a.motor.no_load_current_a = Some(no_load_current_a);
+        let a = F450_3S.with_brushless(920.0, resistance_ohm, no_load_current_a);
         assert_eq!(a.validate(), Ok(()));
         a
     }

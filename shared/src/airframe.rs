@@ -330,6 +330,23 @@ impl Airframe {
         }
     }
 
+    /// The same airframe with a brushless motor of these constants (`K_v` in rpm per volt,
+    /// series resistance in ohm, no-load current in A) in place of its motor law.
+    pub const fn with_brushless(
+        self,
+        kv_rpm_per_v: f64,
+        resistance_ohm: f64,
+        no_load_current_a: f64,
+    ) -> Self {
+        let mut a = self;
+        a.propulsion = Propulsion::Brushless;
+        a.motor.speed_per_volt = 0.0;
+        a.motor.kv_rpm_per_v = Some(kv_rpm_per_v);
+        a.motor.resistance_ohm = Some(resistance_ohm);
+        a.motor.no_load_current_a = Some(no_load_current_a);
+        a
+    }
+
     /// The steady rotor speed at a density and control voltage, rad/s (the motor's law under
     /// the rotor's load).
     pub fn steady_speed_rad_s(&self, density_kg_m3: f64, voltage_v: f64) -> f64 {
@@ -517,6 +534,11 @@ pub const F450_3S: Airframe = Airframe {
     drag_area_m2: [0.04, 0.04, 0.08],
 };
 
+/// [`F450_3S`] with a 920 KV brushless motor, `airframes/f450-3s-brushless.toml` (not a
+/// preset: its constants are typical of the motor class, not one datasheet's; the resistance
+/// makes it turn at the paper-law preset's 750 rad/s at sea level and 11.1 V, `docs/model.md`).
+pub const F450_3S_BRUSHLESS: Airframe = F450_3S.with_brushless(920.0, 0.248, 0.5);
+
 /// The built-in presets by name.
 pub const PRESETS: [(&str, &Airframe); 2] = [("paper-lab", &PAPER_LAB), ("f450-3s", &F450_3S)];
 
@@ -574,19 +596,7 @@ mod tests {
         assert_eq!(PAPER_LAB.total_mass_kg(0.5), Ok(1.7));
     }
 
-    /// The f450-3s with a brushless motor (`airframes/f450-3s-brushless.toml`).
-    const F450_BRUSHLESS: Airframe = Airframe {
-        propulsion: Propulsion::Brushless,
-        motor: Motor {
-            speed_per_volt: 0.0,
-            time_constant_s: 0.04,
-            max_voltage_v: 11.1,
-            kv_rpm_per_v: Some(920.0),
-            resistance_ohm: Some(0.248),
-            no_load_current_a: Some(0.5),
-        },
-        ..F450_3S
-    };
+    const F450_BRUSHLESS: Airframe = F450_3S_BRUSHLESS;
 
     #[test]
     fn each_propulsion_reads_its_own_motor_fields() {

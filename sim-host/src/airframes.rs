@@ -84,6 +84,15 @@ mod tests {
             let path = format!("{}/../airframes/{name}.toml", env!("CARGO_MANIFEST_DIR"));
             assert_eq!(resolve(&path).unwrap().airframe, *preset, "{path}");
         }
+        let path = format!(
+            "{}/../airframes/f450-3s-brushless.toml",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        assert_eq!(
+            resolve(&path).unwrap().airframe,
+            airframe::F450_3S_BRUSHLESS,
+            "{path}"
+        );
     }
 
     #[test]

@@ -77,12 +77,17 @@ pub fn read_points(path: &Path) -> Result<PointSet> {
     parse_points(&text, &path.display().to_string())
 }
 
-/// Parses points from CSV text; `origin` names the file in errors.
-pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
-    let bad = |line: usize, field: &str, reason: String| Error::Scenario {
+/// A CSV reader of `text` (fields trimmed, `#` lines comments) past its header, and the
+/// header, each column one of `known` and none twice; `origin` names the file in errors.
+pub fn csv_with_header<'a>(
+    text: &'a str,
+    origin: &str,
+    known: &[&str],
+) -> Result<(csv::Reader<&'a [u8]>, Vec<String>)> {
+    let bad = |reason: String| Error::Scenario {
         file: origin.to_string(),
-        line,
-        field: field.to_string(),
+        line: 1,
+        field: "header".into(),
         reason,
     };
     let mut reader = csv::ReaderBuilder::new()
@@ -91,11 +96,33 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
         .from_reader(text.as_bytes());
     let header: Vec<String> = reader
         .headers()
-        .map_err(|e| bad(1, "header", e.to_string()))?
+        .map_err(|e| bad(e.to_string()))?
         .iter()
         .map(str::to_string)
         .collect();
-    let col = |name: &str| header.iter().position(|h| h == name);
+    for (i, h) in header.iter().enumerate() {
+        if !known.contains(&h.as_str()) {
+            return Err(bad(format!(
+                "column {} '{h}' is not one of {}",
+                i + 1,
+                known.join(", ")
+            )));
+        }
+        if header[..i].contains(h) {
+            return Err(bad(format!("column '{h}' is given twice")));
+        }
+    }
+    Ok((reader, header))
+}
+
+/// Parses points from CSV text; `origin` names the file in errors.
+pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
+    let bad = |line: usize, field: &str, reason: String| Error::Scenario {
+        file: origin.to_string(),
+        line,
+        field: field.to_string(),
+        reason,
+    };
     // A misspelt optional column would be dropped and its values taken as 0.
     const KNOWN: [&str; 9] = [
         "voltage",
@@ -108,18 +135,8 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
         "field_elevation_m",
         "isa_dev_k",
     ];
-    for (i, h) in header.iter().enumerate() {
-        if !KNOWN.contains(&h.as_str()) {
-            return Err(bad(
-                1,
-                "header",
-                format!("column {} '{h}' is not one of {}", i + 1, KNOWN.join(", ")),
-            ));
-        }
-        if header[..i].contains(h) {
-            return Err(bad(1, "header", format!("column '{h}' is given twice")));
-        }
-    }
+    let (mut reader, header) = csv_with_header(text, origin, &KNOWN)?;
+    let col = |name: &str| header.iter().position(|h| h == name);
     let targets: Vec<Target> = [Target::Pct, Target::AglM, Target::MslM]
         .into_iter()
         .filter(|t| col(t.column()).is_some())

@@ -15,7 +15,7 @@
 use std::path::Path;
 
 use aloft_shared::airframe::Airframe;
-use aloft_shared::rotor::{Propulsion, RPM_TO_RAD_S};
+use aloft_shared::rotor::RPM_TO_RAD_S;
 use nalgebra::{DMatrix, DVector};
 
 use crate::error::{Error, Result};
@@ -68,32 +68,7 @@ pub fn parse_stand(text: &str, origin: &str, density_kg_m3: f64) -> Result<Vec<S
         field: field.to_string(),
         reason,
     };
-    let mut reader = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_bytes());
-    let header: Vec<String> = reader
-        .headers()
-        .map_err(|e| bad(1, "header", e.to_string()))?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    for (i, h) in header.iter().enumerate() {
-        if !COLUMNS.contains(&h.as_str()) {
-            return Err(bad(
-                1,
-                "header",
-                format!(
-                    "column {} '{h}' is not one of {}",
-                    i + 1,
-                    COLUMNS.join(", ")
-                ),
-            ));
-        }
-        if header[..i].contains(h) {
-            return Err(bad(1, "header", format!("column '{h}' is given twice")));
-        }
-    }
+    let (mut reader, header) = crate::calibrate::csv_with_header(text, origin, &COLUMNS)?;
     let col = |name: &str| header.iter().position(|h| h == name);
     for required in ["throttle", "voltage_v", "current_a", "rpm"] {
         if col(required).is_none() {
@@ -336,14 +311,9 @@ impl StandFit {
     /// The airframe with the fitted propeller and a brushless motor (the rest of `base`).
     pub fn airframe(&self, base: &Airframe) -> Airframe {
         let p = |i: usize| self.parameters[i].value;
-        let mut a = *base;
-        a.propulsion = Propulsion::Brushless;
+        let mut a = base.with_brushless(p(2), p(3), p(4));
         a.rotor.thrust_coefficient = p(0);
         a.rotor.torque_coefficient = p(1);
-        a.motor.speed_per_volt = 0.0;
-        a.motor.kv_rpm_per_v = Some(p(2));
-        a.motor.resistance_ohm = Some(p(3));
-        a.motor.no_load_current_a = Some(p(4));
         a
     }
 
@@ -379,13 +349,7 @@ mod tests {
 
     /// The brushless f450 (`airframes/f450-3s-brushless.toml`).
     fn truth() -> Airframe {
-        let mut a = F450_3S;
-        a.propulsion = Propulsion::Brushless;
-        a.motor.speed_per_volt = 0.0;
-        a.motor.kv_rpm_per_v = Some(920.0);
-        a.motor.resistance_ohm = Some(0.248);
-        a.motor.no_load_current_a = Some(0.5);
-        a
+        aloft_shared::airframe::F450_3S_BRUSHLESS
     }
 
     /// The stand's rows of the model at these throttles on a pack at `volts`, each reading

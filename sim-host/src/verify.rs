@@ -287,13 +287,11 @@ pub fn brushless_twin(a: &Airframe, drop: f64, no_load: f64) -> Airframe {
     let kv = omega / (v * (1.0 - drop));
     let current = kv * c * omega * omega / (1.0 - no_load / drop);
     let resistance = drop * v / current;
-    let mut b = *a;
-    b.propulsion = aloft_shared::rotor::Propulsion::Brushless;
-    b.motor.speed_per_volt = 0.0;
-    b.motor.kv_rpm_per_v = Some(kv / aloft_shared::rotor::RPM_TO_RAD_S);
-    b.motor.resistance_ohm = Some(resistance);
-    b.motor.no_load_current_a = Some(no_load * v / resistance);
-    b
+    a.with_brushless(
+        kv / aloft_shared::rotor::RPM_TO_RAD_S,
+        resistance,
+        no_load * v / resistance,
+    )
 }
 
 /// The heaviest payload that lifts at a field with this battery, kg (0 if none).

@@ -213,13 +213,7 @@ fn the_ceiling_is_refined_within_two_percent_five_seconds_into_the_hover_with_a_
 #[test]
 fn the_onboard_estimate_agrees_with_the_dynamic_truth_within_one_percent() {
     // By the paper's law and with a brushless motor (`airframes/f450-3s-brushless.toml`).
-    let mut brushless = F450_3S;
-    brushless.propulsion = aloft_shared::rotor::Propulsion::Brushless;
-    brushless.motor.speed_per_volt = 0.0;
-    brushless.motor.kv_rpm_per_v = Some(920.0);
-    brushless.motor.resistance_ohm = Some(0.248);
-    brushless.motor.no_load_current_a = Some(0.5);
-    for airframe in [F450_3S, brushless] {
+    for airframe in [F450_3S, aloft_shared::airframe::F450_3S_BRUSHLESS] {
         estimate_against_dynamic(&airframe);
     }
 }
