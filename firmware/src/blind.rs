@@ -78,6 +78,27 @@ const SETTLED_BAND: (f32, f32) = (0.7, 1.3);
 /// climb rate: scaled for any change, a drifting inertial solution held descents aloft, and
 /// they were not down in time) ...
 const MASS_DEADBAND: f32 = 0.85;
+/// A failed barometer still tells a climb by how its reading changes (a reading found frozen
+/// that moves again, or one wrongly found frozen: a quantized reading without noise at a
+/// 10,000 m field was, and the descent flown on an inertial solution whose bias had wandered
+/// by 0.13 m/s^2 climbed 50 m). Its changes are summed over the descent, each no larger than
+/// this, m (a larger one is an offset's or a spike's step and is left out) ...
+const BARO_STEP_M: f32 = 1.5;
+/// ... low-passed twice over this time, s (the difference of the two low-passes over it is the
+/// barometer's climb rate). While the reading moves (it changed within [`BARO_LIVE_S`]), the
+/// climb trim follows that rate rather than the inertial climb rate's: a trim given back on an
+/// inertial solution that read a descent of 5 m/s while the machine climbed held such a
+/// descent 2 m above its start for minutes. ...
+const RISE_TAU_S: f32 = 1.0;
+/// See [`RISE_TAU_S`], s.
+const BARO_LIVE_S: f32 = 2.0;
+/// ... Once the sum has risen this far above where the descent began, m, the descent is taken
+/// to climb, at this rate per metre beyond it, 1/s, whatever the climb rate reads; and past
+/// half of it, sudden sinks give no thrust back.
+const RISE_ALARM_M: f32 = 2.0;
+/// See [`RISE_ALARM_M`].
+const RISE_GAIN_PER_S: f32 = 1.0;
+
 /// From then on the thrust held follows the measured mass (a gust's dip does not ratchet it
 /// down), between this share and the whole.
 const MASS_FLOOR: f32 = 0.4;
@@ -103,6 +124,14 @@ pub struct BlindDescent {
     mass_dropped: bool,
     /// The mass the accelerometer measured at the descent's first step, kg.
     mass_start_kg: Option<f32>,
+    /// The last barometric altitude, m, the sum of its changes since the descent began and
+    /// the sum low-passed, m ([`BARO_STEP_M`]).
+    baro_prev_m: Option<f32>,
+    rise_m: f32,
+    rise_lp_m: f32,
+    rise_lp2_m: f32,
+    /// Time since the reading last changed, s.
+    baro_still_s: f32,
 }
 
 impl BlindDescent {
@@ -120,7 +149,31 @@ impl BlindDescent {
             mass0_kg: None,
             mass_dropped: false,
             mass_start_kg: None,
+            baro_prev_m: None,
+            rise_m: 0.0,
+            rise_lp_m: 0.0,
+            rise_lp2_m: 0.0,
+            baro_still_s: f32::INFINITY,
         }
+    }
+
+    /// A barometric altitude, m (`NaN` for a reading that is not plausible), from the failed
+    /// barometer: its changes, not its value, tell a climb ([`RISE_ALARM_M`]).
+    pub fn baro(&mut self, altitude_m: f32, dt_s: f32) {
+        if let Some(prev) = self.baro_prev_m {
+            let step = altitude_m - prev;
+            if step.abs() <= BARO_STEP_M {
+                self.rise_m += step;
+                if step != 0.0 {
+                    self.baro_still_s = 0.0;
+                }
+            }
+        }
+        self.baro_still_s += dt_s;
+        self.baro_prev_m = altitude_m.is_finite().then_some(altitude_m);
+        let a = clamp(dt_s / RISE_TAU_S, 0.0, 1.0);
+        self.rise_lp_m += (self.rise_m - self.rise_lp_m) * a;
+        self.rise_lp2_m += (self.rise_lp_m - self.rise_lp2_m) * a;
     }
 
     /// A descent flown with no sensors at all (a link silence on the board's own clock, when the
@@ -234,13 +287,33 @@ impl BlindDescent {
             self.climb_lp_m_s
         };
         self.climb_lp_m_s += clamp(dt / GUST_TAU_S, 0.0, 1.0) * (climb - self.climb_lp_m_s);
+        // Risen above the descent's start by the barometer's changes, the descent gives no
+        // thrust back, and a climb beyond the alarm is trimmed whatever the inertial reads.
+        let risen = self.rise_lp_m > 0.5 * RISE_ALARM_M;
         let gust = clamp(
             -GUST_GAIN_PER_S * (climb - self.climb_lp_m_s) / crate::estimator::G0,
             -GUST_MAX_SHARE,
-            GUST_MAX_SHARE,
+            if risen { 0.0 } else { GUST_MAX_SHARE },
         );
-        let climbing = (self.climb_lp_m_s - CLIMB_DEADBAND_M_S).max(0.0)
-            + (self.climb_lp_m_s - TRIM_RETURN_M_S).min(0.0);
+        // The barometer's rate, once it reads slower than half the target rate (a descent
+        // that hovered on a held thrust too high for it at 19 m for minutes), trims too.
+        let (rate, deadband) = if self.baro_still_s < BARO_LIVE_S {
+            (
+                (self.rise_lp_m - self.rise_lp2_m) / RISE_TAU_S,
+                -0.5 * TARGET_RATE_M_S,
+            )
+        } else {
+            (self.climb_lp_m_s, CLIMB_DEADBAND_M_S)
+        };
+        let giving_back = if risen {
+            0.0
+        } else {
+            (rate - TRIM_RETURN_M_S).min(0.0)
+        };
+        let climbing = (rate - deadband)
+            .max((self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S)
+            .max(0.0)
+            + giving_back;
         self.climb_trim = clamp(
             self.climb_trim + CLIMB_TRIM_PER_M * climbing * dt,
             0.0,
@@ -450,6 +523,50 @@ mod tests {
             last = d.step(10.0, 10.0, -0.6, 1.0, dt);
         }
         assert!((last - 5.0).abs() < 0.1, "after a dip it held {last} N");
+    }
+
+    /// A failed barometer whose reading moves tells a climb the inertial solution misses, and
+    /// the thrust is trimmed; a reading frozen from the start, a descent it reads, an offset's
+    /// step and spikes trim nothing.
+    #[test]
+    fn a_moving_barometer_trims_a_climb_the_inertial_solution_misses() {
+        let dt = 0.01;
+        let fly = |baro: &dyn Fn(u32) -> f32| {
+            let mut d = BlindDescent::new(100.0);
+            let mut last = 0.0;
+            for k in 0..3000 {
+                d.baro(baro(k), dt);
+                // The inertial solution reads the target descent all the while.
+                last = d.step(10.0, 10.0, -0.6, f32::NAN, dt);
+            }
+            last
+        };
+        let t = |k: u32| k as f32 * dt;
+        let climbing = fly(&|k| 1000.0 + 0.5 * t(k));
+        assert!(
+            climbing < 5.0,
+            "climbing at 0.5 m/s by the barometer held {climbing} N"
+        );
+        let slow = fly(&|k| 1000.0 - 0.1 * t(k));
+        assert!(
+            slow < 9.0,
+            "descending at 0.1 m/s by the barometer held {slow} N"
+        );
+        let descent = |k: u32| 1000.0 - 0.6 * t(k);
+        for (what, got) in [
+            ("frozen", fly(&|_| 1000.0)),
+            ("descending", fly(&descent)),
+            (
+                "an offset's step",
+                fly(&|k| descent(k) + if k > 1000 { 30.0 } else { 0.0 }),
+            ),
+            (
+                "spikes",
+                fly(&|k| descent(k) + if k % 50 == 0 { 5.0 } else { 0.0 }),
+            ),
+        ] {
+            assert!((got - 10.0).abs() < 1e-3, "{what}: {got} N");
+        }
     }
 
     #[test]

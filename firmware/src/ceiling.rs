@@ -76,10 +76,7 @@ impl Default for CeilingEstimator {
     }
 }
 
-/// Gravity at an altitude in `f32`, m/s^2.
-fn gravity(altitude_m: f32) -> f32 {
-    aloft_shared::gravity_m_s2(f64::from(altitude_m)) as f32
-}
+use crate::flight::local_gravity as gravity;
 
 impl CeilingEstimator {
     /// Infers the day's atmosphere from a field reading and recomputes the estimate with the

@@ -119,7 +119,10 @@ impl Default for AltitudeFilterTuning {
     fn default() -> Self {
         Self {
             accel_noise_m_s2: 0.5,
-            bias_walk: 0.02,
+            // PX4's EKF2_ACC_B_NOISE default. With 0.02 a quantized barometer without noise
+            // (0.3 m a count at 10,000 m) moved the bias by 0.13 m/s^2 in 10 s of hover, the
+            // inertial solution left the still reading, and it was found frozen.
+            bias_walk: 0.003,
             baro_noise_m: 0.3,
             gate_sigma: 5.0,
             max_rejections: 500,

@@ -114,6 +114,12 @@ const INTEGRAL_SAMPLE_S: f32 = 0.5;
 const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
 /// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
 const ATTITUDE_TAU_FLYING_S: f32 = 20.0;
+/// Time a climb at full thrust must read a thrust-to-weight below the service margin (the
+/// low-passed specific force over gravity) before the ceiling guard holds the machine where it
+/// is, s: full thrust measures the mass the model only estimates (an F450 with 0.5 kg told 0 kg,
+/// from a 6,400 m field, climbed its whole 200 m request at full thrust, 100 m past its service
+/// ceiling, as the hover estimator learns nothing while the thrust saturates).
+const FULL_THRUST_S: f32 = 1.0;
 /// Fastest the ceiling guard's limit rises while it clamps, m/s ...
 const GUARD_RISE_M_S: f32 = 0.2;
 /// ... and falls, m/s (the battery's sag at full thrust dips the estimate for a second or two).
@@ -179,6 +185,9 @@ pub struct FlightController {
     /// The ceiling guard's limit while it clamps the setpoint, m above mean sea level: it only
     /// falls until the request is below it again.
     guard_msl_m: Option<f32>,
+    /// How long a climb at full thrust has read a thrust-to-weight below the service margin,
+    /// s, and where the guard then holds the machine, m above mean sea level.
+    full_thrust: (f32, Option<f32>),
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
@@ -250,6 +259,7 @@ impl FlightController {
             tipped_s: 0.0,
             no_margin_msl_m: None,
             guard_msl_m: None,
+            full_thrust: (0.0, None),
             thrust_force_lp: [0.0; 2],
             last_climb_setpoint_m_s: 0.0,
             baro_resync: BaroResync::default(),
@@ -375,6 +385,7 @@ impl FlightController {
     }
 
     /// Share of the static thrust the rotors keep at a climb rate through their disks, m/s.
+    #[cfg_attr(target_os = "none", inline(never))]
     fn inflow_at(&self, mass_kg: f32, climb_m_s: f32) -> f32 {
         inflow_factor(
             0.25 * mass_kg * G0,
@@ -696,6 +707,14 @@ impl FlightController {
         );
         if !baro_ok {
             self.baro_resync.prev_alt_m = None;
+        }
+        if let Some(d) = self.blind.as_mut() {
+            let alt = if baro_ok {
+                self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
+            } else {
+                f32::NAN
+            };
+            d.baro(alt, dt);
         }
         let usable = baro_ok && !self.baro.failed() && {
             let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
@@ -1043,6 +1062,30 @@ impl FlightController {
         let mixed = mixer.mix(out.thrust_n, torques, rotor_min, command_max);
         let saturated = mixed.saturated || out.thrust_n >= 4.0 * rotor_max;
         self.status.set(Status::THRUST_SATURATED, saturated);
+        // At full thrust the climb measures the mass: the full thrust, less the inflow's loss
+        // at the climb rate, is the mass times the specific force (the inflow depends on the
+        // mass through the induced velocity: a few fixed-point steps from the estimate).
+        let here = self.altitude.altitude_m();
+        let climb = self.altitude.climb_rate_m_s();
+        let full_n = 4.0 * rotor_max;
+        let short = saturated
+            && matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
+            && tilt > 0.95
+            && climb > 0.0
+            && {
+                let force = self.thrust_force_lp[1].max(1.0);
+                let mut measured_kg = mass;
+                for _ in 0..3 {
+                    measured_kg = full_n * self.inflow_at(measured_kg, climb) / force;
+                }
+                full_n < self.params.service_margin * measured_kg * local_gravity(here)
+            };
+        let (short_s, held) = &mut self.full_thrust;
+        *short_s = if short { *short_s + dt } else { 0.0 };
+        if *short_s >= FULL_THRUST_S && held.is_none_or(|h| here < h) {
+            *held = Some(here);
+            self.setpoint_msl_m = self.guarded_setpoint(self.requested_agl_m);
+        }
         // Density and battery compensation: the command that gives this thrust now.
         let rho = self.density_kg_m3;
         self.motor = mixed.thrust_n.map(|t| thrust.command_for(t, rho));
@@ -1203,6 +1246,7 @@ impl FlightController {
                 *self.no_margin_msl_m.get_or_insert(here)
             }
         };
+        let estimated = self.full_thrust.1.map_or(estimated, |h| estimated.min(h));
         let limit = self.guard_msl_m.map_or(estimated, |held| {
             clamp(
                 estimated,
@@ -1290,6 +1334,7 @@ impl FlightController {
         self.tipped_s = 0.0;
         self.no_margin_msl_m = None;
         self.guard_msl_m = None;
+        self.full_thrust = (0.0, None);
         self.status.set(Status::ATTITUDE_LOST, false);
         self.was_landing = false;
         self.battery.restart_timer();
