@@ -120,6 +120,10 @@ const ATTITUDE_TAU_FLYING_S: f32 = 20.0;
 /// from a 6,400 m field, climbed its whole 200 m request at full thrust, 100 m past its service
 /// ceiling, as the hover estimator learns nothing while the thrust saturates).
 const FULL_THRUST_S: f32 = 1.0;
+/// ... of a steady climb, the specific force within this share of gravity (a gust's updraft
+/// carried a take-off faster than its thrust could, the inflow taken at that rate made the
+/// rotors look weak, and a machine told right was held at 7.5 m of its 89 m).
+const FULL_THRUST_STEADY: f32 = 0.01;
 /// Fastest the ceiling guard's limit rises while it clamps, m/s ...
 const GUARD_RISE_M_S: f32 = 0.2;
 /// ... and falls, m/s (the battery's sag at full thrust dips the estimate for a second or two).
@@ -1068,10 +1072,14 @@ impl FlightController {
         let here = self.altitude.altitude_m();
         let climb = self.altitude.climb_rate_m_s();
         let full_n = 4.0 * rotor_max;
-        let short = saturated
+        // The collective at full thrust, not the mixer's saturation: a rotor at full command
+        // for the attitude in gusts, the others below, held an F450 at 54 m of the 89 m the
+        // estimate allowed it.
+        let short = out.thrust_n >= full_n
             && matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
             && tilt > 0.95
             && climb > 0.0
+            && (self.thrust_force_lp[1] - G0).abs() < FULL_THRUST_STEADY * G0
             && {
                 let force = self.thrust_force_lp[1].max(1.0);
                 let mut measured_kg = mass;
