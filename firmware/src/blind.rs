@@ -122,7 +122,8 @@ pub struct BlindDescent {
     mass0_kg: Option<f32>,
     /// Whether the measured mass has fallen below the deadband.
     mass_dropped: bool,
-    /// The mass the accelerometer measured at the descent's first step, kg.
+    /// The mass known when the descent began ([`BlindDescent::with_mass`]) or else the one
+    /// the accelerometer measured at its first step, kg.
     mass_start_kg: Option<f32>,
     /// The last barometric altitude, m, the sum of its changes since the descent began and
     /// the sum low-passed, m ([`BARO_STEP_M`]).
@@ -174,6 +175,18 @@ impl BlindDescent {
         let a = clamp(dt_s / RISE_TAU_S, 0.0, 1.0);
         self.rise_lp_m += (self.rise_m - self.rise_lp_m) * a;
         self.rise_lp2_m += (self.rise_lp_m - self.rise_lp2_m) * a;
+    }
+
+    /// The mass known when the descent begins, kg (the hover estimator's): a payload dropped
+    /// shows against it as the measured mass's fall, even one dropped just before the descent's
+    /// first step (measured against its own first sample, a payload of 1.2 kg of 2.65 dropped
+    /// as a barometer glitch began was not seen, the reference stayed the heavy machine's, and
+    /// the band's floor, 0.7 of it, climbed the light machine 22 m).
+    pub fn with_mass(mut self, mass_kg: f32) -> Self {
+        if mass_kg.is_finite() && mass_kg > 0.0 {
+            self.mass_start_kg = Some(mass_kg);
+        }
+        self
     }
 
     /// A descent flown with no sensors at all (a link silence on the board's own clock, when the
@@ -567,6 +580,28 @@ mod tests {
         ] {
             assert!((got - 10.0).abs() < 1e-3, "{what}: {got} N");
         }
+    }
+
+    /// A payload dropped just before the descent began is seen against the mass known then:
+    /// the reference, and so the band the thrust held is kept in, follows the lighter machine.
+    #[test]
+    fn a_payload_dropped_before_the_first_step_lowers_the_reference() {
+        let dt = 0.01;
+        let fly = |d: &mut BlindDescent| {
+            while d.calibrating() {
+                // The loop holds the target rate on the light machine's thrust.
+                d.step(5.0, 10.0, -0.6, 1.0, dt);
+            }
+            d.held_n().unwrap()
+        };
+        let told = fly(&mut BlindDescent::new(100.0).with_mass(2.0));
+        assert!((told - 5.0).abs() < 1e-3, "held {told} N");
+        // Measured against its own first sample, the drop is not seen: the band's floor holds.
+        let unseen = fly(&mut BlindDescent::new(100.0));
+        assert!(
+            (unseen - SETTLED_BAND.0 * 10.0).abs() < 1e-3,
+            "held {unseen} N"
+        );
     }
 
     #[test]

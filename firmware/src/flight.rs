@@ -1011,7 +1011,9 @@ impl FlightController {
             let g = local_gravity(self.altitude.altitude_m());
             let hover_n = mass * (g + self.integral_history.0[0]);
             let reference_n = hover_n * self.blind_share(mass);
-            let descent = self.blind.get_or_insert(BlindDescent::new(agl));
+            let descent = self
+                .blind
+                .get_or_insert(BlindDescent::new(agl).with_mass(mass));
             let climb = self.altitude.climb_rate_m_s();
             let [thrust_lp, force_lp] = self.thrust_force_lp;
             let measured_kg = if force_lp > 0.1 * G0 {

@@ -585,7 +585,14 @@ impl Default for CheckedInProcess {
 
 impl Link for CheckedInProcess {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
-        let before = matches!(message, HostMessage::Command(_)).then(|| self.inner.clone());
+        // The twin without a refused command gets everything that follows it until the next
+        // sensor step (commands sent in a link silence come before it: a twin that missed an
+        // accepted `climb_p` sent after a refused one differed from the firmware by it).
+        if let Some((twin, _)) = &mut self.twin {
+            twin.exchange(message)?;
+        }
+        let before = (matches!(message, HostMessage::Command(_)) && self.twin.is_none())
+            .then(|| self.inner.clone());
         let answer = self.inner.exchange(message)?;
         if let (Some(before), HostMessage::Command(c), FirmwareMessage::Reply(r)) =
             (before, message, &answer)
@@ -901,6 +908,17 @@ mod tests {
             let c = draw(1, i, Some(&only));
             assert!(c.battery_v <= 100.0, "flight {i}: {} V", c.battery_v);
         }
+    }
+
+    /// I4's twin without a refused command gets the commands after it too: seed 5151's flight
+    /// 203 sends a refused `yaw_arm_m` and then an accepted `climb_p` in one link silence, and
+    /// a twin that missed the `climb_p` differed from the firmware by it (a false I4).
+    #[test]
+    fn a_refused_command_is_judged_against_a_twin_that_gets_what_follows() {
+        let case = draw(5151, 203, None);
+        let v = fly_case(&case);
+        let i4 = v.violation_counts[Invariant::I4 as usize];
+        assert_eq!(i4, 0, "{:?}", v.violations);
     }
 
     /// A brushless twin is valid and gives its paper twin's thrust at sea level and full
