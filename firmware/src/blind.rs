@@ -51,13 +51,20 @@ const CLIMB_DEADBAND_M_S: f32 = 0.2;
 /// ... the thrust held is trimmed down by this share a second per m/s of it, ...
 const CLIMB_TRIM_PER_M: f32 = 0.03;
 /// ... by at most this share (a payload dropped in the descent may leave a third of the
-/// weight); the trim gives thrust back, never above the thrust held, while the descent reads
-/// faster than [`TRIM_RETURN_M_S`]. (In gusts of 12.6 m/s the rotors' mean thrust grows, the
+/// weight); the trim gives thrust back while the descent reads faster than
+/// [`TRIM_RETURN_M_S`]. (In gusts of 12.6 m/s the rotors' mean thrust grows, the
 /// inflow gain being convex, and a descent climbed from 5 m to 85 m; with the trim capped at
 /// 12 %, a payload of 1 kg dropped in a blind descent climbed to 630 m.)
 const CLIMB_TRIM_MAX: f32 = 0.7;
 /// See [`CLIMB_TRIM_MAX`], m/s (a descent).
-const TRIM_RETURN_M_S: f32 = -1.2;
+const TRIM_RETURN_M_S: f32 = -0.9;
+/// ... and while it reads so fast a descent, the trim goes on past zero and adds up to this
+/// share to the thrust held, ...
+const CLIMB_BOOST_MAX: f32 = 0.15;
+/// ... this many times faster than it trims (in gusts of 3 to 10 m/s a held-thrust descent
+/// sped up from 0.6 to 1.3 m/s as the rotors' mean inflow changed, the inertial climb rate
+/// reading it, and touched down at up to 1.6 m/s; with the boost at most 1.1 m/s).
+const BOOST_GAIN: f32 = 3.0;
 /// Once late, the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
@@ -328,8 +335,16 @@ impl BlindDescent {
             .max(0.0)
             + giving_back;
         self.climb_trim = clamp(
-            self.climb_trim + CLIMB_TRIM_PER_M * climbing * dt,
-            0.0,
+            self.climb_trim
+                + CLIMB_TRIM_PER_M
+                    * climbing
+                    * dt
+                    * if self.climb_trim < 0.0 {
+                        BOOST_GAIN
+                    } else {
+                        1.0
+                    },
+            -CLIMB_BOOST_MAX,
             CLIMB_TRIM_MAX,
         );
         let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
@@ -491,12 +506,15 @@ mod tests {
             last = d.step(10.0, 10.0, 3.0, f32::NAN, dt);
         }
         assert!(last < 6.0, "climbing at 3 m/s for 10 s still held {last} N");
-        // ... and gives it back, never above the thrust held, once it descends fast.
+        // ... and gives it back once it descends fast, and more, within the boost.
         for _ in 0..5000 {
             last = d.step(10.0, 10.0, -2.0, f32::NAN, dt);
-            assert!(last <= 10.0 * (1.0 + GUST_MAX_SHARE) + 1e-3);
+            assert!(last <= 10.0 * (1.0 + GUST_MAX_SHARE + CLIMB_BOOST_MAX) + 1e-3);
         }
-        assert!(last > 9.0, "descending at 2 m/s still trimmed to {last} N");
+        assert!(
+            (last - 10.0 * (1.0 + CLIMB_BOOST_MAX)).abs() < 1e-3,
+            "descending at 2 m/s held {last} N"
+        );
     }
 
     /// A payload dropped shows as a fall of the measured mass: the thrust held follows it
