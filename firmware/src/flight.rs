@@ -124,8 +124,10 @@ const FULL_THRUST_S: f32 = 1.0;
 /// carried a take-off faster than its thrust could, the inflow taken at that rate made the
 /// rotors look weak, and a machine told right was held at 7.5 m of its 89 m).
 const FULL_THRUST_STEADY: f32 = 0.01;
-/// Fastest the ceiling guard's limit rises while it clamps, m/s ...
-const GUARD_RISE_M_S: f32 = 0.2;
+/// Fastest the ceiling guard's limit rises while it clamps, m/s (0.2 before the full-thrust
+/// check, which now stops the climb the slow rise guarded against: a machine told 0.5 kg heavy
+/// at 6,400 m crept up 134 m in 300 s of a 3,696 m service ceiling) ...
+const GUARD_RISE_M_S: f32 = 1.0;
 /// ... and falls, m/s (the battery's sag at full thrust dips the estimate for a second or two).
 const GUARD_FALL_M_S: f32 = 1.0;
 /// Interval of the in-flight ceiling refinement, s.
