@@ -18,8 +18,12 @@ pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
 const BARO_FROZEN_RATE_ERROR_M_S: f32 = 0.05;
 /// ... and an accelerometer-bias error, m/s^2. (A fixed 0.3 m took a quantized reading
 /// that did not change for 11 s of a still hover, without noise, for a freeze: the inertial
-/// solution had wandered 0.3 m, and the machine made a blind landing on a good barometer.)
-const BARO_FROZEN_BIAS_ERROR_M_S2: f32 = 0.01;
+/// solution had wandered 0.3 m, and the machine made a blind landing on a good barometer.
+/// At 0.01, needed while the filter's bias walked at 0.02 m/s^2 per root second, a freeze in
+/// a still hover without noise was found after 32 s, the loop's integral having crept the
+/// machine 10 m up; with the walk at 0.003 the bias error is as small, and it is found at
+/// 2.5 m.)
+const BARO_FROZEN_BIAS_ERROR_M_S2: f32 = 0.003;
 
 /// The departure that makes a reading unchanged for `unchanged_s` frozen, m.
 pub fn frozen_departure_m(unchanged_s: f32) -> f32 {
