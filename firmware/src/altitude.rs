@@ -6,28 +6,9 @@ use crate::estimator::G0;
 use crate::math::{clamp, sqrt};
 
 /// Share of its static thrust (eq. 5) a rotor keeps when climbing at `climb_m_s` through its
-/// disk: momentum theory with the induced power held, `v_h / (v_c/2 + sqrt((v_c/2)^2 + v_h^2))`
-/// with `v_h = sqrt(T / (2 rho A))`, limited in descent to its value at `-v_h`. The plant's
-/// `aloft_shared::rotor::climb_thrust_factor` in `f32`; 1 when `disk_area_m2` is 0 (off).
-pub fn inflow_factor(
-    rotor_thrust_n: f32,
-    density_kg_m3: f32,
-    disk_area_m2: f32,
-    climb_m_s: f32,
-) -> f32 {
-    let denom = 2.0 * density_kg_m3 * disk_area_m2;
-    if denom.is_nan() || denom <= 0.0 || rotor_thrust_n.is_nan() || rotor_thrust_n <= 0.0 {
-        return 1.0;
-    }
-    let v_h = sqrt(rotor_thrust_n / denom);
-    let half = 0.5 * clamp(climb_m_s, -v_h, 100.0);
-    let f = v_h / (half + sqrt(half * half + v_h * v_h));
-    if f.is_finite() {
-        clamp(f, 0.05, 2.0)
-    } else {
-        1.0
-    }
-}
+/// disk (momentum theory): the plant's own law, [`aloft_shared::rotor::climb_thrust_factor`], in
+/// `f32`; 1 when the disk area is 0 (the inflow model off).
+pub use aloft_shared::rotor::climb_thrust_factor as inflow_factor;
 
 /// Gains and limits of the cascade.
 #[derive(Clone, Copy, Debug, PartialEq)]

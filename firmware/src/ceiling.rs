@@ -10,6 +10,7 @@
 use aloft_shared::atmosphere::{
     AtmosphereTable, Conditions, ISA_DEV_RANGE_K, LAPSE_K_M, R_AIR_J_KG_K, T0_K,
 };
+use aloft_shared::ceiling::{Ceiling, Limit};
 
 use crate::math::{clamp, sqrt};
 use crate::params::Params;
@@ -20,28 +21,9 @@ const TROP_DROP_K: f32 = (LAPSE_K_M * aloft_shared::atmosphere::TROPOPAUSE_GP_M)
 /// Exponent `g0 / (R L)` of the troposphere's pressure law.
 const N_TROPO: f32 = (aloft_shared::G0_M_S2 / (R_AIR_J_KG_K * LAPSE_K_M)) as f32;
 
-/// The estimate.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum CeilingEstimate {
-    /// No estimate yet (no valid field reading).
-    Unknown,
-    /// Full thrust does not exceed the weight at the field.
-    CannotLift {
-        /// Thrust/weight at the field.
-        thrust_to_weight: f32,
-    },
-    /// The machine can climb.
-    Reached {
-        /// Absolute ceiling above mean sea level, m (the model's top if `above_model`).
-        absolute_msl_m: f32,
-        /// Service ceiling above mean sea level, m; `None` when the margin is not met at the field.
-        service_msl_m: Option<f32>,
-        /// The absolute ceiling is above the atmosphere model's top (20 km).
-        above_model: bool,
-        /// Thrust/weight at the field.
-        thrust_to_weight: f32,
-    },
-}
+/// The estimate: the shared solver's result type in `f32` ([`Ceiling`], decided by the same
+/// rule as the host's static solver), or `None` before a valid field reading.
+pub type CeilingEstimate = Option<Ceiling<f32>>;
 
 /// The field as the estimator inferred it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -77,7 +59,7 @@ impl Default for CeilingEstimator {
     fn default() -> Self {
         Self {
             table: AtmosphereTable::new(Conditions::STANDARD),
-            estimate: CeilingEstimate::Unknown,
+            estimate: None,
             field: None,
             sigma_m: 0.0,
         }
@@ -101,10 +83,8 @@ impl CeilingEstimator {
         battery_factor: f32,
         mass_sigma: f32,
     ) -> CeilingEstimate {
-        if !((1_000.0..=120_000.0).contains(&pressure_pa)
-            && (150.0..=350.0).contains(&temperature_k))
-        {
-            self.estimate = CeilingEstimate::Unknown;
+        if !aloft_shared::atmosphere::barometer_plausible(pressure_pa, temperature_k) {
+            self.estimate = None;
             self.field = None;
             self.sigma_m = 0.0;
             return self.estimate;
@@ -151,7 +131,7 @@ impl CeilingEstimator {
             hover_command: hover,
         };
         self.field = Some(field);
-        self.estimate = self.solve(&field, &model, mass, params.service_margin);
+        self.estimate = Some(self.solve(&field, &model, mass, params.service_margin));
         self.set_spread(&field, &model, mass, mass_sigma);
         self.estimate
     }
@@ -180,7 +160,7 @@ impl CeilingEstimator {
     ) -> CeilingEstimate {
         if let Some(field) = self.field {
             let model = Self::model(params, battery_factor);
-            self.estimate = self.solve(&field, &model, mass_kg, params.service_margin);
+            self.estimate = Some(self.solve(&field, &model, mass_kg, params.service_margin));
             self.set_spread(&field, &model, mass_kg, mass_sigma);
         }
         self.estimate
@@ -192,10 +172,11 @@ impl CeilingEstimator {
     /// density at the ceiling is proportional to it, eq. 5), so the heavier side is the wider
     /// one, and the one a guard must heed; it ends at the field.
     fn set_spread(&mut self, field: &Field, model: &ThrustModel, mass_kg: f32, mass_sigma: f32) {
-        let CeilingEstimate::Reached { absolute_msl_m, .. } = self.estimate else {
+        let Some(Ceiling::Reached { absolute, .. }) = self.estimate else {
             self.sigma_m = 0.0;
             return;
         };
+        let absolute_msl_m = absolute.msl_or_top_m();
         let rel = sqrt(mass_sigma * mass_sigma + UNSEEN_MASS_ERROR * UNSEEN_MASS_ERROR);
         let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
         let heavier = self
@@ -227,13 +208,7 @@ impl CeilingEstimator {
         Some(h)
     }
 
-    fn solve(
-        &self,
-        field: &Field,
-        model: &ThrustModel,
-        mass_kg: f32,
-        margin: f32,
-    ) -> CeilingEstimate {
+    fn solve(&self, field: &Field, model: &ThrustModel, mass_kg: f32, margin: f32) -> Ceiling<f32> {
         let weight = mass_kg * gravity(field.elevation_m);
         let tw = if model.is_paper() {
             let gain = model.gain * model.battery_factor * model.battery_factor;
@@ -241,24 +216,9 @@ impl CeilingEstimator {
         } else {
             4.0 * model.rotor_max_n(field.density_kg_m3) / weight
         };
-        if tw.is_nan() || tw <= 1.0 {
-            return CeilingEstimate::CannotLift {
-                thrust_to_weight: if tw.is_finite() { tw } else { 0.0 },
-            };
-        }
-        let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
-        let absolute = self.crossing(model, mass_kg, 1.0);
-        let service = if tw > margin {
-            Some(self.crossing(model, mass_kg, margin).unwrap_or(top))
-        } else {
-            None
-        };
-        CeilingEstimate::Reached {
-            absolute_msl_m: absolute.unwrap_or(top),
-            service_msl_m: service,
-            above_model: absolute.is_none(),
-            thrust_to_weight: tw,
-        }
+        Ceiling::decide(tw, margin, |m| {
+            Limit::from_crossing(self.crossing(model, mass_kg, m))
+        })
     }
 
     /// The day's atmosphere (QNH and the inferred temperature deviation) once a field reading
@@ -267,14 +227,13 @@ impl CeilingEstimator {
         self.field.map(|_| &self.table)
     }
 
-    /// Absolute and service ceiling above mean sea level, m, if it can lift.
+    /// Absolute and service ceiling above mean sea level, m (the model's top for one above
+    /// it), if it can lift.
     pub fn ceilings_msl_m(&self) -> Option<(f32, Option<f32>)> {
         match self.estimate {
-            CeilingEstimate::Reached {
-                absolute_msl_m,
-                service_msl_m,
-                ..
-            } => Some((absolute_msl_m, service_msl_m)),
+            Some(Ceiling::Reached {
+                absolute, service, ..
+            }) => Some((absolute.msl_or_top_m(), service.map(|s| s.msl_or_top_m()))),
             _ => None,
         }
     }
@@ -283,9 +242,9 @@ impl CeilingEstimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use aloft_shared::airframe::{F450_3S, PAPER_LAB};
+    use aloft_shared::airframe::{F450_3S, FPV5_6S, LR7_6S, PAPER_LAB};
     use aloft_shared::atmosphere::{DensityModel, Isa};
-    use aloft_shared::ceiling::{CeilingQuery, Limit};
+    use aloft_shared::ceiling::CeilingQuery;
 
     fn truth(
         a: &aloft_shared::airframe::Airframe,
@@ -312,6 +271,7 @@ mod tests {
     fn agrees_with_the_static_solver_across_fields_and_days() {
         let brushless = |r: f64, i0: f64| F450_3S.with_brushless(920.0, r, i0);
         let (b1, b2) = (brushless(0.248, 0.5), brushless(0.08, 1.0));
+        let (mut cases, mut reached, mut services) = (0, 0, 0);
         for (a, payload) in [
             (&F450_3S, 0.0),
             (&F450_3S, 1.0),
@@ -320,16 +280,22 @@ mod tests {
             (&b1, 0.0),
             (&b1, 1.0),
             (&b2, 0.5),
+            (&FPV5_6S, 0.0),
+            (&FPV5_6S, 0.3),
+            (&LR7_6S, 0.5),
         ] {
-            for (field, dev, qnh) in [
-                (-500.0, -40.0, 105_000.0),
-                (0.0, 0.0, 101_325.0),
-                (0.0, 40.0, 95_000.0),
-                (1_500.0, -20.0, 101_325.0),
-                (4_000.0, 20.0, 99_000.0),
-                (8_000.0, -40.0, 103_000.0),
-                (12_000.0, 0.0, 101_325.0),
-            ] {
+            // The whole grid of the envelope: fields from -500 m to 19,500 m (the top the
+            // altimeter covers), ISA-40 to ISA+40, QNH 95 to 105 kPa.
+            let fields = [
+                -500.0, 0.0, 1_500.0, 4_000.0, 8_000.0, 11_500.0, 14_000.0, 17_000.0, 19_500.0,
+            ];
+            let days = [-40.0, 0.0, 40.0];
+            let qnhs = [95_000.0, 101_325.0, 105_000.0];
+            let grid = fields.into_iter().flat_map(|f| {
+                days.into_iter()
+                    .flat_map(move |d| qnhs.into_iter().map(move |q| (f, d, q)))
+            });
+            for (field, dev, qnh) in grid {
                 {
                     let cond = Conditions::new(qnh, dev).unwrap();
                     let air = Isa::new(cond).at(field);
@@ -367,44 +333,56 @@ mod tests {
                     );
                     assert!((f.isa_dev_k - dev as f32).abs() < 0.05);
                     match (got, want) {
-                        (CeilingEstimate::CannotLift { .. }, c) => assert!(!c.can_lift(), "{c:?}"),
+                        (Some(Ceiling::CannotLift { .. }), c) => assert!(!c.can_lift(), "{c:?}"),
                         (
-                            CeilingEstimate::Reached {
-                                absolute_msl_m,
-                                above_model,
-                                ..
-                            },
+                            Some(Ceiling::Reached {
+                                absolute, service, ..
+                            }),
                             c,
-                        ) => match c.absolute() {
-                            Some(Limit::Msl(h)) => {
-                                assert!(!above_model);
-                                assert!(
-                                    (f64::from(absolute_msl_m) - h).abs() < 1.0 + 1e-4 * h,
-                                    "{absolute_msl_m} vs {h}"
-                                );
-                            }
-                            Some(Limit::AboveModelTop) => assert!(above_model),
-                            None => panic!("truth cannot lift, estimate can: {got:?}"),
-                        },
-                        (CeilingEstimate::Unknown, _) => panic!("no estimate"),
+                        ) => {
+                            let same =
+                                |got: Option<Limit<f32>>, want: Option<Limit>| match (got, want) {
+                                    (Some(Limit::Msl(got)), Some(Limit::Msl(h))) => assert!(
+                                        (f64::from(got) - h).abs() < 1.0 + 1e-4 * h,
+                                        "field {field}, ISA{dev:+}, {qnh} Pa: {got} vs {h}"
+                                    ),
+                                    (Some(Limit::AboveModelTop), Some(Limit::AboveModelTop))
+                                    | (None, None) => {}
+                                    (got, want) => panic!(
+                                        "field {field}, ISA{dev:+}, {qnh} Pa: {got:?} against \
+                                     the solver's {want:?}"
+                                    ),
+                                };
+                            same(Some(absolute), c.absolute());
+                            same(service, c.service());
+                            reached += 1;
+                            services += usize::from(service.is_some());
+                        }
+                        (None, _) => panic!("no estimate"),
                     }
+                    cases += 1;
                 }
             }
         }
+        // Every branch of the grid is reached: machines that climb, with and without a
+        // service ceiling, and fields they cannot lift from.
+        assert_eq!(cases, 10 * 9 * 3 * 3);
+        assert!(
+            reached > 400 && reached < cases,
+            "{reached} of {cases} climb"
+        );
+        assert!(
+            services > 300 && services < reached,
+            "{services} with a service ceiling"
+        );
     }
 
     #[test]
     fn bad_readings_give_no_estimate() {
         let mut est = CeilingEstimator::default();
         let p = Params::default();
-        assert_eq!(
-            est.preflight(&p, f32::NAN, 288.0, 1.0, 0.0),
-            CeilingEstimate::Unknown
-        );
-        assert_eq!(
-            est.preflight(&p, 101_325.0, f32::INFINITY, 1.0, 0.0),
-            CeilingEstimate::Unknown
-        );
+        assert_eq!(est.preflight(&p, f32::NAN, 288.0, 1.0, 0.0), None);
+        assert_eq!(est.preflight(&p, 101_325.0, f32::INFINITY, 1.0, 0.0), None);
         assert_eq!(est.sigma_m, 0.0);
     }
 }

@@ -1,6 +1,8 @@
 //! State estimation: attitude from gyro and accelerometer (complementary filter), and altitude,
 //! climb rate and accelerometer bias from barometer and vertical acceleration (Kalman filter).
 
+use aloft_shared::dynamics::euler_rates;
+
 use crate::math::{clamp, cos, sin, sqrt};
 
 /// Standard gravity in `f32`, m/s^2.
@@ -64,14 +66,11 @@ impl AttitudeEstimator {
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
         let [phi, theta, psi] = self.attitude_rad;
         let [p, q, r] = self.rates(gyro_rad_s);
-        let (sf, cf) = (sin(phi), cos(phi));
-        let ct = cos(theta);
-        let ct = if ct.abs() < 1e-3 { 1e-3 } else { ct };
-        let tt = sin(theta) / ct;
+        let rates = euler_rates(sin(phi), cos(phi), sin(theta), cos(theta), [p, q, r], 1e-3);
         let mut next = [
-            phi + dt_s * (p + (q * sf + r * cf) * tt),
-            theta + dt_s * (q * cf - r * sf),
-            psi + dt_s * ((q * sf + r * cf) / ct),
+            phi + dt_s * rates[0],
+            theta + dt_s * rates[1],
+            psi + dt_s * rates[2],
         ];
         let [ax, ay, az] = accel_m_s2;
         let norm = sqrt(ax * ax + ay * ay + az * az);

@@ -159,14 +159,10 @@ const HOVER_MAX_RATE_M_S: f32 = 2.0;
 /// took 1.89 kg for 0.82 kg, and the machine fell to the ground at 9.6 m/s).
 const HOVER_MAX_ACCEL_SHARE: f32 = 0.3;
 
-/// Gravity at an altitude, m/s^2, in `f32` (the inverse-square law of
-/// `aloft_shared::gravity_m_s2`, which is `f64`: the board has no double-precision unit), held
-/// within the altitudes the firmware knows (-1,000 to 25,000 m).
+/// Gravity at an altitude, m/s^2: the shared inverse-square law ([`aloft_shared::gravity`], the
+/// plant's too) in `f32`, held within the altitudes the firmware knows (-1,000 to 25,000 m).
 pub fn local_gravity(altitude_m: f32) -> f32 {
-    const R: f32 = aloft_shared::EARTH_RADIUS_M as f32;
-    let h = clamp(altitude_m, -1_000.0, 25_000.0);
-    let k = R / (R + h);
-    G0 * k * k
+    aloft_shared::gravity(clamp(altitude_m, -1_000.0, 25_000.0))
 }
 
 /// The whole flight controller.
@@ -365,8 +361,7 @@ impl FlightController {
 
     /// Whether the barometer part of a sensor frame is usable.
     pub fn baro_plausible(s: &SensorFrame) -> bool {
-        (1_000.0..=120_000.0).contains(&s.baro_pressure_pa)
-            && (150.0..=350.0).contains(&s.baro_temperature_k)
+        aloft_shared::atmosphere::barometer_plausible(s.baro_pressure_pa, s.baro_temperature_k)
     }
 
     /// Whether a whole sensor frame is physically plausible.
@@ -1279,7 +1274,7 @@ impl FlightController {
                     sigma,
                 )
             }
-            _ => CeilingEstimate::Unknown,
+            _ => None,
         }
     }
 
@@ -1302,7 +1297,7 @@ impl FlightController {
                 self.no_margin_msl_m = None;
                 service - CEILING_GUARD_M
             }
-            (CeilingEstimate::Unknown, _) => f32::MAX,
+            (None, _) => f32::MAX,
             _ => {
                 let here = self.altitude.altitude_m().max(self.home_msl_m);
                 *self.no_margin_msl_m.get_or_insert(here)

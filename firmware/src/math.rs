@@ -1,34 +1,16 @@
-//! The few `f32` functions the controller needs, from `libm` (bit-identical on the host and on
-//! the Cortex-M4F, so both links give the same frames).
+//! The few `f32` functions the controller needs: the shared [`Real`] arithmetic in `f32`, which
+//! calls `libm` by name (bit-identical on the host and on the Cortex-M4F, so both links give the
+//! same frames).
+
+use aloft_shared::real::Real;
+pub use aloft_shared::real::{clamp, sqrt_or_zero as sqrt};
 
 /// Sine, rad.
 pub fn sin(x: f32) -> f32 {
-    libm::sinf(x)
+    Real::sin(x)
 }
 
 /// Cosine, rad.
 pub fn cos(x: f32) -> f32 {
-    libm::cosf(x)
-}
-
-/// Square root; 0 for negative input (never NaN in the control path).
-pub fn sqrt(x: f32) -> f32 {
-    if x > 0.0 {
-        libm::sqrtf(x)
-    } else {
-        0.0
-    }
-}
-
-/// `x` limited to `[lo, hi]`; NaN becomes `lo`.
-pub fn clamp(x: f32, lo: f32, hi: f32) -> f32 {
-    if x >= lo {
-        if x <= hi {
-            x
-        } else {
-            hi
-        }
-    } else {
-        lo
-    }
+    Real::cos(x)
 }

@@ -1,6 +1,9 @@
 //! The mixer: the inverse of eq. (2) from collective thrust and body torques to four rotor
-//! thrusts, then to motor commands through eq. (5) (`T = rho k u^2`), with saturation that
-//! keeps attitude authority by giving up collective thrust first.
+//! thrusts (the plant's rotor layout, `aloft_shared::dynamics::rotor_shares`), then to motor
+//! commands through eq. (5) (`T = rho k u^2`), with saturation that keeps attitude authority by
+//! giving up collective thrust first.
+
+use aloft_shared::dynamics::rotor_shares;
 
 use crate::math::{clamp, sqrt};
 
@@ -30,16 +33,12 @@ impl Mixer {
     /// (attitude authority wins over thrust); when even that is not enough, each rotor is
     /// clipped.
     pub fn mix(&self, collective_n: f32, torque_nm: [f32; 3], min_n: f32, max_n: f32) -> MixOutput {
-        let roll = torque_nm[0] / (2.0 * self.arm_length_m);
-        let pitch = torque_nm[1] / (2.0 * self.arm_length_m);
-        let yaw = torque_nm[2] / (4.0 * self.yaw_arm_m);
-        let attitude = [-pitch, roll, pitch, -roll];
-        let yaw_sign = [1.0, -1.0, 1.0, -1.0];
+        let (attitude, yaw) = rotor_shares(torque_nm, self.arm_length_m, self.yaw_arm_m);
         let spread = |k: f32| -> (f32, f32) {
             let mut hi = f32::MIN;
             let mut lo = f32::MAX;
-            for (a, s) in attitude.iter().zip(yaw_sign) {
-                let d = a + k * s * yaw;
+            for (a, y) in attitude.iter().zip(yaw) {
+                let d = a + k * y;
                 hi = if d > hi { d } else { hi };
                 lo = if d < lo { d } else { lo };
             }
@@ -65,8 +64,8 @@ impl Mixer {
             saturated = true;
         }
         let (hi, lo) = spread(share);
-        let diff = [0, 1, 2, 3].map(|i| match (attitude.get(i), yaw_sign.get(i)) {
-            (Some(a), Some(s)) => a + share * s * yaw,
+        let diff = [0, 1, 2, 3].map(|i| match (attitude.get(i), yaw.get(i)) {
+            (Some(a), Some(y)) => a + share * y,
             _ => 0.0,
         });
         let mut base = collective_n / 4.0;

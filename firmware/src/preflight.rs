@@ -4,6 +4,8 @@
 
 use aloft_shared::protocol::RejectReason;
 
+use aloft_shared::ceiling::Ceiling;
+
 use crate::ceiling::CeilingEstimate;
 use crate::params::{inertia_plausible, Params};
 use crate::thrust::BATTERY_MAX_SHARE;
@@ -41,13 +43,11 @@ pub fn check(
     match estimate {
         // Without the service margin at the field it could hover but not manoeuvre, nor hold
         // against a downdraft: refused as well (lower `service_margin` to fly so).
-        CeilingEstimate::CannotLift { .. }
-        | CeilingEstimate::Reached {
-            service_msl_m: None,
-            ..
-        } => Err(RejectReason::CannotLift),
-        CeilingEstimate::Unknown => Err(RejectReason::SensorsNotReady),
-        CeilingEstimate::Reached { .. } => Ok(()),
+        Some(Ceiling::CannotLift { .. } | Ceiling::Reached { service: None, .. }) => {
+            Err(RejectReason::CannotLift)
+        }
+        None => Err(RejectReason::SensorsNotReady),
+        Some(Ceiling::Reached { .. }) => Ok(()),
     }
 }
 
@@ -77,12 +77,13 @@ pub fn yaw_arm_plausible(params: &Params) -> bool {
 mod tests {
     use super::*;
 
-    const FLIES: CeilingEstimate = CeilingEstimate::Reached {
-        absolute_msl_m: 3_000.0,
-        service_msl_m: Some(2_000.0),
-        above_model: false,
+    use aloft_shared::ceiling::Limit;
+
+    const FLIES: CeilingEstimate = Some(Ceiling::Reached {
+        absolute: Limit::Msl(3_000.0),
+        service: Some(Limit::Msl(2_000.0)),
         thrust_to_weight: 1.6,
-    };
+    });
 
     #[test]
     fn each_check_refuses_with_its_reason() {
@@ -118,12 +119,11 @@ mod tests {
             check(&p, Some((11.1, 13.5)), &FLIES, true),
             Err(RejectReason::BatteryHigh)
         );
-        let thin = CeilingEstimate::Reached {
-            absolute_msl_m: 3_000.0,
-            service_msl_m: None,
-            above_model: false,
+        let thin = Some(Ceiling::Reached {
+            absolute: Limit::Msl(3_000.0),
+            service: None,
             thrust_to_weight: 1.1,
-        };
+        });
         assert_eq!(
             check(&p, Some((11.1, 11.1)), &thin, true),
             Err(RejectReason::CannotLift)

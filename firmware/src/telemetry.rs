@@ -3,6 +3,8 @@
 
 use aloft_shared::protocol::{ActuatorFrame, FlightMode, Status};
 
+use aloft_shared::ceiling::{Ceiling, Limit};
+
 use crate::ceiling::CeilingEstimate;
 
 /// Counters for telemetry and tests.
@@ -45,23 +47,22 @@ pub struct Snapshot<'a> {
 pub fn actuator_frame(time_us: u64, s: &Snapshot<'_>) -> ActuatorFrame {
     let mut status = s.status;
     let ceiling_msl_m = match *s.ceiling {
-        CeilingEstimate::Unknown => {
+        None => {
             status.set(Status::CEILING_VALID, false);
             0.0
         }
-        CeilingEstimate::CannotLift { .. } => {
+        Some(Ceiling::CannotLift { .. }) => {
             status.set(Status::CEILING_VALID, false);
             status.set(Status::CANNOT_LIFT, true);
             0.0
         }
-        CeilingEstimate::Reached {
-            absolute_msl_m,
-            above_model,
-            ..
-        } => {
+        Some(Ceiling::Reached { absolute, .. }) => {
             status.set(Status::CEILING_VALID, true);
-            status.set(Status::CEILING_ABOVE_MODEL, above_model);
-            absolute_msl_m
+            status.set(
+                Status::CEILING_ABOVE_MODEL,
+                absolute == Limit::AboveModelTop,
+            );
+            absolute.msl_or_top_m()
         }
     };
     ActuatorFrame {

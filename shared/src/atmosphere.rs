@@ -13,6 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::real::{clamp, Real};
 use crate::{EARTH_RADIUS_M, G0_M_S2};
 
 /// Specific gas constant of dry air, J/(kg K) (ICAO Doc 7488).
@@ -35,6 +36,19 @@ pub const MAX_ALTITUDE_M: f64 = 20_000.0;
 pub const ISA_DEV_RANGE_K: (f64, f64) = (-40.0, 40.0);
 /// Allowed QNH, Pa (the lowest and highest sea-level pressures on record, rounded outwards).
 pub const QNH_RANGE_PA: (f64, f64) = (85_000.0, 110_000.0);
+/// Static pressures a barometer can read anywhere the model reaches, with room, Pa: 20 km up
+/// is 5.5 kPa, 500 m below sea level on a 105 kPa day 111 kPa. Outside it a reading is a fault.
+pub const PLAUSIBLE_PRESSURE_PA: (f64, f64) = (1_000.0, 120_000.0);
+/// Air temperatures a barometer can read, K (-123 to +77 C; ISA-40 at 20 km is 177 K).
+pub const PLAUSIBLE_TEMPERATURE_K: (f64, f64) = (150.0, 350.0);
+
+/// Whether a barometer reading (static pressure, Pa, and temperature, K) is physically possible
+/// ([`PLAUSIBLE_PRESSURE_PA`], [`PLAUSIBLE_TEMPERATURE_K`]; NaN is not): the one test of the
+/// controller's sensor check and its ceiling estimator.
+pub fn barometer_plausible<R: Real>(pressure_pa: R, temperature_k: R) -> bool {
+    let within = |x: R, (lo, hi): (f64, f64)| x >= R::of(lo) && x <= R::of(hi);
+    within(pressure_pa, PLAUSIBLE_PRESSURE_PA) && within(temperature_k, PLAUSIBLE_TEMPERATURE_K)
+}
 
 /// Exponent `g0 / (R L)` of the troposphere's pressure law.
 const N_TROPO: f64 = G0_M_S2 / (R_AIR_J_KG_K * LAPSE_K_M);
@@ -361,19 +375,6 @@ fn ln_ratio(a: f32, b: f32) -> f32 {
     2.0 * u * (1.0 + u2 * (1.0 / 3.0 + u2 * (1.0 / 5.0 + u2 / 7.0)))
 }
 
-/// A float forced into `[lo, hi]`; NaN becomes `lo`.
-fn clamp_finite(x: f32, lo: f32, hi: f32) -> f32 {
-    if x >= lo {
-        if x <= hi {
-            x
-        } else {
-            hi
-        }
-    } else {
-        lo
-    }
-}
-
 const R_AIR_F32: f32 = R_AIR_J_KG_K as f32;
 const G0_F32: f32 = G0_M_S2 as f32;
 const N_TROPO_F32: f32 = N_TROPO as f32;
@@ -447,7 +448,7 @@ impl AtmosphereTable {
     /// Interval index and offset into it for a geopotential height (clamped to the table).
     fn locate(h_gp: f32) -> (usize, f32) {
         let top = Self::node_gp(TABLE_LEN - 1);
-        let h = clamp_finite(h_gp, TABLE_BASE_GP_M, top);
+        let h = clamp(h_gp, TABLE_BASE_GP_M, top);
         let pos = (h - TABLE_BASE_GP_M) / TABLE_STEP_GP_M;
         let mut i = pos as usize; // pos >= 0 here
         if i > TABLE_LEN - 2 {
@@ -463,7 +464,7 @@ impl AtmosphereTable {
 
     /// Air at a geometric altitude, clamped to the table's range.
     pub fn at(&self, altitude_msl_m: f32) -> AirState<f32> {
-        let z = clamp_finite(altitude_msl_m, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32);
+        let z = clamp(altitude_msl_m, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32);
         let h_gp = EARTH_RADIUS_F32 * z / (EARTH_RADIUS_F32 + z);
         let (i, dh) = Self::locate(h_gp);
         let t_i = self.temperature_k[i];
@@ -497,7 +498,7 @@ impl AtmosphereTable {
     /// Geometric altitude from a geopotential height, clamped to the model's range.
     fn geometric_clamped(h_gp: f32) -> f32 {
         let z = EARTH_RADIUS_F32 * h_gp / (EARTH_RADIUS_F32 - h_gp);
-        clamp_finite(z, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32)
+        clamp(z, MIN_ALTITUDE_M as f32, MAX_ALTITUDE_M as f32)
     }
 
     /// Whether a pressure lies inside the table with `margin` (a share of the pressure) to
@@ -516,7 +517,7 @@ impl AtmosphereTable {
     /// motion: clamped at -500 m the barometric altitude stood still there and the machine climbed
     /// unseen) and to the model's top.
     pub fn altitude_for_pressure(&self, pressure_pa: f32) -> f32 {
-        let x = clamp_finite(
+        let x = clamp(
             pressure_pa,
             self.pressure_pa[TABLE_LEN - 1],
             self.pressure_pa[0],
@@ -533,12 +534,12 @@ impl AtmosphereTable {
         };
         let h_gp = Self::node_gp(i) + dh;
         let z = EARTH_RADIUS_F32 * h_gp / (EARTH_RADIUS_F32 - h_gp);
-        clamp_finite(z, TABLE_BASE_GP_M, MAX_ALTITUDE_M as f32)
+        clamp(z, TABLE_BASE_GP_M, MAX_ALTITUDE_M as f32)
     }
 
     /// The geometric altitude where the density is `density_kg_m3`, clamped to the model's range.
     pub fn altitude_for_density(&self, density_kg_m3: f32) -> f32 {
-        let x = clamp_finite(
+        let x = clamp(
             density_kg_m3,
             self.density_kg_m3[TABLE_LEN - 1],
             self.density_kg_m3[0],

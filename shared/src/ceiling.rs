@@ -10,57 +10,102 @@ use serde::{Deserialize, Serialize};
 use crate::airframe::Airframe;
 use crate::atmosphere::{DensityProfile, MAX_ALTITUDE_M};
 use crate::gravity_m_s2;
+use crate::real::Real;
 
 /// Default thrust/weight margin that defines the service ceiling.
 pub const DEFAULT_SERVICE_MARGIN: f64 = 1.15;
 
-/// A height the machine can reach.
+/// A height the machine can reach, in either precision (`f64` on the host, `f32` on board).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Limit {
+pub enum Limit<R = f64> {
     /// At this geometric altitude above mean sea level, m.
-    Msl(f64),
+    Msl(R),
     /// Above the top of the atmosphere model ([`MAX_ALTITUDE_M`]), or never for a density that
     /// does not fall with altitude.
     AboveModelTop,
 }
 
-impl Limit {
+impl<R: Real> Limit<R> {
     /// The altitude, if it is within the model.
-    pub fn msl_m(&self) -> Option<f64> {
+    pub fn msl_m(&self) -> Option<R> {
         match self {
             Self::Msl(h) => Some(*h),
             Self::AboveModelTop => None,
         }
     }
+
+    /// The altitude, or the model's top ([`MAX_ALTITUDE_M`]) for a limit above it, m.
+    pub fn msl_or_top_m(&self) -> R {
+        match self {
+            Self::Msl(h) => *h,
+            Self::AboveModelTop => R::of(MAX_ALTITUDE_M),
+        }
+    }
+
+    /// A crossing found below the model's top (`Some`), or none there (`None`).
+    pub fn from_crossing(h: Option<R>) -> Self {
+        h.map_or(Self::AboveModelTop, Self::Msl)
+    }
 }
 
-/// The answer of the solver.
+/// The answer of the solver, in either precision: the host's static solver and the onboard
+/// estimator give the same type, decided by the same rule ([`Ceiling::decide`]).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub enum Ceiling {
+pub enum Ceiling<R = f64> {
     /// Thrust does not exceed the weight at the field: the machine cannot take off.
     CannotLift {
         /// Thrust/weight at the field.
-        thrust_to_weight: f64,
+        thrust_to_weight: R,
     },
     /// The machine climbs until the absolute ceiling.
     Reached {
         /// Where thrust equals weight.
-        absolute: Limit,
+        absolute: Limit<R>,
         /// Where thrust/weight equals the margin; `None` when even the field is below the margin.
-        service: Option<Limit>,
+        service: Option<Limit<R>>,
         /// Thrust/weight at the field.
-        thrust_to_weight: f64,
+        thrust_to_weight: R,
     },
 }
 
-impl Ceiling {
+impl<R: Real> Ceiling<R> {
+    /// The rule both solvers follow, given full thrust over weight at the field and where full
+    /// thrust over weight falls to a margin (`crossing`, asked only for margins the field
+    /// exceeds): no lift when thrust/weight at the field is at most 1 (or NaN: reported as 0);
+    /// a service ceiling only when the field exceeds `service_margin`.
+    pub fn decide(
+        thrust_to_weight: R,
+        service_margin: R,
+        mut crossing: impl FnMut(R) -> Limit<R>,
+    ) -> Self {
+        if thrust_to_weight.is_nan() || thrust_to_weight <= R::ONE {
+            return Self::CannotLift {
+                thrust_to_weight: if thrust_to_weight.is_finite() {
+                    thrust_to_weight
+                } else {
+                    R::ZERO
+                },
+            };
+        }
+        let service = if thrust_to_weight > service_margin {
+            Some(crossing(service_margin))
+        } else {
+            None
+        };
+        Self::Reached {
+            absolute: crossing(R::ONE),
+            service,
+            thrust_to_weight,
+        }
+    }
+
     /// Whether the machine can take off.
     pub fn can_lift(&self) -> bool {
         matches!(self, Self::Reached { .. })
     }
 
     /// The absolute ceiling, if it can lift.
-    pub fn absolute(&self) -> Option<Limit> {
+    pub fn absolute(&self) -> Option<Limit<R>> {
         match self {
             Self::CannotLift { .. } => None,
             Self::Reached { absolute, .. } => Some(*absolute),
@@ -68,7 +113,7 @@ impl Ceiling {
     }
 
     /// The service ceiling, if there is one.
-    pub fn service(&self) -> Option<Limit> {
+    pub fn service(&self) -> Option<Limit<R>> {
         match self {
             Self::CannotLift { .. } => None,
             Self::Reached { service, .. } => *service,
@@ -76,7 +121,7 @@ impl Ceiling {
     }
 
     /// Thrust/weight at the field.
-    pub fn thrust_to_weight(&self) -> f64 {
+    pub fn thrust_to_weight(&self) -> R {
         match self {
             Self::CannotLift { thrust_to_weight }
             | Self::Reached {
@@ -135,25 +180,7 @@ impl CeilingQuery<'_> {
         let rho = self.density.density_kg_m3(self.field_elevation_m);
         let weight = self.mass_kg * gravity_m_s2(self.field_elevation_m);
         let thrust_to_weight = self.airframe.steady_thrust_n(rho, self.control_voltage_v) / weight;
-        if thrust_to_weight.is_nan() || thrust_to_weight <= 1.0 {
-            return Ceiling::CannotLift {
-                thrust_to_weight: if thrust_to_weight.is_finite() {
-                    thrust_to_weight
-                } else {
-                    0.0
-                },
-            };
-        }
-        let service = if thrust_to_weight > self.service_margin {
-            Some(self.crossing(self.service_margin))
-        } else {
-            None
-        };
-        Ceiling::Reached {
-            absolute: self.crossing(1.0),
-            service,
-            thrust_to_weight,
-        }
+        Ceiling::decide(thrust_to_weight, self.service_margin, |m| self.crossing(m))
     }
 }
 
@@ -162,6 +189,30 @@ mod tests {
     use super::*;
     use crate::airframe::{F450_3S, PAPER_LAB};
     use crate::atmosphere::{Conditions, DensityModel, Isa};
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The rule both solvers share: no lift exactly when thrust/weight at the field is at
+        /// most 1 or NaN (never reported NaN), a service ceiling exactly when it exceeds the
+        /// margin, and the crossing asked only for margins the field exceeds.
+        #[test]
+        fn the_decision_is_total_and_exact(tw in prop::num::f32::ANY, margin in 1.0f32..3.0) {
+            let mut asked = [f32::NAN; 2];
+            let mut n = 0;
+            let c = Ceiling::decide(tw, margin, |m| {
+                asked[n.min(1)] = m;
+                n += 1;
+                Limit::Msl(m)
+            });
+            let lifts = tw > 1.0;
+            prop_assert_eq!(c.can_lift(), lifts);
+            prop_assert!(!c.thrust_to_weight().is_nan());
+            prop_assert_eq!(c.service().is_some(), lifts && tw > margin);
+            for m in &asked[..n] {
+                prop_assert!(*m < tw, "asked for {} at thrust/weight {}", m, tw);
+            }
+        }
+    }
 
     fn query<'a>(a: &'a Airframe, d: &'a DensityProfile, payload: f64, v: f64) -> CeilingQuery<'a> {
         CeilingQuery {

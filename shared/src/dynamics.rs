@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use crate::airframe::Airframe;
 use crate::atmosphere::DensityProfile;
 use crate::gravity_m_s2;
+use crate::real::Real;
 
 /// The plant's state.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
@@ -165,18 +166,27 @@ pub fn mix(thrust_n: [f64; 4], arm_length_m: f64, torque_per_thrust_m: f64) -> W
     }
 }
 
+/// The rotor layout of [`mix`], inverted: each rotor's share of the roll and pitch torques
+/// (`[-pitch, roll, pitch, -roll]`, with `roll = U_phi / 2L`, `pitch = U_theta / 2L`) and of
+/// the yaw torque (`[yaw, -yaw, yaw, -yaw]`, `yaw = U_psi / 4 (Q/T)`), N. The rotor thrusts
+/// of a wrench are a quarter of its collective plus both. One layout for both sides: the
+/// plant's [`unmix`] in `f64`, the controller's saturating mixer in `f32`.
+pub fn rotor_shares<R: Real>(
+    torque_nm: [R; 3],
+    arm_length_m: R,
+    torque_per_thrust_m: R,
+) -> ([R; 4], [R; 4]) {
+    let roll = torque_nm[0] / (R::TWO * arm_length_m);
+    let pitch = torque_nm[1] / (R::TWO * arm_length_m);
+    let yaw = torque_nm[2] / (R::of(4.0) * torque_per_thrust_m);
+    ([-pitch, roll, pitch, -roll], [yaw, -yaw, yaw, -yaw])
+}
+
 /// The inverse of [`mix`]: the rotor thrusts that produce a wrench (some may come out negative).
 pub fn unmix(w: &Wrench, arm_length_m: f64, torque_per_thrust_m: f64) -> [f64; 4] {
     let base = w.thrust_n / 4.0;
-    let roll = w.torque_nm[0] / (2.0 * arm_length_m);
-    let pitch = w.torque_nm[1] / (2.0 * arm_length_m);
-    let yaw = w.torque_nm[2] / (4.0 * torque_per_thrust_m);
-    [
-        base - pitch + yaw,
-        base + roll - yaw,
-        base + pitch + yaw,
-        base - roll - yaw,
-    ]
+    let (attitude, yaw) = rotor_shares(w.torque_nm, arm_length_m, torque_per_thrust_m);
+    [0, 1, 2, 3].map(|i| base + attitude[i] + yaw[i])
 }
 
 /// What the air does to the machine besides density: wind, m/s (inertial frame).
@@ -212,21 +222,30 @@ pub struct StepReport {
     pub touchdown_speed_m_s: Option<f64>,
 }
 
-/// Euler angle rates from body rates; `cos(theta)` is kept away from zero (the model is for a
-/// multirotor that never flies at 90 degrees of pitch).
-fn euler_rates(t: &Trig, [p, q, r]: [f64; 3]) -> [f64; 3] {
-    let (sf, cf) = (t.sf, t.cf);
-    let ct = t.ct;
-    let ct = if ct.abs() < 1e-6 {
-        1e-6f64.copysign(ct)
+/// Euler angle rates from body rates (Z-Y-X angles): `phi' = p + (q s(phi) + r c(phi)) t(theta)`,
+/// `theta' = q c(phi) - r s(phi)`, `psi' = (q s(phi) + r c(phi)) / c(theta)`, from the angles'
+/// sines and cosines. `cos(theta)` is kept at least `cos_floor` from zero, with its sign (the
+/// model is for a multirotor that never flies at 90 degrees of pitch). One law for both sides:
+/// the plant integrates it in `f64` (floor 1e-6), the controller's attitude estimator in `f32`
+/// (floor 1e-3, where its 1 ms step would otherwise turn a yaw rate into a jump).
+pub fn euler_rates<R: Real>(
+    sin_roll: R,
+    cos_roll: R,
+    sin_pitch: R,
+    cos_pitch: R,
+    [p, q, r]: [R; 3],
+    cos_floor: R,
+) -> [R; 3] {
+    let ct = if cos_pitch.abs() < cos_floor {
+        cos_floor.copysign(cos_pitch)
     } else {
-        ct
+        cos_pitch
     };
-    let tt = t.st / ct;
+    let tt = sin_pitch / ct;
     [
-        p + (q * sf + r * cf) * tt,
-        q * cf - r * sf,
-        (q * sf + r * cf) / ct,
+        p + (q * sin_roll + r * cos_roll) * tt,
+        q * cos_roll - r * sin_roll,
+        (q * sin_roll + r * cos_roll) / ct,
     ]
 }
 
@@ -295,7 +314,8 @@ impl Plant {
         ];
 
         let mut vel = s.velocity_m_s;
-        let mut att_rates = euler_rates(&trig, s.body_rate_rad_s);
+        let mut att_rates =
+            euler_rates(trig.sf, trig.cf, trig.st, trig.ct, s.body_rate_rad_s, 1e-6);
         if self.on_ground(s) && accel[2] <= 0.0 {
             // Resting on the legs: the ground carries the weight, friction holds it in place.
             accel = [0.0; 3];

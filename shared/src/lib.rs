@@ -12,7 +12,10 @@ pub mod atmosphere;
 pub mod ceiling;
 pub mod dynamics;
 pub mod protocol;
+pub mod real;
 pub mod rotor;
+
+use real::Real;
 
 /// Standard gravity, m/s^2 (ICAO / ISO 80000).
 pub const G0_M_S2: f64 = 9.806_65;
@@ -20,10 +23,18 @@ pub const G0_M_S2: f64 = 9.806_65;
 /// Radius of the Earth used for geopotential heights in the ISA, m (ICAO Doc 7488).
 pub const EARTH_RADIUS_M: f64 = 6_356_766.0;
 
-/// Gravity at a geometric altitude above mean sea level (inverse-square law), m/s^2.
+/// Gravity at a geometric altitude above mean sea level (inverse-square law), m/s^2, in either
+/// precision (the firmware's and the plant's one law).
+#[inline]
+pub fn gravity<R: Real>(altitude_msl_m: R) -> R {
+    let r = R::of(EARTH_RADIUS_M);
+    let k = r / (r + altitude_msl_m);
+    R::of(G0_M_S2) * k * k
+}
+
+/// [`gravity`] in `f64`, m/s^2.
 pub fn gravity_m_s2(altitude_msl_m: f64) -> f64 {
-    let k = EARTH_RADIUS_M / (EARTH_RADIUS_M + altitude_msl_m);
-    G0_M_S2 * k * k
+    gravity(altitude_msl_m)
 }
 
 #[cfg(test)]

@@ -4,6 +4,8 @@ use core::f64::consts::PI;
 
 use serde::{Deserialize, Serialize};
 
+use crate::real::{clamp, Real};
+
 /// A fixed-pitch rotor in the blade-element/momentum form of eq. (5).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -64,18 +66,31 @@ impl Rotor {
 /// `v_h / (v_c / 2 + sqrt((v_c / 2)^2 + v_h^2))`: 1 at rest, falling as the climb rate grows.
 /// Descent is limited to the factor at `v_c = -v_h` (about 1.6): momentum theory does not hold
 /// in the vortex-ring state beyond. Eq. (5) of the paper is the `v_c = 0` case.
-pub fn climb_thrust_factor(
-    static_thrust_n: f64,
-    density_kg_m3: f64,
-    disk_area_m2: f64,
-    climb_m_s: f64,
-) -> f64 {
-    if static_thrust_n <= 0.0 || density_kg_m3 <= 0.0 || disk_area_m2 <= 0.0 {
-        return 1.0;
+///
+/// One law for both sides, in either precision: the plant's thrust in `f64`, the controller's
+/// inflow compensation in `f32`. It is total: a thrust, density or area that is not positive
+/// (or NaN) gives 1 (no inflow model), the climb rate is held within `-v_h..=100` m/s and the
+/// factor within `0.05..=2` (neither bound is reached by a finite flight: at `-v_h` the factor
+/// is 1.62, and 0.05 takes a climb of 20 `v_h`).
+pub fn climb_thrust_factor<R: Real>(
+    static_thrust_n: R,
+    density_kg_m3: R,
+    disk_area_m2: R,
+    climb_m_s: R,
+) -> R {
+    let denom = R::TWO * density_kg_m3 * disk_area_m2;
+    if denom.is_nan() || denom <= R::ZERO || static_thrust_n.is_nan() || static_thrust_n <= R::ZERO
+    {
+        return R::ONE;
     }
-    let v_h = libm::sqrt(static_thrust_n / (2.0 * density_kg_m3 * disk_area_m2));
-    let half = 0.5 * climb_m_s.max(-v_h);
-    v_h / (half + libm::sqrt(half * half + v_h * v_h))
+    let v_h = (static_thrust_n / denom).sqrt();
+    let half = R::HALF * clamp(climb_m_s, -v_h, R::of(100.0));
+    let f = v_h / (half + (half * half + v_h * v_h).sqrt());
+    if f.is_finite() {
+        clamp(f, R::of(0.05), R::TWO)
+    } else {
+        R::ONE
+    }
 }
 
 /// How a motor's steady speed follows the voltage its driver applies.
@@ -271,6 +286,37 @@ impl Motor {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The inflow law is total in both precisions (the controller flies on it): any
+        /// thrust, density, area and climb rate, NaN and infinities included, give a finite
+        /// factor within its bounds; over a flight's range it is 1 at rest and `f32` follows
+        /// `f64`.
+        #[test]
+        fn the_inflow_law_is_total_in_both_precisions(
+            t in prop::num::f64::ANY,
+            rho in prop::num::f64::ANY,
+            area in prop::num::f64::ANY,
+            v in prop::num::f64::ANY,
+        ) {
+            let f = climb_thrust_factor(t, rho, area, v);
+            prop_assert!((0.05..=2.0).contains(&f), "{f}");
+            let g = climb_thrust_factor(t as f32, rho as f32, area as f32, v as f32);
+            prop_assert!((0.05..=2.0).contains(&g), "{g}");
+        }
+
+        #[test]
+        fn f32_follows_f64(
+            t in 0.1f64..50.0, rho in 0.05f64..1.5, area in 0.005f64..0.5, v in -30.0f64..30.0,
+        ) {
+            let f = climb_thrust_factor(t, rho, area, v);
+            let g = climb_thrust_factor(t as f32, rho as f32, area as f32, v as f32);
+            prop_assert!((f64::from(g) - f).abs() < 1e-5 * f.max(1.0), "{g} vs {f}");
+            prop_assert_eq!(climb_thrust_factor(t, rho, area, 0.0), 1.0);
+            prop_assert_eq!(climb_thrust_factor(t as f32, rho as f32, area as f32, 0.0), 1.0);
+        }
+    }
 
     #[test]
     fn climb_costs_thrust_by_momentum_theory() {

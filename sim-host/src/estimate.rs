@@ -3,10 +3,10 @@
 //! encoded frames) is given the vehicle, reads its sensors for a moment and is asked to arm,
 //! which is when it computes the pre-flight estimate. Nothing here recomputes the answer.
 
-use aloft_firmware::ceiling::CeilingEstimate;
 use aloft_firmware::params::Params;
 use aloft_shared::airframe::{Airframe, HoverPoint};
 use aloft_shared::atmosphere::{Conditions, DensityModel};
+use aloft_shared::ceiling::{Ceiling, Limit};
 use aloft_shared::protocol::{
     Command, CommandFrame, FirmwareMessage, HostMessage, Outcome, ParamId, RejectReason,
 };
@@ -138,9 +138,7 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
         // A field within the altimeter's margin of the model's top (above about 19,900 m) is
         // refused for arming, but the estimate stands (an outside tester: `--field-elevation
         // 19999` exited 2 with "no estimate").
-        Outcome::Rejected(r @ RejectReason::OutOfRange)
-            if link.fc.ceiling().estimate != CeilingEstimate::Unknown =>
-        {
+        Outcome::Rejected(r @ RejectReason::OutOfRange) if link.fc.ceiling().estimate.is_some() => {
             Some(r)
         }
         Outcome::Rejected(r) => {
@@ -152,22 +150,21 @@ pub fn estimate(q: &EstimateQuery) -> Result<EstimateReport> {
     let fc = &link.fc;
     let field = fc.ceiling().field;
     let (can_lift, absolute, service, above, tw) = match fc.ceiling().estimate {
-        CeilingEstimate::Reached {
-            absolute_msl_m,
-            service_msl_m,
-            above_model,
+        Some(Ceiling::Reached {
+            absolute,
+            service,
             thrust_to_weight,
-        } => (
+        }) => (
             true,
-            Some(f64::from(absolute_msl_m)),
-            service_msl_m.map(f64::from),
-            above_model,
+            Some(f64::from(absolute.msl_or_top_m())),
+            service.map(|s| f64::from(s.msl_or_top_m())),
+            absolute == Limit::AboveModelTop,
             thrust_to_weight,
         ),
-        CeilingEstimate::CannotLift { thrust_to_weight } => {
+        Some(Ceiling::CannotLift { thrust_to_weight }) => {
             (false, None, None, false, thrust_to_weight)
         }
-        CeilingEstimate::Unknown => {
+        None => {
             return Err(Error::Link("the firmware has no estimate".into()));
         }
     };
