@@ -178,34 +178,20 @@ impl CeilingEstimator {
         };
         let absolute_msl_m = absolute.msl_or_top_m();
         let rel = sqrt(mass_sigma * mass_sigma + UNSEEN_MASS_ERROR * UNSEEN_MASS_ERROR);
-        let top = aloft_shared::atmosphere::MAX_ALTITUDE_M as f32;
         let heavier = self
-            .crossing(model, mass_kg * (1.0 + rel), 1.0)
-            .unwrap_or(top)
+            .crossing(model, field.elevation_m, mass_kg * (1.0 + rel), 1.0)
+            .msl_or_top_m()
             .max(field.elevation_m);
         self.sigma_m = (absolute_msl_m - heavier).max(0.0);
     }
 
-    /// The altitude where full thrust is `margin` times the weight, m, or `None` above the model.
-    fn crossing(&self, model: &ThrustModel, mass_kg: f32, margin: f32) -> Option<f32> {
-        let top_rho = self.table.top_density_kg_m3();
-        // Gravity falls with height: two fixed-point passes settle it to millimetres.
-        let mut g = gravity(0.0);
-        let mut h = 0.0;
-        let k4 = 4.0 * model.gain * model.battery_factor * model.battery_factor;
-        for _ in 0..3 {
-            let rho_req = if model.is_paper() {
-                margin * mass_kg * g / k4
-            } else {
-                model.density_for_rotor_max(0.25 * margin * mass_kg * g)
-            };
-            if rho_req < top_rho {
-                return None;
-            }
-            h = self.table.altitude_for_density(rho_req);
-            g = gravity(h);
-        }
-        Some(h)
+    /// The altitude where full thrust is `margin` times the weight, m (or above the model): the
+    /// host's solver ([`aloft_shared::ceiling::crossing`]) on the day's table and
+    /// the thrust model, in `f32`.
+    fn crossing(&self, model: &ThrustModel, field_m: f32, mass_kg: f32, margin: f32) -> Limit<f32> {
+        aloft_shared::ceiling::crossing(field_m, |h| {
+            4.0 * model.rotor_max_n(self.table.density_kg_m3(h)) - margin * mass_kg * gravity(h)
+        })
     }
 
     fn solve(&self, field: &Field, model: &ThrustModel, mass_kg: f32, margin: f32) -> Ceiling<f32> {
@@ -217,7 +203,7 @@ impl CeilingEstimator {
             4.0 * model.rotor_max_n(field.density_kg_m3) / weight
         };
         Ceiling::decide(tw, margin, |m| {
-            Limit::from_crossing(self.crossing(model, mass_kg, m))
+            self.crossing(model, field.elevation_m, mass_kg, m)
         })
     }
 

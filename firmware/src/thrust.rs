@@ -96,26 +96,6 @@ impl ThrustModel {
         density_kg_m3 * self.gain * s * s
     }
 
-    /// The density at which one rotor's full thrust now is `thrust_n`, kg/m^3 (infinite if no
-    /// density gives it: a brushless motor's thrust is bounded as the load grows).
-    #[cfg_attr(target_os = "none", inline(never))]
-    pub fn density_for_rotor_max(&self, thrust_n: f32) -> f32 {
-        let tf = self.thrust_factor();
-        if self.is_paper() {
-            return thrust_n / (self.gain * tf * tf);
-        }
-        // With s = sqrt(1 + q r), q = x0 w: T = rho0 k w^2 (1 + s0)^2 (s - 1) / (q (s + 1)), so
-        // (s - 1) / (s + 1) = R and r = 4 R / (q (1 - R)^2), which holds as q goes to 0.
-        let w = (tf - self.no_load_share) / (1.0 - self.no_load_share);
-        let s0 = 1.0 + sqrt(1.0 + self.motor_load);
-        let full = self.gain * w * w * s0 * s0;
-        let ratio = thrust_n * self.motor_load * w / (RHO0 * full);
-        if !(ratio < 1.0 && full > 0.0) {
-            return f32::INFINITY;
-        }
-        4.0 * thrust_n / (full * (1.0 - ratio) * (1.0 - ratio))
-    }
-
     /// The battery factor as far as it adds thrust: the driver clips the voltage at the rated
     /// one, so a fuller pack reaches full thrust at a lower command but gives no more.
     pub fn thrust_factor(&self) -> f32 {
@@ -255,12 +235,7 @@ mod tests {
                             assert!((back - u).abs() < 1e-4, "{back} vs {u}");
                         }
                     }
-                    let top = m.rotor_max_n(rho);
-                    let again = m.density_for_rotor_max(top);
-                    assert!((again / rho - 1.0).abs() < 1e-4, "{again} vs {rho}");
                 }
-                // Beyond what any density gives, no density.
-                assert_eq!(m.density_for_rotor_max(1e9), f32::INFINITY);
             }
         }
         // Zero constants are the paper's law, bit for bit.

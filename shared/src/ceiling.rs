@@ -41,11 +41,6 @@ impl<R: Real> Limit<R> {
             Self::AboveModelTop => R::of(MAX_ALTITUDE_M),
         }
     }
-
-    /// A crossing found below the model's top (`Some`), or none there (`None`).
-    pub fn from_crossing(h: Option<R>) -> Self {
-        h.map_or(Self::AboveModelTop, Self::Msl)
-    }
 }
 
 /// The answer of the solver, in either precision: the host's static solver and the onboard
@@ -131,6 +126,36 @@ impl<R: Real> Ceiling<R> {
     }
 }
 
+/// Where a thrust excess over the weight (thrust less a margin times the weight, N, as a
+/// function of altitude; positive at `from_m`, falling with height) crosses zero between
+/// `from_m` and the model's top, by bisection; [`Limit::AboveModelTop`] when it is still
+/// positive at the top. The one solver of both sides: the host's on the exact density and
+/// thrust laws in `f64`, the onboard estimator's on its atmosphere table and thrust model in
+/// `f32`. It halves until the bracket is two adjacent numbers of the precision (at most 64
+/// times: 20.5 km reach far below a micrometre in `f64`, the last millimetre in `f32`), and is
+/// total: a NaN excess counts as not positive.
+pub fn crossing<R: Real>(from_m: R, mut excess: impl FnMut(R) -> R) -> Limit<R> {
+    let top = R::of(MAX_ALTITUDE_M);
+    if excess(top) > R::ZERO {
+        return Limit::AboveModelTop;
+    }
+    let (mut lo, mut hi) = (from_m, top);
+    for _ in 0..64 {
+        let mid = R::HALF * (lo + hi);
+        // Adjacent: the bisection has converged (and `lo` only ever held a positive excess,
+        // `hi` a non-positive one, so another pass would change neither).
+        if mid == lo || mid == hi {
+            break;
+        }
+        if excess(mid) > R::ZERO {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Limit::Msl(R::HALF * (lo + hi))
+}
+
 /// One question to the solver.
 #[derive(Clone, Copy, Debug)]
 pub struct CeilingQuery<'a> {
@@ -158,21 +183,7 @@ impl CeilingQuery<'_> {
 
     /// Where the excess for `margin` crosses zero above the field (it is positive at the field).
     fn crossing(&self, margin: f64) -> Limit {
-        let top = MAX_ALTITUDE_M;
-        if self.excess_n(top, margin) > 0.0 {
-            return Limit::AboveModelTop;
-        }
-        let (mut lo, mut hi) = (self.field_elevation_m, top);
-        // 64 halvings of 20.5 km reach far below a micrometre.
-        for _ in 0..64 {
-            let mid = 0.5 * (lo + hi);
-            if self.excess_n(mid, margin) > 0.0 {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        Limit::Msl(0.5 * (lo + hi))
+        crossing(self.field_elevation_m, |h| self.excess_n(h, margin))
     }
 
     /// Solves for the absolute and service ceilings.
