@@ -48,6 +48,10 @@ pub struct CeilingEstimator {
     pub field: Option<Field>,
     /// Standard deviation of the absolute ceiling, m (0 without an estimate).
     pub sigma_m: f32,
+    /// The service ceiling for the configured mass (the model's top if above it), m; `None`
+    /// without an estimate or where that mass does not meet the margin at the field. The
+    /// guard flies under the lower of it and the refined one ([`Self::guard_service_msl_m`]).
+    pub told_service_msl_m: Option<f32>,
 }
 
 /// Relative error of the mass, as the thrust model sees it, that no sensor shows, combined with
@@ -62,6 +66,7 @@ impl Default for CeilingEstimator {
             estimate: None,
             field: None,
             sigma_m: 0.0,
+            told_service_msl_m: None,
         }
     }
 }
@@ -87,6 +92,7 @@ impl CeilingEstimator {
             self.estimate = None;
             self.field = None;
             self.sigma_m = 0.0;
+            self.told_service_msl_m = None;
             return self.estimate;
         }
         // Sea-level temperature of a standard-lapse atmosphere through (p, T) with this QNH.
@@ -132,6 +138,7 @@ impl CeilingEstimator {
         };
         self.field = Some(field);
         self.estimate = Some(self.solve(&field, &model, mass, params.service_margin));
+        self.told_service_msl_m = self.ceilings_msl_m().and_then(|(_, service)| service);
         self.set_spread(&field, &model, mass, mass_sigma);
         self.estimate
     }
@@ -162,8 +169,25 @@ impl CeilingEstimator {
             let model = Self::model(params, battery_factor);
             self.estimate = Some(self.solve(&field, &model, mass_kg, params.service_margin));
             self.set_spread(&field, &model, mass_kg, mass_sigma);
+            let (told, margin) = (params.total_mass_kg(), params.service_margin);
+            self.told_service_msl_m =
+                (Self::thrust_to_weight(&field, &model, told) > margin).then(|| {
+                    self.crossing(&model, field.elevation_m, told, margin)
+                        .msl_or_top_m()
+                });
         }
         self.estimate
+    }
+
+    /// The service ceiling the guard flies under, m: the lower of the refined estimate's and
+    /// the configured mass's (`None` when either finds no margin). The refined one alone, in
+    /// gusts at a 10,000 m field where the service ceiling is 96 m up, swung high enough for
+    /// the guard to let a machine climb to 200 m (`fly --field-elevation 10000 --target-alt
+    /// 200 --gusts 7.7 --seed 4`); the configured one alone trusts a payload told too light.
+    /// A machine lighter than it was told is held to the ceiling of its told mass.
+    pub fn guard_service_msl_m(&self) -> Option<f32> {
+        let (_, refined) = self.ceilings_msl_m()?;
+        Some(refined?.min(self.told_service_msl_m?))
     }
 
     /// The absolute ceiling's standard deviation, m: how far it falls for a machine one
@@ -194,14 +218,19 @@ impl CeilingEstimator {
         })
     }
 
-    fn solve(&self, field: &Field, model: &ThrustModel, mass_kg: f32, margin: f32) -> Ceiling<f32> {
+    /// Full thrust over weight at the field.
+    fn thrust_to_weight(field: &Field, model: &ThrustModel, mass_kg: f32) -> f32 {
         let weight = mass_kg * gravity(field.elevation_m);
-        let tw = if model.is_paper() {
+        if model.is_paper() {
             let gain = model.gain * model.battery_factor * model.battery_factor;
             4.0 * gain * field.density_kg_m3 / weight
         } else {
             4.0 * model.rotor_max_n(field.density_kg_m3) / weight
-        };
+        }
+    }
+
+    fn solve(&self, field: &Field, model: &ThrustModel, mass_kg: f32, margin: f32) -> Ceiling<f32> {
+        let tw = Self::thrust_to_weight(field, model, mass_kg);
         Ceiling::decide(tw, margin, |m| {
             self.crossing(model, field.elevation_m, mass_kg, m)
         })
@@ -361,6 +390,34 @@ mod tests {
             services > 300 && services < reached,
             "{services} with a service ceiling"
         );
+    }
+
+    /// The guard's service ceiling is the lower of the refined and the configured mass's: a
+    /// machine measured lighter than it was told is held to its told mass's, one measured
+    /// heavier to its own.
+    #[test]
+    fn the_guard_flies_under_the_lower_service_ceiling() {
+        let mut params = Params::for_airframe(&F450_3S);
+        params.payload_kg = 0.5;
+        let air = Isa::new(Conditions::STANDARD).at(4_000.0);
+        let mut est = CeilingEstimator::default();
+        let (p, t) = (air.pressure_pa as f32, air.temperature_k as f32);
+        est.preflight(&params, p, t, 1.0, 0.0);
+        let told = est.told_service_msl_m.expect("a service ceiling");
+        assert_eq!(est.guard_service_msl_m(), Some(told));
+        let mass = params.total_mass_kg();
+        est.refine(&params, 0.9 * mass, 0.01, 1.0);
+        let (_, lighter) = est.ceilings_msl_m().unwrap();
+        assert!(lighter.unwrap() > told + 100.0, "{lighter:?} vs {told}");
+        assert!((est.told_service_msl_m.unwrap() - told).abs() < 0.5);
+        assert_eq!(est.guard_service_msl_m(), est.told_service_msl_m);
+        est.refine(&params, 1.1 * mass, 0.01, 1.0);
+        let (_, heavier) = est.ceilings_msl_m().unwrap();
+        assert!(heavier.unwrap() < told - 100.0);
+        assert_eq!(est.guard_service_msl_m(), heavier);
+        // Measured too heavy for the margin at the field: no service ceiling to fly under.
+        est.refine(&params, 1.6 * mass, 0.01, 1.0);
+        assert_eq!(est.guard_service_msl_m(), None);
     }
 
     #[test]

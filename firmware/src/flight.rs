@@ -1279,7 +1279,8 @@ impl FlightController {
     }
 
     /// The altitude setpoint for a request above the take-off point, with the ceiling guard:
-    /// never above the service ceiling less a margin. Should the estimate, refined in flight,
+    /// never above the service ceiling less a margin (the lower of the refined estimate's and
+    /// the configured mass's, [`CeilingEstimator::guard_service_msl_m`]). Should the estimate, refined in flight,
     /// find the margin met nowhere above the field (or no lift at all), the machine climbs no
     /// higher than where it was then: the margin is largest low down. (It used to fall back to
     /// the absolute ceiling: an F450 with 0.5 kg from a 6,400 m field, 99 m below its service
@@ -1292,8 +1293,8 @@ impl FlightController {
     /// machine back to the ground in hold.
     fn guarded_setpoint(&mut self, altitude_agl_m: f32) -> f32 {
         let wanted = self.home_msl_m + altitude_agl_m;
-        let estimated = match (self.ceiling.estimate, self.ceiling.ceilings_msl_m()) {
-            (_, Some((_, Some(service)))) => {
+        let estimated = match (self.ceiling.estimate, self.ceiling.guard_service_msl_m()) {
+            (_, Some(service)) => {
                 self.no_margin_msl_m = None;
                 service - CEILING_GUARD_M
             }

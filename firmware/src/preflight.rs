@@ -12,8 +12,8 @@ use crate::thrust::BATTERY_MAX_SHARE;
 
 /// Why the machine may not arm now, if it may not: sensors not ready (no battery reading, no
 /// field estimate), `battery_v` the lowest and highest of its filtered and latest readings; a
-/// vehicle model whose inertia is not that of its mass and size, or whose rotor disks do not fit
-/// its arms; a field the altimeter cannot read (the barometer with this QNH beyond the
+/// vehicle model whose inertia is not that of its mass and size, whose rotor disks do not fit
+/// its arms, or whose motors are too slow for the attitude loop; a field the altimeter cannot read (the barometer with this QNH beyond the
 /// atmosphere table's ends, where it reads no motion: a QNH of 85 kPa set at sea level armed,
 /// read -1,000 m fixed and flew away); a battery outside the airframe's range (below
 /// `battery_critical_v`, above 1.2 x `battery_nominal_v`), or a thrust at the field below the
@@ -27,6 +27,7 @@ pub fn check(
     if !inertia_plausible(params)
         || !disk_plausible(params)
         || !yaw_arm_plausible(params)
+        || !motors_fast_enough(params)
         || !altimeter_covers_field
     {
         return Err(RejectReason::OutOfRange);
@@ -60,6 +61,21 @@ pub fn disk_plausible(params: &Params) -> bool {
     let a = params.disk_area_m2;
     let l = params.arm_length_m;
     a == 0.0 || (a > 0.0 && a <= core::f32::consts::PI * l * l)
+}
+
+/// Slowest motor time constant the attitude loop holds a frame with, s. Its natural frequency is
+/// at least 12 rad/s (`flight.rs`), and a rotor lagging much past a tenth of its period cannot
+/// follow it: an F450 whose motors took 0.16 s (in range, accepted) rocked, tipped past 60
+/// degrees in a 5 m/s wind and hit the ground at 12 m/s; with 0.14 s a paper-lab and a 7-inch
+/// touched down at 0.7 to 0.9 m/s after a weak motor in gusts. At 0.12 s all four presets flew
+/// gusts of 10 m/s and a motor at 75 % and landed at 0.27 m/s or less.
+pub const MAX_MOTOR_TIME_CONSTANT_S: f32 = 0.12;
+
+/// Whether the motors are quick enough for the attitude loop ([`MAX_MOTOR_TIME_CONSTANT_S`]).
+/// A time constant told far above the motors' own also misleads the loop (told 2 s, a machine
+/// on 0.04 s motors cut its thrust by half for a landing begun 0.1 m up, and hit at 1.1 m/s).
+pub fn motors_fast_enough(params: &Params) -> bool {
+    params.motor_time_constant_s <= MAX_MOTOR_TIME_CONSTANT_S
 }
 
 /// Whether the rotors' reaction torque per unit thrust is that of a propeller on this frame:
@@ -128,6 +144,14 @@ mod tests {
             check(&p, Some((11.1, 11.1)), &thin, true),
             Err(RejectReason::CannotLift)
         );
+        let mut slow = p;
+        slow.motor_time_constant_s = 0.16;
+        assert_eq!(
+            check(&slow, Some((11.1, 11.1)), &FLIES, true),
+            Err(RejectReason::OutOfRange)
+        );
+        slow.motor_time_constant_s = MAX_MOTOR_TIME_CONSTANT_S;
+        assert_eq!(check(&slow, Some((11.1, 11.1)), &FLIES, true), Ok(()));
         let mut odd = p;
         odd.inertia_kg_m2[1] = 1.28;
         assert_eq!(

@@ -122,8 +122,8 @@ fn explain(r: aloft_shared::protocol::RejectReason) -> &'static str {
         R::CannotLift => "full thrust does not lift the machine with the service margin here",
         R::OutOfRange => {
             "a value is outside what the firmware accepts: the vehicle's parameters (inertia, \
-             rotor disks, yaw arm against the arm length) or a field its altimeter cannot read \
-             with this QNH; see docs/safety.md, arming"
+             rotor disks, yaw arm against the arm length, a motor time constant above 0.12 s) \
+             or a field its altimeter cannot read with this QNH; see docs/safety.md, arming"
         }
         R::SensorsNotReady => "no whole, plausible sensor frame just now: none yet, the last one refused, the barometer refused by the altitude filter, or, on the board's clock, none for 50 ms",
         R::FailsafeActive => "a failsafe is flying the machine",
