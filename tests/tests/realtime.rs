@@ -126,8 +126,9 @@ fn silences_of_one_and_five_seconds_are_flown_on_the_boards_clock() {
     let Some(elf) = aloft_tests::board_elf() else {
         return;
     };
-    std::thread::scope(|scope| {
-        scope.spawn(|| silence_in_the_hover(&elf, 8.0, 9.0));
-        scope.spawn(|| silence_in_the_hover(&elf, 8.0, 13.0));
-    });
+    // One after the other: two emulators in real time beside their two hosts did not fit two
+    // cores (QEMU descheduled under the load starved the board of frames, and the 1 s silence
+    // ended in a tumble on the build before this change as on this one).
+    silence_in_the_hover(&elf, 8.0, 9.0);
+    silence_in_the_hover(&elf, 8.0, 13.0);
 }
