@@ -158,6 +158,18 @@ const HOVER_MAX_RATE_M_S: f32 = 2.0;
 /// the motor-lag model is most of the thrust (braking from a 4 m/s climb at idle, the estimator
 /// took 1.89 kg for 0.82 kg, and the machine fell to the ground at 9.6 m/s).
 const HOVER_MAX_ACCEL_SHARE: f32 = 0.3;
+/// A climb this much faster than the loop asks, m/s, held for [`RUNAWAY_AFTER_S`], is a mass
+/// the hover estimator has not learnt, and its samples are taken at any climb rate: a 5-inch
+/// that dropped 3 kg of its 3.5 kg in a hover climbed at 2.6 m/s on the loop's lowest thrust,
+/// above the sample gate's 2 m/s, learnt nothing and never landed (an outside tester: 183 m up
+/// in `land`). Its samples are taken with the mixer saturated too (the loop's lowest thrust
+/// saturates it there). The body's drag at such a rate is a few percent of the thrust; the
+/// mass was wrong by a factor of seven.
+const RUNAWAY_MARGIN_M_S: f32 = 1.0;
+/// See [`RUNAWAY_MARGIN_M_S`], s.
+const RUNAWAY_AFTER_S: f32 = 1.0;
+/// Fastest climb a runaway's samples are taken at, m/s.
+const RUNAWAY_MAX_RATE_M_S: f32 = 10.0;
 
 /// Gravity at an altitude, m/s^2: the shared inverse-square law ([`aloft_shared::gravity`], the
 /// plant's too) in `f32`, held within the altitudes the firmware knows (-1,000 to 25,000 m).
@@ -198,6 +210,8 @@ pub struct FlightController {
     refine_s: f32,
     /// Time the attitude has been tipped past `TERMINATE_TILT_COS` in flight, s.
     tipped_s: f32,
+    /// How long the machine has climbed faster than asked by [`RUNAWAY_MARGIN_M_S`], s.
+    runaway_s: f32,
     /// Where the ceiling guard holds the machine since the estimate found the service margin
     /// met nowhere above the field, m above mean sea level (`None`: it is met).
     no_margin_msl_m: Option<f32>,
@@ -280,6 +294,7 @@ impl FlightController {
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
             tipped_s: 0.0,
+            runaway_s: 0.0,
             no_margin_msl_m: None,
             guard_msl_m: None,
             full_thrust: (0.0, None),
@@ -393,12 +408,16 @@ impl FlightController {
         self.clamped_mass_kg(self.hover.mass_kg())
     }
 
-    /// A mass learnt in flight, within 0.3 to 3 times the configured one.
+    /// A mass learnt in flight, within 0.3 to 3 times the configured one, and down to 0.8 of
+    /// the empty machine's when its payload is most of it (a 5-inch that dropped 3 kg of its
+    /// 3.5 kg was held at 1.06 kg, twice its mass, and climbed away on the loop's lowest
+    /// thrust: an outside tester).
     fn clamped_mass_kg(&self, mass_kg: f32) -> f32 {
+        let total = self.params.total_mass_kg();
         clamp(
             mass_kg,
-            0.3 * self.params.total_mass_kg(),
-            3.0 * self.params.total_mass_kg(),
+            (0.3 * total).min(0.8 * self.params.mass_kg),
+            3.0 * total,
         )
     }
 
@@ -823,23 +842,40 @@ impl FlightController {
                 *lp += (x - *lp) * alpha;
             }
         }
+        let climb = self.altitude.climb_rate_m_s();
+        self.runaway_s = if climb > self.last_climb_setpoint_m_s + RUNAWAY_MARGIN_M_S {
+            self.runaway_s + dt
+        } else {
+            0.0
+        };
+        let runaway = self.runaway_s >= RUNAWAY_AFTER_S && climb < RUNAWAY_MAX_RATE_M_S;
         let steady = matches!(
             self.mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land
         ) && self.failsafe.is_none()
             && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
-            && self.altitude.climb_rate_m_s().abs() < HOVER_MAX_RATE_M_S
+            && (climb.abs() < HOVER_MAX_RATE_M_S || runaway)
             && (specific_force_z - G0).abs() < HOVER_MAX_ACCEL_SHARE * G0
             && self.attitude.tilt_cosine() > 0.95
-            && !self.status.has(Status::THRUST_SATURATED);
+            // A runaway climbs on the loop's lowest thrust, which saturates the mixer there.
+            && (runaway || !self.status.has(Status::THRUST_SATURATED));
         if steady {
             // Gusts hold for the vertical scale length (the height, MIL-F-8785C) over the
             // airspeed: a hover drifts with the wind, so about 1 m/s.
             let agl = self.altitude.altitude_m() - self.home_msl_m;
             let correlation = clamp(agl / GUST_AIRSPEED_M_S, 1.0, GUST_CORRELATION_MAX_S);
+            let before = self.hover.mass_kg();
             self.hover
                 .update(thrust_model, specific_force_z, dt, correlation);
+            // A mass re-learnt by more than a fifth at once (a payload dropped, the filter
+            // re-opened) leaves the loop's integral holding the old error: a 5-inch that
+            // dropped 5 kg of 6.4 in its landing, with its mass learnt again, still carried
+            // -8 m/s^2 of it and came down from 5.9 m at 2.9 m/s, touching down at 1.7.
+            let after = self.hover.mass_kg();
+            if (after - before).abs() > 0.2 * before {
+                self.altitude_ctl.seat_integral(0.0);
+            }
             self.hover_ceiling
                 .update(thrust_model, specific_force_z, dt, correlation);
         }

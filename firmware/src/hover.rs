@@ -229,6 +229,12 @@ impl HoverThrustEstimator {
             self.refused_s += dt_s;
             if self.refused_s > self.tuning.reopen_after_s {
                 self.reopen();
+                // Wide enough for the sample that is refused: a 5-inch that dropped 3 kg of its
+                // 3.5 kg weighs a seventh of what it did, beyond four of the initial 60 %, and
+                // re-opened at 60 % it refused every sample again and climbed away (an outside
+                // tester).
+                let jump = y / t;
+                self.p = self.p.max(jump * jump);
             }
             return;
         }
@@ -405,6 +411,23 @@ mod tests {
             claimed[1] < 0.5 * claimed[0] && claimed[1] < 0.02,
             "{claimed:?}"
         );
+    }
+
+    /// Six sevenths of the mass dropped: beyond four of the initial uncertainty, a re-opened
+    /// filter that went back only to it refused every sample again. It re-opens wide enough
+    /// for the sample it refuses and has the new mass within a second.
+    #[test]
+    fn the_controllers_filter_follows_a_payload_of_six_sevenths_dropped() {
+        let mut e = HoverThrustEstimator::new(3.5, HoverTuning::default());
+        let mut d = Draws(5);
+        for _ in 0..5_000 {
+            e.update(3.5 * 9.81, 9.81 + 0.3 * d.normal(), 0.004, 10.0);
+        }
+        assert!((e.mass_kg() - 3.5).abs() < 0.05);
+        for _ in 0..250 {
+            e.update(0.5 * 9.81, 9.81 + 0.3 * d.normal(), 0.004, 10.0);
+        }
+        assert!((e.mass_kg() - 0.5).abs() / 0.5 < 0.05, "{}", e.mass_kg());
     }
 
     /// A quarter of the mass dropped after a minute of still hover: the ceiling's filter sees
