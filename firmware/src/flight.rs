@@ -553,6 +553,8 @@ impl FlightController {
         if imu_ok {
             self.estimate(s, baro_ok, dt);
             self.last_sensor = Some(*s);
+        } else if self.airborne() && self.altitude.is_initialised() {
+            self.estimate_without_imu(s, baro_ok, dt);
         }
         if restarted && self.mode == FlightMode::Failsafe && self.altitude.is_initialised() {
             // The failsafe's hold began on the estimate from before the gap, which the restart
@@ -737,6 +739,45 @@ impl FlightController {
         if !self.airborne() {
             self.altitude.learn_bias_standing(accel_up, dt);
         }
+        self.estimate_vertical(s, baro_ok, accel_up, dt);
+        self.learn_hover(s.accel_m_s2[2], dt);
+    }
+
+    /// The altitude filter's step on a frame whose IMU reading the driver marked invalid, in
+    /// flight: the prediction runs on the acceleration the motors' modelled thrust gives (less
+    /// the model error the loop's integral has learnt, as the board's clock dead-reckons a
+    /// silence), and the barometer corrects it as usual. Skipped, the filter lost the glitch's
+    /// time: 0.2 s of a take-off's 2.3 m/s climb left it reading a climb of 0.7 m/s in a
+    /// still hover, the barometer was refused and failed, and the blind descent touched down
+    /// at 1.16 m/s (campaign seed 1, flight 727).
+    fn estimate_without_imu(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
+        self.motor_lag
+            .step(&self.motor, self.params.motor_time_constant_s, dt);
+        let mass = self.flying_mass_kg();
+        let h = self.altitude.altitude_m();
+        let thrust_n = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
+            * self.inflow_factor(mass)
+            * self.attitude.tilt_cosine();
+        let modelled = if mass > 0.0 {
+            thrust_n / mass - local_gravity(h) - self.altitude_ctl.integral_m_s2()
+        } else {
+            0.0
+        };
+        let accel_up = if modelled.is_finite() {
+            clamp(modelled, -2.0 * G0, 2.0 * G0)
+        } else {
+            0.0
+        };
+        self.accel_up_m_s2 = accel_up;
+        // The filter removes its bias from what it is given: the model has none.
+        self.altitude
+            .predict(accel_up + self.altitude.bias_m_s2(), dt);
+        self.estimate_vertical(s, baro_ok, accel_up, dt);
+    }
+
+    /// The barometer's part of the estimate, after the prediction: its fault tracking, the
+    /// blind descent's reading, the filter's correction and the air density.
+    fn estimate_vertical(&mut self, s: &SensorFrame, baro_ok: bool, accel_up: f32, dt: f32) {
         let filter = FilterNow {
             altitude_m: self.altitude.altitude_m(),
             climb_rate_m_s: self.altitude.climb_rate_m_s(),
@@ -823,7 +864,6 @@ impl FlightController {
                 1.6,
             );
         }
-        self.learn_hover(s.accel_m_s2[2], dt);
     }
 
     /// Feeds the hover-thrust estimator in steady, slow flight.
