@@ -48,6 +48,16 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// A barometric altitude that moves by more than this between two samples, m, jumped (an
 /// offset, a spike): no machine moves so fast.
 const BARO_MAX_STEP_M: f32 = 1.5;
+/// Least change of the barometer between two samples, beyond the motion the filter expects,
+/// that is a step of the sensor rather than of the altitude, Pa (an MS5611's noise is about
+/// 1.2 Pa at its finest resolution: 8 Pa is nearly five of the difference's standard
+/// deviations). In flight a step starts a hold ([`BaroResync::step_m`]).
+const BARO_STEP_PA: f32 = 8.0;
+/// The step threshold is at least this many times the RMS of the barometer's sample-to-sample
+/// changes beyond the expected motion (a noisier sensor, or prop wash, raises it).
+const BARO_STEP_RMS: f32 = 5.0;
+/// Time constant of that RMS, s.
+const BARO_DIFF_TAU_S: f32 = 2.0;
 /// The filter refusing a barometer that has not jumped for this long, s (shorter than the
 /// barometer fault's `BARO_FAULT_S`), is restarted on it.
 const BARO_RESYNC_S: f32 = 0.15;
@@ -65,6 +75,15 @@ struct BaroResync {
     jumped: bool,
     /// Restarted on the ground: the next accepted sample sets the ground too (armed).
     rehome: bool,
+    /// A step of the barometer in flight: the innovation before it and its size, m. Until a
+    /// sample's innovation is back within half the step of the one before it, samples are
+    /// refused (and, after `BARO_FAULT_S`, the barometer is failed); a step within a step (a
+    /// spike on an offset) does not replace the first. Within the innovation gate the filter
+    /// had taken a step for motion: an offset of 21 Pa (1.75 m) 0.26 m above the ground made it
+    /// read a climb, and the landing touched down at 0.98 m/s (campaign seed 1, flight 1474).
+    step_m: Option<(f32, f32)>,
+    /// Mean square of the sample-to-sample changes beyond the expected motion, m^2.
+    diff_ms_m2: f32,
 }
 
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
@@ -809,8 +828,14 @@ impl FlightController {
                 .baro_resync
                 .prev_alt_m
                 .is_some_and(|prev| (baro_alt - prev).abs() > BARO_MAX_STEP_M);
+            let held = self.baro_step(baro_alt, dt);
             self.baro_resync.prev_alt_m = Some(baro_alt);
-            match self.altitude.update_baro(baro_alt) {
+            let update = if held {
+                BaroUpdate::Rejected
+            } else {
+                self.altitude.update_baro(baro_alt)
+            };
+            match update {
                 BaroUpdate::Accepted => {
                     self.baro_resync.refused_s = 0.0;
                     self.baro_resync.jumped = false;
@@ -830,7 +855,7 @@ impl FlightController {
                         r.from_alt_m = baro_alt;
                     }
                     r.refused_s += dt;
-                    r.jumped |= jumped;
+                    r.jumped |= jumped || held;
                     if !airborne && r.refused_s >= BARO_RESYNC_S {
                         // On its legs the machine does not move: a barometer the filter keeps
                         // refusing has stepped (an offset), and it is the datum there. Start
@@ -863,6 +888,40 @@ impl FlightController {
                 0.05,
                 1.6,
             );
+        }
+    }
+
+    /// Watches the barometer for a step of the sensor in flight ([`BaroResync::step_m`]):
+    /// whether this sample, at `baro_alt` m, is to be refused as part of one.
+    fn baro_step(&mut self, baro_alt: f32, dt: f32) -> bool {
+        let airborne = self.airborne();
+        let filter_alt = self.altitude.altitude_m();
+        let moved = self.altitude.climb_rate_m_s() * dt;
+        let rho_g = self.density_kg_m3 * local_gravity(filter_alt);
+        let r = &mut self.baro_resync;
+        if !airborne || !self.altitude.is_initialised() {
+            r.step_m = None;
+            return false;
+        }
+        if let Some(prev) = r.prev_alt_m {
+            let change = baro_alt - prev - moved;
+            let threshold = (BARO_STEP_PA / rho_g).max(BARO_STEP_RMS * sqrt(r.diff_ms_m2));
+            if change.abs() > threshold {
+                if r.step_m.is_none() {
+                    r.step_m = Some((prev + moved - filter_alt, change.abs()));
+                }
+            } else if change.is_finite() {
+                let alpha = clamp(dt / BARO_DIFF_TAU_S, 0.0, 1.0);
+                r.diff_ms_m2 += (change * change - r.diff_ms_m2) * alpha;
+            }
+        }
+        match r.step_m {
+            Some((before, step)) if (baro_alt - filter_alt - before).abs() > 0.5 * step => true,
+            Some(_) => {
+                r.step_m = None;
+                false
+            }
+            None => false,
         }
     }
 
