@@ -24,12 +24,7 @@ pub fn check(
     estimate: &CeilingEstimate,
     altimeter_covers_field: bool,
 ) -> Result<(), RejectReason> {
-    if !inertia_plausible(params)
-        || !disk_plausible(params)
-        || !yaw_arm_plausible(params)
-        || !motors_fast_enough(params)
-        || !altimeter_covers_field
-    {
+    if vehicle_out_of_range(params).is_some() || !altimeter_covers_field {
         return Err(RejectReason::OutOfRange);
     }
     let Some((lowest, highest)) = battery_v else {
@@ -49,6 +44,26 @@ pub fn check(
         }
         None => Err(RejectReason::SensorsNotReady),
         Some(Ceiling::Reached { .. }) => Ok(()),
+    }
+}
+
+/// The first of the vehicle model's checks behind [`RejectReason::OutOfRange`] that `params`
+/// fail, in words (the wire carries only the code; a host names the check from the parameters
+/// it sent), or `None` when the vehicle is plausible (the field's altimeter check aside).
+pub fn vehicle_out_of_range(params: &Params) -> Option<&'static str> {
+    if !inertia_plausible(params) {
+        Some(
+            "the inertia is not that of a multirotor of this mass and arm length (0.02 to 1 \
+             times m L^2 in roll and pitch, 0.04 to 2 in yaw)",
+        )
+    } else if !disk_plausible(params) {
+        Some("a rotor disk is larger than a circle of the arm length's radius")
+    } else if !yaw_arm_plausible(params) {
+        Some("the yaw arm is outside 0.005 to 0.5 times the arm length")
+    } else if !motors_fast_enough(params) {
+        Some("the motor time constant is above 0.12 s, too slow for the attitude loop")
+    } else {
+        None
     }
 }
 
@@ -100,6 +115,26 @@ mod tests {
         service: Some(Limit::Msl(2_000.0)),
         thrust_to_weight: 1.6,
     });
+
+    #[test]
+    fn each_vehicle_check_is_named() {
+        let p = Params::for_airframe(&aloft_shared::airframe::F450_3S);
+        assert_eq!(vehicle_out_of_range(&p), None);
+        let named = |f: fn(&mut Params), word: &str| {
+            let mut q = p;
+            f(&mut q);
+            let got = vehicle_out_of_range(&q);
+            assert!(got.is_some_and(|w| w.contains(word)), "{word}: {got:?}");
+            assert_eq!(
+                check(&q, Some((11.1, 11.1)), &FLIES, true),
+                Err(RejectReason::OutOfRange)
+            );
+        };
+        named(|q| q.inertia_kg_m2[0] = 1e-6, "inertia");
+        named(|q| q.disk_area_m2 = 10.0, "disk");
+        named(|q| q.yaw_arm_m = 1e-5, "yaw arm");
+        named(|q| q.motor_time_constant_s = 0.2, "time constant");
+    }
 
     #[test]
     fn each_check_refuses_with_its_reason() {

@@ -33,12 +33,14 @@ pub enum Error {
     #[error("link: {0}")]
     Link(String),
     /// The firmware refused a command the flight needs.
-    #[error("the firmware refused to {command}: {reason:?} ({})", explain(*reason))]
+    #[error("the firmware refused to {command}: {reason:?} ({}){}", explain(*reason), detail.map(|d| format!(": here {d}")).unwrap_or_default())]
     Refused {
         /// What was asked (`arm`, `take off`).
         command: &'static str,
         /// The firmware's reason code.
         reason: aloft_shared::protocol::RejectReason,
+        /// Which check, when the host can tell it from what it sent.
+        detail: Option<&'static str>,
     },
     /// A field of the world or the flight is wrong (named by its scenario-file path; the
     /// command line names its option instead, a scenario file its line).

@@ -506,9 +506,13 @@ pub fn fly_watched(
                         armed = true;
                         continue;
                     }
+                    let detail = (reason == aloft_shared::protocol::RejectReason::OutOfRange)
+                        .then(|| out_of_range_detail(&vehicle, told, &plan))
+                        .flatten();
                     return Err(Error::Refused {
                         command: "arm",
                         reason,
+                        detail,
                     });
                 }
                 armed = true;
@@ -529,6 +533,7 @@ pub fn fly_watched(
                         return Err(Error::Refused {
                             command: "take off",
                             reason,
+                            detail: None,
                         })
                     }
                     Outcome::Accepted => {}
@@ -760,6 +765,29 @@ impl Fnv {
         }
         self.bytes(&a.status.0.to_le_bytes());
     }
+}
+
+/// Which check an `OutOfRange` arming refusal made, from the parameters the host sent (the
+/// airframe's, the told payload, `--param`s): a vehicle check the firmware names
+/// (`aloft_firmware::preflight::vehicle_out_of_range`), else, with no timed commands that
+/// could have changed them, the altimeter's. `None` when it cannot tell.
+fn out_of_range_detail(
+    vehicle: &aloft_shared::airframe::Airframe,
+    told_kg: f64,
+    plan: &FlightPlan,
+) -> Option<&'static str> {
+    let mut p = Params::for_airframe(vehicle);
+    for (id, value) in
+        Params::upload_list(vehicle, told_kg as f32).chain(plan.params.iter().copied())
+    {
+        p.set(id, value).ok()?;
+    }
+    aloft_firmware::preflight::vehicle_out_of_range(&p).or_else(|| {
+        plan.commands.is_empty().then_some(
+            "the barometer, read with this QNH, puts the field within 100 m of the altimeter \
+             table's ends (-1,000 m or the top)",
+        )
+    })
 }
 
 #[cfg(test)]

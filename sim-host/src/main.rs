@@ -1138,6 +1138,12 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             world.payload_kg
         );
     }
+    if a.duration == 0.0 {
+        eprintln!(
+            "sim-host: warning: --duration 0 sends the land command with the take-off: the \
+             machine lands where it is and never climbs to --target-alt"
+        );
+    }
     let starts: Vec<(f64, String)> = a
         .events
         .iter()

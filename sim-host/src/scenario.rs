@@ -558,6 +558,7 @@ pub fn run_logged(
         Err(Error::Refused {
             command: "arm",
             reason,
+            ..
         }) if e.arm_refused.is_none() && watch_invariants => {
             // Refusing to arm is always safe: the invariants judged what came before.
             verdict.criteria.push(Criterion {
@@ -572,6 +573,7 @@ pub fn run_logged(
         Err(Error::Refused {
             command: "arm",
             reason,
+            ..
         }) => {
             let got = format!("{reason:?}");
             verdict.criteria.push(Criterion {

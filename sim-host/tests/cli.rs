@@ -951,3 +951,43 @@ fn four_ara_shards_merged_equal_one_run() {
     assert!(o.status.success(), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn fly_warns_of_what_it_will_not_do() {
+    // A zero duration lands at once; a drop heavier than the payload drops only the payload.
+    let o = sim_host(&["fly", "--duration", "0", "--target-alt", "5"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("--duration 0"),
+        "no warning: {}",
+        stderr(&o)
+    );
+    let o = sim_host(&[
+        "fly",
+        "--duration",
+        "5",
+        "--target-alt",
+        "2",
+        "--event",
+        "payload-drop@3:1000",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("only the payload can drop"),
+        "no warning: {}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn an_out_of_range_arming_refusal_names_its_check() {
+    let o = sim_host(&["fly", "--param", "motor_time_constant_s=2"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("OutOfRange") && stderr(&o).contains("motor time constant is above"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&["fly", "--param", "yaw_arm_m=0.0001"]);
+    assert!(stderr(&o).contains("yaw arm is outside"), "{}", stderr(&o));
+}
