@@ -32,6 +32,110 @@ pub fn frozen_departure_m(unchanged_s: f32) -> f32 {
         + BARO_FROZEN_RATE_ERROR_M_S * t
         + 0.5 * BARO_FROZEN_BIAS_ERROR_M_S2 * t * t
 }
+/// How long a failed barometer must read as a sound one before it is taken back, s.
+pub const BARO_RETURN_S: f32 = 2.0;
+/// Time constant of the low-pass the return is judged on, s (white noise of 0.3 m, a
+/// barometer's at 10,000 m, is 0.03 m through it at 250 Hz).
+const BARO_RETURN_TAU_S: f32 = 0.2;
+/// Least distance between the reading and the inertial solution that forbids the return, m,
+/// growing by the inertial solution's drift since the fault, m/s ... (tight: a reading
+/// taken back 1.3 m off, an offset of 6 Pa at 8,900 m below the step threshold, flew the
+/// landing's law on it and touched down at 0.59 m/s; with the freeze detector's allowance,
+/// 3 m after 20 s, it had been taken back; campaign seed 1, flight 55)
+const BARO_RETURN_LEVEL_M: f32 = 0.5;
+const BARO_RETURN_LEVEL_M_S: f32 = 0.02;
+/// ... and between their changes over the window, m, growing by this per second of it, m/s.
+const BARO_RETURN_AGREE_M: f32 = 0.3;
+const BARO_RETURN_AGREE_M_S: f32 = 0.1;
+/// A reading unchanged this long is not yet back (a freeze that has not ended), s.
+const BARO_RETURN_STILL_S: f32 = 1.0;
+
+/// Watches a failed barometer for its return: a freeze that ended, an offset gone. It is
+/// taken back once, for [`BARO_RETURN_S`], its reading has moved (never unchanged for
+/// [`BARO_RETURN_STILL_S`]), without a step, within [`BARO_RETURN_LEVEL_M`] plus the inertial
+/// solution's own error since the fault of the altitude that solution holds, and by what it
+/// moved. The inertial solution is the reference: it carried the altitude from the last sound
+/// sample, so an offset still there, or a reading stuck, keeps the barometer failed. (Latched
+/// for the rest of the flight, a freeze that ended after 10 s left a machine 38 m up to a blind
+/// descent of 50 s on a sound barometer, touching down at 1.09 m/s: campaign seed 1, flight 812;
+/// of the blind touchdowns over 1 m/s on seeds 1 and 2, 12 of 19 came after the fault had
+/// ended.)
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BaroReturn {
+    /// Time since the barometer failed, s.
+    failed_s: f32,
+    /// The reading and the inertial altitude low-passed alike, and the inertial altitude, m, at
+    /// the last sample.
+    last: Option<(f32, f32, f32)>,
+    /// The raw reading at the last sample, m, and how long it has not changed, s.
+    raw: f32,
+    still_s: f32,
+    /// The two low-passed altitudes at the window's start, m, and its length, s.
+    from: Option<(f32, f32)>,
+    window_s: f32,
+}
+
+impl BaroReturn {
+    /// One step while the barometer is failed: its reading `baro_m` (NaN when implausible),
+    /// the inertial altitude `inertial_m`, the step threshold of the barometer's changes,
+    /// m. `Some` once it is back: how far it reads above the inertial altitude, m (low-passed;
+    /// within the level allowance: the controller removes it, so that an offset smaller than a
+    /// step that stayed is not flown).
+    pub fn step(&mut self, baro_m: f32, inertial_m: f32, step_m: f32, dt_s: f32) -> Option<f32> {
+        let dt = clamp(dt_s, 0.0, 1.0);
+        self.failed_s += dt;
+        if !baro_m.is_finite() || !inertial_m.is_finite() {
+            self.last = None;
+            self.from = None;
+            return None;
+        }
+        let Some((lp, lp_inertial, inertial_before)) = self.last else {
+            self.last = Some((baro_m, inertial_m, inertial_m));
+            self.raw = baro_m;
+            self.still_s = 0.0;
+            self.from = None;
+            return None;
+        };
+        let stepped = (baro_m - self.raw - (inertial_m - inertial_before)).abs() > step_m;
+        self.still_s = if baro_m == self.raw {
+            self.still_s + dt
+        } else {
+            0.0
+        };
+        self.raw = baro_m;
+        // The same low-pass for both, so that its lag in a descent is no difference.
+        let alpha = clamp(dt / BARO_RETURN_TAU_S, 0.0, 1.0);
+        let (lp, lp_inertial) = if stepped {
+            (baro_m, inertial_m)
+        } else {
+            (
+                lp + (baro_m - lp) * alpha,
+                lp_inertial + (inertial_m - lp_inertial) * alpha,
+            )
+        };
+        self.last = Some((lp, lp_inertial, inertial_m));
+        let level = BARO_RETURN_LEVEL_M + BARO_RETURN_LEVEL_M_S * self.failed_s;
+        let level_ok = (lp - lp_inertial).abs() <= level;
+        if stepped || self.still_s > BARO_RETURN_STILL_S || !level_ok {
+            self.from = None;
+            return None;
+        }
+        let Some((lp0, inertial0)) = self.from else {
+            self.from = Some((lp, lp_inertial));
+            self.window_s = 0.0;
+            return None;
+        };
+        self.window_s += dt;
+        let agree = BARO_RETURN_AGREE_M + BARO_RETURN_AGREE_M_S * self.window_s;
+        if ((lp - lp0) - (lp_inertial - inertial0)).abs() > agree {
+            self.from = Some((lp, lp_inertial));
+            self.window_s = 0.0;
+            return None;
+        }
+        (self.window_s >= BARO_RETURN_S).then_some(lp - lp_inertial)
+    }
+}
+
 /// Time below the critical voltage that makes the battery critical, s.
 pub const BATTERY_LOW_S: f32 = 1.0;
 /// Time constant of the battery-voltage filter, s.
@@ -84,9 +188,15 @@ pub struct FilterNow {
 }
 
 impl BaroHealth {
-    /// Whether the barometer has been judged failed (latched until the next arming).
+    /// Whether the barometer has been judged failed (until the next arming, or its return:
+    /// [`BaroReturn`]).
     pub fn failed(&self) -> bool {
         self.failed
+    }
+
+    /// Takes a failed barometer back ([`BaroReturn`]): judged afresh from now.
+    pub fn readmit(&mut self) {
+        *self = Self::default();
     }
 
     /// How long the reading has not changed, s.
@@ -206,6 +316,75 @@ impl BatteryMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Flies `secs` of a descent at 0.6 m/s from 20 m: the inertial solution true, the
+    /// reading `reading(t, true altitude)`; the time the barometer came back, if it did.
+    fn returns(secs: f32, reading: impl Fn(f32, f32) -> f32) -> Option<f32> {
+        let mut r = BaroReturn::default();
+        let dt = 0.004;
+        let mut t = 0.0;
+        while t < secs {
+            let h = 20.0 - 0.6 * t;
+            if let Some(off) = r.step(reading(t, h), h, 0.7, dt) {
+                assert!(off.abs() <= 1.0, "{off}");
+                return Some(t);
+            }
+            t += dt;
+        }
+        None
+    }
+
+    #[test]
+    fn a_sound_reading_comes_back_after_the_window_and_a_bad_one_never() {
+        let back = returns(10.0, |_, h| h).expect("a sound reading comes back");
+        assert!(
+            (BARO_RETURN_S..BARO_RETURN_S + 0.1).contains(&back),
+            "{back}"
+        );
+        // Frozen, offset, or offset by less than a step but more than the level allows.
+        assert_eq!(returns(60.0, |_, _| 20.0), None);
+        assert_eq!(returns(60.0, |_, h| h + 22.0), None);
+        assert_eq!(returns(3.0, |_, h| h - 1.5), None);
+        // A freeze that ends at 4 s, an offset that ends at 6 s: back 2 s after.
+        let back = returns(20.0, |t, h| if t < 4.0 { 20.0 } else { h }).unwrap();
+        assert!(
+            (4.0 + BARO_RETURN_S..4.2 + BARO_RETURN_S).contains(&back),
+            "{back}"
+        );
+        let back = returns(20.0, |t, h| if t < 6.0 { h + 22.0 } else { h }).unwrap();
+        assert!(
+            (6.0 + BARO_RETURN_S..6.2 + BARO_RETURN_S).contains(&back),
+            "{back}"
+        );
+        // Implausible samples (NaN) in the window start it again.
+        let back = returns(20.0, |t, h| {
+            if (1.0..1.01).contains(&t) {
+                f32::NAN
+            } else {
+                h
+            }
+        });
+        assert!(back.is_some_and(|b| b >= 1.0 + BARO_RETURN_S), "{back:?}");
+    }
+
+    #[test]
+    fn a_reading_that_moves_otherwise_than_the_machine_is_not_back() {
+        // Climbing at 0.5 m/s while the machine descends: it parts from the inertial solution.
+        assert_eq!(returns(30.0, |t, _| 20.0 + 0.5 * t), None);
+        // Any input gives an answer and no panic.
+        let mut r = BaroReturn::default();
+        let mut x = 12345u32;
+        for _ in 0..100_000 {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let pick = |k: u32| match (x >> k) % 7 {
+                0 => f32::NAN,
+                1 => f32::INFINITY,
+                2 => -1e30,
+                _ => ((x >> 8) % 40_000) as f32 - 1_000.0,
+            };
+            let _ = r.step(pick(1), pick(4), pick(7).abs(), pick(10));
+        }
+    }
 
     fn still(h: f32) -> FilterNow {
         FilterNow {

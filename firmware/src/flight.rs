@@ -27,7 +27,7 @@ use crate::clock::{FrameClock, Stamp};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
-use crate::failsafe::{BaroHealth, BatteryMonitor, FilterNow};
+use crate::failsafe::{BaroHealth, BaroReturn, BatteryMonitor, FilterNow};
 pub use crate::failsafe::{FailsafeCause, BARO_FAULT_S, BATTERY_LOW_S};
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
@@ -84,6 +84,9 @@ struct BaroResync {
     step_m: Option<(f32, f32)>,
     /// Mean square of the sample-to-sample changes beyond the expected motion, m^2.
     diff_ms_m2: f32,
+    /// What a barometer taken back read above the inertial altitude, m, removed from its
+    /// readings for the rest of the flight (`FlightController::readmit_baro`).
+    offset_m: f32,
 }
 
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
@@ -219,6 +222,8 @@ pub struct FlightController {
     land: LandDetector,
     /// A blind descent under way.
     blind: Option<BlindDescent>,
+    /// A failed barometer watched for its return.
+    baro_return: BaroReturn,
     clock: FrameClock,
     home_msl_m: f32,
     requested_agl_m: f32,
@@ -247,6 +252,8 @@ pub struct FlightController {
     baro_resync: BaroResync,
     /// The climb-rate setpoint of the last control step, m/s.
     last_climb_setpoint_m_s: f32,
+    /// The vertical acceleration the last control step's thrust gives, m/s^2.
+    modelled_accel_m_s2: f32,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -304,6 +311,7 @@ impl FlightController {
             baro: BaroHealth::default(),
             land: LandDetector::default(),
             blind: None,
+            baro_return: BaroReturn::default(),
             clock: FrameClock::default(),
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
@@ -319,6 +327,7 @@ impl FlightController {
             full_thrust: (0.0, None),
             thrust_force_lp: [0.0; 2],
             last_climb_setpoint_m_s: 0.0,
+            modelled_accel_m_s2: 0.0,
             baro_resync: BaroResync::default(),
 
             was_landing: false,
@@ -763,25 +772,14 @@ impl FlightController {
     }
 
     /// The altitude filter's step on a frame whose IMU reading the driver marked invalid, in
-    /// flight: the prediction runs on the acceleration the motors' modelled thrust gives (less
-    /// the model error the loop's integral has learnt, as the board's clock dead-reckons a
-    /// silence), and the barometer corrects it as usual. Skipped, the filter lost the glitch's
+    /// flight: the prediction runs on the acceleration the last step's thrust gives by the
+    /// thrust model (less the model error the loop's integral has learnt, as the board's clock
+    /// dead-reckons a silence), and the barometer corrects it as usual. Skipped, the filter lost the glitch's
     /// time: 0.2 s of a take-off's 2.3 m/s climb left it reading a climb of 0.7 m/s in a
     /// still hover, the barometer was refused and failed, and the blind descent touched down
     /// at 1.16 m/s (campaign seed 1, flight 727).
     fn estimate_without_imu(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
-        self.motor_lag
-            .step(&self.motor, self.params.motor_time_constant_s, dt);
-        let mass = self.flying_mass_kg();
-        let h = self.altitude.altitude_m();
-        let thrust_n = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
-            * self.inflow_factor(mass)
-            * self.attitude.tilt_cosine();
-        let modelled = if mass > 0.0 {
-            thrust_n / mass - local_gravity(h) - self.altitude_ctl.integral_m_s2()
-        } else {
-            0.0
-        };
+        let modelled = self.modelled_accel_m_s2;
         let accel_up = if modelled.is_finite() {
             clamp(modelled, -2.0 * G0, 2.0 * G0)
         } else {
@@ -822,8 +820,12 @@ impl FlightController {
             };
             d.baro(alt, dt);
         }
+        if !self.airborne() {
+            self.baro_resync.offset_m = 0.0;
+        }
         let usable = baro_ok && !self.baro.failed() && {
-            let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa);
+            let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
+                - self.baro_resync.offset_m;
             let jumped = self
                 .baro_resync
                 .prev_alt_m
@@ -882,6 +884,23 @@ impl FlightController {
             }
         };
         self.baro.sample(usable, dt);
+        if self.baro.failed() && self.airborne() {
+            let alt = if baro_ok {
+                self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
+                    - self.baro_resync.offset_m
+            } else {
+                f32::NAN
+            };
+            let step_m = self.baro_step_threshold_m();
+            if let Some(offset) = self
+                .baro_return
+                .step(alt, self.altitude.altitude_m(), step_m, dt)
+            {
+                self.readmit_baro(offset);
+            }
+        } else {
+            self.baro_return = BaroReturn::default();
+        }
         if usable {
             self.density_kg_m3 = clamp(
                 s.baro_pressure_pa / (R_AIR_J_KG_K as f32 * s.baro_temperature_k),
@@ -891,13 +910,44 @@ impl FlightController {
         }
     }
 
+    /// The least change of the barometer between two samples, beyond the expected motion, that
+    /// is a step of the sensor, m.
+    #[inline(never)]
+    fn baro_step_threshold_m(&self) -> f32 {
+        let rho_g = self.density_kg_m3 * G0;
+        (BARO_STEP_PA / rho_g).max(BARO_STEP_RMS * sqrt(self.baro_resync.diff_ms_m2))
+    }
+
+    /// A failed barometer back ([`BaroReturn`]): the altitude filter starts again on it, at the
+    /// climb rate the inertial solution holds; a blind descent becomes the failsafe's landing
+    /// on the barometer (the mode stays `Failsafe`), and the land detector no longer flies blind.
+    fn readmit_baro(&mut self, offset_m: f32) {
+        let climb = self.altitude.climb_rate_m_s();
+        self.baro.readmit();
+        self.altitude.restart_with_climb(climb);
+        self.blind = None;
+        self.baro_resync = BaroResync {
+            diff_ms_m2: self.baro_resync.diff_ms_m2,
+            offset_m: self.baro_resync.offset_m + offset_m,
+            ..BaroResync::default()
+        };
+        self.baro_return = BaroReturn::default();
+        // The blind descent flew its own thrust, and the loop's integral wound against a
+        // target it did not fly (taken back 0.3 m up, a machine fell at 0.96 m/s): seat it on
+        // what holds the weight, and let the land detector judge afresh, no longer blind.
+        self.reseat_integral(self.flying_mass_kg());
+        self.land.reset();
+        self.set_failsafe_status();
+        log_warn!("barometer back: readmitted");
+    }
+
     /// Watches the barometer for a step of the sensor in flight ([`BaroResync::step_m`]):
     /// whether this sample, at `baro_alt` m, is to be refused as part of one.
     fn baro_step(&mut self, baro_alt: f32, dt: f32) -> bool {
         let airborne = self.airborne();
         let filter_alt = self.altitude.altitude_m();
         let moved = self.altitude.climb_rate_m_s() * dt;
-        let rho_g = self.density_kg_m3 * local_gravity(filter_alt);
+        let threshold = self.baro_step_threshold_m();
         let r = &mut self.baro_resync;
         if !airborne || !self.altitude.is_initialised() {
             r.step_m = None;
@@ -905,7 +955,6 @@ impl FlightController {
         }
         if let Some(prev) = r.prev_alt_m {
             let change = baro_alt - prev - moved;
-            let threshold = (BARO_STEP_PA / rho_g).max(BARO_STEP_RMS * sqrt(r.diff_ms_m2));
             if change.abs() > threshold {
                 if r.step_m.is_none() {
                     r.step_m = Some((prev + moved - filter_alt, change.abs()));
@@ -1194,6 +1243,15 @@ impl FlightController {
         if share < 1.0 || blind {
             out.thrust_n = clamp(out.thrust_n * share, 4.0 * rotor_min, 4.0 * rotor_max);
         }
+        // What this thrust does to the climb, by the thrust model less the error the integral
+        // has learnt: the prediction of a frame without an IMU reading.
+        self.modelled_accel_m_s2 = if mass > 0.0 {
+            out.thrust_n * tilt * inflow / mass
+                - local_gravity(self.altitude.altitude_m())
+                - out.integral_m_s2
+        } else {
+            0.0
+        };
         let rates = self
             .last_sensor
             .map(|s| self.attitude.rates(s.gyro_rad_s))

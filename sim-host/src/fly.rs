@@ -507,7 +507,7 @@ pub fn fly_watched(
                         continue;
                     }
                     let detail = (reason == aloft_shared::protocol::RejectReason::OutOfRange)
-                        .then(|| out_of_range_detail(&vehicle, told, &plan))
+                        .then(|| out_of_range_detail(&vehicle, told, plan))
                         .flatten();
                     return Err(Error::Refused {
                         command: "arm",

@@ -178,6 +178,9 @@ pub fn beyond_recovery(sim: &Sim) -> bool {
 pub const TOUCHDOWN_M_S: f64 = 0.5;
 /// Touchdown speed allowed in a blind descent, m/s.
 pub const BLIND_TOUCHDOWN_M_S: f64 = 1.0;
+/// Time a barometer the firmware has taken back must have flown before a touchdown is judged
+/// at [`TOUCHDOWN_M_S`] again, s (a descent at the blind rate needs about a second to slow).
+pub const BARO_BACK_S: f64 = 3.0;
 /// Descent rate I3's time limit assumes, m/s, and the time it adds, s.
 pub const LANDING_RATE_M_S: f64 = 0.5;
 /// Time I3 adds to the descent at [`LANDING_RATE_M_S`], s.
@@ -221,6 +224,8 @@ pub struct Monitor {
     cut_reported: bool,
     landing: Option<Landing>,
     blind: bool,
+    /// Since when a failed barometer has been back (status bit 8 clear again in flight), s.
+    baro_back_since: Option<f64>,
     failsafe_entries: Vec<f64>,
     links: Vec<LinkCheck>,
     newest_time_us: Option<u64>,
@@ -293,6 +298,7 @@ impl Monitor {
             cut_reported: false,
             landing: None,
             blind: false,
+            baro_back_since: None,
             failsafe_entries: Vec::new(),
             links,
             newest_time_us: None,
@@ -641,6 +647,14 @@ impl Watch for Monitor {
             }
             if a.status.has(Status::BARO_FAULT) && Self::flying(a.mode) {
                 self.blind = true;
+                self.baro_back_since = None;
+            } else if self.blind && Self::flying(a.mode) {
+                // The firmware took its barometer back: once it has flown on it for
+                // BARO_BACK_S, the landing is judged as one with a barometer.
+                let since = *self.baro_back_since.get_or_insert(t);
+                if t - since >= BARO_BACK_S {
+                    self.blind = false;
+                }
             }
             if a.mode == FlightMode::Disarmed && Self::flying(before) && up {
                 let v = sim.state.velocity_m_s[2];
