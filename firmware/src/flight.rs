@@ -31,7 +31,7 @@ use crate::failsafe::{BaroHealth, BaroReturn, BatteryMonitor, FilterNow};
 pub use crate::failsafe::{FailsafeCause, BARO_FAULT_S, BATTERY_LOW_S};
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
-use crate::math::{clamp, sqrt};
+use crate::math::{clamp, sqrt, Median3};
 use crate::mixer::Mixer;
 use crate::modes::{flying, transition, Actions, ModeEvent};
 use crate::params::{stable_gains, Params};
@@ -250,6 +250,8 @@ pub struct FlightController {
     thrust_force_lp: [f32; 2],
     /// The filter's refusals of the barometer (see `estimate`).
     baro_resync: BaroResync,
+    /// The last barometric altitudes, for their median ([`Median3`]).
+    baro_median: Median3,
     /// The climb-rate setpoint of the last control step, m/s.
     last_climb_setpoint_m_s: f32,
     /// The vertical acceleration the last control step's thrust gives, m/s^2.
@@ -329,6 +331,7 @@ impl FlightController {
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
             baro_resync: BaroResync::default(),
+            baro_median: Median3::default(),
 
             was_landing: false,
             integral_history: ([0.0; 2], 0.0),
@@ -537,6 +540,11 @@ impl FlightController {
         // rate stood at the last value, and a blind descent climbed to 67 m on it).
         let restartable = !self.baro.failed();
         let restarted = restartable && gap_s > PREDICTION_GAP_S;
+        if gap_s > PREDICTION_GAP_S {
+            // Samples from before a gap are no neighbours of the next (their median restarted
+            // the filter at the height from before a link loss: 30 m above what was asked).
+            self.baro_median = Median3::default();
+        }
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
             // The prediction did not run through the gap: start again from the barometer
@@ -812,20 +820,26 @@ impl FlightController {
         if !baro_ok {
             self.baro_resync.prev_alt_m = None;
         }
+        // A sample alone off its neighbours is a spike of the sensor: what follows sees the
+        // median of the last three (spikes of 12 Pa every 10 ms at a 5,000 m field fell
+        // either side of the step threshold, the step hold took the spike's level for the one
+        // before a step and refused the barometer until it failed, and the blind descent,
+        // summing the spikes' edges for a climb, cut the thrust to a fifth: 9.1 m/s at the
+        // ground).
+        let raw_alt_m = if baro_ok {
+            self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
+        } else {
+            f32::NAN
+        };
+        let baro_alt_m = self.baro_median.push(raw_alt_m);
         if let Some(d) = self.blind.as_mut() {
-            let alt = if baro_ok {
-                self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
-            } else {
-                f32::NAN
-            };
-            d.baro(alt, dt);
+            d.baro(baro_alt_m, dt);
         }
         if !self.airborne() {
             self.baro_resync.offset_m = 0.0;
         }
         let usable = baro_ok && !self.baro.failed() && {
-            let baro_alt = self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
-                - self.baro_resync.offset_m;
+            let baro_alt = baro_alt_m - self.baro_resync.offset_m;
             let jumped = self
                 .baro_resync
                 .prev_alt_m
@@ -835,7 +849,8 @@ impl FlightController {
             let update = if held {
                 BaroUpdate::Rejected
             } else {
-                self.altitude.update_baro(baro_alt)
+                self.altitude
+                    .update_baro(raw_alt_m - self.baro_resync.offset_m)
             };
             match update {
                 BaroUpdate::Accepted => {
@@ -885,12 +900,7 @@ impl FlightController {
         };
         self.baro.sample(usable, dt);
         if self.baro.failed() && self.airborne() {
-            let alt = if baro_ok {
-                self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
-                    - self.baro_resync.offset_m
-            } else {
-                f32::NAN
-            };
+            let alt = baro_alt_m - self.baro_resync.offset_m;
             let step_m = self.baro_step_threshold_m();
             if let Some(offset) = self
                 .baro_return

@@ -455,7 +455,12 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
             3 => Event::BaroSpikes {
                 from_s: at,
                 to_s: at + d.time(0.2, 10.0),
-                pa: Draw::round(d.range(-2_000.0, 2_000.0), 1.0),
+                // Log-uniform in size, 1 to 2,000 Pa either way: spikes of 10-14 Pa, near the
+                // barometer's step threshold, crashed a machine the uniform draw never tried.
+                pa: {
+                    let u = d.range(-1.0, 1.0);
+                    Draw::round(u.signum() * 2_000f64.powf(u.abs()), 1.0)
+                },
                 every_s: d.time(0.01, 1.0),
             },
             4 => Event::BatterySag {
