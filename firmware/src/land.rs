@@ -20,6 +20,12 @@ const STILL_RATE_M_S: f32 = 0.1;
 const STILL_BELOW_AGL_M: f32 = 1.5;
 /// Time still and low before the probe starts, s.
 const STILL_S: f32 = 0.3;
+/// Time still at any height before the probe starts, s: a landing that does not move stands
+/// on something, whatever its height reads (a barometer offset of -7 Pa, 1.7 m at a 10,000 m
+/// field, came within the filter's gate and left a landed machine reading 1.74 m up, armed on
+/// its legs for 190 s with the attitude loop's motor commands drifting apart). In the air the
+/// probe finds the fall within a fifth of a second, and the descent goes on.
+const STILL_ANY_HEIGHT_S: f32 = 3.0;
 /// Time after a probe that found a fall before an overdue blind descent probes again, s.
 const REPROBE_S: f32 = 3.0;
 /// Time at idle without a fall that makes the ground suspected, s.
@@ -148,11 +154,11 @@ impl LandDetector {
                     || if i.blind {
                         self.blind_suspects(i, dt)
                     } else {
-                        let still =
-                            i.climb_rate_m_s.abs() < STILL_RATE_M_S && i.agl_m < STILL_BELOW_AGL_M;
+                        let still = i.climb_rate_m_s.abs() < STILL_RATE_M_S;
                         let still_s = if still { still_s + dt } else { 0.0 };
                         self.phase = Phase::Descending { still_s };
-                        still_s >= STILL_S
+                        (still_s >= STILL_S && i.agl_m < STILL_BELOW_AGL_M)
+                            || still_s >= STILL_ANY_HEIGHT_S
                     };
                 if suspect {
                     self.phase = Phase::Probing { share: 1.0 };
@@ -304,6 +310,34 @@ mod tests {
                 0.3 + 0.5 + CONFIRM_S
             };
             assert!(landed_at >= least - 0.05, "blind {blind}: {landed_at} s");
+        }
+    }
+
+    /// Still on the ground with a height that reads 1.7 m (a barometer offset the filter
+    /// took): the probe starts after `STILL_ANY_HEIGHT_S` and the landing disarms; held still
+    /// in the air at that height, the probe finds the fall and it never disarms.
+    #[test]
+    fn a_landing_still_at_any_height_probes() {
+        let mut d = LandDetector::default();
+        let mut t = 0.0;
+        let landed_at = loop {
+            t += 0.004;
+            if d.update(&input(0.0, 1.7, 0.0, false)) {
+                break t;
+            }
+            assert!(t < 10.0, "never landed");
+        };
+        assert!(
+            landed_at >= STILL_ANY_HEIGHT_S + 0.5 + CONFIRM_S - 0.05,
+            "{landed_at} s"
+        );
+        let mut d = LandDetector::default();
+        for k in 0..20_000 {
+            let accel = -9.8 * (1.0 - d.thrust_share());
+            assert!(
+                !d.update(&input(0.0, 1.7, accel, false)),
+                "disarmed in the air at step {k}"
+            );
         }
     }
 
