@@ -768,9 +768,10 @@ impl Fnv {
 }
 
 /// Which check an `OutOfRange` arming refusal made, from the parameters the host sent (the
-/// airframe's, the told payload, `--param`s): a vehicle check the firmware names
-/// (`aloft_firmware::preflight::vehicle_out_of_range`), else, with no timed commands that
-/// could have changed them, the altimeter's. `None` when it cannot tell.
+/// airframe's, the told payload, `--param`s, then the timed `param` commands sent before the
+/// arming, each as the firmware takes it: one out of its range changes nothing): a vehicle
+/// check the firmware names (`aloft_firmware::preflight::vehicle_out_of_range`), else, with
+/// no timed command before the arming, the altimeter's. `None` when it cannot tell.
 fn out_of_range_detail(
     vehicle: &aloft_shared::airframe::Airframe,
     told_kg: f64,
@@ -782,8 +783,15 @@ fn out_of_range_detail(
     {
         p.set(id, value).ok()?;
     }
+    let before_arming = plan.commands.iter().filter(|c| c.at_s < plan.warmup_s);
+    for c in before_arming.clone() {
+        if let Command::SetParam { param, value } = c.command {
+            // Refused by the firmware (out of range), it changed nothing there either.
+            let _ = p.set(param, value);
+        }
+    }
     aloft_firmware::preflight::vehicle_out_of_range(&p).or_else(|| {
-        plan.commands.is_empty().then_some(
+        (before_arming.count() == 0).then_some(
             "the barometer, read with this QNH, puts the field within 100 m of the altimeter \
              table's ends (-1,000 m or the top)",
         )

@@ -1258,11 +1258,18 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         );
     }
     if report.setpoint_clamped {
+        let reached = report.max_altitude_m - m.field_elevation;
+        // Within a hold's tolerance of the target the guard only grazed it (its estimate
+        // swinging about the target): a note, not a warning that the machine was held down.
+        let (level, what) = if reached >= a.target_alt - 0.2 {
+            ("note", "at times clamped the setpoint near")
+        } else {
+            ("warning", "held the machine below")
+        };
         eprintln!(
-            "sim-host: warning: the firmware's ceiling guard held the machine below the {} m asked \
-             (its service-ceiling estimate less a guard); it reached {:.1} m above the field",
+            "sim-host: {level}: the firmware's ceiling guard {what} the {} m asked \
+             (its service-ceiling estimate less a guard); it reached {reached:.1} m above the field",
             a.target_alt,
-            report.max_altitude_m - m.field_elevation
         );
     }
     // The report's own fields are the columns (in its order); JSON as the report itself.

@@ -563,7 +563,8 @@ pub fn param(name: &str, value: f64) -> Result<(ParamId, f32), Invalid> {
             value: format!("{value}"),
             reason: format!(
                 "the altimeter setting is the world's {} (--{}); a timed command \
-                 `param@T:qnh_pa=...` sends another in flight",
+                 `param@T:qnh_pa=...` before the arming at 1 s sends another (once armed \
+                 the firmware refuses it: NotOnGround)",
                 QNH.path, QNH.flag
             ),
         });

@@ -990,4 +990,14 @@ fn an_out_of_range_arming_refusal_names_its_check() {
     );
     let o = sim_host(&["fly", "--param", "yaw_arm_m=0.0001"]);
     assert!(stderr(&o).contains("yaw arm is outside"), "{}", stderr(&o));
+    // A timed command before the arming changed the parameter the check refused: named too
+    // (the detail was taken from the parameters before it, and named the altimeter's check).
+    let o = sim_host(&["fly", "--command", "param@0.5:motor_time_constant_s=2"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("motor time constant is above")
+            && !stderr(&o).contains("altimeter table's ends"),
+        "{}",
+        stderr(&o)
+    );
 }
