@@ -11,6 +11,13 @@ pub const BARO_FAULT_S: f32 = 0.3;
 /// A barometer reading unchanged this long while the inertial solution departs from it by
 /// `BARO_FROZEN_DEPARTURE_M` is taken as frozen, s.
 pub const BARO_FROZEN_S: f32 = 0.5;
+/// A barometer refused for more than this share of its samples over about
+/// [`BARO_REFUSED_TAU_S`] has failed too, each refusal shorter than `BARO_FAULT_S` (an offset
+/// of -10 Pa for 0.28 s every 0.5 s at 5,000 m, its onsets seen or not, left the filter on
+/// the offset's level: 1.3 m high in the landing, a touchdown at 1.1 m/s).
+pub const BARO_REFUSED_SHARE: f32 = 0.4;
+/// See [`BARO_REFUSED_SHARE`], s.
+const BARO_REFUSED_TAU_S: f32 = 1.0;
 /// Departure of the inertial solution from a frozen barometer that makes it failed, m ...
 pub const BARO_FROZEN_DEPARTURE_M: f32 = 0.3;
 /// ... growing with the time the reading has not changed by what the inertial solution's own
@@ -162,6 +169,8 @@ pub type InertialState = [f32; 3];
 pub struct BaroHealth {
     /// Time since the last usable sample, s.
     unusable_s: f32,
+    /// The share of samples refused, low-passed over [`BARO_REFUSED_TAU_S`].
+    refused_share: f32,
     /// Bits of the last pressure reading and how long it has not changed, s.
     last_bits: u32,
     same_s: f32,
@@ -232,16 +241,20 @@ impl BaroHealth {
 
     /// Records whether this step's sample was usable (plausible and fused).
     pub fn sample(&mut self, usable: bool, dt_s: f32) {
+        let alpha = crate::math::clamp(dt_s / BARO_REFUSED_TAU_S, 0.0, 1.0);
         if usable {
             self.unusable_s = 0.0;
+            self.refused_share -= self.refused_share * alpha;
         } else {
             self.unusable_s += dt_s;
+            self.refused_share += (1.0 - self.refused_share) * alpha;
         }
     }
 
     /// On the ground nothing is judged.
     pub fn grounded(&mut self) {
         self.unusable_s = 0.0;
+        self.refused_share = 0.0;
     }
 
     /// Judges the barometer in flight: `Some` the step it is found failed, holding the
@@ -252,7 +265,7 @@ impl BaroHealth {
         }
         let frozen =
             self.same_s > BARO_FROZEN_S && self.departure_m.abs() > frozen_departure_m(self.same_s);
-        if self.unusable_s > BARO_FAULT_S || frozen {
+        if self.unusable_s > BARO_FAULT_S || self.refused_share > BARO_REFUSED_SHARE || frozen {
             self.failed = true;
             return Some(frozen.then_some([
                 self.frozen_at_m + self.departure_m,
@@ -456,6 +469,33 @@ mod tests {
         }
         let t = found.expect("a descent on a frozen reading is found");
         assert!(t < 1.0, "found after {t} s");
+    }
+
+    /// Refusals each shorter than `BARO_FAULT_S` fail the barometer once they are more than
+    /// `BARO_REFUSED_SHARE` of its samples (0.28 s of every 0.5 s), and never while they
+    /// are fewer (one sample in four, for minutes); on the ground nothing is judged.
+    #[test]
+    fn refusals_too_many_to_be_outliers_fail_the_barometer() {
+        let dt = 0.004;
+        let mut b = BaroHealth::default();
+        for k in 0..60_000 {
+            b.sample(k % 4 != 0, dt);
+            assert_eq!(b.judge(), None, "failed at {} s", k as f32 * dt);
+        }
+        let mut b = BaroHealth::default();
+        let failed_at = (0..2_500).find(|k| {
+            b.sample((k % 125) >= 70, dt);
+            b.judge().is_some()
+        });
+        let t = failed_at.expect("pulsed refusals fail it") as f32 * dt;
+        assert!((0.3..3.0).contains(&t), "failed at {t} s");
+        let mut b = BaroHealth::default();
+        for _ in 0..50 {
+            b.sample(false, dt);
+        }
+        b.grounded();
+        b.sample(true, dt);
+        assert_eq!(b.judge(), None, "judged on the ground");
     }
 
     #[test]
