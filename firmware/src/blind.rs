@@ -135,6 +135,8 @@ pub struct BlindDescent {
     /// The last barometric altitude, m, the sum of its changes since the descent began and
     /// the sum low-passed, m ([`BARO_STEP_M`]).
     baro_prev_m: Option<f32>,
+    /// The one before it, m.
+    baro_prev2_m: Option<f32>,
     rise_m: f32,
     rise_lp_m: f32,
     rise_lp2_m: f32,
@@ -158,6 +160,7 @@ impl BlindDescent {
             mass_dropped: false,
             mass_start_kg: None,
             baro_prev_m: None,
+            baro_prev2_m: None,
             rise_m: 0.0,
             rise_lp_m: 0.0,
             rise_lp2_m: 0.0,
@@ -168,9 +171,14 @@ impl BlindDescent {
     /// A barometric altitude, m (`NaN` for a reading that is not plausible), from the failed
     /// barometer: its changes, not its value, tell a climb ([`RISE_ALARM_M`]).
     pub fn baro(&mut self, altitude_m: f32, dt_s: f32) {
-        if let Some(prev) = self.baro_prev_m {
-            let step = altitude_m - prev;
-            if step.abs() <= BARO_STEP_M {
+        // The change of the mean of the last two readings: half the change over two samples.
+        // A reading that alternates on every sample (a spike each, which no median removes)
+        // then sums to nothing; summed change by change, its edges near the step limit fell
+        // either side of it, and the sum walked into a climb (spikes of 10 Pa on every sample
+        // at sea level cut the thrust from 8.6 N to 2 N: 8.2 m/s at the ground).
+        if let Some(prev) = self.baro_prev2_m {
+            let step = 0.5 * (altitude_m - prev);
+            if step.abs() <= 0.5 * BARO_STEP_M {
                 self.rise_m += step;
                 if step != 0.0 {
                     self.baro_still_s = 0.0;
@@ -178,7 +186,11 @@ impl BlindDescent {
             }
         }
         self.baro_still_s += dt_s;
+        self.baro_prev2_m = self.baro_prev_m;
         self.baro_prev_m = altitude_m.is_finite().then_some(altitude_m);
+        if self.baro_prev_m.is_none() {
+            self.baro_prev2_m = None;
+        }
         let a = clamp(dt_s / RISE_TAU_S, 0.0, 1.0);
         self.rise_lp_m += (self.rise_m - self.rise_lp_m) * a;
         self.rise_lp2_m += (self.rise_lp_m - self.rise_lp2_m) * a;
@@ -371,6 +383,28 @@ impl BlindDescent {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A reading that alternates on every sample by about the step limit (its edges either
+    /// side of it) sums to no climb,
+    /// whatever side of it each edge falls; a steady climb under it sums in full, and an
+    /// offset's step beyond it not at all.
+    #[test]
+    fn the_barometer_sum_ignores_an_alternation_and_an_offset() {
+        let mut d = BlindDescent::new(10.0);
+        let mut noise = 0.37f32;
+        for k in 0..20_000 {
+            noise = (noise * 997.0 + 0.123).fract();
+            let side = if k % 2 == 0 { 0.75 } else { -0.75 };
+            d.baro(10.0 + side + 0.1 * (noise - 0.5), 0.001);
+            assert!(d.rise_m.abs() < 0.2, "{} m at sample {k}", d.rise_m);
+        }
+        let mut d = BlindDescent::new(10.0);
+        for k in 0..2_000 {
+            let offset = if k >= 1_000 { 5.0 } else { 0.0 };
+            d.baro(10.0 + 0.001 * k as f32 + offset, 0.001);
+        }
+        assert!((d.rise_m - 1.999).abs() < 0.01, "{}", d.rise_m);
+    }
 
     #[test]
     fn flies_the_loop_then_holds_its_average_within_the_band() {
