@@ -82,8 +82,13 @@ struct BaroResync {
     /// had taken a step for motion: an offset of 21 Pa (1.75 m) 0.26 m above the ground made it
     /// read a climb, and the landing touched down at 0.98 m/s (campaign seed 1, flight 1474).
     step_m: Option<(f32, f32)>,
-    /// Mean square of the sample-to-sample changes beyond the expected motion, m^2.
+    /// Mean square of the detector's changes beyond the expected motion, m^2.
     diff_ms_m2: f32,
+    /// The last two means of two samples the step detector watched, newer first, m.
+    mean_m: [Option<f32>; 2],
+    /// Time left, s, that the filter takes that mean rather than the raw sample (a spike
+    /// or an alternation seen).
+    spiky_s: f32,
     /// What a barometer taken back read above the inertial altitude, m, removed from its
     /// readings for the rest of the flight (`FlightController::readmit_baro`).
     offset_m: f32,
@@ -844,13 +849,33 @@ impl FlightController {
                 .baro_resync
                 .prev_alt_m
                 .is_some_and(|prev| (baro_alt - prev).abs() > BARO_MAX_STEP_M);
-            let held = self.baro_step(baro_alt, dt);
+            // What the step detector takes: the mean of the last two medians (a reading that
+            // alternates on every sample cancels in it, a spike every other sample is gone
+            // from the median). The filter takes the raw sample, but for a second after one
+            // off its median or its last by a step's size, that mean too (the median alone
+            // when it is the first): its delay, a sample and a half, touched down at 0.5 m/s
+            // landings begun just after lift-off.
+            let threshold = self.baro_step_threshold_m();
+            if (raw_alt_m - baro_alt_m).abs() > threshold
+                || self.baro_median.last_change().abs() > threshold
+            {
+                self.baro_resync.spiky_s = 1.0;
+            }
+            let mean = 0.5 * (baro_alt + self.baro_resync.prev_alt_m.unwrap_or(f32::NAN));
+            let held = self.baro_step(mean, dt);
+            let mean_alt_m = if self.baro_resync.spiky_s <= 0.0 {
+                raw_alt_m - self.baro_resync.offset_m
+            } else if mean.is_finite() {
+                mean
+            } else {
+                baro_alt
+            };
+            self.baro_resync.spiky_s -= dt;
             self.baro_resync.prev_alt_m = Some(baro_alt);
             let update = if held {
                 BaroUpdate::Rejected
             } else {
-                self.altitude
-                    .update_baro(raw_alt_m - self.baro_resync.offset_m)
+                self.altitude.update_baro(mean_alt_m)
             };
             match update {
                 BaroUpdate::Accepted => {
@@ -952,8 +977,9 @@ impl FlightController {
     }
 
     /// Watches the barometer for a step of the sensor in flight ([`BaroResync::step_m`]):
-    /// whether this sample, at `baro_alt` m, is to be refused as part of one.
-    fn baro_step(&mut self, baro_alt: f32, dt: f32) -> bool {
+    /// whether this sample, whose mean with the one before is at `mean` m (`NaN` for none),
+    /// is to be refused as part of one.
+    fn baro_step(&mut self, mean: f32, dt: f32) -> bool {
         let airborne = self.airborne();
         let filter_alt = self.altitude.altitude_m();
         let moved = self.altitude.climb_rate_m_s() * dt;
@@ -961,21 +987,28 @@ impl FlightController {
         let r = &mut self.baro_resync;
         if !airborne || !self.altitude.is_initialised() {
             r.step_m = None;
+            r.mean_m = [None; 2];
             return false;
         }
-        if let Some(prev) = r.prev_alt_m {
-            let change = baro_alt - prev - moved;
-            if change.abs() > threshold {
-                if r.step_m.is_none() {
-                    r.step_m = Some((prev + moved - filter_alt, change.abs()));
-                }
-            } else if change.is_finite() {
-                let alpha = clamp(dt / BARO_DIFF_TAU_S, 0.0, 1.0);
-                r.diff_ms_m2 += (change * change - r.diff_ms_m2) * alpha;
+        // The detector watches the mean of the last two samples (`NaN` until two are known),
+        // and its change over two samples: a reading that alternates on every sample is no
+        // step there (watched sample by sample, its every other edge started a hold, the
+        // filter took only the samples of one side, and the estimate read 2.3 m high at a
+        // 10,000 m field: a landing at 1.9 m/s on spikes of 8 Pa), and a step shows whole one
+        // sample after it began.
+        let older = r.mean_m[1].unwrap_or(f32::NAN) + 2.0 * moved;
+        let change = mean - older;
+        if change.abs() > threshold {
+            if r.step_m.is_none() {
+                r.step_m = Some((older - filter_alt, change.abs()));
             }
+        } else if change.is_finite() {
+            let alpha = clamp(dt / BARO_DIFF_TAU_S, 0.0, 1.0);
+            r.diff_ms_m2 += (change * change - r.diff_ms_m2) * alpha;
         }
+        r.mean_m = [mean.is_finite().then_some(mean), r.mean_m[0]];
         match r.step_m {
-            Some((before, step)) if (baro_alt - filter_alt - before).abs() > 0.5 * step => true,
+            Some((before, step)) if (mean - filter_alt - before).abs() > 0.5 * step => true,
             Some(_) => {
                 r.step_m = None;
                 false
@@ -1598,6 +1631,7 @@ impl FlightController {
             let dh = table.altitude_for_pressure(p) - self.baro_table.altitude_for_pressure(p);
             self.baro_table = table.clone();
             self.altitude.shift(dh);
+            self.baro_median = Median3::default();
         }
         self.home_msl_m = self.altitude.altitude_m();
         self.altitude_ctl.reset();
@@ -1648,6 +1682,8 @@ impl FlightController {
                             self.altitude.shift(dh);
                         }
                         self.baro_table = table;
+                        // Its samples were read on the old datum.
+                        self.baro_median = Median3::default();
                     }
                     // A new mass is news the hover estimator must start from.
                     ParamId::MassKg | ParamId::PayloadKg => {

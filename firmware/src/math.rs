@@ -33,6 +33,11 @@ impl Default for Median3 {
 }
 
 impl Median3 {
+    /// The change between the last two samples taken (`NaN` while only one is known).
+    pub fn last_change(&self) -> f32 {
+        self.newer - self.older
+    }
+
     /// Takes `x` and returns the median of it and the two samples before it; while fewer
     /// than three are known, `x` itself. A sample that is not finite starts again (and is
     /// returned as it is).
@@ -62,6 +67,9 @@ mod tests {
         let out: [f32; 8] =
             core::array::from_fn(|i| m.push([1.0, 1.0, 1.0, 9.0, 1.0, 1.0, 5.0, 5.0][i]));
         assert_eq!(out, [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 5.0]);
+        assert_eq!(m.last_change(), 0.0);
+        m.push(2.0);
+        assert_eq!(m.last_change(), -3.0);
         // A sample that is not finite starts again.
         assert!(m.push(f32::NAN).is_nan());
         assert_eq!(m.push(3.0), 3.0);

@@ -19,8 +19,10 @@ pub const MAX_FRAME_LEN: usize = MAX_RAW_LEN + MAX_RAW_LEN / 254 + 2;
 
 /// The CRC engine. The same CRC either way: on the board the byte-wise table (1 KiB, flash
 /// counts), on the host slice-by-16 (16 KiB; the in-process loop checks four frames a step).
+/// A `static`, not a `const`: a `const` is a copy at each use, and the board carried the
+/// table twice (encode and decode), 1 KiB of flash for nothing.
 #[cfg(target_os = "none")]
-const CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
+static CRC: crc::Crc<u32> = crc::Crc::<u32>::new(&crc::CRC_32_ISO_HDLC);
 #[cfg(not(target_os = "none"))]
 const CRC: crc::Crc<u32, crc::Table<16>> =
     crc::Crc::<u32, crc::Table<16>>::new(&crc::CRC_32_ISO_HDLC);
