@@ -549,6 +549,8 @@ impl FlightController {
             // Samples from before a gap are no neighbours of the next (their median restarted
             // the filter at the height from before a link loss: 30 m above what was asked).
             self.baro_median = Median3::default();
+            self.baro_resync.prev_alt_m = None;
+            self.baro_resync.mean_m = [None; 2];
         }
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
@@ -823,7 +825,11 @@ impl FlightController {
             dt,
         );
         if !baro_ok {
+            // Samples before a gap are no neighbours of those after it (the step detector's
+            // means across a glitch of 0.23 s took the climb in it for a step, and the
+            // barometer was failed: a blind touchdown at 1.29 m/s).
             self.baro_resync.prev_alt_m = None;
+            self.baro_resync.mean_m = [None; 2];
         }
         // A sample alone off its neighbours is a spike of the sensor: what follows sees the
         // median of the last three (spikes of 12 Pa every 10 ms at a 5,000 m field fell
