@@ -1131,7 +1131,8 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             _ => 0.0,
         })
         .sum();
-    if dropped > world.payload_kg + 1e-9 {
+    // (A payload out of range is the world's error, reported by the flight itself.)
+    if world.payload_kg >= 0.0 && dropped > world.payload_kg + 1e-9 {
         eprintln!(
             "sim-host: warning: the events drop {dropped} kg of a {} kg payload: only the payload \
              can drop",
@@ -1228,9 +1229,15 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             );
         }
     }
-    for (start, text) in starts.iter().filter(|(s, _)| *s > ended_s) {
+    let late: Vec<_> = starts.iter().filter(|(s, _)| *s > ended_s).collect();
+    if let Some((start, text)) = late.first() {
+        // One line for a train of them (a pulse train printed hundreds).
+        let more = match late.len() {
+            1 => String::new(),
+            n => format!(" (and {} more events that begin after its end)", n - 1),
+        };
         eprintln!(
-            "sim-host: warning: event {text} begins at {start} s, after the flight ended at {ended_s:.1} s"
+            "sim-host: warning: event {text} begins at {start} s, after the flight ended at {ended_s:.1} s{more}"
         );
     }
     for c in report.commands.iter().filter(|c| c.contains("Rejected")) {

@@ -980,6 +980,27 @@ fn fly_warns_of_what_it_will_not_do() {
 }
 
 #[test]
+fn events_after_the_flight_are_one_warning_and_a_bad_payload_no_drop_warning() {
+    let mut args = vec!["fly".to_string()];
+    for k in 0..5 {
+        args.push("--event".into());
+        args.push(format!("baro-offset@{}..{}:-3", 100 + k, 101 + k));
+    }
+    let o = sim_host(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let late = stderr(&o).matches("after the flight ended").count();
+    assert_eq!(late, 1, "{}", stderr(&o));
+    assert!(stderr(&o).contains("and 4 more events"), "{}", stderr(&o));
+    let o = sim_host(&["fly", "--payload", "-1"]);
+    assert!(!o.status.success());
+    assert!(
+        !stderr(&o).contains("only the payload can drop"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(stderr(&o).contains("--payload"), "{}", stderr(&o));
+}
+
+#[test]
 fn an_out_of_range_arming_refusal_names_its_check() {
     let o = sim_host(&["fly", "--param", "motor_time_constant_s=2"]);
     assert!(!o.status.success());
