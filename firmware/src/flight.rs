@@ -261,6 +261,8 @@ pub struct FlightController {
     last_climb_setpoint_m_s: f32,
     /// The vertical acceleration the last control step's thrust gives, m/s^2.
     modelled_accel_m_s2: f32,
+    /// This frame's IMU reading was not plausible: the attitude loop holds its trim.
+    imu_missing: bool,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -335,6 +337,7 @@ impl FlightController {
             thrust_force_lp: [0.0; 2],
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
+            imu_missing: false,
             baro_resync: BaroResync::default(),
             baro_median: Median3::default(),
 
@@ -582,6 +585,7 @@ impl FlightController {
                 .restart_with_climb(self.altitude.climb_rate_m_s());
         }
         let imu_ok = Self::imu_plausible(s);
+        self.imu_missing = !imu_ok;
         let baro_ok = Self::baro_plausible(s);
         let battery_ok = (0.0..=100.0).contains(&s.battery_v);
         let all_ok = imu_ok && baro_ok && battery_ok;
@@ -1310,7 +1314,7 @@ impl FlightController {
         // mixer saturates (they are bounded): a weak motor needs them most as the machine leaves
         // the ground and when its rotor is at full command; held at zero below 0.3 m, or frozen
         // at saturation, they let it tip over.
-        let integrate = self.airborne();
+        let integrate = self.airborne() && !self.imu_missing;
         // The integrals may command what half a rotor's full thrust on each side of the
         // machine gives it (at least the default bound): a bound in angular acceleration alone
         // was too small for a light, small machine, whose weak motor at 80 % needed 91 rad/s^2.
@@ -1330,8 +1334,17 @@ impl FlightController {
             AttitudeGains::default().natural_frequency_rad_s,
             ATTITUDE_WN_MAX_RAD_S,
         );
+        // Without this frame's gyro the loop holds its trim, as in a silence: on the last
+        // frame's rates and a held attitude it flew a constant torque, and a 5-inch with
+        // a gyro's bias tilted to 47 degrees in a 1 s glitch of its take-off, touching down
+        // at 3.5 m/s.
+        let (attitude, rates) = if self.imu_missing {
+            ([0.0; 3], [0.0; 3])
+        } else {
+            (self.attitude.attitude_rad, rates)
+        };
         let torques = self.attitude_ctl.torques(
-            self.attitude.attitude_rad,
+            attitude,
             [0.0, 0.0],
             rates,
             self.params.inertia_kg_m2,
@@ -1359,7 +1372,11 @@ impl FlightController {
         // The collective at full thrust, not the mixer's saturation: a rotor at full command
         // for the attitude in gusts, the others below, held an F450 at 54 m of the 89 m the
         // estimate allowed it.
+        // (Not without this frame's IMU: the specific force is then the last one measured, at
+        // a take-off's start the legs' 1 g, and a 2 s glitch there held an F450 at 9,000 m
+        // to 2.8 m, clamped down to the ground at 4.2 m/s.)
         let short = out.thrust_n >= full_n
+            && !self.imu_missing
             && matches!(self.mode, FlightMode::Takeoff | FlightMode::Hold)
             && tilt > 0.95
             && climb > 0.0
