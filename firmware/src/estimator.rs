@@ -3,7 +3,7 @@
 
 use aloft_shared::dynamics::euler_rates;
 
-use crate::math::{clamp, cos, sin, sqrt};
+use crate::math::{clamp, cos, sin_cos, sqrt};
 
 /// Standard gravity in `f32`, m/s^2.
 pub const G0: f32 = aloft_shared::G0_M_S2 as f32;
@@ -66,7 +66,8 @@ impl AttitudeEstimator {
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
         let [phi, theta, psi] = self.attitude_rad;
         let [p, q, r] = self.rates(gyro_rad_s);
-        let rates = euler_rates(sin(phi), cos(phi), sin(theta), cos(theta), [p, q, r], 1e-3);
+        let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
+        let rates = euler_rates(sf, cf, st, ct, [p, q, r], 1e-3);
         let mut next = [
             phi + dt_s * rates[0],
             theta + dt_s * rates[1],
@@ -88,8 +89,7 @@ impl AttitudeEstimator {
     /// Vertical (up) component of a body-frame vector in the inertial frame.
     pub fn vertical(&self, v_body: [f32; 3]) -> f32 {
         let [phi, theta, _] = self.attitude_rad;
-        let (sf, cf) = (sin(phi), cos(phi));
-        let (st, ct) = (sin(theta), cos(theta));
+        let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
         -st * v_body[0] + ct * sf * v_body[1] + ct * cf * v_body[2]
     }
 
@@ -515,7 +515,7 @@ mod tests {
     fn attitude_converges_to_the_accelerometer_tilt() {
         let mut att = AttitudeEstimator::default();
         // Tilted 0.1 rad in roll: gravity seen along +y and +z.
-        let f = [0.0, G0 * sin(0.1), G0 * cos(0.1)];
+        let f = [0.0, G0 * crate::math::sin(0.1), G0 * cos(0.1)];
         for _ in 0..20_000 {
             att.update([0.0; 3], f, 0.001);
         }

@@ -1,18 +1,55 @@
-//! The few `f32` functions the controller needs: the shared [`Real`] arithmetic in `f32`, which
-//! calls `libm` by name (bit-identical on the host and on the Cortex-M4F, so both links give the
-//! same frames).
+//! The few `f32` functions the controller needs, in plain `f32` arithmetic and `libm` called by
+//! name (bit-identical on the host and on the Cortex-M4F, so both links give the same frames).
 
-use aloft_shared::real::Real;
 pub use aloft_shared::real::{clamp, sqrt_or_zero as sqrt};
 
-/// Sine, rad.
+/// Sine, rad: [`sin_cos`]'s.
 pub fn sin(x: f32) -> f32 {
-    Real::sin(x)
+    sin_cos(x).0
 }
 
-/// Cosine, rad.
+/// Cosine, rad: [`sin_cos`]'s.
 pub fn cos(x: f32) -> f32 {
-    Real::cos(x)
+    sin_cos(x).1
+}
+
+/// `pi / 2` in three parts (Cody and Waite): the first two have trailing zero bits, so `n`
+/// times them is exact for `|n|` up to 2^11 and the reduction keeps the argument's precision.
+const PIO2: [f32; 3] = [
+    1.570_312_5,
+    4.837_513e-4,
+    7.549_79e-8,
+];
+
+/// Sine and cosine of `x`, rad, to about one unit in the last place over the angles the
+/// controller meets. `libm`'s `sinf` and `cosf` carry a Payne-Hanek reduction for arguments
+/// beyond 2^20 (4.3 KiB of flash with their 3.3 KiB, more than the board had left); here the
+/// argument is reduced by whole turns first (`fmodf`, exact) and then by quarter turns in
+/// three parts, and the polynomials are the Taylor series to `x^9` and `x^10`, whose error
+/// on a quarter turn's half (2e-9) is below an `f32`'s rounding. NaN and infinities give NaN.
+pub fn sin_cos(x: f32) -> (f32, f32) {
+    let tau = 2.0 * core::f32::consts::PI;
+    // Past a few thousand radians (an estimate integrating a spin) the whole turns first.
+    let x = if x.abs() > 2048.0 {
+        libm::fmodf(x, tau)
+    } else {
+        x
+    };
+    let n = libm::roundf(x * core::f32::consts::FRAC_2_PI);
+    let r = ((x - n * PIO2[0]) - n * PIO2[1]) - n * PIO2[2];
+    let r2 = r * r;
+    let s =
+        r * (1.0 + r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 / 362_880.0))));
+    let c = 1.0
+        + r2 * (-0.5
+            + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 - r2 / 3_628_800.0))));
+    // The quadrant: n mod 4 (an `as` cast saturates; NaN gives 0 and NaN through `r`).
+    match (n as i32) & 3 {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
 }
 
 /// The median of the last three finite samples: a sample alone off its neighbours (a spike)
@@ -60,6 +97,49 @@ impl Median3 {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// Against `f64` sine and cosine: within 2.5e-7 over a turn (where the controller's
+    /// angles are) and 1e-6 out to 2,048 rad; past that, whole turns are taken off in `f32`,
+    /// which costs the argument's own rounding (about 1e-7 of it); NaN and infinities give NaN.
+    #[test]
+    fn sin_cos_agrees_with_f64_and_is_total() {
+        let check = |x: f32, tol: f64| {
+            let (s, c) = sin_cos(x);
+            let (es, ec) = (f64::from(x).sin(), f64::from(x).cos());
+            assert!(
+                (f64::from(s) - es).abs() <= tol,
+                "sin({x}) = {s}, want {es}"
+            );
+            assert!(
+                (f64::from(c) - ec).abs() <= tol,
+                "cos({x}) = {c}, want {ec}"
+            );
+        };
+        for i in -20_000..=20_000 {
+            check(i as f32 * 1e-4 * core::f32::consts::PI, 2.5e-7);
+        }
+        for x in [0.0, -0.0, 1e-30, core::f32::consts::FRAC_PI_4, 1e3, -2047.9] {
+            check(x, 1e-6);
+        }
+        for x in [3000.0f32, -1e6, 3.3e20, f32::MAX] {
+            let (s, c) = sin_cos(x);
+            assert!(s.abs() <= 1.0 && c.abs() <= 1.0, "{x}: {s}, {c}");
+        }
+        for x in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            let (s, c) = sin_cos(x);
+            assert!(s.is_nan() && c.is_nan(), "{x}: {s}, {c}");
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn sin_cos_is_accurate_on_any_angle_a_flight_meets(x in -2048.0f32..2048.0) {
+            let (s, c) = sin_cos(x);
+            prop_assert!((f64::from(s) - f64::from(x).sin()).abs() <= 1e-6);
+            prop_assert!((f64::from(c) - f64::from(x).cos()).abs() <= 1e-6);
+            prop_assert!((s * s + c * c - 1.0).abs() <= 1e-6);
+        }
+    }
 
     #[test]
     fn a_spike_never_passes_and_a_step_passes_one_sample_late() {
