@@ -137,6 +137,11 @@ const RESEAT_MAX_RATE_M_S: f32 = 1.0;
 const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
+/// The ground carries part of the weight when the thrust model's thrust over the specific
+/// force (the mass it measures) is below this share of the flying mass: in the air the two
+/// agree whatever the manoeuvre (the specific force along the thrust axis is thrust over mass),
+/// on the legs the ground holds what the rotors do not and the accelerometer still reads 1 g.
+const GROUND_CARRIES_SHARE: f32 = 0.85;
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
 const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
 /// ... and in flight, s (see [`FlightController::on_sensor`]'s estimator step).
@@ -445,6 +450,18 @@ impl FlightController {
     /// The mass the controller flies with: measured once the hover estimator has learnt it.
     fn flying_mass_kg(&self) -> f32 {
         self.clamped_mass_kg(self.hover.mass_kg())
+    }
+
+    /// Whether, in a landing, the ground carries part of the weight ([`GROUND_CARRIES_SHARE`]):
+    /// the machine stands on its legs, whatever its estimates read, and not falling (the
+    /// specific force near 1 g or more).
+    fn ground_carries(&self) -> bool {
+        let [thrust, force] = self.thrust_force_lp;
+        matches!(self.mode, FlightMode::Land | FlightMode::Failsafe)
+            && self.failsafe_hold_s <= 0.0
+            && !self.imu_missing
+            && force > 0.8 * G0
+            && thrust < GROUND_CARRIES_SHARE * force * self.flying_mass_kg()
     }
 
     /// A mass learnt in flight, within 0.3 to 3 times the configured one, and down to 0.8 of
@@ -763,7 +780,12 @@ impl FlightController {
         // tilted hover from a level one, so there the gyro leads and the accelerometer corrects
         // only slowly. With the ground's time constant, a tilt held by a steady torque (a weak
         // motor) was taken as level within seconds, and the machine flew off tilted and fell.
-        self.attitude.tau_s = if self.airborne() {
+        // On the legs in a landing the accelerometer reads gravity again: there the ground's
+        // time constant (a tilt the estimate kept from a link silence, 0.18 rad, stayed through
+        // the touchdown at the flying one; the loop levelled what it took for level, and the
+        // machine hopped on its legs for minutes).
+        let on_legs = self.land.suspects_ground() || self.ground_carries();
+        self.attitude.tau_s = if self.airborne() && !on_legs {
             ATTITUDE_TAU_FLYING_S
         } else {
             ATTITUDE_TAU_GROUND_S
@@ -1136,6 +1158,10 @@ impl FlightController {
     /// not restarted; the newest cause is the one reported.
     fn enter_failsafe(&mut self, cause: FailsafeCause) {
         if self.failsafe == Some(FailsafeCause::Battery) {
+            // The battery's landing goes on, but the status still tells the new fault (a
+            // barometer failed in it was not reported, and its blind descent read as a
+            // landing on the barometer).
+            self.set_failsafe_status();
             return;
         }
         let entering = self.mode != FlightMode::Failsafe;
@@ -1412,6 +1438,7 @@ impl FlightController {
                     accel_up_m_s2: self.accel_up_m_s2,
                     blind,
                     at_idle: self.motor.iter().all(|m| *m <= IDLE_COMMAND * 1.01),
+                    ground_carries: self.ground_carries(),
                     overdue: blind && self.blind.is_some_and(|d| d.overdue()),
                     dt_s: dt,
                 };

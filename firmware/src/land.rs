@@ -30,6 +30,14 @@ const STILL_ANY_HEIGHT_S: f32 = 3.0;
 const REPROBE_S: f32 = 3.0;
 /// Time at idle without a fall that makes the ground suspected, s.
 const IDLE_STILL_S: f32 = 0.5;
+/// Time the ground must have carried part of the weight, at a low height and not descending,
+/// before the ground is suspected, s (a machine whose attitude estimate a link silence had
+/// left 0.18 rad off read a climb of 0.4 m/s on its legs, never still, and hopped there).
+const CARRIED_S: f32 = 0.3;
+/// The height and climb rate (either way) within which that suspicion counts, m and m/s.
+const CARRIED_BELOW_AGL_M: f32 = 1.5;
+/// See [`CARRIED_BELOW_AGL_M`].
+const CARRIED_RATE_M_S: f32 = 0.6;
 /// Time the thrust takes to ramp to idle in a normal landing's probe, s.
 const PROBE_RAMP_S: f32 = 0.5;
 /// Time the thrust takes to ramp to idle once a blind descent suspects the ground, s.
@@ -65,6 +73,9 @@ pub struct LandInput {
     /// Every motor at (or below) the idle command: in the air the machine would fall at
     /// nearly 1 g, so at idle without a fall it stands on something.
     pub at_idle: bool,
+    /// The ground carries part of the weight (the thrust model's thrust is well below what the
+    /// specific force needs): the machine stands on its legs.
+    pub ground_carries: bool,
     /// A blind descent that has taken longer than its height allows at its slowest plausible
     /// rate: it may be on the ground without a sign the detector could read, so it probes.
     pub overdue: bool,
@@ -93,6 +104,8 @@ pub struct LandDetector {
     blind_still_s: f32,
     /// Time the motors have been at idle without a fall, s.
     idle_still_s: f32,
+    /// Time the ground has carried part of the weight, low and not descending, s.
+    carried_s: f32,
     /// Time since the last probe found a fall, s (an overdue descent probes again after
     /// [`REPROBE_S`]).
     since_resume_s: f32,
@@ -105,6 +118,7 @@ impl Default for LandDetector {
             descending_s: 0.0,
             blind_still_s: 0.0,
             idle_still_s: 0.0,
+            carried_s: 0.0,
             since_resume_s: REPROBE_S,
         }
     }
@@ -150,7 +164,17 @@ impl LandDetector {
                     0.0
                 };
                 let on_idle = self.idle_still_s >= IDLE_STILL_S;
+                self.carried_s = if i.ground_carries
+                    && i.agl_m < CARRIED_BELOW_AGL_M
+                    && i.climb_rate_m_s.abs() < CARRIED_RATE_M_S
+                    && !Self::falling(i)
+                {
+                    self.carried_s + dt
+                } else {
+                    0.0
+                };
                 let suspect = on_idle
+                    || self.carried_s >= CARRIED_S
                     || if i.blind {
                         self.blind_suspects(i, dt)
                     } else {
@@ -234,8 +258,32 @@ mod tests {
             accel_up_m_s2: accel,
             blind,
             at_idle: false,
+            ground_carries: false,
             overdue: false,
             dt_s: 0.004,
+        }
+    }
+
+    /// A landing whose thrust the ground carries in part suspects the ground even while its
+    /// climb rate reads a climb (an attitude estimate left off by a link silence read 0.25 m/s
+    /// on the legs, never still): low and for `CARRIED_S`, it probes and, not falling,
+    /// lands. High up, or descending fast, the same reading is no ground.
+    #[test]
+    fn a_landing_the_ground_carries_probes_whatever_its_climb_rate_reads() {
+        let mut d = LandDetector::default();
+        let mut legs = input(0.25, 0.15, 0.0, false);
+        legs.ground_carries = true;
+        let steps = (0..2000).position(|_| d.update(&legs));
+        let s = steps.expect("never landed") as f32 * 0.004;
+        assert!(s < CARRIED_S + PROBE_RAMP_S + CONFIRM_S + 0.05, "{s} s");
+        for (climb, agl) in [(0.25, 3.0), (-0.8, 0.3)] {
+            let mut d = LandDetector::default();
+            let mut i = input(climb, agl, 0.0, false);
+            i.ground_carries = true;
+            for _ in 0..500 {
+                assert!(!d.update(&i), "climb {climb}, height {agl}");
+            }
+            assert!(!d.suspects_ground(), "climb {climb}, height {agl}");
         }
     }
 

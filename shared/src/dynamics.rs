@@ -249,6 +249,26 @@ pub fn euler_rates<R: Real>(
     ]
 }
 
+/// How fast a machine resting tilted on its legs settles level, 1/s, ...
+const SETTLE_PER_S: f64 = 20.0;
+/// ... and at most, rad/s (a quad tipping back onto its legs under its weight).
+const SETTLE_MAX_RAD_S: f64 = 6.0;
+
+/// Euler rates of a machine settling level on its legs: roll and pitch decay toward zero
+/// ([`SETTLE_PER_S`], at most [`SETTLE_MAX_RAD_S`]), the heading is held by friction.
+fn settling_rates(attitude_rad: [f64; 3]) -> [f64; 3] {
+    let rate = |angle: f64| (-SETTLE_PER_S * angle).clamp(-SETTLE_MAX_RAD_S, SETTLE_MAX_RAD_S);
+    [rate(attitude_rad[0]), rate(attitude_rad[1]), 0.0]
+}
+
+/// The body rates of [`settling_rates`]: with no heading rate, `p = roll'`,
+/// `q = cos(roll) pitch'`, `r = -sin(roll) pitch'`.
+fn settling_body_rates(attitude_rad: [f64; 3]) -> [f64; 3] {
+    let [roll_rate, pitch_rate, _] = settling_rates(attitude_rad);
+    let (sin_roll, cos_roll) = libm::sincos(attitude_rad[0]);
+    [roll_rate, cos_roll * pitch_rate, -sin_roll * pitch_rate]
+}
+
 impl Plant {
     /// Whether the state rests on (or below) the ground, not climbing.
     pub fn on_ground(&self, s: &State) -> bool {
@@ -317,11 +337,13 @@ impl Plant {
         let mut att_rates =
             euler_rates(trig.sf, trig.cf, trig.st, trig.ct, s.body_rate_rad_s, 1e-6);
         if self.on_ground(s) && accel[2] <= 0.0 {
-            // Resting on the legs: the ground carries the weight, friction holds it in place.
+            // Resting on the legs: the ground carries the weight, friction holds it in place,
+            // and a machine that came down tilted settles level on its legs
+            // ([`settling_rates`]), its body rates held to that motion.
             accel = [0.0; 3];
             vel = [0.0; 3];
             ang = [0.0; 3];
-            att_rates = [0.0; 3];
+            att_rates = settling_rates(s.attitude_rad);
         }
 
         let motor = &a.motor;
@@ -343,7 +365,7 @@ impl Plant {
     }
 
     /// One classical Runge-Kutta step of `dt_s` with the control voltages held, then ground
-    /// contact: a state that ends below the ground is put on it, level and at rest.
+    /// contact: a state that ends below the ground is put on it, at rest but for settling level.
     pub fn step(&self, s: &mut State, control_v: &[f64; 4], dt_s: f64) -> StepReport {
         let x0 = s.to_array();
         // The density at the stages from its secant over the next metre: the exact law costs a
@@ -374,9 +396,13 @@ impl Plant {
             }
             s.position_m[2] = self.ground_msl_m;
             s.velocity_m_s = [0.0; 3];
-            s.body_rate_rad_s = [0.0; 3];
-            s.attitude_rad[0] = 0.0;
-            s.attitude_rad[1] = 0.0;
+        }
+        if self.on_ground(s) {
+            // On the legs the body turns only as it settles level: the gyro sees that
+            // rotation. (Put level at once, unseen, a machine that touched down pitched 45
+            // degrees kept that tilt in its attitude estimate, and in the bounce it levelled
+            // what it took for level: 47 degrees of roll.)
+            s.body_rate_rad_s = settling_body_rates(s.attitude_rad);
         }
         report
     }
@@ -548,6 +574,46 @@ mod tests {
             p.step(&mut s, &[1.05 * hover_v; 4], 1e-3);
         }
         assert!(s.position_m[2] > 0.1, "{:?}", s.position_m);
+    }
+
+    /// A machine that comes down tilted settles level on its legs, keeping its heading, and
+    /// the gyro sees the whole of that rotation: the attitude integrated from the body rates,
+    /// as the firmware's estimator does, ends where the plant's does (put level at once, the
+    /// rotation was unseen and the estimate kept the tilt).
+    #[test]
+    fn a_tilted_touchdown_settles_level_as_the_gyro_sees() {
+        let p = plant(DensityModel::Isa);
+        for (roll, pitch) in [(0.4, -0.3), (-1.2, 0.1), (0.05, 0.9), (0.0, -0.02)] {
+            let mut s = State::at_rest(0.05);
+            s.attitude_rad = [roll, pitch, 1.0];
+            let mut integrated = s.attitude_rad;
+            let dt = 1e-3;
+            let mut touched = false;
+            for _ in 0..1000 {
+                p.step(&mut s, &[0.0; 4], dt);
+                touched |= s.position_m[2] == 0.0;
+                let (sr, cr) = (integrated[0].sin(), integrated[0].cos());
+                let (sp, cp) = (integrated[1].sin(), integrated[1].cos());
+                let r = euler_rates(sr, cr, sp, cp, s.body_rate_rad_s, 1e-6);
+                for i in 0..3 {
+                    integrated[i] += r[i] * dt;
+                }
+            }
+            assert!(touched);
+            assert_eq!(s.position_m[2], 0.0);
+            assert!(
+                s.attitude_rad[0].abs() < 1e-6 && s.attitude_rad[1].abs() < 1e-6,
+                "{s:?}"
+            );
+            assert!((s.attitude_rad[2] - 1.0).abs() < 1e-9, "{s:?}");
+            for i in 0..3 {
+                assert!(
+                    (integrated[i] - s.attitude_rad[i]).abs() < 0.02,
+                    "tilt ({roll}, {pitch}): gyro-integrated {integrated:?}, plant {:?}",
+                    s.attitude_rad
+                );
+            }
+        }
     }
 
     fn hover_voltage(p: &Plant, z: f64) -> f64 {

@@ -656,7 +656,12 @@ impl Watch for Monitor {
                     self.blind = false;
                 }
             }
-            if a.mode == FlightMode::Disarmed && Self::flying(before) && up {
+            // A machine already wrecked (`uncontrollable`: struck in a silence, or left without
+            // the thrust to fly) that the firmware disarms on the ground, lying tilted and
+            // hopping on its rotors, is not disarmed in the air: its height, not its skid, says
+            // so (a crash check's disarm, as ArduPilot's and PX4's make).
+            let wrecked_on_ground = self.uncontrollable && agl <= 0.1;
+            if a.mode == FlightMode::Disarmed && Self::flying(before) && up && !wrecked_on_ground {
                 let v = sim.state.velocity_m_s[2];
                 self.report(
                     Invariant::I1,
