@@ -13,13 +13,21 @@ pub fn cos(x: f32) -> f32 {
     sin_cos(x).1
 }
 
+/// The Taylor series of sine and cosine on `|r| <= pi / 4`.
+#[inline(always)]
+fn series(r: f32) -> (f32, f32) {
+    let r2 = r * r;
+    let s =
+        r * (1.0 + r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 / 362_880.0))));
+    let c = 1.0
+        + r2 * (-0.5
+            + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 - r2 / 3_628_800.0))));
+    (s, c)
+}
+
 /// `pi / 2` in three parts (Cody and Waite): the first two have trailing zero bits, so `n`
 /// times them is exact for `|n|` up to 2^11 and the reduction keeps the argument's precision.
-const PIO2: [f32; 3] = [
-    1.570_312_5,
-    4.837_513e-4,
-    7.549_79e-8,
-];
+const PIO2: [f32; 3] = [1.570_312_5, 4.837_513e-4, 7.549_79e-8];
 
 /// Sine and cosine of `x`, rad, to about one unit in the last place over the angles the
 /// controller meets. `libm`'s `sinf` and `cosf` carry a Payne-Hanek reduction for arguments
@@ -28,22 +36,22 @@ const PIO2: [f32; 3] = [
 /// three parts, and the polynomials are the Taylor series to `x^9` and `x^10`, whose error
 /// on a quarter turn's half (2e-9) is below an `f32`'s rounding. NaN and infinities give NaN.
 pub fn sin_cos(x: f32) -> (f32, f32) {
-    let tau = 2.0 * core::f32::consts::PI;
+    // The attitude's angles are mostly tiny: below 2^-12 the series rounds to `x` and 1.
+    if x.abs() < 2.441_406_3e-4 {
+        return (x, 1.0);
+    }
+    if x.abs() <= core::f32::consts::FRAC_PI_4 {
+        return series(x);
+    }
     // Past a few thousand radians (an estimate integrating a spin) the whole turns first.
     let x = if x.abs() > 2048.0 {
-        libm::fmodf(x, tau)
+        libm::fmodf(x, 2.0 * core::f32::consts::PI)
     } else {
         x
     };
     let n = libm::roundf(x * core::f32::consts::FRAC_2_PI);
-    let r = ((x - n * PIO2[0]) - n * PIO2[1]) - n * PIO2[2];
-    let r2 = r * r;
-    let s =
-        r * (1.0 + r2 * (-1.0 / 6.0 + r2 * (1.0 / 120.0 + r2 * (-1.0 / 5040.0 + r2 / 362_880.0))));
-    let c = 1.0
-        + r2 * (-0.5
-            + r2 * (1.0 / 24.0 + r2 * (-1.0 / 720.0 + r2 * (1.0 / 40_320.0 - r2 / 3_628_800.0))));
-    // The quadrant: n mod 4 (an `as` cast saturates; NaN gives 0 and NaN through `r`).
+    let (s, c) = series(((x - n * PIO2[0]) - n * PIO2[1]) - n * PIO2[2]);
+    // The quadrant: n mod 4 (an `as` cast saturates; NaN gives 0, and NaN through `s`, `c`).
     match (n as i32) & 3 {
         0 => (s, c),
         1 => (c, -s),
