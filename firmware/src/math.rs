@@ -147,6 +147,13 @@ mod tests {
             prop_assert!((f64::from(c) - f64::from(x).cos()).abs() <= 1e-6);
             prop_assert!((s * s + c * c - 1.0).abs() <= 1e-6);
         }
+
+        /// The shortcut for tiny angles is the series' own rounding: `x` and 1 exactly.
+        #[test]
+        fn tiny_angles_take_the_series_bits(x in -2.441_406e-4f32..2.441_406e-4) {
+            let (s, c) = series(x);
+            prop_assert_eq!((s.to_bits(), c.to_bits()), (x.to_bits(), 1.0f32.to_bits()));
+        }
     }
 
     #[test]
