@@ -126,11 +126,15 @@ const TERMINATE_AFTER_S: f32 = 1.0;
 /// Time constant of the thrust and specific-force averages a landing's start is judged on, s.
 const RESEAT_TAU_S: f32 = 0.25;
 /// Largest vertical acceleration (specific force off 1 g, m/s^2) at which a landing's start may
-/// take the measured model error into the integral (a gust or a manoeuvre would be taken for it).
-const RESEAT_MAX_ACCEL_M_S2: f32 = 1.0;
+/// take the measured model error into the integral (the thrust model's thrust over the
+/// specific force measures the mass whatever the acceleration, but a gust's unmodelled inflow
+/// would be taken for weight). At 1 m/s^2, a take-off told 83 % light and landed at once, still
+/// gaining 1.4 m/s a second, began its descent on the mass it was told and touched down at
+/// 0.94 m/s (`a_take_off_told_light_that_lands_at_once.toml`).
+const RESEAT_MAX_ACCEL_M_S2: f32 = 2.0;
 /// Fastest climb or descent at which a landing's start may seat the integral, m/s (faster, the
-/// inflow model's error would count as weight).
-const RESEAT_MAX_RATE_M_S: f32 = 1.0;
+/// inflow model's error would count as weight; that take-off climbed at 1.07 m/s).
+const RESEAT_MAX_RATE_M_S: f32 = 1.5;
 /// The limits of vertical acceleration (m/s^2) and climb rate (m/s) within which a silence
 /// flown on the board's clock seats the integral on the weight first: wider than a landing's,
 /// since without it the loop has nothing better.
