@@ -120,6 +120,12 @@ const ALTIMETER_MARGIN: f32 = 0.012;
 /// Tilt cosine below which the attitude counts as lost (60 degrees): the target is always
 /// level, and no gust or manoeuvre of this controller comes near it.
 const TERMINATE_TILT_COS: f32 = 0.5;
+/// The specific force's cosine to the body's thrust axis below which, the force at least
+/// `LYING_FORCE_SHARE` of 1 g (not a fall), the machine lies on something, tipped (45
+/// degrees) ...
+const LYING_TILT_COS: f32 = 0.707;
+/// ... (share of 1 g).
+const LYING_FORCE_SHARE: f32 = 0.5;
 /// Time tipped past it (less a quarter of the time level since) before the flight is
 /// terminated, s.
 const TERMINATE_AFTER_S: f32 = 1.0;
@@ -1121,7 +1127,18 @@ impl FlightController {
         // on every turn, so a timer that restarted there would never end; a machine the
         // controller is bringing back from 80 degrees (a motor weakened to 71 % at take-off) is
         // past 60 for about half a second, once.
-        self.tipped_s = if self.attitude.tilt_cosine() < TERMINATE_TILT_COS {
+        // A machine lying tilted on something is tipped too, whatever its estimate says: in the
+        // air the specific force lies along the thrust axis (but for drag, 20 degrees off in a
+        // gale), so not falling and more than 45 degrees off it, something else carries the
+        // machine (a link silence had left the estimate level on a wreck lying at 60 degrees,
+        // which hopped on its rotors for minutes with its motors at full command).
+        let lying = !self.imu_missing
+            && self.last_sensor.is_some_and(|s| {
+                let [ax, ay, az] = s.accel_m_s2;
+                let norm = sqrt(ax * ax + ay * ay + az * az);
+                norm > LYING_FORCE_SHARE * G0 && az < LYING_TILT_COS * norm
+            });
+        self.tipped_s = if self.attitude.tilt_cosine() < TERMINATE_TILT_COS || lying {
             self.tipped_s + dt
         } else {
             (self.tipped_s - 0.25 * dt).max(0.0)
