@@ -1268,15 +1268,25 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         let reached = report.max_altitude_m - m.field_elevation;
         // Within a hold's tolerance of the target the guard only grazed it (its estimate
         // swinging about the target): a note, not a warning that the machine was held down.
-        let (level, what) = if reached >= a.target_alt - 0.2 {
+        // The highest altitude asked: the take-off's target or a later `set-altitude`.
+        let asked = plan
+            .commands
+            .iter()
+            .filter_map(|c| match c.command {
+                aloft_shared::protocol::Command::SetAltitude { altitude_agl_m } => {
+                    Some(f64::from(altitude_agl_m))
+                }
+                _ => None,
+            })
+            .fold(a.target_alt, f64::max);
+        let (level, what) = if reached >= asked - 0.2 {
             ("note", "at times clamped the setpoint near")
         } else {
             ("warning", "held the machine below")
         };
         eprintln!(
-            "sim-host: {level}: the firmware's ceiling guard {what} the {} m asked \
+            "sim-host: {level}: the firmware's ceiling guard {what} the {asked} m asked \
              (its service-ceiling estimate less a guard); it reached {reached:.1} m above the field",
-            a.target_alt,
         );
     }
     // The report's own fields are the columns (in its order); JSON as the report itself.
