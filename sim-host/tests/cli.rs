@@ -1027,7 +1027,13 @@ fn an_out_of_range_arming_refusal_names_its_check() {
 /// take-off's target included (it named the 10 m target of a flight asked to go to 20,000 m).
 #[test]
 fn the_ceiling_guard_names_the_highest_altitude_asked() {
-    let o = sim_host(&["fly", "--command", "set-altitude@3:20000", "--duration", "10"]);
+    let o = sim_host(&[
+        "fly",
+        "--command",
+        "set-altitude@3:20000",
+        "--duration",
+        "10",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(e.contains("the 20000 m asked"), "{e}");
