@@ -32,7 +32,7 @@ const PIO2: [f32; 3] = [1.570_312_5, 4.837_513e-4, 7.549_79e-8];
 /// Sine and cosine of `x`, rad, to about one unit in the last place over the angles the
 /// controller meets. `libm`'s `sinf` and `cosf` carry a Payne-Hanek reduction for arguments
 /// beyond 2^20 (4.3 KiB of flash with their 3.3 KiB, more than the board had left); here the
-/// argument is reduced by whole turns first (`fmodf`, exact) and then by quarter turns in
+/// argument is reduced by whole turns first (past 2,048 rad) and then by quarter turns in
 /// three parts, and the polynomials are the Taylor series to `x^9` and `x^10`, whose error
 /// on a quarter turn's half (2e-9) is below an `f32`'s rounding. NaN and infinities give NaN.
 pub fn sin_cos(x: f32) -> (f32, f32) {
@@ -43,12 +43,21 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     if x.abs() <= core::f32::consts::FRAC_PI_4 {
         return series(x);
     }
-    // Past a few thousand radians (an estimate integrating a spin) the whole turns first.
-    let x = if x.abs() > 2048.0 {
-        libm::fmodf(x, 2.0 * core::f32::consts::PI)
-    } else {
-        x
-    };
+    // Past a few thousand radians (an estimate integrating a spin) whole turns come off first,
+    // a few at a time: each pass leaves at most the last pass's rounding, so six take even
+    // `f32::MAX` below 2,048 (`fmodf` would do it exactly, but `libm`'s carries an integer
+    // remainder, and with it a panic path, into the firmware).
+    let mut x = x;
+    let tau = 2.0 * core::f32::consts::PI;
+    for _ in 0..6 {
+        if x.abs() <= 2048.0 || x.is_nan() {
+            break;
+        }
+        x -= libm::truncf(x / tau) * tau;
+    }
+    if x.is_nan() || x.abs() > 2048.0 {
+        return (f32::NAN, f32::NAN);
+    }
     let n = libm::roundf(x * core::f32::consts::FRAC_2_PI);
     let (s, c) = series(((x - n * PIO2[0]) - n * PIO2[1]) - n * PIO2[2]);
     // The quadrant: n mod 4 (an `as` cast saturates; NaN gives 0, and NaN through `s`, `c`).
