@@ -29,7 +29,7 @@ impl Default for AttitudeGains {
         Self {
             natural_frequency_rad_s: 12.0,
             damping: 0.9,
-            integral_per_s: 1.5,
+            integral_per_s: 4.0,
             yaw_rate_gain: 4.0,
             yaw_integral: 4.0,
             max_integral_rad_s2: 80.0,
