@@ -41,6 +41,8 @@ pub struct Link {
     pub frames_dropped: u32,
     /// Consecutive sensor frames older than the last one taken.
     stale_run: u32,
+    /// Consecutive sensor frames with the stamp of the last one taken.
+    repeat_run: u32,
 }
 
 impl Default for Link {
@@ -63,6 +65,7 @@ impl Link {
             last_step_us: 0,
             frames_dropped: 0,
             stale_run: 0,
+            repeat_run: 0,
         }
     }
 
@@ -112,15 +115,27 @@ impl Link {
     }
 
     /// Keeps a sensor frame for the next tick, unless it is not newer than the last one: a
-    /// resend (the same stamp; a stuck host clock so leaves the board in a silence, which it
-    /// flies) or an older frame; a run of [`crate::clock::TIME_RESYNC_FRAMES`] older ones is a
-    /// restarted host clock, which is then followed.
+    /// resend (the same stamp) or an older frame. A run of more than
+    /// [`crate::clock::STUCK_AFTER_REPEATS`] frames on one stamp is a stuck host clock, and a
+    /// run of [`crate::clock::TIME_RESYNC_FRAMES`] older ones a restarted host clock: the
+    /// frames are then taken again (the board's time is its own; the stamps only order them).
     fn keep(&mut self, s: SensorFrame) {
         if self.last_stamp == Some(s.time_us) {
-            // A resend (or a stuck host clock: then the board sees a silence, and flies it).
-            self.frames_dropped = self.frames_dropped.wrapping_add(1);
+            self.repeat_run = self.repeat_run.saturating_add(1);
+            if self.repeat_run < crate::clock::STUCK_AFTER_REPEATS {
+                self.frames_dropped = self.frames_dropped.wrapping_add(1);
+                return;
+            }
+            // A stuck host clock: its frames still carry new readings. Left in a silence, a
+            // board whose host clock stuck at zero 30 ms into a take-off flew 0.5 s on its
+            // dead reckoning (the payload told 46 % light read a 1.8 m/s climb for 0.6), then
+            // cut its thrust for the link-loss descent and struck at 1.38 m/s.
+            if self.pending.replace(s).is_some() {
+                self.frames_dropped = self.frames_dropped.wrapping_add(1);
+            }
             return;
         }
+        self.repeat_run = 0;
         if self.last_stamp.is_some_and(|t| s.time_us < t) {
             self.frames_dropped = self.frames_dropped.wrapping_add(1);
             self.stale_run = self.stale_run.saturating_add(1);
@@ -174,6 +189,7 @@ impl Link {
                         self.last_stamp = None;
                         self.pending = None;
                         self.stale_run = 0;
+                        self.repeat_run = 0;
                     }
                 }
                 fc.handle(&message)
@@ -338,6 +354,46 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    /// On the board's clock a host clock stuck on one stamp is no silence: resends are
+    /// dropped, but from the eighth repeat in a row on, each frame is stepped on again (its
+    /// readings are new). Before, the board flew the stuck clock as a silence, on its dead
+    /// reckoning, and then as a link loss.
+    #[test]
+    fn the_board_clock_flies_a_stuck_host_clock_on_its_frames() {
+        let mut fc = FlightController::default();
+        let mut link = Link::new();
+        let clock = HostMessage::Command(CommandFrame {
+            seq: 1,
+            command: Command::Clock { loop_hz: 250 },
+        });
+        assert!(matches!(
+            send(&mut link, &mut fc, &clock),
+            Some(FirmwareMessage::Reply(_))
+        ));
+        assert!(send(&mut link, &mut fc, &at_rest(4_000)).is_none());
+        let mut now = 4_000;
+        assert!(tick(&mut link, &mut fc, now).is_some());
+        for repeat in 1..=20u32 {
+            now += 4_000;
+            assert!(send(&mut link, &mut fc, &at_rest(4_000)).is_none());
+            let a = tick(&mut link, &mut fc, now);
+            if repeat < crate::clock::STUCK_AFTER_REPEATS {
+                assert!(a.is_none(), "repeat {repeat} is a resend");
+            } else {
+                let a = a.expect("a step on the stuck clock's frame");
+                assert!(!a.status.has(Status::SENSORLESS), "repeat {repeat}");
+                assert_eq!(a.time_us, 4_000);
+            }
+        }
+        // A new stamp starts the count again.
+        assert!(send(&mut link, &mut fc, &at_rest(90_000)).is_none());
+        now += 4_000;
+        assert!(tick(&mut link, &mut fc, now).is_some());
+        assert!(send(&mut link, &mut fc, &at_rest(90_000)).is_none());
+        now += 4_000;
+        assert!(tick(&mut link, &mut fc, now).is_none());
     }
 
     /// Every command frame that passes the CRC gets its one reply, even one this firmware
