@@ -160,12 +160,17 @@ pub const SILENCE_BRAKE_G: f64 = 0.8;
 /// (its altitude filter starts again on the barometer) and to spin its motors up, s.
 pub const SILENCE_REACTION_S: f64 = 0.3;
 
+/// Whether the machine is tipped past [`SILENCE_TILT_RAD`].
+fn tipped_past_silence_tilt(sim: &Sim) -> bool {
+    let [roll, pitch, _] = sim.state.attitude_rad;
+    roll.cos() * pitch.cos() < SILENCE_TILT_RAD.cos()
+}
+
 /// Whether the machine, as the link comes back, is tipped past [`SILENCE_TILT_RAD`] or sinks
 /// faster than its thrust margin (at the battery and density now) can stop in the height left
 /// after [`SILENCE_REACTION_S`].
 pub fn beyond_recovery(sim: &Sim) -> bool {
-    let [roll, pitch, _] = sim.state.attitude_rad;
-    let tilted = roll.cos() * pitch.cos() < SILENCE_TILT_RAD.cos();
+    let tilted = tipped_past_silence_tilt(sim);
     let sink = (-sim.state.velocity_m_s[2]).max(0.0);
     let g = aloft_shared::gravity_m_s2(sim.altitude_msl_m());
     let brake = g * (available_thrust_to_weight(sim, true) - 1.0).max(0.0);
@@ -784,6 +789,14 @@ impl Watch for Monitor {
         // its accelerometer reads the thrust axis, so it cannot know the tilt), or falling faster
         // than its thrust margin can brake in the height left.
         if self.silent && long_silence && !quiet && up && beyond_recovery(sim) {
+            self.uncontrollable = true;
+        }
+        // On its own clock the firmware flies the silence without a gyro: it holds its trim and
+        // cannot see a rotation. A machine that tips past `SILENCE_TILT_RAD` in the silence is
+        // the silence's doing (a paper-lab with a motor at 72 % of its voltage, swinging 0.5 rad/s
+        // in pitch as the silence began, tipped to 87 degrees in it and struck at 4.3 m/s); its
+        // blind descent's speed while level is still judged.
+        if self.clocked && quiet && long_silence && up && tipped_past_silence_tilt(sim) {
             self.uncontrollable = true;
         }
         self.silent = quiet;
