@@ -124,8 +124,12 @@ const TERMINATE_TILT_COS: f32 = 0.5;
 /// `LYING_FORCE_SHARE` of 1 g (not a fall), the machine lies on something, tipped (45
 /// degrees) ...
 const LYING_TILT_COS: f32 = 0.707;
-/// ... (share of 1 g).
+/// ... (share of 1 g), while the climb rate reads slower than this, m/s: the drag of a fall
+/// tips the specific force off the thrust axis too (a machine a link silence had left tipped
+/// 65 degrees, falling at 14 m/s by its estimate, was disarmed 3.4 m up).
 const LYING_FORCE_SHARE: f32 = 0.5;
+/// See [`LYING_FORCE_SHARE`], m/s.
+const LYING_MAX_CLIMB_M_S: f32 = 3.0;
 /// Time tipped past it (less a quarter of the time level since) before the flight is
 /// terminated, s.
 const TERMINATE_AFTER_S: f32 = 1.0;
@@ -1133,6 +1137,7 @@ impl FlightController {
         // machine (a link silence had left the estimate level on a wreck lying at 60 degrees,
         // which hopped on its rotors for minutes with its motors at full command).
         let lying = !self.imu_missing
+            && self.altitude.climb_rate_m_s().abs() < LYING_MAX_CLIMB_M_S
             && self.last_sensor.is_some_and(|s| {
                 let [ax, ay, az] = s.accel_m_s2;
                 let norm = sqrt(ax * ax + ay * ay + az * az);
