@@ -149,6 +149,9 @@ const RESEAT_MAX_RATE_M_S: f32 = 1.5;
 /// flown on the board's clock seats the integral on the weight first: wider than a landing's,
 /// since without it the loop has nothing better.
 const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
+/// Least time in the air, the ground carrying none of the weight, before the weight measured
+/// over [`RESEAT_TAU_S`] may seat the integral, s.
+const AIR_LP_MIN_S: f32 = 0.1;
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// The ground carries part of the weight when the thrust model's thrust over the specific
@@ -272,6 +275,9 @@ pub struct FlightController {
     /// The modelled thrust of the lagged commands and the body-z specific force, low-passed
     /// over [`RESEAT_TAU_S`]: what the machine's weight measures as when a landing begins.
     thrust_force_lp: [f32; 2],
+    /// How long the thrust model has carried the weight by itself (the ground carrying none of
+    /// it), s; `thrust_force_lp` starts again when this does.
+    air_lp_s: f32,
     /// The filter's refusals of the barometer (see `estimate`).
     baro_resync: BaroResync,
     /// The last barometric altitudes, for their median ([`Median3`]).
@@ -354,6 +360,7 @@ impl FlightController {
             guard_msl_m: None,
             full_thrust: (0.0, None),
             thrust_force_lp: [0.0; 2],
+            air_lp_s: 0.0,
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
             imu_missing: false,
@@ -1070,6 +1077,14 @@ impl FlightController {
         let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
             * self.inflow_factor(self.flying_mass_kg());
         let alpha = clamp(dt / RESEAT_TAU_S, 0.0, 1.0);
+        let carried =
+            thrust_model >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg();
+        let lifted = self.airborne() && carried;
+        if lifted && self.air_lp_s <= 0.0 {
+            // Lift-off: the low-pass starts again on the air's samples alone.
+            self.thrust_force_lp = [thrust_model, specific_force_z];
+        }
+        self.air_lp_s = if lifted { self.air_lp_s + dt } else { 0.0 };
         for (lp, x) in self
             .thrust_force_lp
             .iter_mut()
@@ -1499,7 +1514,12 @@ impl FlightController {
 
     fn seat_integral_on_weight_with(&mut self, mass_kg: f32, (accel, rate): (f32, f32)) {
         let [thrust, force] = self.thrust_force_lp;
+        // Not on a low-pass that still holds the ground carrying part of the weight (it starts
+        // again at lift-off): 0.26 s after lift-off, an F450's take-off measured its weight 25 %
+        // light, and the silence that began there was dead-reckoned on it (a climb of 0.4 m/s
+        // read while it fell at 0.6; it struck at 1.18 m/s).
         let steady = self.airborne()
+            && self.air_lp_s >= AIR_LP_MIN_S
             && !self.baro.failed()
             && self.attitude.tilt_cosine() > 0.95
             && (force - G0).abs() < accel
