@@ -150,10 +150,27 @@ impl AirframeError {
     }
 }
 
+/// A value as an error shows it: in exponent form when very large or very small (a mass of
+/// `1e300` was printed with all of its 301 digits).
+struct Shown(f64);
+
+impl core::fmt::Display for Shown {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        let a = self.0.abs();
+        if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else if let Some(p) = f.precision() {
+            write!(f, "{:.*}", p, self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 impl core::fmt::Display for AirframeError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         let name = self.field.name();
-        let (value, min, max) = (self.value, self.min, self.max);
+        let (value, min, max) = (Shown(self.value), self.min, self.max);
         match self.problem {
             AirframeProblem::NotRead => write!(
                 f,
@@ -806,6 +823,12 @@ mod tests {
             text.contains("motor.kv_rpm_per_v = NaN is outside"),
             "{text}"
         );
+        // A huge value is shown in exponent form, not with its 301 digits.
+        let mut a = F450_BRUSHLESS;
+        a.mass_kg = 1e300;
+        let text = a.validate().unwrap_err().to_string();
+        assert!(text.contains("mass_kg = 1e300 is outside"), "{text}");
+        assert!(text.len() < 120, "{text}");
     }
 
     /// The brushless f450 turns at the paper preset's speed at sea level and full voltage (its

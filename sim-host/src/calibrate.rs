@@ -185,8 +185,10 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
                     line,
                     name,
                     format!(
-                        "{v} is outside the allowed range {} to {}",
-                        range.0, range.1
+                        "{} is outside the allowed range {} to {}",
+                        crate::spec::show(v),
+                        range.0,
+                        range.1
                     ),
                 ));
             }

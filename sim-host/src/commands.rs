@@ -41,7 +41,10 @@ impl TimedCommand {
             .parse()
             .map_err(|_| bad(format!("time '{when}' is not a number")))?;
         if !(0.0..=1e6).contains(&at_s) {
-            return Err(bad(format!("time {at_s} is outside 0 to 1e6 s")));
+            return Err(bad(format!(
+                "time {} is outside 0 to 1e6 s",
+                crate::spec::show(at_s)
+            )));
         }
         let value = |s: &str| -> Result<f32> {
             let v: f64 = s

@@ -164,7 +164,10 @@ impl Event {
                 .parse()
                 .map_err(|_| bad(format!("{name} '{s}' is not a number")))?;
             if !(lo..=hi).contains(&v) {
-                return Err(bad(format!("{name} {v} is outside {lo} to {hi}")));
+                return Err(bad(format!(
+                    "{name} {} is outside {lo} to {hi}",
+                    crate::spec::show(v)
+                )));
             }
             Ok(v)
         };

@@ -389,7 +389,7 @@ struct FlyArgs {
     #[arg(long = "event", allow_hyphen_values = true)]
     events: Vec<String>,
     /// A command sent at a time besides the flight's own (repeatable): arm@T, disarm@T, land@T,
-    /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE.
+    /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE, clock@T:LOOP_HZ.
     #[arg(long = "command", allow_hyphen_values = true)]
     commands: Vec<String>,
     /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
@@ -1499,7 +1499,7 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
         if !(lo..=hi).contains(&v) {
             return Err(Error::Option {
                 option: if name == "from" { "from" } else { "to" },
-                reason: format!("{v} m is outside {lo} to {hi} m"),
+                reason: format!("{} m is outside {lo} to {hi} m", sim_host::spec::show(v)),
             });
         }
     }

@@ -112,7 +112,10 @@ pub fn parse_stand(text: &str, origin: &str, density_kg_m3: f64) -> Result<Vec<S
                 return Err(bad(
                     line,
                     name,
-                    format!("{v} is outside the allowed range {lo} to {hi}"),
+                    format!(
+                        "{} is outside the allowed range {lo} to {hi}",
+                        crate::spec::show(v)
+                    ),
                 ));
             }
             Ok(Some(v))

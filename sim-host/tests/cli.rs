@@ -1039,3 +1039,23 @@ fn the_ceiling_guard_names_the_highest_altitude_asked() {
     assert!(e.contains("the 20000 m asked"), "{e}");
     assert!(!e.contains("the 10 m asked"), "{e}");
 }
+
+/// A number out of range is named as it was given, in exponent form when huge: a link loss to
+/// `1e300` was reported with all of its 301 digits (an outside tester). The `--command` help
+/// lists every form the parser takes, `clock@T:LOOP_HZ` included.
+#[test]
+fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
+    for args in [
+        ["fly", "--event", "link-loss@5..1e300"],
+        ["fly", "--command", "arm@1e300"],
+        ["atmosphere", "--from", "1e300"],
+    ] {
+        let o = sim_host(&args);
+        assert!(!o.status.success(), "{args:?}");
+        let e = stderr(&o);
+        assert!(e.contains("1e300"), "{e}");
+        assert!(!e.contains("000000000000000000000"), "{e}");
+    }
+    let o = sim_host(&["fly", "--help"]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("clock@T:LOOP_HZ"));
+}
