@@ -130,6 +130,15 @@ const LYING_TILT_COS: f32 = 0.707;
 const LYING_FORCE_SHARE: f32 = 0.5;
 /// See [`LYING_FORCE_SHARE`], m/s.
 const LYING_MAX_CLIMB_M_S: f32 = 3.0;
+/// A machine that lands tipped over, its estimate left wrong by a silence, fights the ground
+/// with its rotors: one at full command, another at idle. In a landing or a failsafe's
+/// descent below this height by the barometer's filter, m, ...
+const THRASH_AGL_M: f32 = 0.5;
+/// ... that fight for this long in all (the time without it counting back at a quarter of the
+/// rate) terminates the flight, s: the F450 after `link-loss@8..13` lay at 50 to 78 degrees,
+/// its estimate level and reading a climb of 0.5 to 2.6 m/s, its motors at 1.0 and 0.08, for
+/// the rest of a 200 s run.
+const THRASH_AFTER_S: f32 = 1.5;
 /// Time tipped past it (less a quarter of the time level since) before the flight is
 /// terminated, s.
 const TERMINATE_AFTER_S: f32 = 1.0;
@@ -261,6 +270,8 @@ pub struct FlightController {
     refine_s: f32,
     /// Time the attitude has been tipped past `TERMINATE_TILT_COS` in flight, s.
     tipped_s: f32,
+    /// Time the mixer has fought at its whole spread at the ground, s.
+    thrashing_s: f32,
     /// How long the machine has climbed faster than asked by [`RUNAWAY_MARGIN_M_S`], s.
     runaway_s: f32,
     /// Where the ceiling guard holds the machine since the estimate found the service margin
@@ -355,6 +366,7 @@ impl FlightController {
             battery: BatteryMonitor::default(),
             refine_s: 0.0,
             tipped_s: 0.0,
+            thrashing_s: 0.0,
             runaway_s: 0.0,
             no_margin_msl_m: None,
             guard_msl_m: None,
@@ -1138,6 +1150,7 @@ impl FlightController {
         if !self.airborne() {
             self.baro.grounded();
             self.tipped_s = 0.0;
+            self.thrashing_s = 0.0;
             return;
         }
         // Flight termination on a lost attitude: tipped past `TERMINATE_TILT_COS` for
@@ -1163,7 +1176,24 @@ impl FlightController {
         } else {
             (self.tipped_s - 0.25 * dt).max(0.0)
         };
-        if self.tipped_s >= TERMINATE_AFTER_S && self.apply(ModeEvent::AttitudeLost).is_ok() {
+        let (lo, hi) = self
+            .motor
+            .iter()
+            .fold((f32::MAX, f32::MIN), |(lo, hi), &m| (lo.min(m), hi.max(m)));
+        let thrashing = matches!(self.mode, FlightMode::Land | FlightMode::Failsafe)
+            && self.failsafe_hold_s <= 0.0
+            && !self.baro.failed()
+            && self.altitude.altitude_m() - self.home_msl_m < THRASH_AGL_M
+            && hi >= 0.98
+            && lo <= IDLE_COMMAND + 0.02;
+        self.thrashing_s = if thrashing {
+            self.thrashing_s + dt
+        } else {
+            (self.thrashing_s - 0.25 * dt).max(0.0)
+        };
+        if (self.tipped_s >= TERMINATE_AFTER_S || self.thrashing_s >= THRASH_AFTER_S)
+            && self.apply(ModeEvent::AttitudeLost).is_ok()
+        {
             log_warn!("attitude lost: tipped past 60 degrees, flight terminated");
             self.status.set(Status::ATTITUDE_LOST, true);
             return;
