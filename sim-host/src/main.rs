@@ -1259,9 +1259,16 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             report.failsafes.join(", ")
         );
     }
-    if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > 0.5) {
+    // A blind descent (the barometer failed) is budgeted 1 m/s, as invariant I3 has it.
+    let blind = report.failsafes.contains(&"baro_fault");
+    let (budget, what) = if blind {
+        (1.0, "a blind landing, without a barometer,")
+    } else {
+        (0.5, "a landing")
+    };
+    if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > budget) {
         eprintln!(
-            "sim-host: warning: a hard touchdown at {v:.2} m/s (a landing is budgeted 0.5 m/s)"
+            "sim-host: warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
         );
     }
     if report.setpoint_clamped {

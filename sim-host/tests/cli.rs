@@ -1059,3 +1059,25 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
     let o = sim_host(&["fly", "--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("clock@T:LOOP_HZ"));
 }
+
+/// A blind landing (the barometer failed) is warned against I3's budget for it, 1 m/s, not a
+/// landing's 0.5 m/s (an outside tester).
+#[test]
+fn a_blind_touchdown_is_warned_against_its_own_budget() {
+    let o = sim_host(&[
+        "fly",
+        "--event",
+        "baro-freeze@10..200",
+        "--gusts",
+        "13",
+        "--duration",
+        "60",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains("baro_fault"), "{e}");
+    assert!(
+        e.contains("a blind landing, without a barometer, is budgeted 1 m/s"),
+        "{e}"
+    );
+}
