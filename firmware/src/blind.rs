@@ -223,6 +223,20 @@ impl BlindDescent {
         d
     }
 
+    /// Ends the first phase now, if it is still under way, on `reference_n` (N): the inertial
+    /// climb rate it flies on is gone with the IMU (the IMU failsafe), and the loop's thrust
+    /// averaged so far followed a climb rate the thrust model made up. Then the descent goes on
+    /// as a sensorless one.
+    pub fn hold_now(&mut self, reference_n: f32) {
+        if self.held_n.is_none() {
+            self.held_n = Some(if reference_n.is_finite() {
+                reference_n.max(0.0)
+            } else {
+                self.loop_lp_n.unwrap_or(0.0)
+            });
+        }
+    }
+
     /// Whether the first phase is under way (the altitude loop flies [`TARGET_RATE_M_S`] on
     /// the inertial climb rate).
     pub fn calibrating(&self) -> bool {

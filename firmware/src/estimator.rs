@@ -216,8 +216,14 @@ impl AltitudeEstimator {
     }
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
-    #[allow(clippy::needless_range_loop)] // matrix products read best with indices
     pub fn predict(&mut self, accel_up_m_s2: f32, dt_s: f32) {
+        self.predict_with(accel_up_m_s2, self.tuning.accel_noise_m_s2, dt_s);
+    }
+
+    /// [`AltitudeEstimator::predict`] on an acceleration known to `accel_sd_m_s2` (1-sigma):
+    /// a model's, not the accelerometer's, weighs less against the barometer.
+    #[allow(clippy::needless_range_loop)] // matrix products read best with indices
+    pub fn predict_with(&mut self, accel_up_m_s2: f32, accel_sd_m_s2: f32, dt_s: f32) {
         if !self.initialised || dt_s <= 0.0 {
             return;
         }
@@ -239,7 +245,7 @@ impl AltitudeEstimator {
                 p[i][j] = (0..3).map(|k| fp[i][k] * f[j][k]).sum();
             }
         }
-        let q = self.tuning.accel_noise_m_s2 * self.tuning.accel_noise_m_s2;
+        let q = accel_sd_m_s2 * accel_sd_m_s2;
         p[0][0] += q * dt * dt * dt * dt / 4.0;
         p[0][1] += q * dt * dt * dt / 2.0;
         p[1][0] += q * dt * dt * dt / 2.0;

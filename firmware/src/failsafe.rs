@@ -158,7 +158,15 @@ pub enum FailsafeCause {
     Baro,
     /// The battery is critically low.
     Battery,
+    /// The IMU's frames were implausible for [`IMU_LOST_S`] in flight: no rates, no attitude.
+    Imu,
 }
+
+/// Time in flight with every sensor frame's IMU reading implausible that begins the IMU
+/// failsafe, s. Without rates the attitude loop can only hold its trim, and an open-loop
+/// attitude drifts: held in `hold`, an F450 whose IMU failed 10 m up tipped to 40 degrees in
+/// 50 s and fell at 3.2 m/s. The campaign's glitches of up to 0.25 s are ridden out.
+pub const IMU_LOST_S: f32 = 0.5;
 
 /// The state the altitude filter should take when the barometer is found frozen: the inertial
 /// solution since the reading last changed (altitude m, climb rate m/s, accelerometer bias m/s^2).

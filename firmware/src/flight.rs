@@ -103,6 +103,9 @@ const PREDICTION_GAP_S: f32 = 5.0 * MAX_STEP_S;
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
 const TOUCHDOWN_RATE_M_S: f32 = 0.15;
+/// How well the thrust model's acceleration is known in an IMU outage (1-sigma, m/s^2), for the
+/// altitude filter's prediction ([`crate::failsafe::IMU_LOST_S`]).
+const MODEL_ACCEL_SD_M_S2: f32 = 2.0;
 /// Margin kept below the service ceiling by the ceiling guard, m.
 pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
@@ -299,6 +302,14 @@ pub struct FlightController {
     modelled_accel_m_s2: f32,
     /// This frame's IMU reading was not plausible: the attitude loop holds its trim.
     imu_missing: bool,
+    /// Time in flight every frame's IMU reading has been implausible, s
+    /// ([`crate::failsafe::IMU_LOST_S`]).
+    imu_missing_s: f32,
+    /// The IMU failsafe began in this flight (status bit 13): the IMU stayed away for
+    /// [`crate::failsafe::IMU_LOST_S`].
+    imu_lost: bool,
+    /// The barometer's own climb rate (the land detector's without the IMU).
+    baro_rate: crate::land::BaroRate,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -376,6 +387,9 @@ impl FlightController {
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
             imu_missing: false,
+            imu_missing_s: 0.0,
+            imu_lost: false,
+            baro_rate: crate::land::BaroRate::default(),
             baro_resync: BaroResync::default(),
             baro_median: Median3::default(),
 
@@ -636,6 +650,11 @@ impl FlightController {
         }
         let imu_ok = Self::imu_plausible(s);
         self.imu_missing = !imu_ok;
+        self.imu_missing_s = if imu_ok || !self.airborne() {
+            0.0
+        } else {
+            self.imu_missing_s + dt
+        };
         let baro_ok = Self::baro_plausible(s);
         let battery_ok = (0.0..=100.0).contains(&s.battery_v);
         let all_ok = imu_ok && baro_ok && battery_ok;
@@ -860,9 +879,17 @@ impl FlightController {
             0.0
         };
         self.accel_up_m_s2 = accel_up;
-        // The filter removes its bias from what it is given: the model has none.
-        self.altitude
-            .predict(accel_up + self.altitude.bias_m_s2(), dt);
+        // The filter removes its bias from what it is given: the model has none. Through a
+        // glitch the model weighs as the accelerometer does; through an outage (the IMU's
+        // failsafe) its error would stay in the climb rate, so it weighs less and the barometer
+        // carries the climb rate (a 5.4 kg machine near its thrust limit, landing on the
+        // model's acceleration, read a descent of 0.25 m/s while it sank at 0.6).
+        let accel = accel_up + self.altitude.bias_m_s2();
+        if self.imu_lost {
+            self.altitude.predict_with(accel, MODEL_ACCEL_SD_M_S2, dt);
+        } else {
+            self.altitude.predict(accel, dt);
+        }
         self.estimate_vertical(s, baro_ok, accel_up, dt);
     }
 
@@ -902,6 +929,7 @@ impl FlightController {
             f32::NAN
         };
         let baro_alt_m = self.baro_median.push(raw_alt_m);
+        self.baro_rate.push(baro_alt_m, dt);
         if let Some(d) = self.blind.as_mut() {
             d.baro(baro_alt_m, dt);
         }
@@ -1208,6 +1236,10 @@ impl FlightController {
         if self.battery.critical() {
             self.enter_failsafe(FailsafeCause::Battery);
         }
+        if self.imu_missing_s >= crate::failsafe::IMU_LOST_S && !self.imu_lost {
+            self.imu_lost = true;
+            self.enter_failsafe(FailsafeCause::Imu);
+        }
         if self.mode == FlightMode::Failsafe {
             self.failsafe_hold_s -= dt;
         }
@@ -1247,7 +1279,9 @@ impl FlightController {
                 }
             }
         }
-        if cause == FailsafeCause::Battery {
+        if matches!(cause, FailsafeCause::Battery | FailsafeCause::Imu) {
+            // No hold: the battery has no time to give, and without rates the attitude is held
+            // open loop (it drifts).
             self.failsafe_hold_s = 0.0;
         }
         self.failsafe = Some(cause);
@@ -1264,6 +1298,7 @@ impl FlightController {
             Status::BATTERY_CRITICAL,
             self.failsafe == Some(FailsafeCause::Battery),
         );
+        self.status.set(Status::IMU_LOST, self.imu_lost);
     }
 
     /// The descent rate of a landing: half the height a second, never faster than the machine
@@ -1379,9 +1414,18 @@ impl FlightController {
             let descent = self
                 .blind
                 .get_or_insert(BlindDescent::new(agl).with_mass(mass));
-            let climb = self.altitude.climb_rate_m_s();
+            if self.imu_lost {
+                descent.hold_now(reference_n);
+            }
+            // Without this frame's IMU the filter's climb rate and the specific force are the
+            // thrust model's own: no measurement to trim on.
+            let climb = if self.imu_missing {
+                f32::NAN
+            } else {
+                self.altitude.climb_rate_m_s()
+            };
             let [thrust_lp, force_lp] = self.thrust_force_lp;
-            let measured_kg = if force_lp > 0.1 * G0 {
+            let measured_kg = if force_lp > 0.1 * G0 && !self.imu_missing {
                 thrust_lp / force_lp
             } else {
                 f32::NAN
@@ -1395,7 +1439,12 @@ impl FlightController {
         }
         // What this thrust does to the climb, by the thrust model less the error the integral
         // has learnt: the prediction of a frame without an IMU reading.
-        self.modelled_accel_m_s2 = if mass > 0.0 {
+        // (Not once the land detector suspects the ground: the model knows no ground, and on
+        // its legs at idle it read a fall of nearly 1 g that the barometer's stillness could
+        // not outweigh.)
+        self.modelled_accel_m_s2 = if landing && self.land.suspects_ground() {
+            0.0
+        } else if mass > 0.0 {
             out.thrust_n * tilt * inflow / mass
                 - local_gravity(self.altitude.altitude_m())
                 - out.integral_m_s2
@@ -1504,9 +1553,16 @@ impl FlightController {
             }
             FlightMode::Land | FlightMode::Failsafe if landing => {
                 let input = LandInput {
-                    climb_rate_m_s: self.altitude.climb_rate_m_s(),
+                    // Without this frame's IMU the filter's climb rate is the thrust model's;
+                    // the barometer's own is the measurement.
+                    climb_rate_m_s: if self.imu_missing && !blind {
+                        self.baro_rate.rate_m_s()
+                    } else {
+                        self.altitude.climb_rate_m_s()
+                    },
                     agl_m: self.altitude.altitude_m() - self.home_msl_m,
                     accel_up_m_s2: self.accel_up_m_s2,
+                    accel_known: !self.imu_missing,
                     blind,
                     at_idle: self.motor.iter().all(|m| *m <= IDLE_COMMAND * 1.01),
                     ground_carries: self.ground_carries(),
@@ -1766,6 +1822,8 @@ impl FlightController {
         self.hover.reset(self.params.total_mass_kg());
         self.hover_ceiling.reset(self.params.total_mass_kg());
         self.failsafe = None;
+        self.imu_lost = false;
+        self.imu_missing_s = 0.0;
         self.baro = BaroHealth::default();
         self.blind = None;
         self.land.reset();

@@ -20,6 +20,12 @@ const STILL_RATE_M_S: f32 = 0.1;
 const STILL_BELOW_AGL_M: f32 = 1.5;
 /// Time still and low before the probe starts, s.
 const STILL_S: f32 = 0.3;
+/// Stillness without the accelerometer (the IMU failsafe: the climb rate is the barometer's
+/// own, [`BaroRate`]), m/s, and the time it must last low before the probe starts, s: a third
+/// of the final rate of a landing, held for a second.
+const STILL_RATE_NO_IMU_M_S: f32 = 0.05;
+/// See [`STILL_RATE_NO_IMU_M_S`].
+const STILL_NO_IMU_S: f32 = 1.0;
 /// Time still at any height before the probe starts, s: a landing that does not move stands
 /// on something, whatever its height reads (a barometer offset of -7 Pa, 1.7 m at a 10,000 m
 /// field, came within the filter's gate and left a landed machine reading 1.74 m up, armed on
@@ -59,6 +65,52 @@ const BLIND_STILL_RATE_M_S: f32 = 0.1;
 const BLIND_STILL_S: f32 = 1.0;
 const BLIND_STILL_AFTER_S: f32 = 2.0;
 
+/// The barometer's own climb rate, for a landing without the IMU: the altitude filter's climb
+/// rate then rests on the thrust model, whose error (it knows no ground) the filter's bias
+/// cannot learn, and an F450 stood on its legs reading a descent of 0.12 m/s, which its
+/// landing's loop held, for ever. Two low-passes of the barometric altitude over
+/// [`BARO_RATE_TAU_S`]: their difference over it follows a steady climb with a lag of twice it.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BaroRate {
+    /// The first low-pass less `origin_m` and the difference of the two low-passes, m: kept
+    /// small, as the low-passes' steps are (in `f32` a step of 0.1 mm vanished into an altitude
+    /// of 4,000 m, and the rate froze at the touchdown's).
+    lp: Option<[f32; 2]>,
+    origin_m: f32,
+}
+
+/// See [`BaroRate`], s.
+pub const BARO_RATE_TAU_S: f32 = 1.0;
+
+impl BaroRate {
+    /// One barometric altitude, m (a non-finite one is skipped), `dt_s` after the last.
+    pub fn push(&mut self, altitude_m: f32, dt_s: f32) {
+        if !altitude_m.is_finite() {
+            return;
+        }
+        let a = clamp(dt_s / BARO_RATE_TAU_S, 0.0, 1.0);
+        let Some([lp1, diff]) = self.lp.as_mut() else {
+            self.origin_m = altitude_m;
+            self.lp = Some([0.0, 0.0]);
+            return;
+        };
+        // lp1' = lp1 + (h - lp1) a and lp2' = lp2 + (lp1' - lp2) a give
+        // lp1' - lp2' = (lp1 - lp2 + (h - lp1) a) (1 - a).
+        let step = (altitude_m - self.origin_m - *lp1) * a;
+        *lp1 += step;
+        *diff = (*diff + step) * (1.0 - a);
+        if lp1.abs() > 10.0 {
+            self.origin_m += *lp1;
+            *lp1 = 0.0;
+        }
+    }
+
+    /// The climb rate, m/s (0 before the first reading).
+    pub fn rate_m_s(&self) -> f32 {
+        self.lp.map_or(0.0, |[_, diff]| diff / BARO_RATE_TAU_S)
+    }
+}
+
 /// What the detector reads each step.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LandInput {
@@ -68,6 +120,10 @@ pub struct LandInput {
     pub agl_m: f32,
     /// Vertical acceleration, gravity removed, m/s^2.
     pub accel_up_m_s2: f32,
+    /// The accelerometer read this step (`accel_up_m_s2` is measured; without it the thrust
+    /// model's, which knows no ground): without it no fall, jolt or inertial stillness is read,
+    /// and a blind descent suspects the ground only once it is overdue.
+    pub accel_known: bool,
     /// A descent without the barometer.
     pub blind: bool,
     /// Every motor at (or below) the idle command: in the air the machine would fall at
@@ -146,7 +202,8 @@ impl LandDetector {
     }
 
     fn falling(i: &LandInput) -> bool {
-        i.accel_up_m_s2 < -FALL_M_S2 || (!i.blind && i.climb_rate_m_s < -PROBE_SINK_M_S)
+        (i.accel_known && i.accel_up_m_s2 < -FALL_M_S2)
+            || (!i.blind && i.climb_rate_m_s < -PROBE_SINK_M_S)
     }
 
     /// One step; true once the ground is confirmed (disarm now).
@@ -178,10 +235,19 @@ impl LandDetector {
                     || if i.blind {
                         self.blind_suspects(i, dt)
                     } else {
-                        let still = i.climb_rate_m_s.abs() < STILL_RATE_M_S;
+                        // Without the accelerometer the probe cannot read a fall in time (the
+                        // barometer's rate lags it by a second), so stillness must be plain: an
+                        // lr7-6s still sinking at 0.09 m/s 0.25 m up was probed and dropped at
+                        // 1.6 m/s.
+                        let (rate, low_s) = if i.accel_known {
+                            (STILL_RATE_M_S, STILL_S)
+                        } else {
+                            (STILL_RATE_NO_IMU_M_S, STILL_NO_IMU_S)
+                        };
+                        let still = i.climb_rate_m_s.abs() < rate;
                         let still_s = if still { still_s + dt } else { 0.0 };
                         self.phase = Phase::Descending { still_s };
-                        (still_s >= STILL_S && i.agl_m < STILL_BELOW_AGL_M)
+                        (still_s >= low_s && i.agl_m < STILL_BELOW_AGL_M)
                             || still_s >= STILL_ANY_HEIGHT_S
                     };
                 if suspect {
@@ -227,7 +293,10 @@ impl LandDetector {
     /// inertial climb rate, or when it is overdue.
     fn blind_suspects(&mut self, i: &LandInput, dt: f32) -> bool {
         self.since_resume_s += dt;
-        if self.descending_s > BLIND_JOLT_AFTER_S && i.accel_up_m_s2 > BLIND_JOLT_M_S2 {
+        if i.accel_known
+            && self.descending_s > BLIND_JOLT_AFTER_S
+            && i.accel_up_m_s2 > BLIND_JOLT_M_S2
+        {
             return true;
         }
         // Overdue: a machine that touched down before the descent began (its jolt unseen) and
@@ -237,7 +306,9 @@ impl LandDetector {
         if i.overdue && self.since_resume_s >= REPROBE_S {
             return true;
         }
-        if i.climb_rate_m_s.abs() < BLIND_STILL_RATE_M_S && self.descending_s > BLIND_STILL_AFTER_S
+        if i.accel_known
+            && i.climb_rate_m_s.abs() < BLIND_STILL_RATE_M_S
+            && self.descending_s > BLIND_STILL_AFTER_S
         {
             self.blind_still_s += dt;
         } else {
@@ -251,16 +322,66 @@ impl LandDetector {
 mod tests {
     use super::*;
 
+    /// The barometer's rate follows a steady climb and reads a standstill as none.
+    #[test]
+    fn the_barometers_rate_follows_a_steady_climb() {
+        let mut r = BaroRate::default();
+        assert_eq!(r.rate_m_s(), 0.0);
+        // High up, at 1 kHz: the low-passes' steps are far below the altitude's resolution.
+        for k in 0..20_000 {
+            r.push(4_000.0 - 0.5 * k as f32 * 0.001, 0.001);
+        }
+        assert!((r.rate_m_s() + 0.5).abs() < 0.01, "{}", r.rate_m_s());
+        for _ in 0..10_000 {
+            r.push(3_990.0, 0.001);
+            r.push(f32::NAN, 0.001);
+        }
+        assert!(r.rate_m_s().abs() < 0.01, "{}", r.rate_m_s());
+    }
+
     fn input(climb: f32, agl: f32, accel: f32, blind: bool) -> LandInput {
         LandInput {
             climb_rate_m_s: climb,
             agl_m: agl,
             accel_up_m_s2: accel,
+            accel_known: true,
             blind,
             at_idle: false,
             ground_carries: false,
             overdue: false,
             dt_s: 0.004,
+        }
+    }
+
+    /// Without the accelerometer (the IMU failsafe) nothing reads a fall, a jolt or an
+    /// inertial stillness: a blind descent lands only once overdue, whatever its thrust
+    /// model's acceleration and climb rate say (a fall of nearly 1 g at idle on the legs, a
+    /// stillness of a made-up climb rate); a landing on the barometer needs its rate still
+    /// within 0.05 m/s for a second, low.
+    #[test]
+    fn without_the_accelerometer_only_plain_signs_land() {
+        for (climb, accel) in [(0.0, 0.0), (-0.05, -9.0), (0.3, 4.0)] {
+            let mut d = LandDetector::default();
+            let mut i = input(climb, 0.2, accel, true);
+            i.accel_known = false;
+            for _ in 0..2_500 {
+                assert!(!d.update(&i), "climb {climb}, accel {accel}");
+            }
+            i.overdue = true;
+            let steps = (0..1_000).position(|_| d.update(&i));
+            let s = steps.expect("never landed") as f32 * 0.004;
+            assert!(s < BLIND_RAMP_S + CONFIRM_S + 0.05, "{s} s");
+        }
+        for (climb, lands) in [(-0.04, true), (-0.09, false)] {
+            let mut d = LandDetector::default();
+            let mut i = input(climb, 0.3, -9.0, false);
+            i.accel_known = false;
+            let steps = (0..2_000).position(|_| d.update(&i));
+            assert_eq!(steps.is_some(), lands, "climb {climb}");
+            if let Some(n) = steps {
+                let s = n as f32 * 0.004;
+                assert!(s > STILL_NO_IMU_S + PROBE_RAMP_S, "{s} s");
+            }
         }
     }
 

@@ -717,6 +717,10 @@ impl Status {
     /// This step ran without a sensor frame: the board's clock stepped the controller through a
     /// link silence longer than `link_timeout_s` (added in version 4).
     pub const SENSORLESS: u16 = 1 << 12;
+    /// The IMU failsafe: every frame's IMU reading was implausible for half a second in flight,
+    /// and the controller lands at once, its attitude held on its trim (bit added within
+    /// version 5: a client that ignores it loses nothing it relied on).
+    pub const IMU_LOST: u16 = 1 << 13;
 
     /// Whether every bit of `flag` is set.
     pub fn has(&self, flag: u16) -> bool {

@@ -694,6 +694,7 @@ pub fn fly_watched(
         (Status::BARO_FAULT, "baro_fault"),
         (Status::BATTERY_CRITICAL, "battery_critical"),
         (Status::ATTITUDE_LOST, "attitude_lost"),
+        (Status::IMU_LOST, "imu_lost"),
     ]
     .iter()
     .filter(|(bit, _)| status_seen & bit != 0)

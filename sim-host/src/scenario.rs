@@ -409,11 +409,12 @@ fn check_expect(e: &Expect) -> std::result::Result<(), (String, String)> {
 }
 
 /// The failsafe names of [`FlightReport::failsafes`].
-pub const FAILSAFES: [&str; 4] = [
+pub const FAILSAFES: [&str; 5] = [
     "link_lost",
     "baro_fault",
     "battery_critical",
     "attitude_lost",
+    "imu_lost",
 ];
 
 /// One judged criterion.

@@ -53,7 +53,8 @@ impl Link for Recording<'_> {
 /// `assert!` for a flight that may be flown again: the failure as an `Err`.
 macro_rules! ensure {
     ($cond:expr, $($why:tt)+) => {
-        if !$cond {
+        let holds: bool = $cond;
+        if !holds {
             return Err(format!($($why)+));
         }
     };
