@@ -1373,6 +1373,13 @@ impl FlightController {
             self.reseat_integral(mass);
         }
         self.was_landing = landing;
+        // With neither the IMU nor the barometer there is no error to learn: the integral
+        // stays what the sensors taught it, as in a silence (`control_sensorless`). Learning on
+        // the thrust model's own climb rate, which its integral moves, it wound down while the
+        // estimate climbed at 10 m/s, and when the IMU came back the blind descent, trimming that
+        // climb, dropped the machine from 3.7 m at 2.1 m/s.
+        let frozen =
+            (self.imu_missing && self.baro.failed()).then(|| self.altitude_ctl.integral_m_s2());
         let mut out = self.altitude_ctl.update(
             target,
             self.altitude.altitude_m(),
@@ -1388,6 +1395,10 @@ impl FlightController {
             },
             dt,
         );
+        if let Some(i) = frozen {
+            self.altitude_ctl.seat_integral(i);
+            out.integral_m_s2 = i;
+        }
         if !self.baro.failed() {
             let (samples, since) = &mut self.integral_history;
             *since += dt;
