@@ -1319,7 +1319,14 @@ impl FlightController {
         let margin = 4.0 * self.rotor_max_n() / (mass * G0) - 1.0;
         let brake = clamp(0.5 * G0 * margin, 0.3, 5.0);
         let braking = sqrt(TOUCHDOWN_RATE_M_S * TOUCHDOWN_RATE_M_S + 2.0 * brake * agl);
-        let rate = (0.5 * agl)
+        // Without the IMU (its failsafe) the attitude drifts open loop, and the longer the
+        // landing the further: the whole height a second, braking as a landing does. (At half,
+        // an F450 with 0.7 kg tipped 0.3 rad in its descent and touched down at 0.86 m/s, now
+        // 0.71; at a quarter, 1.2. The campaign with outages drawn, seeds 1 and 2, fails 24
+        // and 26 flights so, 22 and 28 at half: no better there, and the presets touch down at
+        // 0.11 to 0.14 m/s against 0.13 to 0.21.)
+        let share = if self.imu_lost { 1.0 } else { 0.5 };
+        let rate = (share * agl)
             .min(braking)
             .min(self.params.max_descent_rate_m_s);
         rate.max(TOUCHDOWN_RATE_M_S)
@@ -1422,11 +1429,23 @@ impl FlightController {
             let g = local_gravity(self.altitude.altitude_m());
             let hover_n = mass * (g + self.integral_history.0[0]);
             let reference_n = hover_n * self.blind_share(mass);
+            // The weight the accelerometer last measured, as a silence on the board's clock
+            // seats on it (`SILENCE_SEAT_LIMITS`), is what an IMU failsafe's blind descent holds
+            // on: the loop's integral sampled before, in a landing at 2 m/s, carried a
+            // paper-lab's weight 3 % light, and the held thrust sank at 1.1 m/s, not 0.6.
+            let [thrust_lp, force_lp] = self.thrust_force_lp;
+            let measured =
+                self.air_lp_s >= AIR_LP_MIN_S && (force_lp - G0).abs() < SILENCE_SEAT_LIMITS.0;
+            let lost_imu_n = if measured {
+                g * thrust_lp / force_lp * self.blind_share(mass)
+            } else {
+                reference_n
+            };
             let descent = self
                 .blind
                 .get_or_insert(BlindDescent::new(agl).with_mass(mass));
-            if self.imu_lost {
-                descent.hold_now(reference_n);
+            if self.imu_lost && descent.calibrating() {
+                descent.hold_now(lost_imu_n);
             }
             // Without this frame's IMU the filter's climb rate and the specific force are the
             // thrust model's own: no measurement to trim on.
