@@ -491,7 +491,15 @@ pub fn draw(seed: u64, index: u64, only: Option<&(String, Airframe)>) -> Case {
             },
             _ => Event::SensorGlitch {
                 from_s: at,
-                to_s: at + d.time(0.002, 0.25),
+                // Mostly glitches a flight rides out; a quarter of them outages of up to 30 s
+                // (the IMU's failsafe, a barometer and an IMU lost together: found from
+                // outside, never drawn before).
+                to_s: at
+                    + if d.chance(0.25) {
+                        d.time(0.25, 30.0)
+                    } else {
+                        d.time(0.002, 0.25)
+                    },
                 part: [
                     GlitchPart::Baro,
                     GlitchPart::Imu,
