@@ -306,6 +306,23 @@ impl AltitudeEstimator {
         self.seed_climb_m_s = None;
     }
 
+    /// Takes back a restart still waiting for its barometer sample: the state from before it
+    /// goes on, the climb rate the restart was seeded with (if any), known to 2 m/s. For a
+    /// barometer that failed before it gave that sample: uninitialised, the filter predicted
+    /// nothing, its climb rate stood at the last value, and a blind descent flown on it held an
+    /// F450 at full thrust for 12 s (a host clock stepped back as a barometer glitch began).
+    pub fn resume(&mut self) {
+        if self.initialised || !self.ever_initialised {
+            return;
+        }
+        if let Some(v) = self.seed_climb_m_s.take() {
+            self.x[1] = v;
+        }
+        self.p[1][1] = self.p[1][1].max(4.0);
+        self.initialised = true;
+        self.rejections = 0;
+    }
+
     /// As [`AltitudeEstimator::restart`], but the next barometer sample starts the climb rate
     /// at `climb_m_s` rather than at rest: after a silence flown on a dead-reckoned estimate,
     /// whose height may be far off (a payload dropped in it) but whose climb rate is what the
@@ -386,6 +403,33 @@ mod tests {
             self.0 ^= self.0 << 5;
             (self.0 as f32 / u32::MAX as f32 - 0.5) * 2.0 * 1.732
         }
+    }
+
+    /// A restart taken back goes on from the state before it, with the seeded climb rate,
+    /// and predicts again; one never initialised stays so.
+    #[test]
+    fn a_restart_taken_back_predicts_again() {
+        let mut est = AltitudeEstimator::new(AltitudeFilterTuning::default());
+        est.resume();
+        assert!(!est.is_initialised());
+        est.update_baro(500.0);
+        est.restart_with_climb(-1.5);
+        est.predict(0.0, 0.01);
+        assert!(
+            (est.altitude_m() - 500.0).abs() < 1e-3,
+            "not initialised: no prediction"
+        );
+        est.resume();
+        assert!(est.is_initialised());
+        assert_eq!(est.climb_rate_m_s(), -1.5);
+        for _ in 0..100 {
+            est.predict(0.0, 0.01);
+        }
+        assert!(
+            (est.altitude_m() - 498.5).abs() < 0.01,
+            "{}",
+            est.altitude_m()
+        );
     }
 
     #[test]

@@ -1233,6 +1233,11 @@ impl FlightController {
             }
             self.enter_failsafe(FailsafeCause::Baro);
         }
+        if self.baro.failed() && !self.altitude.is_initialised() {
+            // A restart waiting for a barometer that has failed since: nothing will start it,
+            // so the inertial solution goes on from before it.
+            self.altitude.resume();
+        }
         if self.battery.critical() {
             self.enter_failsafe(FailsafeCause::Battery);
         }
