@@ -28,9 +28,18 @@ pub fn resolve(spec: &str) -> Result<NamedAirframe> {
             airframe: *a,
         });
     }
+    let names: Vec<&str> = airframe::PRESETS.iter().map(|(n, _)| *n).collect();
+    if spec.trim().is_empty() {
+        return Err(Error::Option {
+            option: "airframe",
+            reason: format!(
+                "is empty: name a preset ({}) or an airframe file",
+                names.join(", ")
+            ),
+        });
+    }
     let path = Path::new(spec);
     if !path.exists() {
-        let names: Vec<&str> = airframe::PRESETS.iter().map(|(n, _)| *n).collect();
         return Err(Error::Airframe {
             origin: spec.to_string(),
             reason: format!("no such preset or file (presets: {})", names.join(", ")),

@@ -235,10 +235,16 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
                     "'{spec}' needs start <= stop and a positive, finite step"
                 )));
             }
-            let n = ((b - a) / h + 1e-9).floor() as usize + 1;
-            if n > 100_000 {
-                return Err(bad(format!("'{spec}' has {n} values; at most 100000")));
+            // Counted in `f64` first: a step of 1e-20 gave 4e20 values, which saturated the
+            // cast, wrapped to none and was called "no values" (and overflowed in a debug build).
+            let count = ((b - a) / h + 1e-9).floor() + 1.0;
+            if !(count <= 100_000.0) {
+                return Err(bad(format!(
+                    "'{spec}' has {} values; at most 100000",
+                    crate::spec::show(count)
+                )));
             }
+            let n = count as usize;
             (0..n).map(|i| tidy(a + h * i as f64)).collect()
         }
         [_] => spec.split(',').map(num).collect::<Result<Vec<_>>>()?,

@@ -999,7 +999,7 @@ fn run_ara(a: AraArgs) -> Result<String> {
     if !(1.0..=3.0).contains(&a.service_margin) || a.service_margin == 1.0 {
         return Err(Error::Option {
             option: "service-margin",
-            reason: format!("{} must be in (1, 3]", a.service_margin),
+            reason: format!("{} must be in (1, 3]", spec::show(a.service_margin)),
         });
     }
     let density = DensityModel::from(a.density);
@@ -1333,9 +1333,9 @@ fn create_log(path: Option<&Path>) -> Result<Option<std::io::BufWriter<std::fs::
     path.map(|p| {
         std::fs::File::create(p)
             .map(std::io::BufWriter::new)
-            .map_err(|source| Error::Io {
-                path: p.to_path_buf(),
-                source,
+            .map_err(|source| Error::Option {
+                option: "log",
+                reason: format!("{}: {source}", p.display()),
             })
     })
     .transpose()
@@ -1526,11 +1526,11 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
         return Err(Error::Option {
             option: "step",
             reason: format!(
-                "{} m from {} to {} m gives {:.0} rows; at most 1e6",
+                "{} m from {} to {} m gives {} rows; at most 1e6",
                 spec::show(a.step),
                 a.from,
                 a.to,
-                (a.to - a.from) / a.step + 1.0
+                spec::show(((a.to - a.from) / a.step + 1.0).floor())
             ),
         });
     }

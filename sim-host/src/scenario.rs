@@ -240,6 +240,12 @@ impl Scenario {
                         .map_err(|e| fail(&format!("vehicle.{}", e.field.name()), e.to_string()))?;
                     v
                 }
+                None if frame_spec.trim().is_empty() => {
+                    return Err(fail(
+                        "airframe",
+                        "is empty: name a preset or an airframe file".into(),
+                    ))
+                }
                 None => {
                     airframes::resolve(&frame_spec)
                         .map_err(|e| fail("airframe", e.to_string()))?

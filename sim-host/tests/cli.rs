@@ -1058,6 +1058,32 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
     }
     let o = sim_host(&["fly", "--help"]);
     assert!(String::from_utf8_lossy(&o.stdout).contains("clock@T:LOOP_HZ"));
+    // Counts and options too (an outside tester): a step of 1e-20 was "no values" (the count
+    // wrapped), a margin of 1e300 and a row count of 2e304 printed every digit.
+    for (args, says) in [
+        (
+            &["ara", "--voltages", "1:5:1e-20"][..],
+            "--voltages: '1:5:1e-20' has 4e20 values",
+        ),
+        (
+            &["ara", "--service-margin", "1e300"][..],
+            "1e300 must be in",
+        ),
+        (&["atmosphere", "--step", "1e-300"][..], "gives 2e304 rows"),
+        (&["fly", "--airframe", ""][..], "--airframe: is empty"),
+    ] {
+        let o = sim_host(args);
+        assert!(!o.status.success(), "{args:?}");
+        let e = stderr(&o);
+        assert!(e.contains(says), "{args:?}: {e}");
+        assert!(!e.contains("000000000000000000000"), "{e}");
+    }
+    let dir = std::env::temp_dir().join(format!("aloft-log-dir-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let o = sim_host(&["fly", "--log", dir.to_str().unwrap(), "--duration", "1"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("--log: "), "{}", stderr(&o));
+    let _ = std::fs::remove_dir(&dir);
 }
 
 /// A blind landing (the barometer failed) is warned against I3's budget for it, 1 m/s, not a
