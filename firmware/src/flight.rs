@@ -310,6 +310,9 @@ pub struct FlightController {
     imu_lost: bool,
     /// The barometer's own climb rate (the land detector's without the IMU).
     baro_rate: crate::land::BaroRate,
+    /// The altitude filter was taken back after a restart the failed barometer never gave a
+    /// sample to: its climb rate is the one from before the gap, a guess.
+    climb_unknown: bool,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -390,6 +393,7 @@ impl FlightController {
             imu_missing_s: 0.0,
             imu_lost: false,
             baro_rate: crate::land::BaroRate::default(),
+            climb_unknown: false,
             baro_resync: BaroResync::default(),
             baro_median: Median3::default(),
 
@@ -1237,6 +1241,9 @@ impl FlightController {
             // A restart waiting for a barometer that has failed since: nothing will start it,
             // so the inertial solution goes on from before it.
             self.altitude.resume();
+            self.climb_unknown = true;
+        } else if !self.baro.failed() {
+            self.climb_unknown = false;
         }
         if self.battery.critical() {
             self.enter_failsafe(FailsafeCause::Battery);
@@ -1449,12 +1456,12 @@ impl FlightController {
             let descent = self
                 .blind
                 .get_or_insert(BlindDescent::new(agl).with_mass(mass));
-            if self.imu_lost && descent.calibrating() {
+            if (self.imu_lost || self.climb_unknown) && descent.calibrating() {
                 descent.hold_now(lost_imu_n);
             }
             // Without this frame's IMU the filter's climb rate and the specific force are the
             // thrust model's own: no measurement to trim on.
-            let climb = if self.imu_missing {
+            let climb = if self.imu_missing || self.climb_unknown {
                 f32::NAN
             } else {
                 self.altitude.climb_rate_m_s()
@@ -1592,6 +1599,8 @@ impl FlightController {
                     // the barometer's own is the measurement.
                     climb_rate_m_s: if self.imu_missing && !blind {
                         self.baro_rate.rate_m_s()
+                    } else if blind && self.climb_unknown {
+                        f32::NAN
                     } else {
                         self.altitude.climb_rate_m_s()
                     },
@@ -1859,6 +1868,7 @@ impl FlightController {
         self.failsafe = None;
         self.imu_lost = false;
         self.imu_missing_s = 0.0;
+        self.climb_unknown = false;
         self.baro = BaroHealth::default();
         self.blind = None;
         self.land.reset();

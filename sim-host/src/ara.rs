@@ -238,7 +238,7 @@ pub fn parse_list(option: &'static str, spec: &str, range: (f64, f64)) -> Result
             // Counted in `f64` first: a step of 1e-20 gave 4e20 values, which saturated the
             // cast, wrapped to none and was called "no values" (and overflowed in a debug build).
             let count = ((b - a) / h + 1e-9).floor() + 1.0;
-            if !(count <= 100_000.0) {
+            if count.is_nan() || count > 100_000.0 {
                 return Err(bad(format!(
                     "'{spec}' has {} values; at most 100000",
                     crate::spec::show(count)
