@@ -37,18 +37,44 @@ impl Default for AttitudeGains {
     }
 }
 
+/// Without the IMU the loop holds its trim open loop: the integrals, on each axis where their
+/// low-pass over this time, s, ...
+const TRIM_TAU_S: f32 = 1.0;
+/// ... is farther than this from zero, rad/s^2; none on the others. Within it the trim is the
+/// noise the integrals follow (about 1e-3 rad/s^2 in an F450's hover, up to 0.03 in
+/// moderate gusts), not a torque the machine needs (a motor 1 % weak on an F450 needs about
+/// 1.2 rad/s^2, and its low-pass passes this bound within 20 ms): held open loop, 1e-3 rad/s^2
+/// of it tilted an F450 by 0.4 rad in 30 s of a blind descent, and the tilted thrust dropped it
+/// from 30 m at 5.2 m/s.
+const TRIM_DEADBAND_RAD_S2: f32 = 0.02;
+
 /// The attitude controller's state: its integrals.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
 pub struct AttitudeController {
     /// Gains.
     pub gains: AttitudeGains,
     integral_rad_s2: [f32; 3],
+    /// The integrals low-passed over [`TRIM_TAU_S`], rad/s^2.
+    trim_lp_rad_s2: [f32; 3],
 }
 
 impl AttitudeController {
     /// Clears the integrals (on arming).
     pub fn reset(&mut self) {
         self.integral_rad_s2 = [0.0; 3];
+        self.trim_lp_rad_s2 = [0.0; 3];
+    }
+
+    /// The torques of the trim held without the IMU, N m: the integrals, none on an axis whose
+    /// trim is within the loop's noise ([`TRIM_DEADBAND_RAD_S2`]).
+    pub fn trim_torques(&self, inertia_kg_m2: [f32; 3]) -> [f32; 3] {
+        let mut t = [0.0; 3];
+        for (k, t) in t.iter_mut().enumerate() {
+            if self.trim_lp_rad_s2[k].abs() > TRIM_DEADBAND_RAD_S2 {
+                *t = inertia_kg_m2[k] * self.integral_rad_s2[k];
+            }
+        }
+        t
     }
 
     /// The integral terms, rad/s^2.
@@ -89,6 +115,10 @@ impl AttitudeController {
                 -lim,
                 lim,
             );
+            let a = clamp(dt_s / TRIM_TAU_S, 0.0, 1.0);
+            for (lp, i) in self.trim_lp_rad_s2.iter_mut().zip(self.integral_rad_s2) {
+                *lp += (i - *lp) * a;
+            }
         }
         let i = self.integral_rad_s2;
         [
@@ -161,5 +191,29 @@ mod tests {
         }
         let bound = AttitudeGains::default().max_integral_rad_s2;
         assert!(c.integrals().iter().all(|i| i.abs() <= bound));
+    }
+
+    /// The trim held without the IMU: none while the integrals only follow noise; the integral
+    /// itself once its low-pass stands beyond the noise (a weak motor), within 20 ms of it.
+    #[test]
+    fn the_trim_held_without_the_imu_is_none_within_the_noise() {
+        let (inertia, dt) = (0.01f32, 0.001f32);
+        let mut c = AttitudeController::default();
+        let mut noise = 0.37f32;
+        for _ in 0..10_000 {
+            noise = (noise * 997.0 + 0.123).fract();
+            let e = 2e-4 * (noise - 0.5);
+            c.torques([e, -e, 0.0], [0.0; 2], [0.0; 3], [inertia; 3], dt, true);
+        }
+        assert!(c.integrals()[0] != 0.0);
+        assert_eq!(c.trim_torques([inertia; 3]), [0.0; 3]);
+        for _ in 0..20 {
+            c.torques([0.2, 0.0, 0.0], [0.0; 2], [0.0; 3], [inertia; 3], dt, true);
+        }
+        let t = c.trim_torques([inertia; 3]);
+        assert_eq!(t[0], inertia * c.integrals()[0]);
+        assert!(t[0] < 0.0 && t[1] == 0.0 && t[2] == 0.0, "{t:?}");
+        c.reset();
+        assert_eq!(c.trim_torques([inertia; 3]), [0.0; 3]);
     }
 }

@@ -799,14 +799,7 @@ impl FlightController {
         // learnt, still rolls the machine over (so does lockstep's held command). Holding the
         // last step's whole torque (its proportional and rate terms too) was tried and was
         // worse (seed 1: 44 failing against 41).
-        let trim = self.attitude_ctl.torques(
-            [0.0; 3],
-            [0.0, 0.0],
-            [0.0; 3],
-            self.params.inertia_kg_m2,
-            dt,
-            false,
-        );
+        let trim = self.attitude_ctl.trim_torques(self.params.inertia_kg_m2);
         let mixer = Mixer {
             arm_length_m: self.params.arm_length_m,
             yaw_arm_m: self.params.yaw_arm_m,
@@ -1526,19 +1519,20 @@ impl FlightController {
         // frame's rates and a held attitude it flew a constant torque, and a 5-inch with
         // a gyro's bias tilted to 47 degrees in a 1 s glitch of its take-off, touching down
         // at 3.5 m/s.
-        let (attitude, rates) = if self.imu_missing {
-            ([0.0; 3], [0.0; 3])
+        // The trim is the integrals low-passed, and none within their noise
+        // (`AttitudeController::trim_torques`).
+        let torques = if self.imu_missing {
+            self.attitude_ctl.trim_torques(self.params.inertia_kg_m2)
         } else {
-            (self.attitude.attitude_rad, rates)
+            self.attitude_ctl.torques(
+                self.attitude.attitude_rad,
+                [0.0, 0.0],
+                rates,
+                self.params.inertia_kg_m2,
+                dt,
+                integrate,
+            )
         };
-        let torques = self.attitude_ctl.torques(
-            attitude,
-            [0.0, 0.0],
-            rates,
-            self.params.inertia_kg_m2,
-            dt,
-            integrate,
-        );
         let mixer = Mixer {
             arm_length_m: self.params.arm_length_m,
             yaw_arm_m: self.params.yaw_arm_m,
