@@ -639,6 +639,14 @@ impl FlightController {
                     .restart_with_climb(self.altitude.climb_rate_m_s());
             } else if restartable {
                 self.altitude.restart();
+            } else if self.airborne() {
+                // No barometer to start again on: the inertial solution goes on from before
+                // the gap, its climb rate missing what the motors held through it (1.5 s of a
+                // held 0.4 of the hover thrust dropped an F450 at 3.9 m/s while its filter,
+                // taken up where it stopped, read -0.7 and then a standstill; the descent
+                // flown on that struck at 3.2 m/s). The climb rate is unknown, as when a
+                // restart waiting for the barometer is taken back.
+                self.climb_unknown = true;
             }
             if self.airborne() {
                 self.enter_failsafe(FailsafeCause::LinkLoss);
