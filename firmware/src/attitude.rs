@@ -56,6 +56,9 @@ pub struct AttitudeController {
     integral_rad_s2: [f32; 3],
     /// The integrals low-passed over [`TRIM_TAU_S`], rad/s^2.
     trim_lp_rad_s2: [f32; 3],
+    /// The collective thrust the integrals were learnt at, low-passed over [`TRIM_TAU_S`], N
+    /// (0 before any).
+    trim_collective_n: f32,
 }
 
 impl AttitudeController {
@@ -63,15 +66,38 @@ impl AttitudeController {
     pub fn reset(&mut self) {
         self.integral_rad_s2 = [0.0; 3];
         self.trim_lp_rad_s2 = [0.0; 3];
+        self.trim_collective_n = 0.0;
     }
 
-    /// The torques of the trim held without the IMU, N m: the integrals, none on an axis whose
-    /// trim is within the loop's noise ([`TRIM_DEADBAND_RAD_S2`]).
-    pub fn trim_torques(&self, inertia_kg_m2: [f32; 3]) -> [f32; 3] {
+    /// The collective thrust flown this step while the integrals learn, N (finite, positive).
+    pub fn learn_collective(&mut self, collective_n: f32, dt_s: f32) {
+        if !(collective_n.is_finite() && collective_n > 0.0) {
+            return;
+        }
+        if self.trim_collective_n > 0.0 {
+            self.trim_collective_n +=
+                (collective_n - self.trim_collective_n) * clamp(dt_s / TRIM_TAU_S, 0.0, 1.0);
+        } else {
+            self.trim_collective_n = collective_n;
+        }
+    }
+
+    /// The torques of the trim held without the IMU at a collective of `collective_n` (N), N m:
+    /// the integrals, none on an axis whose trim is within the loop's noise
+    /// ([`TRIM_DEADBAND_RAD_S2`]), scaled by the collective over the one they were learnt at
+    /// (within a quarter and twice): the torque a weak motor takes away grows with its thrust (a
+    /// motor at 95 % trimmed at 9 N held open loop through a landing's flare to 12 N rolled an
+    /// F450 to 0.96 rad 0.3 m up).
+    pub fn trim_torques(&self, inertia_kg_m2: [f32; 3], collective_n: f32) -> [f32; 3] {
+        let scale = if self.trim_collective_n > 0.0 && collective_n.is_finite() {
+            clamp(collective_n / self.trim_collective_n, 0.25, 2.0)
+        } else {
+            1.0
+        };
         let mut t = [0.0; 3];
         for (k, t) in t.iter_mut().enumerate() {
             if self.trim_lp_rad_s2[k].abs() > TRIM_DEADBAND_RAD_S2 {
-                *t = inertia_kg_m2[k] * self.integral_rad_s2[k];
+                *t = inertia_kg_m2[k] * self.integral_rad_s2[k] * scale;
             }
         }
         t
@@ -206,14 +232,20 @@ mod tests {
             c.torques([e, -e, 0.0], [0.0; 2], [0.0; 3], [inertia; 3], dt, true);
         }
         assert!(c.integrals()[0] != 0.0);
-        assert_eq!(c.trim_torques([inertia; 3]), [0.0; 3]);
+        assert_eq!(c.trim_torques([inertia; 3], 8.0), [0.0; 3]);
         for _ in 0..20 {
             c.torques([0.2, 0.0, 0.0], [0.0; 2], [0.0; 3], [inertia; 3], dt, true);
         }
-        let t = c.trim_torques([inertia; 3]);
+        let t = c.trim_torques([inertia; 3], 8.0);
         assert_eq!(t[0], inertia * c.integrals()[0]);
         assert!(t[0] < 0.0 && t[1] == 0.0 && t[2] == 0.0, "{t:?}");
+        // Learnt at 8 N, held at 10 N: a fifth more torque; never more than twice.
+        c.learn_collective(8.0, dt);
+        let more = c.trim_torques([inertia; 3], 10.0);
+        assert!((more[0] / t[0] - 1.25).abs() < 1e-6, "{more:?}");
+        assert_eq!(c.trim_torques([inertia; 3], 1e9)[0], 2.0 * t[0]);
+        assert_eq!(c.trim_torques([inertia; 3], f32::NAN)[0], t[0]);
         c.reset();
-        assert_eq!(c.trim_torques([inertia; 3]), [0.0; 3]);
+        assert_eq!(c.trim_torques([inertia; 3], 8.0), [0.0; 3]);
     }
 }

@@ -807,7 +807,9 @@ impl FlightController {
         // learnt, still rolls the machine over (so does lockstep's held command). Holding the
         // last step's whole torque (its proportional and rate terms too) was tried and was
         // worse (seed 1: 44 failing against 41).
-        let trim = self.attitude_ctl.trim_torques(self.params.inertia_kg_m2);
+        let trim = self
+            .attitude_ctl
+            .trim_torques(self.params.inertia_kg_m2, 4.0 * rotor_n);
         let mixer = Mixer {
             arm_length_m: self.params.arm_length_m,
             yaw_arm_m: self.params.yaw_arm_m,
@@ -1529,8 +1531,12 @@ impl FlightController {
         // at 3.5 m/s.
         // The trim is the integrals low-passed, and none within their noise
         // (`AttitudeController::trim_torques`).
+        if integrate {
+            self.attitude_ctl.learn_collective(out.thrust_n, dt);
+        }
         let torques = if self.imu_missing {
-            self.attitude_ctl.trim_torques(self.params.inertia_kg_m2)
+            self.attitude_ctl
+                .trim_torques(self.params.inertia_kg_m2, out.thrust_n)
         } else {
             self.attitude_ctl.torques(
                 self.attitude.attitude_rad,
