@@ -65,10 +65,28 @@ const CLIMB_BOOST_MAX: f32 = 0.15;
 /// sped up from 0.6 to 1.3 m/s as the rotors' mean inflow changed, the inertial climb rate
 /// reading it, and touched down at up to 1.6 m/s; with the boost at most 1.1 m/s).
 const BOOST_GAIN: f32 = 3.0;
-/// Once late, the thrust falls by this share a second ...
+/// Once late (its height at [`EXPECTED_RATE_M_S`]; without sensors, at [`TARGET_RATE_M_S`]),
+/// the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
 /// ... to no less than this share of the thrust held.
 const MIN_SHARE: f32 = 0.92;
+/// A descent with neither sensor (no IMU: the IMU failsafe or a silence, and the barometer
+/// failed) has no probe that can read a fall: ramped to idle in the air it drops, and the
+/// thrust held is the weight measured through the thrust model, off by a few percent (an
+/// lr7-6s that lost both as its take-off braked sank at 0.2 m/s, not 0.6, and its probe at
+/// the overdue time dropped it from 4.6 m at 7.9 m/s). So once late its thrust falls faster,
+/// by this share a second, ...
+const UNSENSED_FALL_PER_S: f32 = 0.01;
+/// ... to no less than this share (the rotors' inflow gives back a rotor's thrust in a
+/// descent: about 11 m/s of descent per unit of the weight missing on these machines, so at
+/// this share a held thrust that hovered sinks at about 0.65 m/s, one that sank at 0.2 m/s at
+/// 0.9), ...
+const UNSENSED_MIN_SHARE: f32 = 0.94;
+/// ... and it is overdue only this long after its height at [`EXPECTED_RATE_M_S`], s (within
+/// I3's limit of that and 15 s, with the probe's ramp to idle and its confirmation, and room
+/// for a start reckoned higher than it was): by then a descent that sank at a third of the
+/// expected rate until late is down.
+const UNSENSED_END_S: f32 = 8.0;
 /// The thrust held stays within these shares of the reference (the hover thrust known before
 /// the fault times the share that carries the weight at the target rate by the inflow model):
 /// an inertial solution gone wrong cannot make it hover or drop.
@@ -142,6 +160,8 @@ pub struct BlindDescent {
     rise_lp2_m: f32,
     /// Time since the reading last changed, s.
     baro_still_s: f32,
+    /// Whether the descent has flown a step with neither sensor ([`UNSENSED_FALL_PER_S`]).
+    unsensed: bool,
 }
 
 impl BlindDescent {
@@ -165,6 +185,18 @@ impl BlindDescent {
             rise_lp_m: 0.0,
             rise_lp2_m: 0.0,
             baro_still_s: f32::INFINITY,
+            unsensed: false,
+        }
+    }
+
+    /// This step is flown with neither sensor (no IMU, the barometer failed), its height
+    /// reckoned `agl_m` (m) by the thrust model: from then on the descent falls as one without
+    /// sensors ([`UNSENSED_FALL_PER_S`]), and its height is at least the highest reckoned
+    /// (a take-off braking as both sensors were lost coasts up 1.4 m past where it began).
+    pub fn unsensed(&mut self, agl_m: f32) {
+        self.unsensed = true;
+        if agl_m.is_finite() && agl_m > self.from_agl_m {
+            self.from_agl_m = agl_m;
         }
     }
 
@@ -245,8 +277,15 @@ impl BlindDescent {
 
     /// Whether the descent has taken longer than its height at [`SLOWEST_RATE_M_S`] and
     /// [`OVERDUE_SLACK_S`] more: the land detector then probes for the ground.
+    ///
+    /// Without sensors ([`BlindDescent::unsensed`]), only [`UNSENSED_END_S`] after its height at
+    /// [`EXPECTED_RATE_M_S`]: the probe then ends the flight whatever it meets.
     pub fn overdue(&self) -> bool {
-        self.elapsed_s > self.from_agl_m / SLOWEST_RATE_M_S + OVERDUE_SLACK_S
+        if self.unsensed {
+            self.elapsed_s > self.from_agl_m / EXPECTED_RATE_M_S + UNSENSED_END_S
+        } else {
+            self.elapsed_s > self.from_agl_m / SLOWEST_RATE_M_S + OVERDUE_SLACK_S
+        }
     }
 
     /// The thrust held after the first phase, N, once it is known.
@@ -373,7 +412,14 @@ impl BlindDescent {
             -CLIMB_BOOST_MAX,
             CLIMB_TRIM_MAX,
         );
-        let late = (self.elapsed_s - self.from_agl_m / EXPECTED_RATE_M_S).max(0.0);
+        let late = (self.elapsed_s
+            - self.from_agl_m
+                / if self.unsensed {
+                    TARGET_RATE_M_S
+                } else {
+                    EXPECTED_RATE_M_S
+                })
+        .max(0.0);
         let mass_share = match self.mass0_kg {
             Some(m0) if mass_kg.is_finite() => {
                 if mass_kg < MASS_DEADBAND * m0 {
@@ -389,7 +435,11 @@ impl BlindDescent {
             _ => 1.0,
         };
         held * mass_share
-            * (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+            * if self.unsensed {
+                (1.0 - UNSENSED_FALL_PER_S * late).max(UNSENSED_MIN_SHARE)
+            } else {
+                (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+            }
             * (1.0 + gust - self.climb_trim)
     }
 }
@@ -680,5 +730,53 @@ mod tests {
                 assert!(f.is_finite(), "{f}");
             }
         }
+    }
+
+    /// A descent without sensors: its height is the highest reckoned; its thrust starts to fall
+    /// once its height at the target rate has passed, faster than a sensed one's and to a
+    /// higher floor; it is overdue only 8 s after its height at the expected rate.
+    #[test]
+    fn a_descent_without_sensors_falls_sooner_to_a_higher_floor_and_ends_later() {
+        let dt = 0.01;
+        let mut d = BlindDescent::sensorless(6.0, 10.0);
+        d.unsensed(4.0);
+        d.unsensed(f32::NAN);
+        d.unsensed(9.0);
+        let mut t = 0.0f32;
+        let mut last = 10.0;
+        let mut first_overdue = None;
+        while t < 60.0 {
+            d.unsensed(5.0);
+            let f = d.step(f32::NAN, 10.0, f32::NAN, f32::NAN, dt);
+            t += dt;
+            if t < 9.0 / TARGET_RATE_M_S - dt {
+                assert_eq!(f, 10.0, "at {t} s");
+            }
+            assert!(
+                f <= last + 1e-6 && f >= UNSENSED_MIN_SHARE * 10.0 - 1e-4,
+                "{f} at {t} s"
+            );
+            last = f;
+            if d.overdue() && first_overdue.is_none() {
+                first_overdue = Some(t);
+            }
+        }
+        assert!((last - UNSENSED_MIN_SHARE * 10.0).abs() < 1e-3, "{last}");
+        let end = 9.0 / EXPECTED_RATE_M_S + UNSENSED_END_S;
+        assert!(
+            (first_overdue.expect("overdue") - end).abs() < 0.02,
+            "{first_overdue:?}"
+        );
+        // A sensed descent of the same height is overdue far sooner.
+        let mut sensed = BlindDescent::sensorless(9.0, 10.0);
+        let mut t = 0.0;
+        while !sensed.overdue() {
+            sensed.step(f32::NAN, 10.0, f32::NAN, f32::NAN, dt);
+            t += dt;
+        }
+        assert!(
+            (t - (9.0 / SLOWEST_RATE_M_S + OVERDUE_SLACK_S)).abs() < 0.02,
+            "{t}"
+        );
     }
 }

@@ -292,6 +292,16 @@ pub struct FlightController {
     /// How long the thrust model has carried the weight by itself (the ground carrying none of
     /// it), s; `thrust_force_lp` starts again when this does.
     air_lp_s: f32,
+    /// As `thrust_force_lp`, but on the samples of slow flight alone (climb and descent within
+    /// [`RESEAT_MAX_RATE_M_S`]), and how long it has had them, s: the weight a blind descent
+    /// with neither sensor holds. The body's drag, which the thrust model does not know, counts
+    /// as weight in a fast climb (an F450's at 4 m/s is 6 % of it, a 5-inch's 4 %): held on
+    /// the weight measured as a take-off braked from 4 m/s, a 5-inch that lost both sensors
+    /// sank at 0.11 m/s, not 0.6.
+    slow_lp: ([f32; 2], f32),
+    /// The filter's climb rate low-passed as `thrust_force_lp` is, m/s: the flight that
+    /// weight was measured in.
+    climb_lp_m_s: f32,
     /// The filter's refusals of the barometer (see `estimate`).
     baro_resync: BaroResync,
     /// The last barometric altitudes, for their median ([`Median3`]).
@@ -387,6 +397,8 @@ impl FlightController {
             full_thrust: (0.0, None),
             thrust_force_lp: [0.0; 2],
             air_lp_s: 0.0,
+            slow_lp: ([0.0; 2], 0.0),
+            climb_lp_m_s: 0.0,
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
             imu_missing: false,
@@ -1130,8 +1142,25 @@ impl FlightController {
         if lifted && self.air_lp_s <= 0.0 {
             // Lift-off: the low-pass starts again on the air's samples alone.
             self.thrust_force_lp = [thrust_model, specific_force_z];
+            self.slow_lp = ([thrust_model, specific_force_z], 0.0);
+            self.climb_lp_m_s = self.altitude.climb_rate_m_s();
+        }
+        let climb = self.altitude.climb_rate_m_s();
+        if climb.is_finite() {
+            self.climb_lp_m_s += (climb - self.climb_lp_m_s) * alpha;
         }
         self.air_lp_s = if lifted { self.air_lp_s + dt } else { 0.0 };
+        if !lifted {
+            self.slow_lp.1 = 0.0;
+        } else if self.altitude.climb_rate_m_s().abs() < RESEAT_MAX_RATE_M_S
+            && thrust_model.is_finite()
+            && specific_force_z.is_finite()
+        {
+            let (lp, s) = &mut self.slow_lp;
+            lp[0] += (thrust_model - lp[0]) * alpha;
+            lp[1] += (specific_force_z - lp[1]) * alpha;
+            *s += dt;
+        }
         for (lp, x) in self
             .thrust_force_lp
             .iter_mut()
@@ -1448,19 +1477,31 @@ impl FlightController {
             // seats on it (`SILENCE_SEAT_LIMITS`), is what an IMU failsafe's blind descent holds
             // on: the loop's integral sampled before, in a landing at 2 m/s, carried a
             // paper-lab's weight 3 % light, and the held thrust sank at 1.1 m/s, not 0.6.
-            let [thrust_lp, force_lp] = self.thrust_force_lp;
-            let measured =
-                self.air_lp_s >= AIR_LP_MIN_S && (force_lp - G0).abs() < SILENCE_SEAT_LIMITS.0;
-            let lost_imu_n = if measured {
-                g * thrust_lp / force_lp * self.blind_share(mass)
-            } else {
-                reference_n
+            // With the IMU lost too, the weight of slow flight (`slow_lp`), or else the
+            // reference: in a climb the body's drag counts as weight, and a thrust held too
+            // high sinks too slowly for a descent that no sensor can end. But in a fast descent
+            // the weight measured in it, against the drag, errs toward a faster descent, which
+            // ends on the ground (the weight of slow flight, from the hold before a landing at
+            // 2 m/s, sank a paper-lab at 1.1 m/s).
+            let weight_n = |[thrust_lp, force_lp]: [f32; 2], lp_s: f32| {
+                (lp_s >= AIR_LP_MIN_S && (force_lp - G0).abs() < SILENCE_SEAT_LIMITS.0)
+                    .then(|| g * thrust_lp / force_lp)
             };
+            let descending = self.climb_lp_m_s < -RESEAT_MAX_RATE_M_S;
+            let weight = if self.imu_missing && !descending {
+                weight_n(self.slow_lp.0, self.slow_lp.1)
+            } else {
+                weight_n(self.thrust_force_lp, self.air_lp_s)
+            };
+            let lost_imu_n = weight.map_or(reference_n, |w| w * self.blind_share(mass));
             let descent = self
                 .blind
                 .get_or_insert(BlindDescent::new(agl).with_mass(mass));
             if (self.imu_lost || self.climb_unknown) && descent.calibrating() {
                 descent.hold_now(lost_imu_n);
+            }
+            if self.imu_missing {
+                descent.unsensed(agl);
             }
             // Without this frame's IMU the filter's climb rate and the specific force are the
             // thrust model's own: no measurement to trim on.
