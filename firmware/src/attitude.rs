@@ -42,11 +42,13 @@ impl Default for AttitudeGains {
 const TRIM_TAU_S: f32 = 1.0;
 /// ... is farther than this from zero, rad/s^2; none on the others. Within it the trim is the
 /// noise the integrals follow (about 1e-3 rad/s^2 in an F450's hover, up to 0.03 in
-/// moderate gusts), not a torque the machine needs (a motor 1 % weak on an F450 needs about
-/// 1.2 rad/s^2, and its low-pass passes this bound within 20 ms): held open loop, 1e-3 rad/s^2
-/// of it tilted an F450 by 0.4 rad in 30 s of a blind descent, and the tilted thrust dropped it
-/// from 30 m at 5.2 m/s.
-const TRIM_DEADBAND_RAD_S2: f32 = 0.02;
+/// moderate gusts, 0.07 after a take-off from the attitude estimate's error in its
+/// accelerations), not a torque the machine needs (a motor 1 % weak on an F450 needs about
+/// 1.2 rad/s^2, and its low-pass passes this bound within 0.15 s): held open loop, 1e-3
+/// rad/s^2 of it tilted an F450 by 0.4 rad in 30 s of a blind descent, and the tilted thrust
+/// dropped it from 30 m at 5.2 m/s; 0.042 tilted one by 0.37 rad in the 4 s of a landing
+/// from 4.7 m, touching down at 0.67 m/s.
+const TRIM_DEADBAND_RAD_S2: f32 = 0.15;
 
 /// The attitude controller's state: its integrals.
 #[derive(Clone, Copy, Debug, PartialEq, Default)]
@@ -220,7 +222,7 @@ mod tests {
     }
 
     /// The trim held without the IMU: none while the integrals only follow noise; the integral
-    /// itself once its low-pass stands beyond the noise (a weak motor), within 20 ms of it.
+    /// itself once its low-pass stands beyond the noise (a weak motor), within 0.15 s of it.
     #[test]
     fn the_trim_held_without_the_imu_is_none_within_the_noise() {
         let (inertia, dt) = (0.01f32, 0.001f32);
@@ -233,7 +235,7 @@ mod tests {
         }
         assert!(c.integrals()[0] != 0.0);
         assert_eq!(c.trim_torques([inertia; 3], 8.0), [0.0; 3]);
-        for _ in 0..20 {
+        for _ in 0..150 {
             c.torques([0.2, 0.0, 0.0], [0.0; 2], [0.0; 3], [inertia; 3], dt, true);
         }
         let t = c.trim_torques([inertia; 3], 8.0);

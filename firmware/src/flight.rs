@@ -921,10 +921,15 @@ impl FlightController {
             bias_m_s2: self.altitude.bias_m_s2(),
         };
         let airborne = self.airborne();
+        // Without this frame's IMU the departure a frozen reading shows against is the thrust
+        // model's, which knows no ground: a landing without the IMU on a noise-free barometer
+        // stood on its legs, the model reading a sink of 0.2 m/s, and the unchanged reading was
+        // found frozen and failed 1.5 s after the touchdown. So no freeze is judged then (a
+        // frozen reading is not told from a machine standing still).
         self.baro.track(
             s.baro_pressure_pa.to_bits(),
             baro_ok,
-            airborne,
+            airborne && !self.imu_missing,
             filter,
             accel_up,
             dt,
