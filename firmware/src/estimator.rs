@@ -191,6 +191,11 @@ impl AltitudeEstimator {
         self.initialised
     }
 
+    /// Whether the filter has ever been initialised (it may be waiting for a restart sample).
+    pub fn was_initialised(&self) -> bool {
+        self.ever_initialised
+    }
+
     fn init(&mut self, altitude_m: f32) {
         self.origin_m = libm::roundf(altitude_m);
         let seed = self.seed_climb_m_s.take();

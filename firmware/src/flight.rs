@@ -693,7 +693,11 @@ impl FlightController {
         if imu_ok {
             self.estimate(s, baro_ok, dt);
             self.last_sensor = Some(*s);
-        } else if self.airborne() && self.altitude.is_initialised() {
+        } else if self.airborne() && self.altitude.was_initialised() {
+            // (Also while a restart waits for its barometer sample: it starts on one without
+            // the IMU as with it. A link loss on the legs restarted the filter as the IMU
+            // glitched; never started again, it stood, the landing's detector read no
+            // stillness, and the machine stood armed on its legs for 17 s.)
             self.estimate_without_imu(s, baro_ok, dt);
         }
         if restarted && self.mode == FlightMode::Failsafe && self.altitude.is_initialised() {
