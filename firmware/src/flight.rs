@@ -1999,6 +1999,11 @@ impl FlightController {
                 if !(0.5..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
+                // As arming: not on a frame whose readings were refused (armed, then its IMU
+                // glitching on the legs, a take-off was accepted and flown open loop).
+                if self.status.has(Status::SENSOR_REJECTED) || self.imu_missing {
+                    return Err(RejectReason::SensorsNotReady);
+                }
                 self.apply(ModeEvent::TakeOff)?;
                 self.requested_agl_m = altitude_agl_m;
                 self.setpoint_msl_m = self.guarded_setpoint(altitude_agl_m);
@@ -2178,6 +2183,33 @@ mod tests {
             cmd(&mut fc, Command::Arm),
             Outcome::Rejected(RejectReason::BatteryHigh)
         );
+    }
+
+    /// Armed, then a frame whose IMU is refused: the take-off is refused too, and accepted
+    /// once the frames are whole again.
+    #[test]
+    fn a_take_off_is_refused_on_a_bad_last_frame() {
+        let mut fc = FlightController::default();
+        for k in 0..500 {
+            fc.handle(&at_rest(k * 4_000));
+        }
+        assert_eq!(cmd(&mut fc, Command::Arm), Outcome::Accepted);
+        let mut bad = match at_rest(2_000_000) {
+            HostMessage::Sensor(s) => s,
+            _ => unreachable!(),
+        };
+        bad.gyro_rad_s = [f32::INFINITY; 3];
+        fc.handle(&HostMessage::Sensor(bad));
+        let takeoff = Command::TakeOff {
+            altitude_agl_m: 5.0,
+        };
+        assert_eq!(
+            cmd(&mut fc, takeoff),
+            Outcome::Rejected(RejectReason::SensorsNotReady)
+        );
+        assert_eq!(fc.mode(), FlightMode::Preflight);
+        fc.handle(&at_rest(2_004_000));
+        assert_eq!(cmd(&mut fc, takeoff), Outcome::Accepted);
     }
 
     #[test]

@@ -45,7 +45,12 @@ pub fn resolve(spec: &str) -> Result<NamedAirframe> {
             reason: format!("no such preset or file (presets: {})", names.join(", ")),
         });
     }
-    let text = crate::error::read_text(path, 64 * 1024, "an airframe file")?;
+    let text = crate::error::read_text(path, 64 * 1024, "an airframe file").map_err(|e| {
+        Error::Option {
+            option: "airframe",
+            reason: e.to_string(),
+        }
+    })?;
     parse(&text, spec)
 }
 

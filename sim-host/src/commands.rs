@@ -8,7 +8,7 @@ use crate::error::{Error, Result};
 
 /// The forms a timed command takes.
 pub const FORMS: &str = "arm@T, disarm@T, land@T, takeoff@T:ALT_AGL_M, set-altitude@T:ALT_AGL_M, \
-param@T:NAME=VALUE, clock@T:LOOP_HZ";
+param@T:NAME=VALUE, clock@T:LOOP_HZ (0: lockstep again; 50 to 2,000 Hz: the board's own clock)";
 
 /// A command and when it is sent (s from the start of the run; sent with the first sensor frame
 /// at or after that time while the link is up).

@@ -178,7 +178,14 @@ impl Event {
                 .ok_or_else(|| bad(format!("'{when}' is not a window T1..T2")))?;
             let (a, b) = (time(a)?, time(b)?);
             if b <= a {
-                return Err(bad(format!("the window {a}..{b} ends before it starts")));
+                return Err(bad(format!(
+                    "the window {a}..{b} {} (its end must come after its start)",
+                    if a == b {
+                        "is empty"
+                    } else {
+                        "ends before it starts"
+                    }
+                )));
             }
             Ok((a, b))
         };

@@ -389,7 +389,9 @@ struct FlyArgs {
     #[arg(long = "event", allow_hyphen_values = true)]
     events: Vec<String>,
     /// A command sent at a time besides the flight's own (repeatable): arm@T, disarm@T, land@T,
-    /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE, clock@T:LOOP_HZ.
+    /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE, clock@T:LOOP_HZ (0 puts the board
+    /// back in lockstep, 50 to 2,000 Hz on its own clock; any other rate is sent and refused by
+    /// the firmware, `OutOfRange`).
     #[arg(long = "command", allow_hyphen_values = true)]
     commands: Vec<String>,
     /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
@@ -553,9 +555,9 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
     };
     if let Some(path) = &a.junit {
         // Found out now, not after the campaign: the report's file must be writable.
-        std::fs::write(path, "").map_err(|source| Error::Io {
-            path: path.clone(),
-            source,
+        std::fs::write(path, "").map_err(|source| Error::Option {
+            option: "junit",
+            reason: format!("{}: {source}", path.display()),
         })?;
     }
     let shard = sim_host::report::Shard::parse(&a.shard)?;

@@ -78,12 +78,9 @@ impl PlotKind {
         .and_then(|kind| {
             // Refused before the work, not after: a folder that is not there.
             match path.parent().filter(|d| !d.as_os_str().is_empty()) {
-                Some(dir) if !dir.is_dir() => Err(Error::Io {
-                    path: path.to_path_buf(),
-                    source: std::io::Error::new(
-                        std::io::ErrorKind::NotFound,
-                        format!("no folder {}", dir.display()),
-                    ),
+                Some(dir) if !dir.is_dir() => Err(Error::Option {
+                    option,
+                    reason: format!("{}: no folder {}", path.display(), dir.display()),
                 }),
                 _ => {
                     // Writable? Asked before the work, so a flight is not lost to a bad path.
@@ -92,9 +89,9 @@ impl PlotKind {
                         .append(true)
                         .create(true)
                         .open(path)
-                        .map_err(|source| Error::Io {
-                            path: path.to_path_buf(),
-                            source,
+                        .map_err(|source| Error::Option {
+                            option,
+                            reason: format!("{}: {source}", path.display()),
                         })?;
                     if !existed {
                         let _ = std::fs::remove_file(path);

@@ -827,9 +827,9 @@ impl FlightResult {
 pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResult>> {
     use rayon::prelude::*;
     if let Some(dir) = &c.save_failures {
-        std::fs::create_dir_all(dir).map_err(|source| Error::Io {
-            path: dir.clone(),
-            source,
+        std::fs::create_dir_all(dir).map_err(|source| Error::Option {
+            option: "save-failures",
+            reason: format!("{}: {source}", dir.display()),
         })?;
     }
     let on_board = !matches!(c.link, LinkSpec::InProcess);

@@ -1057,7 +1057,8 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
         assert!(!e.contains("000000000000000000000"), "{e}");
     }
     let o = sim_host(&["fly", "--help"]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("clock@T:LOOP_HZ"));
+    let help = String::from_utf8_lossy(&o.stdout);
+    assert!(help.contains("clock@T:LOOP_HZ (0 puts the board"), "{help}");
     // Counts and options too (an outside tester): a step of 1e-20 was "no values" (the count
     // wrapped), a margin of 1e300 and a row count of 2e304 printed every digit.
     for (args, says) in [
@@ -1071,6 +1072,19 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
         ),
         (&["atmosphere", "--step", "1e-300"][..], "gives 2e304 rows"),
         (&["fly", "--airframe", ""][..], "--airframe: is empty"),
+        // Paths name their option (an outside tester), and an empty window says so.
+        (
+            &["fly", "--airframe", "/"][..],
+            "--airframe: /: not a regular file",
+        ),
+        (
+            &["ara", "--plot", "/no/such/folder/x.svg"][..],
+            "--plot: /no/such/folder/x.svg: no folder /no/such/folder",
+        ),
+        (
+            &["fly", "--event", "sensor-glitch@5..5:imu"][..],
+            "the window 5..5 is empty",
+        ),
     ] {
         let o = sim_host(args);
         assert!(!o.status.success(), "{args:?}");
