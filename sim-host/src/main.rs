@@ -11,7 +11,7 @@ use sim_host::ara::{self, AraGrid, Method};
 use sim_host::error::{Error, Result};
 use sim_host::estimate::{self, EstimateQuery};
 use sim_host::events::Timeline;
-use sim_host::fly::{fly_observed, FlightTrace};
+use sim_host::fly::FlightTrace;
 use sim_host::link::LinkSpec;
 use sim_host::output::{Cell, Format, Table};
 use sim_host::scenario::{self, Scenario, Verdict};
@@ -1153,7 +1153,11 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .zip(&events)
         .map(|(text, e)| (e.start_s(), text.clone()))
         .collect();
-    let mut sim = Sim::new(world.sim_config(frame.airframe)?)?;
+    let config = world.sim_config(frame.airframe)?;
+    // The safety monitor watches every flight, so that `fly` says which invariant a flight
+    // broke (an outside tester: a disarm 31 m up was reported only as a hard touchdown).
+    let mut monitor = sim_host::monitor::Monitor::new(&config, &plan, &events);
+    let mut sim = Sim::new(config)?;
     sim.set_timeline(Timeline::new(events));
     let spec = LinkSpec::parse(&a.link, a.firmware.as_deref())?;
     if a.board_clock && !matches!(spec, LinkSpec::InProcess) {
@@ -1192,17 +1196,20 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         sim_host::plot::PlotKind::of("plot", p)?;
     }
     let mut trace = FlightTrace::new();
-    let report = fly_observed(
+    let mut record = |sim: &Sim, act: Option<&aloft_shared::protocol::ActuatorFrame>| {
+        if a.plot.is_some() {
+            trace.record(sim, act);
+        }
+    };
+    let report = sim_host::fly::fly_watched(
         &mut sim,
         link.as_mut(),
         &plan,
         log_file.as_mut().map(|w| w as &mut dyn Write),
-        &mut |sim, act| {
-            if a.plot.is_some() {
-                trace.record(sim, act);
-            }
-        },
+        &mut sim_host::scenario::Both(&mut monitor, &mut record),
     )?;
+    monitor.finish(&sim);
+    let broken = monitor.violations();
     if let Some(p) = &a.plot {
         let title = format!("{} to {} m", m.airframe, a.target_alt);
         sim_host::plot::write("plot", p, &trace.charts(&title))?;
@@ -1272,6 +1279,18 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         eprintln!(
             "sim-host: warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
         );
+    }
+    // Each invariant the flight broke, its first violation (docs/safety.md).
+    let mut told = Vec::new();
+    for v in &broken {
+        if !told.contains(&v.invariant) {
+            told.push(v.invariant);
+            eprintln!(
+                "sim-host: warning: safety invariant {} ({}) broken: {v}",
+                v.invariant.id(),
+                v.invariant.title()
+            );
+        }
     }
     if report.setpoint_clamped {
         let reached = report.max_altitude_m - m.field_elevation;

@@ -748,7 +748,8 @@ fn judge_invariants(monitor: &Monitor, criteria: &mut Vec<Criterion>) {
 }
 
 /// Two watchers in one.
-struct Both<'a, F: FnMut(&Sim, Option<&ActuatorFrame>)>(&'a mut Monitor, &'a mut F);
+/// The monitor and an observer, both shown every step.
+pub struct Both<'a, F: FnMut(&Sim, Option<&ActuatorFrame>)>(pub &'a mut Monitor, pub &'a mut F);
 
 impl<F: FnMut(&Sim, Option<&ActuatorFrame>)> Watch for Both<'_, F> {
     fn command(&mut self, sim: &Sim, command: &Command, outcome: Outcome) {

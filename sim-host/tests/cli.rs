@@ -1121,3 +1121,33 @@ fn a_blind_touchdown_is_warned_against_its_own_budget() {
         "{e}"
     );
 }
+
+/// `fly` names each safety invariant a flight broke (an outside tester: both sensors lost, then
+/// a payload dropped, the machine climbed to 33 m and was disarmed 31.7 m up, and `fly` spoke
+/// only of a hard touchdown). A flight that keeps them all says nothing of them.
+#[test]
+fn fly_names_the_invariants_a_flight_broke() {
+    let o = sim_host(&[
+        "fly",
+        "--payload",
+        "0.3",
+        "--target-alt",
+        "5",
+        "--event",
+        "sensor-glitch@10..60:all",
+        "--event",
+        "payload-drop@11:0.3",
+        "--duration",
+        "20",
+    ]);
+    assert!(o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("safety invariant I1 (never disarms or cuts the motors while airborne) broken"),
+        "{e}"
+    );
+    assert!(e.contains("safety invariant I2"), "{e}");
+    let o = sim_host(&["fly"]);
+    assert!(o.status.success());
+    assert!(!stderr(&o).contains("safety invariant"), "{}", stderr(&o));
+}
