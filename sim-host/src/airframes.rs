@@ -40,9 +40,12 @@ pub fn resolve(spec: &str) -> Result<NamedAirframe> {
     }
     let path = Path::new(spec);
     if !path.exists() {
-        return Err(Error::Airframe {
-            origin: spec.to_string(),
-            reason: format!("no such preset or file (presets: {})", names.join(", ")),
+        return Err(Error::Option {
+            option: "airframe",
+            reason: format!(
+                "'{spec}': no such preset or file (presets: {})",
+                names.join(", ")
+            ),
         });
     }
     let text = crate::error::read_text(path, 64 * 1024, "an airframe file").map_err(|e| {

@@ -129,7 +129,9 @@ fn explain(r: aloft_shared::protocol::RejectReason) -> &'static str {
         }
         R::SensorsNotReady => "no whole, plausible sensor frame just now: none yet, the last one refused, the barometer refused by the altitude filter, or, on the board's clock, none for 50 ms",
         R::FailsafeActive => "a failsafe is flying the machine",
-        R::BatteryLow => "the battery is below battery_critical_v (--battery-voltage)",
+        R::BatteryLow => {
+            "the battery is below battery_critical_v (--battery-voltage, or the pack's charge)"
+        }
         R::BatteryHigh => {
             "the battery reads above 1.2 times the airframe's nominal voltage: not this \
              airframe's pack (--battery-voltage)"

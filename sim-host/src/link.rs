@@ -891,7 +891,10 @@ impl Serial {
         let port = serialport::new(path, baud)
             .timeout(Duration::from_millis(200))
             .open()
-            .map_err(|e| Error::Link(format!("serial port {path}: {e}")))?;
+            .map_err(|e| Error::Option {
+                option: "link",
+                reason: format!("serial:{path}: the serial port does not open: {e}"),
+            })?;
         let reader = port
             .try_clone()
             .map_err(|e| Error::Link(format!("serial port {path}: {e}")))?;

@@ -1135,11 +1135,16 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .sum();
     // (A payload out of range is the world's error, reported by the flight itself.)
     if world.payload_kg >= 0.0 && dropped > world.payload_kg + 1e-9 {
-        eprintln!(
-            "sim-host: warning: the events drop {dropped} kg of a {} kg payload: only the payload \
-             can drop",
-            world.payload_kg
-        );
+        return Err(Error::Option {
+            option: "event",
+            reason: format!(
+                "the payload-drop events drop {} kg of a {} kg payload (--payload): only the \
+                 payload can drop, at most {} kg in all",
+                spec::show(dropped),
+                spec::show(world.payload_kg),
+                spec::show(world.payload_kg)
+            ),
+        });
     }
     if a.duration == 0.0 {
         eprintln!(

@@ -971,10 +971,12 @@ fn fly_warns_of_what_it_will_not_do() {
         "--event",
         "payload-drop@3:1000",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    // Refused since the fifteenth session (an outside tester: a warning and exit 0 flew a
+    // flight that was not the one asked for).
+    assert!(!o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("only the payload can drop"),
-        "no warning: {}",
+        stderr(&o).contains("--event: the payload-drop events drop 1000 kg of a 0 kg payload"),
+        "no error: {}",
         stderr(&o)
     );
 }
@@ -1084,6 +1086,15 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
         (
             &["fly", "--event", "sensor-glitch@5..5:imu"][..],
             "the window 5..5 is empty",
+        ),
+        (&["fly", "--airframe", "nosuch"][..], "--airframe: 'nosuch'"),
+        (
+            &["fly", "--link", "serial:/no/such/port"][..],
+            "--link: serial:/no/such/port: the serial port does not open",
+        ),
+        (
+            &["fly", "--payload", "1", "--event", "payload-drop@5:5"][..],
+            "--event: the payload-drop events drop 5 kg of a 1 kg payload",
         ),
     ] {
         let o = sim_host(args);
