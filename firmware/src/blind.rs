@@ -83,10 +83,11 @@ const UNSENSED_FALL_PER_S: f32 = 0.01;
 /// 0.9), ...
 const UNSENSED_MIN_SHARE: f32 = 0.94;
 /// ... and it is overdue only this long after its height at [`EXPECTED_RATE_M_S`], s (within
-/// I3's limit of that and 15 s, with the probe's ramp to idle and its confirmation, and room
-/// for a start reckoned higher than it was): by then a descent that sank at a third of the
-/// expected rate until late is down.
-const UNSENSED_END_S: f32 = 8.0;
+/// I3's limit of that and 15 s, with the probe's slow ramp to idle and its confirmation, 4.3 s,
+/// and room for a start reckoned higher than it was): by then a descent that sank at a third
+/// of the expected rate until late is down. (At 13 s, machines long on their legs were not
+/// disarmed by I3's limit; at 5, a 5-inch that sank at 0.11 m/s was still 1 m up.)
+const UNSENSED_END_S: f32 = 7.0;
 /// The thrust held stays within these shares of the reference (the hover thrust known before
 /// the fault times the share that carries the weight at the target rate by the inflow model):
 /// an inertial solution gone wrong cannot make it hover or drop.
@@ -734,7 +735,7 @@ mod tests {
 
     /// A descent without sensors: its height is the highest reckoned; its thrust starts to fall
     /// once its height at the target rate has passed, faster than a sensed one's and to a
-    /// higher floor; it is overdue only 8 s after its height at the expected rate.
+    /// higher floor; it is overdue only 7 s after its height at the expected rate.
     #[test]
     fn a_descent_without_sensors_falls_sooner_to_a_higher_floor_and_ends_later() {
         let dt = 0.01;

@@ -48,6 +48,10 @@ const CARRIED_RATE_M_S: f32 = 0.6;
 const PROBE_RAMP_S: f32 = 0.5;
 /// Time the thrust takes to ramp to idle once a blind descent suspects the ground, s.
 const BLIND_RAMP_S: f32 = 1.0;
+/// Time the thrust takes to ramp to idle at the end of a blind descent with neither sensor,
+/// s: no fall can be read then, and a machine still in the air comes down faster and faster
+/// as the thrust falls rather than dropping at once.
+const UNSENSED_RAMP_S: f32 = 4.0;
 /// Time at idle without a fall that confirms the ground, s.
 pub const CONFIRM_S: f32 = 0.3;
 /// A sinking faster than this during the probe means it was not the ground, m/s.
@@ -258,7 +262,11 @@ impl LandDetector {
                 if Self::falling(i) {
                     self.resume();
                 } else {
-                    let ramp = if i.blind { BLIND_RAMP_S } else { PROBE_RAMP_S };
+                    let ramp = match (i.blind, i.accel_known) {
+                        (true, false) => UNSENSED_RAMP_S,
+                        (true, true) => BLIND_RAMP_S,
+                        _ => PROBE_RAMP_S,
+                    };
                     let share = share - dt / ramp;
                     self.phase = if share <= 0.0 {
                         Phase::Confirming { idle_s: 0.0 }
@@ -368,9 +376,13 @@ mod tests {
                 assert!(!d.update(&i), "climb {climb}, accel {accel}");
             }
             i.overdue = true;
-            let steps = (0..1_000).position(|_| d.update(&i));
+            let steps = (0..2_000).position(|_| d.update(&i));
             let s = steps.expect("never landed") as f32 * 0.004;
-            assert!(s < BLIND_RAMP_S + CONFIRM_S + 0.05, "{s} s");
+            // Its slow ramp, which no fall interrupts.
+            assert!(
+                s > UNSENSED_RAMP_S && s < UNSENSED_RAMP_S + CONFIRM_S + 0.05,
+                "{s} s"
+            );
         }
         for (climb, lands) in [(-0.04, true), (-0.09, false)] {
             let mut d = LandDetector::default();
