@@ -103,6 +103,8 @@ const PREDICTION_GAP_S: f32 = 5.0 * MAX_STEP_S;
 const TAKEOFF_DONE_M: f32 = 0.2;
 /// Final descent rate of a landing, m/s.
 const TOUCHDOWN_RATE_M_S: f32 = 0.15;
+/// How much further a landing without the IMU looks ahead on its sink, s.
+const NO_IMU_AHEAD_S: f32 = 0.5;
 /// How well the thrust model's acceleration is known in an IMU outage (1-sigma, m/s^2), for the
 /// altitude filter's prediction ([`crate::failsafe::IMU_LOST_S`]).
 const MODEL_ACCEL_SD_M_S2: f32 = 2.0;
@@ -1365,7 +1367,9 @@ impl FlightController {
     /// landings worse: 90 failing flights of 2,000 against 75 without it.)
     fn descent_rate(&self) -> f32 {
         let (_, climb_p, _) = stable_gains(&self.params);
-        let ahead_s = 1.0 / climb_p.max(0.1);
+        // Without the IMU the climb rate is the barometer's, a fraction of a second late:
+        // looked further ahead by that.
+        let ahead_s = 1.0 / climb_p.max(0.1) + if self.imu_lost { NO_IMU_AHEAD_S } else { 0.0 };
         let sink = self.altitude.climb_rate_m_s().min(0.0);
         let agl = (self.altitude.altitude_m() - self.home_msl_m + sink * ahead_s).max(0.0);
         let mass = self.flying_mass_kg();
