@@ -101,6 +101,13 @@ const LANDING_MAX_ACCEL_UP_M_S2: f32 = G0;
 const PREDICTION_GAP_S: f32 = 5.0 * MAX_STEP_S;
 /// Altitude error under which take-off becomes hold, m.
 const TAKEOFF_DONE_M: f32 = 0.2;
+/// The offset a barometer taken back with nothing to check it against may carry
+/// (`FlightController::height_unsure_m`), m, and the least descent rate of the landing on it,
+/// m/s (under the touchdown limit, wherever the ground comes). A larger margin, 5 m and a
+/// quarter of the height, came down from 25 m too slowly to be down in time (the last 12 m at
+/// 0.4 m/s: verify seed 1, flight 744).
+const UNSURE_MARGIN_M: f32 = 4.0;
+const UNSURE_DESCENT_M_S: f32 = 0.4;
 /// Final descent rate of a landing, m/s.
 const TOUCHDOWN_RATE_M_S: f32 = 0.15;
 /// How much further a landing without the IMU looks ahead on its sink, s.
@@ -156,6 +163,13 @@ const RESEAT_TAU_S: f32 = 0.25;
 /// gaining 1.4 m/s a second, began its descent on the mass it was told and touched down at
 /// 0.94 m/s (`a_take_off_told_light_that_lands_at_once.toml`).
 const RESEAT_MAX_ACCEL_M_S2: f32 = 2.0;
+/// After a stretch without either sensor, how far above the height it had as the IMU went (as
+/// its climb then carried it) a machine may be, m and as a share of that height: a barometer
+/// reading higher is an offset that persists, not taken back (`reckoned_up_to_m`).
+const RECKONED_MARGIN_M: f32 = 5.0;
+const RECKONED_MARGIN_SHARE: f32 = 0.1;
+/// ... and how far below home, m.
+const RECKONED_BELOW_M: f32 = 5.0;
 /// Fastest climb or descent at which a landing's start may seat the integral, m/s (faster, the
 /// inflow model's error would count as weight; that take-off climbed at 1.07 m/s).
 const RESEAT_MAX_RATE_M_S: f32 = 1.5;
@@ -325,6 +339,19 @@ pub struct FlightController {
     /// The altitude filter was taken back after a restart the failed barometer never gave a
     /// sample to: its climb rate is the one from before the gap, a guess.
     climb_unknown: bool,
+    /// Time in flight with neither the IMU nor a sound barometer, s, and the height above home
+    /// and climb rate the estimate held as the IMU went, m and m/s: the last the sensors told.
+    unsensed_s: f32,
+    imu_gone_at: [f32; 2],
+    /// The highest above home the machine can be, m, once the IMU is back from a stretch of
+    /// [`crate::failsafe::IMU_LOST_S`] or more without either sensor: the estimate then is the
+    /// thrust model's reckoning, no reference to judge a barometer's return on
+    /// (`FlightController::readmit_baro_afresh`).
+    reckoned_up_to_m: Option<f32>,
+    /// A barometer was taken back so: its height may carry an offset nothing could see, of up
+    /// to this, m; the landing comes down as from that much lower, and at
+    /// [`UNSURE_DESCENT_M_S`] at least (`descent_rate`).
+    height_unsure_m: f32,
 
     /// The last step's vertical target was a climb rate (a landing).
     was_landing: bool,
@@ -408,6 +435,10 @@ impl FlightController {
             imu_lost: false,
             baro_rate: crate::land::BaroRate::default(),
             climb_unknown: false,
+            unsensed_s: 0.0,
+            imu_gone_at: [0.0; 2],
+            reckoned_up_to_m: None,
+            height_unsure_m: 0.0,
             baro_resync: BaroResync::default(),
             baro_median: Median3::default(),
 
@@ -676,12 +707,17 @@ impl FlightController {
         }
         let imu_ok = Self::imu_plausible(s);
         self.imu_missing = !imu_ok;
+        let missing_s = self.imu_missing_s;
         self.imu_missing_s = if imu_ok || !self.airborne() {
             0.0
         } else {
             self.imu_missing_s + dt
         };
+        self.watch_unsensed(imu_ok, missing_s, dt);
         let baro_ok = Self::baro_plausible(s);
+        if imu_ok && baro_ok {
+            self.readmit_baro_afresh(s.baro_pressure_pa);
+        }
         let battery_ok = (0.0..=100.0).contains(&s.battery_v);
         let all_ok = imu_ok && baro_ok && battery_ok;
         self.status.set(Status::SENSOR_REJECTED, !all_ok);
@@ -1054,7 +1090,7 @@ impl FlightController {
                 .baro_return
                 .step(alt, self.altitude.altitude_m(), step_m, dt)
             {
-                self.readmit_baro(offset);
+                self.readmit_baro(offset, Some(self.altitude.climb_rate_m_s()));
             }
         } else {
             self.baro_return = BaroReturn::default();
@@ -1076,13 +1112,85 @@ impl FlightController {
         (BARO_STEP_PA / rho_g).max(BARO_STEP_RMS * sqrt(self.baro_resync.diff_ms_m2))
     }
 
-    /// A failed barometer back ([`BaroReturn`]): the altitude filter starts again on it, at the
-    /// climb rate the inertial solution holds; a blind descent becomes the failsafe's landing
-    /// on the barometer (the mode stays `Failsafe`), and the land detector no longer flies blind.
-    fn readmit_baro(&mut self, offset_m: f32) {
-        let climb = self.altitude.climb_rate_m_s();
+    /// Follows the stretches flown with neither sensor (`unsensed_s`): `missing_s` is how long
+    /// the IMU had been missing before this frame.
+    fn watch_unsensed(&mut self, imu_ok: bool, missing_s: f32, dt: f32) {
+        if !self.airborne() {
+            self.unsensed_s = 0.0;
+            self.reckoned_up_to_m = None;
+            return;
+        }
+        if !imu_ok {
+            if missing_s <= 0.0 {
+                self.imu_gone_at = [
+                    self.altitude.altitude_m() - self.home_msl_m,
+                    self.altitude.climb_rate_m_s(),
+                ];
+            }
+            if self.baro.failed() {
+                self.unsensed_s += dt;
+            }
+            return;
+        }
+        if self.unsensed_s >= crate::failsafe::IMU_LOST_S && self.baro.failed() {
+            // The IMU is back from a stretch without either sensor: the filter's height and
+            // climb rate are the thrust model's reckoning (a payload told half its weight read
+            // a climb of 5.1 m/s that the machine, sinking, never flew; on its legs with the IMU
+            // back the filter kept it, and the barometer, judged against it, was never taken
+            // back: armed on the ground for 44 s). The climb rate is unknown, and the machine
+            // is no higher than it was as the IMU went plus what its climb then could add.
+            let [agl, climb] = self.imu_gone_at;
+            let up = if agl.is_finite() { agl } else { 0.0 };
+            let rate = if climb.is_finite() {
+                climb.max(0.0)
+            } else {
+                0.0
+            };
+            self.reckoned_up_to_m =
+                Some(up + rate * missing_s + RECKONED_MARGIN_M + RECKONED_MARGIN_SHARE * up);
+            self.climb_unknown = true;
+        }
+        self.unsensed_s = 0.0;
+        if !self.baro.failed() {
+            self.reckoned_up_to_m = None;
+        }
+    }
+
+    /// Takes a failed barometer back on its first plausible reading after a stretch flown
+    /// with neither sensor (`reckoned_up_to_m`): nothing it could be judged against is left, the
+    /// filter's state being the thrust model's guess. Only a height the machine could be at
+    /// is taken: no more than `RECKONED_BELOW_M` under home, no higher than it could have
+    /// climbed (an offset that persists beyond that keeps it failed).
+    fn readmit_baro_afresh(&mut self, pressure_pa: f32) {
+        let Some(up_to_m) = self.reckoned_up_to_m else {
+            return;
+        };
+        let alt = self.baro_table.altitude_for_pressure(pressure_pa) - self.baro_resync.offset_m;
+        let agl = alt - self.home_msl_m;
+        if !self.baro.failed() || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+            return;
+        }
+        self.reckoned_up_to_m = None;
+        self.baro_median = Median3::default();
+        // Its climb rate unknown (the reckoned one is no guess; the barometer with the
+        // accelerometer finds the true one within a second), started now on this reading: the
+        // freeze detector takes its reference from the filter (waiting for the sample, its
+        // reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
+        self.readmit_baro(0.0, None);
+        self.altitude.update_baro(alt);
+        self.height_unsure_m = UNSURE_MARGIN_M;
+    }
+
+    /// A failed barometer back ([`BaroReturn`]): the altitude filter starts again on it, at
+    /// `climb_m_s` (the climb rate the inertial solution holds; `None`, unknown); a blind descent becomes the
+    /// failsafe's landing on the barometer (the mode stays `Failsafe`), and the land detector
+    /// no longer flies blind.
+    fn readmit_baro(&mut self, offset_m: f32, climb_m_s: Option<f32>) {
         self.baro.readmit();
-        self.altitude.restart_with_climb(climb);
+        match climb_m_s {
+            Some(climb) => self.altitude.restart_with_climb(climb),
+            None => self.altitude.restart(),
+        }
         self.blind = None;
         self.baro_resync = BaroResync {
             diff_ms_m2: self.baro_resync.diff_ms_m2,
@@ -1371,7 +1479,12 @@ impl FlightController {
         // looked further ahead by that.
         let ahead_s = 1.0 / climb_p.max(0.1) + if self.imu_lost { NO_IMU_AHEAD_S } else { 0.0 };
         let sink = self.altitude.climb_rate_m_s().min(0.0);
-        let agl = (self.altitude.altitude_m() - self.home_msl_m + sink * ahead_s).max(0.0);
+        // A height that nothing could check is flown as the lowest it may be (an offset of 40 Pa
+        // that began as both sensors went, taken back 3.4 m high, came down at the rate for
+        // that height and struck at 2.0 m/s).
+        let agl = (self.altitude.altitude_m() - self.home_msl_m + sink * ahead_s
+            - self.height_unsure_m)
+            .max(0.0);
         let mass = self.flying_mass_kg();
         let margin = 4.0 * self.rotor_max_n() / (mass * G0) - 1.0;
         let brake = clamp(0.5 * G0 * margin, 0.3, 5.0);
@@ -1386,7 +1499,12 @@ impl FlightController {
         let rate = (share * agl)
             .min(braking)
             .min(self.params.max_descent_rate_m_s);
-        rate.max(TOUCHDOWN_RATE_M_S)
+        let floor = if self.height_unsure_m > 0.0 {
+            UNSURE_DESCENT_M_S
+        } else {
+            TOUCHDOWN_RATE_M_S
+        };
+        rate.max(floor)
     }
 
     fn control(&mut self, dt: f32) {
@@ -1931,6 +2049,9 @@ impl FlightController {
         self.imu_lost = false;
         self.imu_missing_s = 0.0;
         self.climb_unknown = false;
+        self.unsensed_s = 0.0;
+        self.reckoned_up_to_m = None;
+        self.height_unsure_m = 0.0;
         self.baro = BaroHealth::default();
         self.blind = None;
         self.land.reset();

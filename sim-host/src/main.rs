@@ -187,6 +187,10 @@ struct VerifyArgs {
     /// Save each failing flight here, shrunk, as a scenario file.
     #[arg(long)]
     save_failures: Option<PathBuf>,
+    /// Report and save each failing flight as it was drawn, not shrunk (a flight whose shrunk
+    /// version fails another way, or to study the whole flight).
+    #[arg(long)]
+    no_shrink: bool,
     /// Exit 0 while at most this many flights fail (a ratchet for CI while known violations
     /// remain open: more failing flights than this is a regression); default 0.
     #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
@@ -386,6 +390,8 @@ struct FlyArgs {
     /// 1.5 s): payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, baro-offset@T1..T2:PA,
     /// baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], motor-weak@T:MOTOR:FACTOR,
     /// time-shift@T:SECONDS, resend@T:COUNT, sensor-glitch@T1..T2:baro|imu|battery|all.
+    /// Faults do not heal: a motor weakened twice keeps the lower factor, a battery sagged
+    /// twice the lower voltage.
     #[arg(long = "event", allow_hyphen_values = true)]
     events: Vec<String>,
     /// A command sent at a time besides the flight's own (repeatable): arm@T, disarm@T, land@T,
@@ -569,6 +575,7 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
         link,
         jobs,
         save_failures: a.save_failures.clone(),
+        shrink: !a.no_shrink,
         shard,
     };
     let bar = sim_host::progress::Progress::new(shard.count(a.flights) as usize, "flights");

@@ -650,7 +650,14 @@ impl Watch for Monitor {
                 };
                 self.start_landing(t, hold, agl);
             }
-            if a.status.has(Status::BARO_FAULT) && Self::flying(a.mode) {
+            // A frozen barometer is seen only against the IMU's motion: with the IMU gone too
+            // the firmware flies on a reading it cannot know is stuck, without a barometer in
+            // truth (a landing whose barometer froze as its IMU went, both for seconds, read
+            // no descent and touched down at 0.91 m/s: verify seed 501816029, flight 80).
+            let timeline = sim.timeline();
+            let unseen_freeze =
+                timeline.baro_frozen_since(sent_at).is_some() && timeline.glitch(sent_at).1;
+            if (a.status.has(Status::BARO_FAULT) || unseen_freeze) && Self::flying(a.mode) {
                 self.blind = true;
                 self.baro_back_since = None;
             } else if self.blind && Self::flying(a.mode) {

@@ -792,6 +792,8 @@ pub struct Campaign {
     pub jobs: usize,
     /// Where failing flights are saved, shrunk.
     pub save_failures: Option<PathBuf>,
+    /// Whether failing flights are shrunk (else reported and saved as drawn).
+    pub shrink: bool,
     /// The part of the flights this run flies (`--shard K/N`).
     pub shard: crate::report::Shard,
 }
@@ -874,12 +876,17 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
                     board,
                 };
                 if fails(&r.verdict) {
-                    let (small, v) = shrink(&r.case, &r.verdict);
+                    let (small, v) = if c.shrink {
+                        shrink(&r.case, &r.verdict)
+                    } else {
+                        (r.case.clone(), r.verdict.clone())
+                    };
                     if let Some(dir) = &c.save_failures {
                         let path = dir.join(format!("verify-s{}-f{}.toml", c.seed, i));
                         let note = format!(
-                            "sim-host verify --seed {} flight {i}, shrunk; replay with `sim-host scenario {}`\n{}",
+                            "sim-host verify --seed {} flight {i}, {}; replay with `sim-host scenario {}`\n{}",
                             c.seed,
+                            if c.shrink { "shrunk" } else { "as drawn" },
                             path.display(),
                             v.violations
                                 .iter()
@@ -1094,6 +1101,7 @@ mod tests {
                 link: LinkSpec::InProcess,
                 jobs,
                 save_failures: None,
+                shrink: true,
                 shard: crate::report::Shard::WHOLE,
             };
             run(&c, &|| {})
