@@ -1659,8 +1659,24 @@ impl FlightController {
         // (Not once the land detector suspects the ground: the model knows no ground, and on
         // its legs at idle it read a fall of nearly 1 g that the barometer's stillness could
         // not outweigh.)
+        // With neither sensor the descent holds a thrust on the weight it measured, which may
+        // not be the model's mass and integral: the reckoning goes on that weight, as the hold
+        // does (on the model's, a payload told half its weight reckoned a climb of 5.1 m/s that
+        // the machine, sinking, never flew, and a machine on its legs at the held thrust
+        // reckoned a climb of 3 m/s: its descent's height rose with it, its thrust never fell,
+        // and it stood armed on the ground until its sensors came back 20 s later).
+        let held_weight_n = self
+            .blind
+            .as_ref()
+            .filter(|_| blind && self.imu_missing)
+            .and_then(BlindDescent::held_n)
+            .map(|h| h / self.blind_share(mass))
+            .filter(|w| w.is_finite() && *w > 0.0);
         self.modelled_accel_m_s2 = if landing && self.land.suspects_ground() {
             0.0
+        } else if let Some(w) = held_weight_n {
+            let g = local_gravity(self.altitude.altitude_m());
+            g * (out.thrust_n * tilt * inflow / w - 1.0)
         } else if mass > 0.0 {
             out.thrust_n * tilt * inflow / mass
                 - local_gravity(self.altitude.altitude_m())

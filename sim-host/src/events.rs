@@ -438,6 +438,22 @@ impl Timeline {
         g
     }
 
+    /// Whether a motor has weakened, by `t`, inside the IMU outage (`sensor-glitch` of the IMU)
+    /// still under way at `t`: a torque no sensor the firmware reads can show.
+    pub fn motor_weakened_without_imu(&self, t: f64) -> bool {
+        self.events.iter().any(|e| match *e {
+            Event::MotorWeak { at_s, factor, .. } if at_s <= t && factor < 1.0 => {
+                self.events.iter().any(|g| {
+                    matches!(*g, Event::SensorGlitch { from_s, to_s, part }
+                        if matches!(part, GlitchPart::Imu | GlitchPart::All)
+                            && in_window(at_s, from_s, to_s)
+                            && in_window(t, from_s, to_s))
+                })
+            }
+            _ => false,
+        })
+    }
+
     /// Whether the barometer is frozen at `t`, and since when.
     pub fn baro_frozen_since(&self, t: f64) -> Option<f64> {
         self.events.iter().find_map(|e| match *e {
@@ -532,6 +548,25 @@ mod tests {
             let e = Event::parse(spec).unwrap_err().to_string();
             assert!(e.contains(says) && e.contains("--event"), "{spec}: {e}");
         }
+    }
+
+    #[test]
+    fn a_motor_weakened_in_an_imu_outage_is_unseen_while_it_lasts() {
+        let t = Timeline::new(vec![
+            Event::parse("sensor-glitch@10..20:imu").unwrap(),
+            Event::parse("motor-weak@12:1:0.8").unwrap(),
+            Event::parse("sensor-glitch@30..40:baro").unwrap(),
+            Event::parse("motor-weak@32:2:0.8").unwrap(),
+        ]);
+        assert!(!t.motor_weakened_without_imu(11.0));
+        assert!(t.motor_weakened_without_imu(12.0) && t.motor_weakened_without_imu(19.9));
+        // The IMU back, or only the barometer out: the attitude loop sees the torque.
+        assert!(!t.motor_weakened_without_imu(20.0) && !t.motor_weakened_without_imu(35.0));
+        let before = Timeline::new(vec![
+            Event::parse("motor-weak@5:0:0.8").unwrap(),
+            Event::parse("sensor-glitch@10..20:all").unwrap(),
+        ]);
+        assert!(!before.motor_weakened_without_imu(15.0));
     }
 
     #[test]

@@ -806,6 +806,13 @@ impl Watch for Monitor {
         if self.clocked && quiet && long_silence && up && tipped_past_silence_tilt(sim) {
             self.uncontrollable = true;
         }
+        // So is one whose motor weakened while its IMU was out: without rates the attitude loop
+        // holds the trim it had, and the torque of the weak motor turns the machine over unseen
+        // (an F450 whose motor fell to 81 % in a blind descent with neither sensor rolled over
+        // and struck at 6.2 m/s: verify seed 2, flight 591).
+        if up && tipped_past_silence_tilt(sim) && sim.timeline().motor_weakened_without_imu(t) {
+            self.uncontrollable = true;
+        }
         self.silent = quiet;
         if quiet {
             self.silent_since.get_or_insert(sent_at);
