@@ -659,7 +659,13 @@ impl FlightController {
         // Without a barometer there is nothing to restart the altitude filter on: it goes on
         // inertially (restarted, it waited for a barometer sample that never came, its climb
         // rate stood at the last value, and a blind descent climbed to 67 m on it).
-        let restartable = !self.baro.failed();
+        // Nor on a barometer whose step is being refused: it would start the filter on the
+        // offset (a landing 0.23 m up whose barometer stepped 4.4 m high, then a host clock
+        // stepped back, restarted on it, flew the descent for 4.4 m and struck at 1.44 m/s:
+        // verify seed 2, flight 1478). The filter goes on inertially through the gap, and the
+        // step is judged on as before.
+        let stepped = self.airborne() && self.baro_resync.step_m.is_some();
+        let restartable = !self.baro.failed() && !stepped;
         let restarted = restartable && gap_s > PREDICTION_GAP_S;
         if gap_s > PREDICTION_GAP_S {
             // Samples from before a gap are no neighbours of the next (their median restarted
