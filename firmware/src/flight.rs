@@ -180,6 +180,13 @@ const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
 /// Least time in the air, the ground carrying none of the weight, before the weight measured
 /// over [`RESEAT_TAU_S`] may seat the integral, s.
 const AIR_LP_MIN_S: f32 = 0.1;
+/// Time in the air after which a frame without the IMU is predicted on the weight the
+/// accelerometer measured rather than on the mass told (`modelled_accel_m_s2`), s: four of the
+/// average's time constants.
+const MEASURED_WEIGHT_AFTER_S: f32 = 4.0 * RESEAT_TAU_S;
+/// The shares of the measured weight the model's (mass and loop integral) is held within for
+/// that prediction.
+const MEASURED_WEIGHT_BAND: (f32, f32) = (0.9, 1.1);
 /// Interval of the altitude integral's history a blind descent's reference is taken from, s.
 const INTEGRAL_SAMPLE_S: f32 = 0.5;
 /// The ground carries part of the weight when the thrust model's thrust over the specific
@@ -1678,15 +1685,41 @@ impl FlightController {
             .and_then(BlindDescent::held_n)
             .map(|h| h / self.blind_share(mass))
             .filter(|w| w.is_finite() && *w > 0.0);
+        // Otherwise, once the accelerometer has measured it in the air for a second, the
+        // weight measured (the thrust model's thrust over the specific force), which needs no
+        // mass told right: a machine told 34 % light lost its IMU 1.7 s after lift-off, before
+        // the loop's integral had learnt the error; the model's mass reckoned a climb of
+        // 1.9 m/s while it climbed at 1.1, the landing cut the thrust for it, and the machine
+        // struck at 2.1 m/s (verify seed 777001, flight 70).
+        let measured_weight_n = {
+            let [thrust_lp, force_lp] = self.thrust_force_lp;
+            (self.air_lp_s >= MEASURED_WEIGHT_AFTER_S
+                && (force_lp - G0).abs() < SILENCE_SEAT_LIMITS.0
+                && thrust_lp > 0.0)
+                .then(|| local_gravity(self.altitude.altitude_m()) * thrust_lp / force_lp)
+        };
+        // The measured weight is noisy in gusts (their inflow counts as weight): it only bounds
+        // the model's, to within `MEASURED_WEIGHT_BAND` (used whole, landings in gusts of 8 to
+        // 10 m/s without the IMU touched down at 1.4 to 1.5 m/s). The model's weight is its
+        // mass with the loop's integral, and the acceleration is the thrust over that weight:
+        // the integral takes up the error of the mass and of the thrust model alike, so their
+        // ratio is right for both, where the thrust over the mass told is not (a machine told
+        // 0.5 kg heavy, its integral having learnt the weight, lost its IMU climbing at 4 m/s:
+        // at idle the mass told reckoned a deceleration of 7 m/s^2 for its 9, the estimate read
+        // a descent of 2.9 m/s as it fell at 7.4, and it was disarmed 24 m up).
+        let g_here = local_gravity(self.altitude.altitude_m());
+        let model_weight_n = mass * (g_here + out.integral_m_s2);
+        let weight_n = held_weight_n.or_else(|| match measured_weight_n {
+            Some(w) => {
+                let (lo, hi) = MEASURED_WEIGHT_BAND;
+                Some(clamp(model_weight_n, lo * w, hi * w))
+            }
+            None => (model_weight_n > 0.0).then_some(model_weight_n),
+        });
         self.modelled_accel_m_s2 = if landing && self.land.suspects_ground() {
             0.0
-        } else if let Some(w) = held_weight_n {
-            let g = local_gravity(self.altitude.altitude_m());
-            g * (out.thrust_n * tilt * inflow / w - 1.0)
-        } else if mass > 0.0 {
-            out.thrust_n * tilt * inflow / mass
-                - local_gravity(self.altitude.altitude_m())
-                - out.integral_m_s2
+        } else if let Some(w) = weight_n.filter(|w| w.is_finite() && *w > 0.0) {
+            g_here * (out.thrust_n * tilt * inflow / w - 1.0)
         } else {
             0.0
         };

@@ -224,7 +224,12 @@ impl LandDetector {
                 } else {
                     0.0
                 };
-                let on_idle = self.idle_still_s >= IDLE_STILL_S;
+                // Without the accelerometer, and with the barometer, "not falling" is the
+                // barometer's rate, a second late: at the top of a coast under idle thrust it
+                // read still while the machine already fell at 5 m/s, and the probe disarmed it
+                // 24 m up. Then idle is the ground only low down, as stillness is.
+                let on_idle = self.idle_still_s >= IDLE_STILL_S
+                    && (i.accel_known || i.blind || i.agl_m < STILL_BELOW_AGL_M);
                 self.carried_s = if i.ground_carries
                     && i.agl_m < CARRIED_BELOW_AGL_M
                     && i.climb_rate_m_s.abs() < CARRIED_RATE_M_S
@@ -394,6 +399,20 @@ mod tests {
                 let s = n as f32 * 0.004;
                 assert!(s > STILL_NO_IMU_S + PROBE_RAMP_S, "{s} s");
             }
+        }
+    }
+
+    /// At idle without the accelerometer, on the barometer: the ground only low down (at the
+    /// top of a coast under idle thrust the barometer's late rate read still 24 m up).
+    #[test]
+    fn idle_without_the_accelerometer_is_the_ground_only_low_down() {
+        for (agl, lands) in [(24.0, false), (0.3, true)] {
+            let mut d = LandDetector::default();
+            let mut i = input(0.2, agl, 0.0, false);
+            i.accel_known = false;
+            i.at_idle = true;
+            let steps = (0..2_000).position(|_| d.update(&i));
+            assert_eq!(steps.is_some(), lands, "{agl} m up");
         }
     }
 
