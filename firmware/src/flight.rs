@@ -167,6 +167,10 @@ const RESEAT_MAX_ACCEL_M_S2: f32 = 2.0;
 /// its climb then carried it) a machine may be, m and as a share of that height: a barometer
 /// reading higher is an offset that persists, not taken back (`reckoned_up_to_m`).
 const RECKONED_MARGIN_M: f32 = 5.0;
+/// The shortest stretch without either sensor after which a barometer is taken back on its own
+/// (`FlightController::readmit_baro_afresh`), s: the reckoning's climb rate is off by a metre a
+/// second within a few tenths of a second on a mass told a third wrong.
+const UNSENSED_VOID_S: f32 = 0.2;
 const RECKONED_MARGIN_SHARE: f32 = 0.1;
 /// ... and how far below home, m.
 const RECKONED_BELOW_M: f32 = 5.0;
@@ -355,6 +359,8 @@ pub struct FlightController {
     /// thrust model's reckoning, no reference to judge a barometer's return on
     /// (`FlightController::readmit_baro_afresh`).
     reckoned_up_to_m: Option<f32>,
+    /// The bits of the last plausible pressure reading before this frame's.
+    baro_last_bits: Option<u32>,
     /// A barometer was taken back so: its height may carry an offset nothing could see, of up
     /// to this, m; the landing comes down as from that much lower, and at
     /// [`UNSURE_DESCENT_M_S`] at least (`descent_rate`).
@@ -445,6 +451,7 @@ impl FlightController {
             unsensed_s: 0.0,
             imu_gone_at: [0.0; 2],
             reckoned_up_to_m: None,
+            baro_last_bits: None,
             height_unsure_m: 0.0,
             baro_resync: BaroResync::default(),
             baro_median: Median3::default(),
@@ -730,6 +737,9 @@ impl FlightController {
         let baro_ok = Self::baro_plausible(s);
         if imu_ok && baro_ok {
             self.readmit_baro_afresh(s.baro_pressure_pa);
+        }
+        if baro_ok {
+            self.baro_last_bits = Some(s.baro_pressure_pa.to_bits());
         }
         let battery_ok = (0.0..=100.0).contains(&s.battery_v);
         let all_ok = imu_ok && baro_ok && battery_ok;
@@ -1145,7 +1155,7 @@ impl FlightController {
             }
             return;
         }
-        if self.unsensed_s >= crate::failsafe::IMU_LOST_S && self.baro.failed() {
+        if self.unsensed_s >= UNSENSED_VOID_S && self.baro.failed() {
             // The IMU is back from a stretch without either sensor: the filter's height and
             // climb rate are the thrust model's reckoning (a payload told half its weight read
             // a climb of 5.1 m/s that the machine, sinking, never flew; on its legs with the IMU
@@ -1180,7 +1190,11 @@ impl FlightController {
         };
         let alt = self.baro_table.altitude_for_pressure(pressure_pa) - self.baro_resync.offset_m;
         let agl = alt - self.home_msl_m;
-        if !self.baro.failed() || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+        // Nor a reading the very one it was before (a freeze that failed the barometer, then
+        // an IMU glitch of 0.21 s: taken back frozen, the landing on it touched down at
+        // 1.21 m/s).
+        let unchanged = self.baro_last_bits == Some(pressure_pa.to_bits());
+        if !self.baro.failed() || unchanged || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
             return;
         }
         self.reckoned_up_to_m = None;

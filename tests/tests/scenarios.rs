@@ -70,11 +70,19 @@ fn the_suite_passes_against_the_firmware_in_qemu() {
     // A scenario of the firmware on its own clock is flown in-process only: under QEMU the
     // board's clock runs on QEMU's time, not the host's frames, so it cannot be seen in
     // lockstep (a real-time host for the board's clock is still to come: issue 11).
-    let scenarios: Vec<Scenario> = suite()
+    let mut scenarios: Vec<Scenario> = suite()
         .into_iter()
         .filter(|s| s.plan.loop_hz == 0)
         .collect();
     assert!(scenarios.len() >= 20);
+    // The longest first (frames a flight roughly takes: the climb and the descent at 0.5 m/s
+    // each, the hold), so that the two emulators finish together rather than one waiting on
+    // a long flight drawn last.
+    let frames = |s: &Scenario| {
+        let p = &s.plan;
+        (p.warmup_s + p.hold_s + 4.0 * p.target_alt_agl_m) / s.config.dt_s
+    };
+    scenarios.sort_by(|a, b| frames(b).total_cmp(&frames(a)));
     // One emulator per core: the scenarios are independent.
     let next = Mutex::new(0usize);
     let results = Mutex::new(Vec::new());
