@@ -174,6 +174,11 @@ const UNSENSED_VOID_S: f32 = 0.2;
 const RECKONED_MARGIN_SHARE: f32 = 0.1;
 /// ... and how far below home, m.
 const RECKONED_BELOW_M: f32 = 5.0;
+/// ... and how far from the reckoned height, m, growing as a constant error of this many m/s^2
+/// in the reckoning's acceleration over the stretch (half a metre a second squared: 5 % of the
+/// weight).
+const RECKONED_NEAR_M: f32 = 2.0;
+const RECKONED_ACCEL_ERROR_M_S2: f32 = 0.5;
 /// Fastest climb or descent at which a landing's start may seat the integral, m/s (faster, the
 /// inflow model's error would count as weight; that take-off climbed at 1.07 m/s).
 const RESEAT_MAX_RATE_M_S: f32 = 1.5;
@@ -359,6 +364,8 @@ pub struct FlightController {
     /// thrust model's reckoning, no reference to judge a barometer's return on
     /// (`FlightController::readmit_baro_afresh`).
     reckoned_up_to_m: Option<f32>,
+    /// ... and how far from the filter's (reckoned) altitude the reading may be, m.
+    reckoned_near_m: f32,
     /// The bits of the last plausible pressure reading before this frame's.
     baro_last_bits: Option<u32>,
     /// A barometer was taken back so: its height may carry an offset nothing could see, of up
@@ -451,6 +458,7 @@ impl FlightController {
             unsensed_s: 0.0,
             imu_gone_at: [0.0; 2],
             reckoned_up_to_m: None,
+            reckoned_near_m: 0.0,
             baro_last_bits: None,
             height_unsure_m: 0.0,
             baro_resync: BaroResync::default(),
@@ -1171,6 +1179,10 @@ impl FlightController {
             };
             self.reckoned_up_to_m =
                 Some(up + rate * missing_s + RECKONED_MARGIN_M + RECKONED_MARGIN_SHARE * up);
+            // The reckoning, on the weight the descent holds, drifts as its error in that
+            // weight does (a few percent of a g), from a state the sensors knew.
+            self.reckoned_near_m =
+                RECKONED_NEAR_M + 0.5 * RECKONED_ACCEL_ERROR_M_S2 * missing_s * missing_s;
             self.climb_unknown = true;
         }
         self.unsensed_s = 0.0;
@@ -1194,7 +1206,12 @@ impl FlightController {
         // an IMU glitch of 0.21 s: taken back frozen, the landing on it touched down at
         // 1.21 m/s).
         let unchanged = self.baro_last_bits == Some(pressure_pa.to_bits());
-        if !self.baro.failed() || unchanged || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+        // Nor one far from the reckoned height after a short stretch (an offset of -100 Pa
+        // that began inside 2 s without either sensor was taken back 8.3 m high, within the
+        // height the machine could reach, and the landing on it struck at 2.0 m/s).
+        let far = (alt - self.altitude.altitude_m()).abs() > self.reckoned_near_m;
+        if !self.baro.failed() || unchanged || far || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl)
+        {
             return;
         }
         self.reckoned_up_to_m = None;
