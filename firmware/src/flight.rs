@@ -1340,10 +1340,16 @@ impl FlightController {
             0.0
         };
         let runaway = self.runaway_s >= RUNAWAY_AFTER_S && climb < RUNAWAY_MAX_RATE_M_S;
-        let steady = matches!(
+        // A runaway in a failsafe's landing on the barometer is learnt from too: the landing's
+        // lowest thrust is the mass's, and a mass told far too heavy (an fpv5-6s told 5 kg that
+        // carried none, its IMU lost for 1 s in the take-off) held 1.9 times the weight in the
+        // IMU failsafe's landing and climbed to 1,159 m, never learning it.
+        let flown = (matches!(
             self.mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land
-        ) && self.failsafe.is_none()
+        ) && self.failsafe.is_none())
+            || (runaway && self.mode == FlightMode::Failsafe && !self.baro.failed());
+        let steady = flown
             && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
             && (climb.abs() < HOVER_MAX_RATE_M_S || runaway)
