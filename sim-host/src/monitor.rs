@@ -7,6 +7,7 @@
 
 use aloft_firmware::flight::BATTERY_MAX_SHARE;
 use aloft_firmware::params::Params;
+use aloft_firmware::thrust::ThrustModel;
 use aloft_shared::atmosphere::DensityModel;
 use aloft_shared::dynamics::StepReport;
 use aloft_shared::protocol::{
@@ -293,7 +294,10 @@ impl Monitor {
         Self {
             config: *config,
             told_payload_kg: plan.told_payload_kg.unwrap_or(config.payload_kg),
-            params: Params::for_airframe(&config.airframe),
+            params: Params {
+                payload_kg: plan.told_payload_kg.unwrap_or(config.payload_kg) as f32,
+                ..Params::for_airframe(&config.airframe)
+            },
             mode: FlightMode::Disarmed,
             took_off: false,
             limit_msl_m: None,
@@ -422,6 +426,26 @@ impl Monitor {
         self.limit_msl_m = Some(self.limit_msl_m.map_or(bound, |l| l.max(bound)));
     }
 
+    /// The firmware's own thrust/weight at `density` and `battery_v` on the vehicle model it
+    /// accepted, over the same on the airframe's (1 when nothing of the model was changed).
+    fn vehicle_told_share(&self, density: f32, battery_v: f32) -> f64 {
+        let tw = |p: &Params| {
+            let rotor = ThrustModel::new(p.thrust_gain, Some(battery_v), p.battery_nominal_v)
+                .with_motor(p.motor_load, p.no_load_share)
+                .rotor_max_n(density);
+            f64::from(rotor) / f64::from(p.total_mass_kg().max(1e-3))
+        };
+        let airframe = Params {
+            payload_kg: self.told_payload_kg as f32,
+            ..Params::for_airframe(&self.config.airframe)
+        };
+        if self.params == airframe {
+            1.0
+        } else {
+            tw(&self.params) / tw(&airframe)
+        }
+    }
+
     /// I5: what the truth says of an accepted arming.
     fn judge_arming(&mut self, sim: &Sim) {
         let t = sim.time_s();
@@ -454,7 +478,11 @@ impl Monitor {
         let thrust = a.steady_thrust_n(density, volts);
         let weight = (a.mass_kg + self.told_payload_kg)
             * aloft_shared::gravity_m_s2(self.config.field_elevation_m);
-        let tw = thrust / weight;
+        // The vehicle model is the operator's word too, as the payload is: a thrust gain or a
+        // motor told stronger, or a mass told lighter, before arming is a machine the firmware
+        // is told it is, and cannot see through on the ground. The truth's thrust/weight is
+        // scaled by the model's own, as told over as the airframe's.
+        let tw = thrust / weight * self.vehicle_told_share(density as f32, v as f32);
         // The firmware's tables and the exact model differ by a fraction of a percent; and it
         // knows the battery only as its sensor reads it: thrust goes with the square of the
         // voltage, so a reading off by the sensor's bias moves the thrust/weight it arms on by
