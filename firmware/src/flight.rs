@@ -1922,7 +1922,7 @@ impl FlightController {
         // read while it fell at 0.6; it struck at 1.18 m/s).
         let steady = self.airborne()
             && self.air_lp_s >= AIR_LP_MIN_S
-            && !self.baro.failed()
+            && (!self.baro.failed() || !self.imu_missing)
             && self.attitude.tilt_cosine() > 0.95
             && (force - G0).abs() < accel
             && self.altitude.climb_rate_m_s().abs() < rate
