@@ -189,9 +189,36 @@ pub struct BaroHealth {
     /// Altitude estimate and accelerometer bias when the reading last changed, m and m/s^2.
     frozen_at_m: f32,
     bias_at_change_m_s2: f32,
+    /// The share of plausible samples that changed the reading, low-passed over
+    /// [`CHANGE_TAU_S`], now and when the reading last changed; the share of changes that
+    /// reversed the one before ([`REVERSAL_GAIN`]); the direction of the last change; and how
+    /// many samples the reading has not changed for ([`BARO_STUCK_ODDS`]).
+    changed_share: f32,
+    changed_share_at_change: f32,
+    reversal_share: f32,
+    rising: bool,
+    same_samples: u32,
     /// Latched failure.
     failed: bool,
 }
+
+/// Time constant of the share of samples that change the reading, s.
+const CHANGE_TAU_S: f32 = 2.0;
+/// A reading unchanged for `BARO_FROZEN_S` and for so many samples that a sensor this noisy,
+/// which changed its reading on this share of its samples, would repeat itself so long with
+/// odds below these, is frozen whatever the inertial solution says: slow flight moves a
+/// frozen reading's departure by too little (a take-off at 0.2 m/s at a 7,178 m field flew
+/// 2.3 s on a frozen reading, the landing's estimate held up by it read a sink of 0.25 m/s
+/// while the machine sank at 0.52, and it touched down at 0.54 m/s: verify seed 2, flight
+/// 1880). A sensor that repeats itself often (one read faster than it converts, or quantized
+/// coarser than its noise) needs a longer run; one without noise is never judged so.
+const BARO_STUCK_ODDS: f32 = 1e-9;
+/// That judgement needs a reading that jitters: at least this share of its changes reverse
+/// the one before (noise reverses about half of them; a noise-free reading, quantized or not,
+/// follows the motion and hardly ever reverses, and repeats itself when the machine stops).
+const BARO_JITTER_SHARE: f32 = 0.25;
+/// Weight of each change in the share of reversals.
+const REVERSAL_GAIN: f32 = 0.05;
 
 /// What the filter holds now, for the freeze detector.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -232,8 +259,26 @@ impl BaroHealth {
         accel_up_m_s2: f32,
         dt_s: f32,
     ) {
-        if !plausible || pressure_bits != self.last_bits || !airborne {
+        let changed = pressure_bits != self.last_bits;
+        if plausible {
+            let alpha = clamp(dt_s / CHANGE_TAU_S, 0.0, 1.0);
+            let c = if changed { 1.0 } else { 0.0 };
+            self.changed_share += (c - self.changed_share) * alpha;
+            let (new, old) = (
+                f32::from_bits(pressure_bits),
+                f32::from_bits(self.last_bits),
+            );
+            if changed && new.is_finite() && old.is_finite() {
+                let rising = new > old;
+                let r = if rising != self.rising { 1.0 } else { 0.0 };
+                self.reversal_share += (r - self.reversal_share) * REVERSAL_GAIN;
+                self.rising = rising;
+            }
+        }
+        if !plausible || changed || !airborne {
             self.last_bits = pressure_bits;
+            self.changed_share_at_change = self.changed_share;
+            self.same_samples = 0;
             self.same_s = 0.0;
             self.frozen_at_m = filter.altitude_m;
             self.bias_at_change_m_s2 = filter.bias_m_s2;
@@ -242,9 +287,22 @@ impl BaroHealth {
             return;
         }
         self.same_s += dt_s;
+        self.same_samples = self.same_samples.saturating_add(1);
         let a = accel_up_m_s2 - self.bias_at_change_m_s2;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
+    }
+
+    /// Whether the reading has repeated itself for longer than its noise allows
+    /// ([`BARO_STUCK_ODDS`]).
+    fn stuck(&self) -> bool {
+        let repeat = 1.0 - self.changed_share_at_change;
+        if self.reversal_share < BARO_JITTER_SHARE || repeat.is_nan() || repeat >= 1.0 {
+            return false;
+        }
+        // ln(odds) over ln(the chance of one repeat): the run the odds allow.
+        let run = libm::logf(BARO_STUCK_ODDS) / libm::logf(repeat.max(1e-6));
+        self.same_samples as f32 > run
     }
 
     /// Records whether this step's sample was usable (plausible and fused).
@@ -271,8 +329,8 @@ impl BaroHealth {
         if self.failed {
             return None;
         }
-        let frozen =
-            self.same_s > BARO_FROZEN_S && self.departure_m.abs() > frozen_departure_m(self.same_s);
+        let frozen = self.same_s > BARO_FROZEN_S
+            && (self.departure_m.abs() > frozen_departure_m(self.same_s) || self.stuck());
         if self.unusable_s > BARO_FAULT_S || self.refused_share > BARO_REFUSED_SHARE || frozen {
             self.failed = true;
             return Some(frozen.then_some([
@@ -477,6 +535,48 @@ mod tests {
         }
         let t = found.expect("a descent on a frozen reading is found");
         assert!(t < 1.0, "found after {t} s");
+    }
+
+    /// A noisy reading (its changes reversing as noise does) that changed on every sample and
+    /// then repeats itself in a still hover is frozen within `BARO_FROZEN_S` and a little; one
+    /// as jittery that repeated itself on nine samples in ten needs a run two hundred samples
+    /// long. A noise-free reading that followed a climb on every sample and stops with the
+    /// machine, or one that never changed, is never judged so.
+    #[test]
+    fn a_jittery_reading_that_stops_changing_is_frozen() {
+        let dt = 0.004;
+        // `every`: the reading changes on one sample in so many; `jitter`: its changes
+        // alternate in sign (noise) rather than all fall (a climb).
+        let run = |every: u32, jitter: bool| {
+            let mut b = BaroHealth::default();
+            let mut p = 60_000.0_f32;
+            for k in 0..2_000u32 {
+                if k % every == 0 {
+                    p += if jitter && (k / every).is_multiple_of(2) {
+                        1.2
+                    } else {
+                        -1.2
+                    };
+                }
+                b.track(p.to_bits(), true, true, still(10.0), 0.0, dt);
+                assert_eq!(b.judge(), None, "judged a live reading");
+            }
+            (1..5_000u32).find(|_| {
+                b.track(p.to_bits(), true, true, still(10.0), 0.0, dt);
+                b.judge().is_some()
+            })
+        };
+        let frozen_at = run(1, true).expect("found frozen");
+        let samples = (BARO_FROZEN_S / dt) as u32;
+        assert!(
+            (samples..samples + 5).contains(&frozen_at),
+            "{frozen_at} samples"
+        );
+        // Nine in ten repeated: ln(1e-9) / ln(0.9) is 197 samples.
+        let frozen_at = run(10, true).expect("found frozen");
+        assert!((190..260).contains(&frozen_at), "{frozen_at} samples");
+        assert_eq!(run(1, false), None, "a noise-free climb that stops");
+        assert_eq!(run(100_000, true), None, "a reading that never changed");
     }
 
     /// Refusals each shorter than `BARO_FAULT_S` fail the barometer once they are more than
