@@ -1334,7 +1334,11 @@ impl FlightController {
             }
         }
         let climb = self.altitude.climb_rate_m_s();
-        self.runaway_s = if climb > self.last_climb_setpoint_m_s + RUNAWAY_MARGIN_M_S {
+        // A runaway climbs: a fast descent slower than it asks (the rotors' inflow and the
+        // body's drag brake it) is none. Taken for one, an F450 asked to come down 21 m at
+        // 10 m/s that sank at 8 learnt a mass of 0.58 kg for its 0.89 and could not brake: it
+        // struck the ground at 2 m/s in `hold` (verify seed 4, flight 1217).
+        self.runaway_s = if climb > self.last_climb_setpoint_m_s.max(0.0) + RUNAWAY_MARGIN_M_S {
             self.runaway_s + dt
         } else {
             0.0
