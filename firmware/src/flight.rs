@@ -92,7 +92,19 @@ struct BaroResync {
     /// What a barometer taken back read above the inertial altitude, m, removed from its
     /// readings for the rest of the flight (`FlightController::readmit_baro`).
     offset_m: f32,
+    /// The last plausible sample's altitude, m, and its time stamp, us: kept across a glitch
+    /// or a gap (`prev_alt_m` is not), so that the first sample after one is judged for a
+    /// jump too ([`BARO_GAP_RATE_M_S`]).
+    last_alt_m: Option<(f32, u64)>,
 }
+
+/// How fast a machine may have moved through a glitch or a gap in the barometer's samples,
+/// m/s: the first sample after one that lies further from the last before it than this and
+/// [`BARO_MAX_STEP_M`] allow has jumped. (Judged only against its neighbour, an offset of
+/// -235 Pa that began inside a 0.1 s glitch of both sensors was refused by the filter's gate
+/// as smooth motion, the filter was restarted on it 20 m high, and the hold flew the machine
+/// into the ground at 2.0 m/s: verify seed 4, flight 1267.)
+const BARO_GAP_RATE_M_S: f32 = 20.0;
 
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
 const LANDING_MAX_ACCEL_UP_M_S2: f32 = G0;
@@ -1035,10 +1047,15 @@ impl FlightController {
         }
         let usable = baro_ok && !self.baro.failed() && {
             let baro_alt = baro_alt_m - self.baro_resync.offset_m;
-            let jumped = self
-                .baro_resync
-                .prev_alt_m
-                .is_some_and(|prev| (baro_alt - prev).abs() > BARO_MAX_STEP_M);
+            let jumped = match (self.baro_resync.prev_alt_m, self.baro_resync.last_alt_m) {
+                (Some(prev), _) => (baro_alt - prev).abs() > BARO_MAX_STEP_M,
+                (None, Some((last, at_us))) if self.airborne() => {
+                    let gap_s = s.time_us.saturating_sub(at_us) as f32 * 1e-6;
+                    (baro_alt - last).abs() > BARO_MAX_STEP_M + BARO_GAP_RATE_M_S * gap_s
+                }
+                _ => false,
+            };
+            self.baro_resync.last_alt_m = Some((baro_alt, s.time_us));
             // What the step detector takes: the mean of the last two medians (a reading that
             // alternates on every sample cancels in it, a spike every other sample is gone
             // from the median). The filter takes the raw sample, but for a second after one
