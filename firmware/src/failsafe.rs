@@ -191,13 +191,13 @@ pub struct BaroHealth {
     bias_at_change_m_s2: f32,
     /// The share of plausible samples that changed the reading, low-passed over
     /// [`CHANGE_TAU_S`], now and when the reading last changed; the share of changes that
-    /// reversed the one before ([`REVERSAL_GAIN`]); the direction of the last change; and how
-    /// many samples the reading has not changed for ([`BARO_STUCK_ODDS`]).
+    /// reversed the one before ([`REVERSAL_GAIN`]); the direction of the last change; and the
+    /// odds of so long a run of repeats at that share ([`BARO_STUCK_ODDS`]).
     changed_share: f32,
     changed_share_at_change: f32,
     reversal_share: f32,
     rising: bool,
-    same_samples: u32,
+    repeat_odds: f32,
     /// Latched failure.
     failed: bool,
 }
@@ -278,7 +278,7 @@ impl BaroHealth {
         if !plausible || changed || !airborne {
             self.last_bits = pressure_bits;
             self.changed_share_at_change = self.changed_share;
-            self.same_samples = 0;
+            self.repeat_odds = 1.0;
             self.same_s = 0.0;
             self.frozen_at_m = filter.altitude_m;
             self.bias_at_change_m_s2 = filter.bias_m_s2;
@@ -287,7 +287,7 @@ impl BaroHealth {
             return;
         }
         self.same_s += dt_s;
-        self.same_samples = self.same_samples.saturating_add(1);
+        self.repeat_odds *= 1.0 - self.changed_share_at_change;
         let a = accel_up_m_s2 - self.bias_at_change_m_s2;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
@@ -296,13 +296,7 @@ impl BaroHealth {
     /// Whether the reading has repeated itself for longer than its noise allows
     /// ([`BARO_STUCK_ODDS`]).
     fn stuck(&self) -> bool {
-        let repeat = 1.0 - self.changed_share_at_change;
-        if self.reversal_share < BARO_JITTER_SHARE || repeat.is_nan() || repeat >= 1.0 {
-            return false;
-        }
-        // ln(odds) over ln(the chance of one repeat): the run the odds allow.
-        let run = libm::logf(BARO_STUCK_ODDS) / libm::logf(repeat.max(1e-6));
-        self.same_samples as f32 > run
+        self.reversal_share >= BARO_JITTER_SHARE && self.repeat_odds < BARO_STUCK_ODDS
     }
 
     /// Records whether this step's sample was usable (plausible and fused).
