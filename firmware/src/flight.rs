@@ -198,6 +198,11 @@ const RESEAT_MAX_RATE_M_S: f32 = 1.5;
 /// flown on the board's clock seats the integral on the weight first: wider than a landing's,
 /// since without it the loop has nothing better.
 const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
+/// A climb rate, m/s (low-passed over [`RESEAT_TAU_S`]), that shows the machine off its legs
+/// below the 5 cm a seat on the weight otherwise needs: a take-off told 0.78 kg light, rising
+/// at 0.13 m/s, was landed 4 cm up; its integral, still catching up, held 13 N of its 22, and it
+/// touched down at 0.52 m/s (verify seed 3, flight 1145).
+const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
 /// Least time in the air, the ground carrying none of the weight, before the weight measured
 /// over [`RESEAT_TAU_S`] may seat the integral, s.
 const AIR_LP_MIN_S: f32 = 0.1;
@@ -1947,7 +1952,8 @@ impl FlightController {
             && self.attitude.tilt_cosine() > 0.95
             && (force - G0).abs() < accel
             && self.altitude.climb_rate_m_s().abs() < rate
-            && self.altitude.altitude_m() - self.home_msl_m > 0.05;
+            && (self.altitude.altitude_m() - self.home_msl_m > 0.05
+                || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S);
         if !steady || mass_kg <= 0.0 || force <= 0.0 {
             return;
         }
