@@ -203,6 +203,12 @@ const SILENCE_SEAT_LIMITS: (f32, f32) = (3.0, 4.0);
 /// at 0.13 m/s, was landed 4 cm up; its integral, still catching up, held 13 N of its 22, and it
 /// touched down at 0.52 m/s (verify seed 3, flight 1145).
 const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
+/// A climb rate, m/s (low-passed), or a height, m, at which the machine has left the ground
+/// for a silence's sake, as it has once its thrust carries its weight
+/// (`FlightController::control_sensorless`; idle 4 cm up and climbing at 0.47 m/s, a machine
+/// coasted up and fell back at 1.06 m/s).
+const LEFT_GROUND_CLIMB_M_S: f32 = 0.1;
+const LEFT_GROUND_AGL_M: f32 = 0.3;
 /// Least time in the air, the ground carrying none of the weight, before the weight measured
 /// over [`RESEAT_TAU_S`] may seat the integral, s.
 const AIR_LP_MIN_S: f32 = 0.1;
@@ -326,6 +332,9 @@ pub struct FlightController {
     thrashing_s: f32,
     /// How long the machine has climbed faster than asked by [`RUNAWAY_MARGIN_M_S`], s.
     runaway_s: f32,
+    /// Whether the sensors have seen the machine leave the ground since it armed (its thrust
+    /// carrying its weight, climbing at [`LEFT_GROUND_CLIMB_M_S`], or [`LEFT_GROUND_AGL_M`] up).
+    left_ground: bool,
     /// Where the ceiling guard holds the machine since the estimate found the service margin
     /// met nowhere above the field, m above mean sea level (`None`: it is met).
     no_margin_msl_m: Option<f32>,
@@ -458,6 +467,7 @@ impl FlightController {
             tipped_s: 0.0,
             thrashing_s: 0.0,
             runaway_s: 0.0,
+            left_ground: false,
             no_margin_msl_m: None,
             guard_msl_m: None,
             full_thrust: (0.0, None),
@@ -836,6 +846,12 @@ impl FlightController {
     /// altitude target (a take-off's climb is braked to its setpoint, a hold held) and a landing
     /// its rate law; a failsafe's landing is flown as a blind descent on the thrust reference
     /// (a dead-reckoned height is no ground to land on; no detector disarms without sensors).
+    ///
+    /// A take-off the sensors never saw leave the ground (`left_ground`) is not flown blind:
+    /// the motors stay at idle on the legs until the sensors come back. Flown on the thrust
+    /// model, a paper-lab told 0.35 kg light whose link went 15 ms after its take-off command
+    /// reckoned a climb of 2.7 m/s for its 1.6, the hold braked that at idle, and it fell from
+    /// 0.5 m at 1.8 m/s (verify seed 3, flight 627).
     fn control_sensorless(&mut self, dt: f32) {
         let target = match self.mode {
             FlightMode::Disarmed => {
@@ -844,6 +860,12 @@ impl FlightController {
             }
             FlightMode::Preflight => {
                 self.motor = [IDLE_COMMAND; 4];
+                return;
+            }
+            _ if !self.left_ground => {
+                self.motor = [IDLE_COMMAND; 4];
+                let h = self.altitude.altitude_m();
+                self.altitude.set_state(h, 0.0, self.altitude.bias_m_s2());
                 return;
             }
             FlightMode::Takeoff | FlightMode::Hold => {
@@ -1335,6 +1357,12 @@ impl FlightController {
             self.climb_lp_m_s += (climb - self.climb_lp_m_s) * alpha;
         }
         self.air_lp_s = if lifted { self.air_lp_s + dt } else { 0.0 };
+        if self.air_lp_s > 0.0
+            || self.climb_lp_m_s > LEFT_GROUND_CLIMB_M_S
+            || self.altitude.altitude_m() - self.home_msl_m > LEFT_GROUND_AGL_M
+        {
+            self.left_ground = self.airborne();
+        }
         if !lifted {
             self.slow_lp.1 = 0.0;
         } else if self.altitude.climb_rate_m_s().abs() < RESEAT_MAX_RATE_M_S
@@ -2168,6 +2196,7 @@ impl FlightController {
         self.imu_lost = false;
         self.imu_missing_s = 0.0;
         self.climb_unknown = false;
+        self.left_ground = false;
         self.unsensed_s = 0.0;
         self.reckoned_up_to_m = None;
         self.height_unsure_m = 0.0;
