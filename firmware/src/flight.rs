@@ -209,6 +209,9 @@ const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
 /// coasted up and fell back at 1.06 m/s).
 const LEFT_GROUND_CLIMB_M_S: f32 = 0.1;
 const LEFT_GROUND_AGL_M: f32 = 0.3;
+/// Upward acceleration, m/s^2 (the specific force over 1 g), that shows a machine off its
+/// legs: there the ground can only push, so a specific force above 1 g is the thrust's alone.
+const OFF_LEGS_ACCEL_M_S2: f32 = 0.3;
 /// Least time in the air, the ground carrying none of the weight, before the weight measured
 /// over [`RESEAT_TAU_S`] may seat the integral, s.
 const AIR_LP_MIN_S: f32 = 0.1;
@@ -1345,7 +1348,16 @@ impl FlightController {
         let alpha = clamp(dt / RESEAT_TAU_S, 0.0, 1.0);
         let carried =
             thrust_model >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg();
-        let lifted = self.airborne() && carried;
+        // Carried by its thrust on the mass it flies on, and off its legs by what the sensors
+        // show: accelerating upward, a climb, or a height. On the mass alone, a payload told
+        // light counted the legs' samples as the air's (the specific force is 1 g there, the
+        // thrust below the weight), the weight measured read light, and a silence 0.1 s
+        // after lift-off flew on it: an F450 told 0.5 kg light struck at 1.76 m/s (an outside
+        // tester, seventeenth session).
+        let off_legs = specific_force_z > G0 + OFF_LEGS_ACCEL_M_S2
+            || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S
+            || self.altitude.altitude_m() - self.home_msl_m > 0.05;
+        let lifted = self.airborne() && carried && (self.air_lp_s > 0.0 || off_legs);
         if lifted && self.air_lp_s <= 0.0 {
             // Lift-off: the low-pass starts again on the air's samples alone.
             self.thrust_force_lp = [thrust_model, specific_force_z];
@@ -1981,7 +1993,11 @@ impl FlightController {
             && (force - G0).abs() < accel
             && self.altitude.climb_rate_m_s().abs() < rate
             && (self.altitude.altitude_m() - self.home_msl_m > 0.05
-                || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S);
+                || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S
+                // A silence's seat: the low-pass began off the legs (`learn_hover`), and
+                // without it the silence flies on the mass told (an F450 told 0.5 kg light
+                // whose link went 0.15 s after lift-off, 7 mm up, struck at 2.0 m/s).
+                || accel >= SILENCE_SEAT_LIMITS.0);
         if !steady || mass_kg <= 0.0 || force <= 0.0 {
             return;
         }
