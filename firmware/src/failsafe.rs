@@ -197,6 +197,8 @@ pub struct BaroHealth {
     changed_share_at_change: f32,
     reversal_share: f32,
     rising: bool,
+    /// The size of the reading's changes, Pa, averaged alike.
+    change_pa: f32,
     repeat_odds: f32,
     /// Latched failure.
     failed: bool,
@@ -217,6 +219,12 @@ const BARO_STUCK_ODDS: f32 = 1e-9;
 /// the one before (noise reverses about half of them; a noise-free reading, quantized or not,
 /// follows the motion and hardly ever reverses, and repeats itself when the machine stops).
 const BARO_JITTER_SHARE: f32 = 0.25;
+/// ... and changes of at least this size on average, Pa: a sensor's noise (an MS5611's is
+/// about 1.2 Pa, as is its resolution). A noise-free reading of a machine settling into a
+/// still hover jitters too, by thousandths of a pascal, and then repeats itself: taken for
+/// stuck, a sound barometer was failed 19 s into a 30 m hover at 4,000 m (an outside tester,
+/// seventeenth session).
+const BARO_JITTER_PA: f32 = 0.3;
 /// Weight of each change in the share of reversals.
 const REVERSAL_GAIN: f32 = 0.05;
 
@@ -272,6 +280,7 @@ impl BaroHealth {
                 let rising = new > old;
                 let r = if rising != self.rising { 1.0 } else { 0.0 };
                 self.reversal_share += (r - self.reversal_share) * REVERSAL_GAIN;
+                self.change_pa += ((new - old).abs() - self.change_pa) * REVERSAL_GAIN;
                 self.rising = rising;
             }
         }
@@ -296,7 +305,9 @@ impl BaroHealth {
     /// Whether the reading has repeated itself for longer than its noise allows
     /// ([`BARO_STUCK_ODDS`]).
     fn stuck(&self) -> bool {
-        self.reversal_share >= BARO_JITTER_SHARE && self.repeat_odds < BARO_STUCK_ODDS
+        self.reversal_share >= BARO_JITTER_SHARE
+            && self.change_pa >= BARO_JITTER_PA
+            && self.repeat_odds < BARO_STUCK_ODDS
     }
 
     /// Records whether this step's sample was usable (plausible and fused).
@@ -541,15 +552,15 @@ mod tests {
         let dt = 0.004;
         // `every`: the reading changes on one sample in so many; `jitter`: its changes
         // alternate in sign (noise) rather than all fall (a climb).
-        let run = |every: u32, jitter: bool| {
+        let run_sized = |every: u32, jitter: bool, step_pa: f32| {
             let mut b = BaroHealth::default();
             let mut p = 60_000.0_f32;
             for k in 0..2_000u32 {
                 if k % every == 0 {
                     p += if jitter && (k / every).is_multiple_of(2) {
-                        1.2
+                        step_pa
                     } else {
-                        -1.2
+                        -step_pa
                     };
                 }
                 b.track(p.to_bits(), true, true, still(10.0), 0.0, dt);
@@ -560,6 +571,7 @@ mod tests {
                 b.judge().is_some()
             })
         };
+        let run = |every: u32, jitter: bool| run_sized(every, jitter, 1.2);
         let frozen_at = run(1, true).expect("found frozen");
         let samples = (BARO_FROZEN_S / dt) as u32;
         assert!(
@@ -570,6 +582,11 @@ mod tests {
         let frozen_at = run(10, true).expect("found frozen");
         assert!((190..260).contains(&frozen_at), "{frozen_at} samples");
         assert_eq!(run(1, false), None, "a noise-free climb that stops");
+        assert_eq!(
+            run_sized(1, true, 0.004),
+            None,
+            "a noise-free settling hover"
+        );
         assert_eq!(run(100_000, true), None, "a reading that never changed");
     }
 
