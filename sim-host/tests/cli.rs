@@ -1112,17 +1112,25 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
 }
 
 /// A blind landing (the barometer failed) is warned against I3's budget for it, 1 m/s, not a
-/// landing's 0.5 m/s (an outside tester).
+/// landing's 0.5 m/s (an outside tester). (The freeze at 10 m in gusts of 13 m/s this flew
+/// until the seventeenth session is now found sooner and lands under 0.5 m/s; a blind descent
+/// from 20 m in gusts of 14 m/s still strikes at 1.03 m/s, an open class of docs/safety.md.)
 #[test]
 fn a_blind_touchdown_is_warned_against_its_own_budget() {
     let o = sim_host(&[
         "fly",
+        "--airframe",
+        "f450-3s",
+        "--seed",
+        "2",
         "--event",
-        "baro-freeze@10..200",
+        "sensor-glitch@10..200:baro",
         "--gusts",
-        "13",
+        "14",
+        "--target-alt",
+        "20",
         "--duration",
-        "60",
+        "80",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
