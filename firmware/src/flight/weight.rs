@@ -1,0 +1,362 @@
+//! What the machine weighs, as its sensors measure it: the thrust model's thrust over the specific
+//! force, low-passed from a lift-off they show, the hover-thrust estimator's samples, and the
+//! altitude loop's integral seated on that weight when a landing or a silence begins.
+
+use super::*;
+
+/// Largest vertical acceleration (specific force off 1 g, m/s^2) at which a landing's start may
+/// take the measured model error into the integral (the thrust model's thrust over the
+/// specific force measures the mass whatever the acceleration, but a gust's unmodelled inflow
+/// would be taken for weight). At 1 m/s^2, a take-off told 83 % light and landed at once, still
+/// gaining 1.4 m/s a second, began its descent on the mass it was told and touched down at
+/// 0.94 m/s (`a_take_off_told_light_that_lands_at_once.toml`).
+pub(super) const RESEAT_MAX_ACCEL_M_S2: f32 = 2.0;
+
+/// A climb rate, m/s (low-passed over [`RESEAT_TAU_S`]), that shows the machine off its legs
+/// below the 5 cm a seat on the weight otherwise needs: a take-off told 0.78 kg light, rising
+/// at 0.13 m/s, was landed 4 cm up; its integral, still catching up, held 13 N of its 22, and it
+/// touched down at 0.52 m/s (verify seed 3, flight 1145).
+pub(super) const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
+
+/// A climb rate, m/s (low-passed), or a height, m, at which the machine has left the ground
+/// for a silence's sake, as it has once its thrust carries its weight
+/// (`FlightController::control_sensorless`; idle 4 cm up and climbing at 0.47 m/s, a machine
+/// coasted up and fell back at 1.06 m/s).
+pub(super) const LEFT_GROUND_CLIMB_M_S: f32 = 0.1;
+pub(super) const LEFT_GROUND_AGL_M: f32 = 0.3;
+
+/// Upward acceleration, m/s^2 (the specific force over 1 g), that shows a machine off its
+/// legs: there the ground can only push, so a specific force above 1 g is the thrust's alone.
+pub(super) const OFF_LEGS_ACCEL_M_S2: f32 = 0.3;
+
+/// The ground carries part of the weight when the thrust model's thrust over the specific
+/// force (the mass it measures) is below this share of the flying mass: in the air the two
+/// agree whatever the manoeuvre (the specific force along the thrust axis is thrust over mass),
+/// on the legs the ground holds what the rotors do not and the accelerometer still reads 1 g.
+pub(super) const GROUND_CARRIES_SHARE: f32 = 0.85;
+
+/// The airspeed a hover is taken to see gusts at, m/s (it drifts with the wind).
+pub(super) const GUST_AIRSPEED_M_S: f32 = 1.0;
+
+/// Longest correlation time taken for the hover estimator's gusts, s.
+pub(super) const GUST_CORRELATION_MAX_S: f32 = 300.0;
+
+/// Height above the take-off point below which hover samples are not used (ground effect), m.
+pub(super) const HOVER_MIN_AGL_M: f32 = 1.0;
+
+/// Climb rate above which hover samples are not used, m/s: the thrust model carries the rotors'
+/// inflow; the body's drag at 2 m/s is about 1 % of the hover thrust (a machine told light that
+/// climbed through its whole take-off faster than 0.5 m/s never learnt its mass).
+pub(super) const HOVER_MAX_RATE_M_S: f32 = 2.0;
+
+/// ... and while the specific force is within this share of gravity: a machine braking hard
+/// passes through a slow climb rate too, on a thrust far from the hover's, where any error of
+/// the motor-lag model is most of the thrust (braking from a 4 m/s climb at idle, the estimator
+/// took 1.89 kg for 0.82 kg, and the machine fell to the ground at 9.6 m/s).
+pub(super) const HOVER_MAX_ACCEL_SHARE: f32 = 0.3;
+
+/// A climb this much faster than the loop asks, m/s, held for [`RUNAWAY_AFTER_S`], is a mass
+/// the hover estimator has not learnt, and its samples are taken at any climb rate: a 5-inch
+/// that dropped 3 kg of its 3.5 kg in a hover climbed at 2.6 m/s on the loop's lowest thrust,
+/// above the sample gate's 2 m/s, learnt nothing and never landed (an outside tester: 183 m up
+/// in `land`). Its samples are taken with the mixer saturated too (the loop's lowest thrust
+/// saturates it there). The body's drag at such a rate is a few percent of the thrust; the
+/// mass was wrong by a factor of seven.
+pub(super) const RUNAWAY_MARGIN_M_S: f32 = 1.0;
+
+/// See [`RUNAWAY_MARGIN_M_S`], s.
+pub(super) const RUNAWAY_AFTER_S: f32 = 1.0;
+
+/// Fastest climb a runaway's samples are taken at, m/s.
+pub(super) const RUNAWAY_MAX_RATE_M_S: f32 = 10.0;
+
+/// One step's sample for the [`WeightMeter`].
+#[derive(Clone, Copy, Debug)]
+pub(super) struct WeightSample {
+    /// The thrust model's thrust of the lagged commands, with the rotors' inflow, N.
+    pub(super) thrust_n: f32,
+    /// The body-z specific force, m/s^2.
+    pub(super) force_m_s2: f32,
+    /// The altitude filter's climb rate, m/s, and height above the take-off point, m.
+    pub(super) climb_m_s: f32,
+    pub(super) agl_m: f32,
+    /// Armed and in a flying mode.
+    pub(super) airborne: bool,
+    /// The thrust carries the weight on the mass flown ([`GROUND_CARRIES_SHARE`]).
+    pub(super) carried: bool,
+}
+
+/// What the machine weighs, as its sensors measure it: the thrust model's thrust and the
+/// body-z specific force, low-passed over [`RESEAT_TAU_S`] from a lift-off the sensors show,
+/// their ratio being the mass whatever the manoeuvre (but for drag and gusts' inflow). What a
+/// landing's start or a silence seats the altitude loop's integral on, what a blind descent
+/// without the IMU holds, and whether the ground carries part of the weight.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct WeightMeter {
+    /// Thrust, N, and specific force, m/s^2, low-passed since lift-off.
+    air: [f32; 2],
+    /// How long the thrust has carried the weight by itself (the ground carrying none of it),
+    /// s; `air` starts again when this does.
+    air_s: f32,
+    /// As `air`, but on the samples of slow flight alone (climb and descent within
+    /// [`RESEAT_MAX_RATE_M_S`]), and how long it has had them, s: the weight a blind descent
+    /// with neither sensor holds. The body's drag, which the thrust model does not know, counts
+    /// as weight in a fast climb (an F450's at 4 m/s is 6 % of it, a 5-inch's 4 %): held on
+    /// the weight measured as a take-off braked from 4 m/s, a 5-inch that lost both sensors
+    /// sank at 0.11 m/s, not 0.6.
+    slow: [f32; 2],
+    slow_s: f32,
+    /// The filter's climb rate low-passed as `air` is, m/s: the flight that weight was
+    /// measured in.
+    climb_lp_m_s: f32,
+    /// Whether the sensors have seen the machine leave the ground since it armed (its thrust
+    /// carrying its weight, climbing at [`LEFT_GROUND_CLIMB_M_S`], or [`LEFT_GROUND_AGL_M`] up).
+    left_ground: bool,
+}
+
+impl WeightMeter {
+    /// Armed: the machine has not left the ground yet.
+    pub(super) fn arm(&mut self) {
+        self.left_ground = false;
+    }
+
+    /// One step's sample.
+    pub(super) fn step(&mut self, x: &WeightSample, dt: f32) {
+        let alpha = clamp(dt / RESEAT_TAU_S, 0.0, 1.0);
+        let (thrust, force) = (x.thrust_n, x.force_m_s2);
+        // Carried by its thrust on the mass it flies on, and off its legs by what the sensors
+        // show: accelerating upward, a climb, or a height. On the mass alone, a payload told
+        // light counted the legs' samples as the air's (the specific force is 1 g there, the
+        // thrust below the weight), the weight measured read light, and a silence 0.1 s
+        // after lift-off flew on it: an F450 told 0.5 kg light struck at 1.76 m/s (an outside
+        // tester, seventeenth session).
+        let off_legs = force > G0 + OFF_LEGS_ACCEL_M_S2
+            || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S
+            || x.agl_m > 0.05;
+        let lifted = x.airborne && x.carried && (self.air_s > 0.0 || off_legs);
+        if lifted && self.air_s <= 0.0 {
+            // Lift-off: the low-pass starts again on the air's samples alone.
+            self.air = [thrust, force];
+            self.slow = [thrust, force];
+            self.slow_s = 0.0;
+            self.climb_lp_m_s = x.climb_m_s;
+        }
+        if x.climb_m_s.is_finite() {
+            self.climb_lp_m_s += (x.climb_m_s - self.climb_lp_m_s) * alpha;
+        }
+        self.air_s = if lifted { self.air_s + dt } else { 0.0 };
+        if self.air_s > 0.0
+            || self.climb_lp_m_s > LEFT_GROUND_CLIMB_M_S
+            || x.agl_m > LEFT_GROUND_AGL_M
+        {
+            self.left_ground = x.airborne;
+        }
+        if !lifted {
+            self.slow_s = 0.0;
+        } else if x.climb_m_s.abs() < RESEAT_MAX_RATE_M_S && thrust.is_finite() && force.is_finite()
+        {
+            self.slow[0] += (thrust - self.slow[0]) * alpha;
+            self.slow[1] += (force - self.slow[1]) * alpha;
+            self.slow_s += dt;
+        }
+        for (lp, x) in self.air.iter_mut().zip([thrust, force]) {
+            if x.is_finite() {
+                *lp += (x - *lp) * alpha;
+            }
+        }
+    }
+
+    /// The thrust, N, and specific force, m/s^2, low-passed since lift-off.
+    pub(super) fn air(&self) -> [f32; 2] {
+        self.air
+    }
+
+    /// How long `air` has had the air's samples alone, s.
+    pub(super) fn air_s(&self) -> f32 {
+        self.air_s
+    }
+
+    /// The climb rate low-passed with them, m/s.
+    pub(super) fn climb_lp_m_s(&self) -> f32 {
+        self.climb_lp_m_s
+    }
+
+    /// Whether the sensors have seen the machine leave the ground since it armed.
+    pub(super) fn left_ground(&self) -> bool {
+        self.left_ground
+    }
+
+    /// The weight measured in the air, N, at gravity `g`: once the low-pass has had `min_s` of
+    /// the air's samples, in flight within [`SILENCE_SEAT_LIMITS`] of 1 g.
+    pub(super) fn weight_n(&self, g: f32, min_s: f32) -> Option<f32> {
+        Self::weight_of(self.air, self.air_s, g, min_s)
+    }
+
+    /// As [`WeightMeter::weight_n`] on the samples of slow flight alone.
+    pub(super) fn slow_weight_n(&self, g: f32, min_s: f32) -> Option<f32> {
+        Self::weight_of(self.slow, self.slow_s, g, min_s)
+    }
+
+    fn weight_of([thrust, force]: [f32; 2], lp_s: f32, g: f32, min_s: f32) -> Option<f32> {
+        (lp_s >= min_s && (force - G0).abs() < SILENCE_SEAT_LIMITS.0 && thrust > 0.0)
+            .then(|| g * thrust / force)
+    }
+
+    /// The mass the low-passed thrust and specific force measure, kg (`NaN` while the specific
+    /// force is under a tenth of a g: falling, nothing to measure).
+    pub(super) fn mass_kg(&self) -> f32 {
+        let [thrust, force] = self.air;
+        if force > 0.1 * G0 {
+            thrust / force
+        } else {
+            f32::NAN
+        }
+    }
+
+    /// Whether the ground carries part of the weight of a machine flown on `mass_kg`: the
+    /// specific force near 1 g or more (not falling), the thrust below
+    /// [`GROUND_CARRIES_SHARE`] of what that force takes.
+    pub(super) fn ground_carries(&self, mass_kg: f32) -> bool {
+        let [thrust, force] = self.air;
+        force > 0.8 * G0 && thrust < GROUND_CARRIES_SHARE * force * mass_kg
+    }
+
+    /// Whether the low-passed specific force is within `share` of 1 g.
+    pub(super) fn steady(&self, share: f32) -> bool {
+        (self.air[1] - G0).abs() < share * G0
+    }
+
+    /// The low-passed specific force, m/s^2 (at least 1).
+    pub(super) fn force_m_s2(&self) -> f32 {
+        self.air[1].max(1.0)
+    }
+}
+
+impl FlightController {
+    /// Whether, in a landing, the ground carries part of the weight ([`GROUND_CARRIES_SHARE`]):
+    /// the machine stands on its legs, whatever its estimates read, and not falling (the
+    /// specific force near 1 g or more).
+    pub(super) fn ground_carries(&self) -> bool {
+        matches!(self.mode, FlightMode::Land | FlightMode::Failsafe)
+            && self.failsafe_hold_s <= 0.0
+            && !self.imu_missing
+            && self.weight.ground_carries(self.flying_mass_kg())
+    }
+
+    /// Feeds the weight meter, and the hover-thrust estimator in steady, slow flight.
+    pub(super) fn learn_hover(&mut self, specific_force_z: f32, dt: f32) {
+        self.motor_lag
+            .step(&self.motor, self.params.motor_time_constant_s, dt);
+        let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
+            * self.inflow_factor(self.flying_mass_kg());
+        let carried =
+            thrust_model >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg();
+        self.weight.step(
+            &WeightSample {
+                thrust_n: thrust_model,
+                force_m_s2: specific_force_z,
+                climb_m_s: self.altitude.climb_rate_m_s(),
+                agl_m: self.altitude.altitude_m() - self.home_msl_m,
+                airborne: self.airborne(),
+                carried,
+            },
+            dt,
+        );
+        let climb = self.altitude.climb_rate_m_s();
+        // A runaway climbs: a fast descent slower than it asks (the rotors' inflow and the
+        // body's drag brake it) is none. Taken for one, an F450 asked to come down 21 m at
+        // 10 m/s that sank at 8 learnt a mass of 0.58 kg for its 0.89 and could not brake: it
+        // struck the ground at 2 m/s in `hold` (verify seed 4, flight 1217).
+        self.runaway_s = if climb > self.last_climb_setpoint_m_s.max(0.0) + RUNAWAY_MARGIN_M_S {
+            self.runaway_s + dt
+        } else {
+            0.0
+        };
+        let runaway = self.runaway_s >= RUNAWAY_AFTER_S && climb < RUNAWAY_MAX_RATE_M_S;
+        // A runaway in a failsafe's landing on the barometer is learnt from too: the landing's
+        // lowest thrust is the mass's, and a mass told far too heavy (an fpv5-6s told 5 kg that
+        // carried none, its IMU lost for 1 s in the take-off) held 1.9 times the weight in the
+        // IMU failsafe's landing and climbed to 1,159 m, never learning it.
+        let flown = (matches!(
+            self.mode,
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land
+        ) && self.failsafe.is_none())
+            || (runaway && self.mode == FlightMode::Failsafe && !self.baro.failed());
+        let steady = flown
+            && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
+            && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
+            && (climb.abs() < HOVER_MAX_RATE_M_S || runaway)
+            && (specific_force_z - G0).abs() < HOVER_MAX_ACCEL_SHARE * G0
+            && self.attitude.tilt_cosine() > 0.95
+            // A runaway climbs on the loop's lowest thrust, which saturates the mixer there.
+            && (runaway || !self.status.has(Status::THRUST_SATURATED));
+        if steady {
+            // Gusts hold for the vertical scale length (the height, MIL-F-8785C) over the
+            // airspeed: a hover drifts with the wind, so about 1 m/s.
+            let agl = self.altitude.altitude_m() - self.home_msl_m;
+            let correlation = clamp(agl / GUST_AIRSPEED_M_S, 1.0, GUST_CORRELATION_MAX_S);
+            let before = self.hover.mass_kg();
+            self.hover
+                .update(thrust_model, specific_force_z, dt, correlation);
+            // A mass re-learnt by more than a fifth at once (a payload dropped, the filter
+            // re-opened) leaves the loop's integral holding the old error: a 5-inch that
+            // dropped 5 kg of 6.4 in its landing, with its mass learnt again, still carried
+            // -8 m/s^2 of it and came down from 5.9 m at 2.9 m/s, touching down at 1.7.
+            let after = self.hover.mass_kg();
+            if (after - before).abs() > 0.2 * before {
+                self.altitude_ctl.seat_integral(0.0);
+            }
+            self.hover_ceiling
+                .update(thrust_model, specific_force_z, dt, correlation);
+        }
+    }
+
+    /// A landing begins: the altitude loop's integral takes the model error the machine's
+    /// weight measures now (thrust by the model over the specific force it gives, against the
+    /// mass the loop flies on), when the machine is in steady, slow (drag would count as
+    /// weight), level flight (at full thrust too: the thrust the model gives is what the
+    /// motors make, pinned or not; a take-off at full thrust with a payload told 27 % light
+    /// had landed from 0.23 m at 0.63 m/s).
+    /// Until now the proportional term may have carried part of the weight (a take-off whose
+    /// integral was still catching up with a payload told 100 % light), and the landing's
+    /// climb-rate target takes that term away at once: the machine, 0.17 m up, sank at
+    /// 0.59 m/s. (The same as the hover-thrust estimator's measurement, PX4's; here it seats
+    /// the integral once, where the estimator learns only above 1 m and slowly.)
+    pub(super) fn reseat_integral(&mut self, mass_kg: f32) {
+        self.seat_integral_on_weight_with(mass_kg, (RESEAT_MAX_ACCEL_M_S2, RESEAT_MAX_RATE_M_S));
+    }
+
+    /// [`FlightController::reseat_integral`] on the flying mass, within `(accel, rate)` limits.
+    pub(super) fn seat_integral_on_weight(&mut self, limits: (f32, f32)) {
+        let mass = self.flying_mass_kg();
+        self.seat_integral_on_weight_with(mass, limits);
+    }
+
+    pub(super) fn seat_integral_on_weight_with(&mut self, mass_kg: f32, (accel, rate): (f32, f32)) {
+        let [thrust, force] = self.weight.air();
+        // Not on a low-pass that still holds the ground carrying part of the weight (it starts
+        // again at lift-off): 0.26 s after lift-off, an F450's take-off measured its weight 25 %
+        // light, and the silence that began there was dead-reckoned on it (a climb of 0.4 m/s
+        // read while it fell at 0.6; it struck at 1.18 m/s).
+        let steady = self.airborne()
+            && self.weight.air_s() >= AIR_LP_MIN_S
+            && (!self.baro.failed() || !self.imu_missing)
+            && self.attitude.tilt_cosine() > 0.95
+            && (force - G0).abs() < accel
+            && self.altitude.climb_rate_m_s().abs() < rate
+            && (self.altitude.altitude_m() - self.home_msl_m > 0.05
+                || self.weight.climb_lp_m_s() > SEAT_LIFTED_CLIMB_M_S
+                // A silence's seat: the low-pass began off the legs (`learn_hover`), and
+                // without it the silence flies on the mass told (an F450 told 0.5 kg light
+                // whose link went 0.15 s after lift-off, 7 mm up, struck at 2.0 m/s).
+                || accel >= SILENCE_SEAT_LIMITS.0);
+        if !steady || mass_kg <= 0.0 || force <= 0.0 {
+            return;
+        }
+        let g = local_gravity(self.altitude.altitude_m());
+        let measured = g * thrust / (force * mass_kg) - g;
+        if measured.is_finite() {
+            self.altitude_ctl.seat_integral(measured);
+        }
+    }
+}
