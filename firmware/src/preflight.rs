@@ -79,7 +79,7 @@ pub fn disk_plausible(params: &Params) -> bool {
 }
 
 /// Slowest motor time constant the attitude loop holds a frame with, s. Its natural frequency is
-/// at least 12 rad/s (`flight.rs`), and a rotor lagging much past a tenth of its period cannot
+/// at least 12 rad/s (`flight/control.rs`), and a rotor lagging much past a tenth of its period cannot
 /// follow it: an F450 whose motors took 0.16 s (in range, accepted) rocked, tipped past 60
 /// degrees in a 5 m/s wind and hit the ground at 12 m/s; with 0.14 s a paper-lab and a 7-inch
 /// touched down at 0.7 to 0.9 m/s after a weak motor in gusts. At 0.12 s all four presets flew
