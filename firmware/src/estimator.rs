@@ -165,6 +165,8 @@ pub struct AltitudeEstimator {
     tuning: AltitudeFilterTuning,
     /// The climb rate the next initialisation starts from (`restart_with_climb`).
     seed_climb_m_s: Option<f32>,
+    /// The seed is a guess (known to 2 m/s, as no seed), not the rate flown (0.5 m/s).
+    seed_guessed: bool,
     initialised: bool,
     /// Whether a barometer sample has ever initialised it (a restart keeps the bias's variance).
     ever_initialised: bool,
@@ -180,6 +182,7 @@ impl AltitudeEstimator {
             p: [[0.0; 3]; 3],
             tuning,
             seed_climb_m_s: None,
+            seed_guessed: false,
             initialised: false,
             ever_initialised: false,
             rejections: 0,
@@ -206,7 +209,14 @@ impl AltitudeEstimator {
         // when not (after a gap in flight: from its 0.04 the bias took up a 2 m/s descent
         // taken for rest as 0.1 m/s^2, and an inertial solution drifted on it).
         let (climb_var, bias_var) = if self.ever_initialised {
-            (if seed.is_some() { 0.25 } else { 4.0 }, self.p[2][2])
+            (
+                if seed.is_some() && !self.seed_guessed {
+                    0.25
+                } else {
+                    4.0
+                },
+                self.p[2][2],
+            )
         } else {
             (0.25, 0.04)
         };
@@ -335,6 +345,15 @@ impl AltitudeEstimator {
     pub fn restart_with_climb(&mut self, climb_m_s: f32) {
         self.restart();
         self.seed_climb_m_s = climb_m_s.is_finite().then_some(climb_m_s);
+        self.seed_guessed = false;
+    }
+
+    /// As [`AltitudeEstimator::restart_with_climb`], the climb rate a guess known only as well
+    /// as rest would be (2 m/s): after a gap in lockstep, through which the motors held their
+    /// command, the rate from before it is nearer the truth than rest.
+    pub fn restart_with_guess(&mut self, climb_m_s: f32) {
+        self.restart_with_climb(climb_m_s);
+        self.seed_guessed = true;
     }
 
     /// Moves the altitude by `dh_m` (keeps everything else): used when the altitude datum

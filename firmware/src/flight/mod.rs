@@ -474,7 +474,13 @@ impl FlightController {
                 self.altitude
                     .restart_with_climb(self.altitude.climb_rate_m_s());
             } else if restartable {
-                self.altitude.restart();
+                // In lockstep the motors held their command through the gap: the climb rate
+                // from before it is the better guess, known to 2 m/s as rest would be (from
+                // rest, a climb at 3.9 m/s read 1.0 when the barometer froze 80 ms after the
+                // gap, and the blind descent on it climbed 18 m past the highest asked: verify
+                // seed 5, flight 1489).
+                self.altitude
+                    .restart_with_guess(self.altitude.climb_rate_m_s());
             } else if self.airborne() {
                 // No barometer to start again on: the inertial solution goes on from before
                 // the gap, its climb rate missing what the motors held through it (1.5 s of a
