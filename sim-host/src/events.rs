@@ -454,6 +454,23 @@ impl Timeline {
         })
     }
 
+    /// Whether the IMU is out at `t` (a `sensor-glitch` of the IMU or of all sensors), and since
+    /// when (the earliest start of the outages under way).
+    pub fn imu_out_since(&self, t: f64) -> Option<f64> {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::SensorGlitch { from_s, to_s, part }
+                    if matches!(part, GlitchPart::Imu | GlitchPart::All)
+                        && in_window(t, from_s, to_s) =>
+                {
+                    Some(from_s)
+                }
+                _ => None,
+            })
+            .reduce(f64::min)
+    }
+
     /// Whether the barometer is frozen at `t`, and since when.
     pub fn baro_frozen_since(&self, t: f64) -> Option<f64> {
         self.events.iter().find_map(|e| match *e {

@@ -841,6 +841,18 @@ impl Watch for Monitor {
         if up && tipped_past_silence_tilt(sim) && sim.timeline().motor_weakened_without_imu(t) {
             self.uncontrollable = true;
         }
+        // And one that tips past it in an IMU outage that has lasted as long as a silence that
+        // counts: its attitude is then as open loop as in a silence, and a trim off by half a
+        // percent of one rotor's thrust tips a machine 15 degrees in a second (an F450-class
+        // machine, its motor weak since 7 s before, lost every sensor for 20 s in a landing 38 m
+        // up, rolled over in 0.9 s and struck at 7.8 m/s: verify seed 5, flight 119).
+        let imu_out_long = sim
+            .timeline()
+            .imu_out_since(t)
+            .is_some_and(|from| t - from >= self.silence_counts_after_s());
+        if up && imu_out_long && tipped_past_silence_tilt(sim) {
+            self.uncontrollable = true;
+        }
         self.silent = quiet;
         if quiet {
             self.silent_since.get_or_insert(sent_at);
