@@ -587,6 +587,21 @@ mod tests {
     }
 
     #[test]
+    fn an_imu_outage_is_dated_from_its_earliest_start_under_way() {
+        let t = Timeline::new(vec![
+            Event::parse("sensor-glitch@10..20:imu").unwrap(),
+            Event::parse("sensor-glitch@15..30:all").unwrap(),
+            Event::parse("sensor-glitch@40..50:baro").unwrap(),
+        ]);
+        assert_eq!(t.imu_out_since(9.9), None);
+        assert_eq!(t.imu_out_since(12.0), Some(10.0));
+        assert_eq!(t.imu_out_since(18.0), Some(10.0));
+        assert_eq!(t.imu_out_since(25.0), Some(15.0));
+        // The barometer alone out: the IMU is there.
+        assert_eq!(t.imu_out_since(45.0), None);
+    }
+
+    #[test]
     fn the_timeline_answers_by_time() {
         let t = Timeline::new(vec![
             Event::parse("link-loss@2..3").unwrap(),
