@@ -257,14 +257,20 @@ impl BaroHealth {
     }
 
     /// Follows an inertial-only solution from the moment the reading last changed, so that a
-    /// frozen barometer shows as a growing departure. `pressure_bits` is the reading's bits.
+    /// frozen barometer shows as a growing departure. `pressure_bits` is the reading's bits;
+    /// `accel_up_m_s2`, the IMU's vertical acceleration, `None` without this step's IMU
+    /// reading: the departure then starts again from the filter (the thrust model's
+    /// acceleration knows no ground: a landing on a noise-free barometer stood on its legs, the
+    /// model reading a sink of 0.2 m/s, and the unchanged reading was found frozen 1.5 s after
+    /// the touchdown), and only a reading that repeats itself longer than its noise allows
+    /// ([`BARO_STUCK_ODDS`]) is found frozen.
     pub fn track(
         &mut self,
         pressure_bits: u32,
         plausible: bool,
         airborne: bool,
         filter: FilterNow,
-        accel_up_m_s2: f32,
+        accel_up_m_s2: Option<f32>,
         dt_s: f32,
     ) {
         let changed = pressure_bits != self.last_bits;
@@ -297,6 +303,13 @@ impl BaroHealth {
         }
         self.same_s += dt_s;
         self.repeat_odds *= 1.0 - self.changed_share_at_change;
+        let Some(accel_up_m_s2) = accel_up_m_s2 else {
+            self.frozen_at_m = filter.altitude_m;
+            self.bias_at_change_m_s2 = filter.bias_m_s2;
+            self.departure_m = 0.0;
+            self.inertial_rate_m_s = filter.climb_rate_m_s;
+            return;
+        };
         let a = accel_up_m_s2 - self.bias_at_change_m_s2;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
@@ -483,14 +496,14 @@ mod tests {
         let mut b = BaroHealth::default();
         // Frozen while still: the departure stays zero, nothing is judged.
         for _ in 0..1000 {
-            b.track(42, true, true, still(10.0), 0.0, 0.004);
+            b.track(42, true, true, still(10.0), Some(0.0), 0.004);
             b.sample(true, 0.004);
             assert_eq!(b.judge(), None);
         }
         // Frozen while the machine climbs at 1 m/s^2: judged failed, with the inertial state.
         let mut got = None;
         for _ in 0..1000 {
-            b.track(42, true, true, still(10.0), 1.0, 0.004);
+            b.track(42, true, true, still(10.0), Some(1.0), 0.004);
             if let Some(x) = b.judge() {
                 got = Some(x);
                 break;
@@ -512,15 +525,15 @@ mod tests {
     fn a_steady_reading_is_not_a_freeze_but_a_descent_on_one_is() {
         let mut b = BaroHealth::default();
         let dt = 0.004;
-        b.track(7, true, true, still(10.0), 0.0, dt);
+        b.track(7, true, true, still(10.0), Some(0.0), dt);
         let mut wander = FilterNow {
             climb_rate_m_s: 0.02,
             ..still(10.0)
         };
         wander.bias_m_s2 = -0.002;
-        b.track(8, true, true, wander, 0.0, dt);
+        b.track(8, true, true, wander, Some(0.0), dt);
         for _ in 0..15_000 {
-            b.track(8, true, true, wander, 0.0, dt);
+            b.track(8, true, true, wander, Some(0.0), dt);
             b.sample(true, dt);
             assert_eq!(b.judge(), None, "judged frozen after {} s", b.unchanged_s());
         }
@@ -529,10 +542,10 @@ mod tests {
             climb_rate_m_s: -0.5,
             ..still(10.0)
         };
-        b.track(7, true, true, sinking, 0.0, dt);
+        b.track(7, true, true, sinking, Some(0.0), dt);
         let mut found = None;
         for k in 0..1000 {
-            b.track(7, true, true, sinking, 0.0, dt);
+            b.track(7, true, true, sinking, Some(0.0), dt);
             if b.judge().is_some() {
                 found = Some(k as f32 * dt);
                 break;
@@ -563,11 +576,11 @@ mod tests {
                         -step_pa
                     };
                 }
-                b.track(p.to_bits(), true, true, still(10.0), 0.0, dt);
+                b.track(p.to_bits(), true, true, still(10.0), Some(0.0), dt);
                 assert_eq!(b.judge(), None, "judged a live reading");
             }
             (1..5_000u32).find(|_| {
-                b.track(p.to_bits(), true, true, still(10.0), 0.0, dt);
+                b.track(p.to_bits(), true, true, still(10.0), Some(0.0), dt);
                 b.judge().is_some()
             })
         };
@@ -588,6 +601,40 @@ mod tests {
             "a noise-free settling hover"
         );
         assert_eq!(run(100_000, true), None, "a reading that never changed");
+    }
+
+    /// Without the IMU's reading a frozen barometer is found by its stillness alone: a jittery
+    /// reading that stops changing is frozen as soon as with the IMU, and a noise-free one
+    /// never is, however fast the filter's (thrust-model) solution moves away from it.
+    #[test]
+    fn without_the_imu_only_a_stillness_out_of_habit_is_frozen() {
+        let dt = 0.004;
+        let mut b = BaroHealth::default();
+        let mut p = 60_000.0_f32;
+        for k in 0..2_000u32 {
+            p += if k % 2 == 0 { 1.2 } else { -1.2 };
+            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            assert_eq!(b.judge(), None, "judged a live reading");
+        }
+        let frozen_at = (1..5_000u32).find(|_| {
+            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            b.judge().is_some()
+        });
+        let samples = (BARO_FROZEN_S / dt) as u32;
+        assert!(
+            frozen_at.is_some_and(|n| (samples..samples + 5).contains(&n)),
+            "{frozen_at:?} samples"
+        );
+        let mut b = BaroHealth::default();
+        let falling = FilterNow {
+            climb_rate_m_s: -5.0,
+            ..still(10.0)
+        };
+        b.track(7, true, true, falling, None, dt);
+        for _ in 0..5_000 {
+            b.track(7, true, true, falling, None, dt);
+            assert_eq!(b.judge(), None, "a noise-free reading judged by the model");
+        }
     }
 
     /// Refusals each shorter than `BARO_FAULT_S` fail the barometer once they are more than

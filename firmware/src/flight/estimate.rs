@@ -228,17 +228,16 @@ impl FlightController {
             bias_m_s2: self.altitude.bias_m_s2(),
         };
         let airborne = self.airborne();
-        // Without this frame's IMU the departure a frozen reading shows against is the thrust
-        // model's, which knows no ground: a landing without the IMU on a noise-free barometer
-        // stood on its legs, the model reading a sink of 0.2 m/s, and the unchanged reading was
-        // found frozen and failed 1.5 s after the touchdown. So no freeze is judged then (a
-        // frozen reading is not told from a machine standing still).
+        // Without this frame's IMU a frozen reading is found by its stillness alone
+        // (`BaroHealth::track`): an IMU failsafe's landing on a barometer that froze 1.5 s into
+        // it read the frozen height and a sink of 1.5 m/s while the machine fell at 5 m/s, and
+        // struck at 5.3 (verify seed 5, flight 466).
         self.baro.track(
             s.baro_pressure_pa.to_bits(),
             baro_ok,
-            airborne && !self.imu_missing,
+            airborne,
             filter,
-            accel_up,
+            (!self.imu_missing).then_some(accel_up),
             dt,
         );
         if !baro_ok {
