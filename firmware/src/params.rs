@@ -189,6 +189,20 @@ pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
     (altitude_p, climb_p, climb_i)
 }
 
+/// The least climb-rate gain a landing is flown with, 1/s (where the motors' lag allows it):
+/// a climb gain of 1 lags a downdraft by a second, and landings in gusts of 9 to 11 m/s so
+/// touched down at 0.6 to 1.05 m/s (verify seed 6, flights 1510 and 1976).
+pub const LANDING_MIN_CLIMB_P: f32 = 2.5;
+
+/// The altitude gains a landing flies: [`stable_gains`] with the climb-rate gain at least
+/// [`LANDING_MIN_CLIMB_P`].
+pub fn landing_gains(p: &Params) -> (f32, f32, f32) {
+    stable_gains(&Params {
+        climb_p: p.climb_p.max(LANDING_MIN_CLIMB_P),
+        ..*p
+    })
+}
+
 /// Whether the configured inertia is that of a multirotor of the configured mass and arm
 /// length: `I / (m L^2)` is 0.08 (roll) for the paper's machine and 0.23 for an F450; outside
 /// 0.02 to 1 (roll, pitch) or 0.04 to 2 (yaw) the attitude gains, which scale with it, would be
@@ -210,6 +224,29 @@ impl Default for Params {
 mod tests {
     extern crate std;
     use super::*;
+
+    /// A landing's climb gain is the set one or `LANDING_MIN_CLIMB_P`, whichever is higher,
+    /// within the motors' lag limit, and the rest of the cascade stays inside its stable
+    /// region; at or above the floor the landing flies the set gains.
+    #[test]
+    fn a_landing_flies_at_least_the_landing_climb_gain() {
+        for climb_p in [1.0, 2.0, 2.5, 4.0, 8.0] {
+            for tau in [0.02, 0.04, 0.2] {
+                let p = Params {
+                    climb_p,
+                    motor_time_constant_s: tau,
+                    ..Params::default()
+                };
+                let (a, c, i) = landing_gains(&p);
+                let lag_limit = 0.4 / tau;
+                assert_eq!(c, climb_p.max(LANDING_MIN_CLIMB_P).min(lag_limit));
+                assert!(a <= 0.7 * c && i <= 0.5 * c * c, "{climb_p} {tau}");
+                if climb_p >= LANDING_MIN_CLIMB_P {
+                    assert_eq!((a, c, i), stable_gains(&p));
+                }
+            }
+        }
+    }
 
     #[test]
     fn out_of_range_is_refused_and_old_value_kept() {

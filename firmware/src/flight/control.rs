@@ -208,7 +208,11 @@ impl FlightController {
     /// (Feeding the law's rate of change forward as an acceleration, tried as well, made gusty
     /// landings worse: 90 failing flights of 2,000 against 75 without it.)
     pub(super) fn descent_rate(&self) -> f32 {
-        let (_, climb_p, _) = stable_gains(&self.params);
+        let (_, climb_p, _) = if self.imu_missing {
+            stable_gains(&self.params)
+        } else {
+            landing_gains(&self.params)
+        };
         // Without the IMU the climb rate is the barometer's, a fraction of a second late:
         // looked further ahead by that.
         let ahead_s = 1.0 / climb_p.max(0.1) + if self.imu_lost { NO_IMU_AHEAD_S } else { 0.0 };
@@ -251,6 +255,17 @@ impl FlightController {
                 self.motor = [IDLE_COMMAND; 4];
                 return;
             }
+            // Neither sensor, and none saw the machine leave the ground: it idles on its legs, as
+            // in a silence (`control_sensorless`), and a landing there is over (flown blind, a
+            // machine that could not lift its payload stood armed on its legs for 26 s: verify
+            // seed 1, flight 1967).
+            _ if self.imu_missing && self.baro.failed() && !self.weight.left_ground() => {
+                self.motor = [IDLE_COMMAND; 4];
+                if matches!(self.mode, FlightMode::Land | FlightMode::Failsafe) {
+                    self.disarm_landed();
+                }
+                return;
+            }
             FlightMode::Takeoff | FlightMode::Hold => VerticalTarget::Altitude(self.setpoint_msl_m),
             FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
                 VerticalTarget::Altitude(self.setpoint_msl_m)
@@ -266,7 +281,15 @@ impl FlightController {
         let rotor_min = rotor_max * IDLE_COMMAND * IDLE_COMMAND;
         let p = &self.params;
         let gains = &mut self.altitude_ctl.gains;
-        let (altitude_p, climb_p, climb_i) = stable_gains(p);
+        // A landing on the IMU flies at least the landing's climb gain; without it the climb
+        // rate is the barometer's, late, and a higher gain struck an IMU failsafe's landing at
+        // a 9,000 m field at 1.6 m/s (`an_imu_glitch_at_take_off_is_no_lack_of_thrust.toml`).
+        let (altitude_p, climb_p, climb_i) =
+            if matches!(target, VerticalTarget::Altitude(_)) || self.imu_missing {
+                stable_gains(p)
+            } else {
+                landing_gains(p)
+            };
         gains.altitude_p = altitude_p;
         gains.climb_p = climb_p;
         gains.climb_i = climb_i;

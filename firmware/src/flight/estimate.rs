@@ -193,12 +193,14 @@ impl FlightController {
     /// at 1.16 m/s (campaign seed 1, flight 727).
     pub(super) fn estimate_without_imu(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
         let modelled = self.modelled_accel_m_s2;
-        let accel_up = if !self.weight.left_ground() {
-            // A take-off the sensors never saw leave the ground stands on its legs, as in a
-            // silence (`control_sensorless`): the thrust model, which knows no ground, would
-            // move it (told a thrust gain 20 times its own, a machine idling on its legs in
-            // its take-off reckoned a climb of 124 m/s through an IMU outage, and with the
-            // barometer failed against that it never disarmed: verify seed 6, flight 189).
+        let accel_up = if !self.weight.left_ground() && (!baro_ok || self.baro.failed()) {
+            // A take-off the sensors never saw leave the ground, with neither sensor now, stands
+            // on its legs, as in a silence (`control_sensorless`; the motors idle, `control`):
+            // the thrust model, which knows no ground, would move it (told a thrust gain 20
+            // times its own, a machine idling on its legs in its take-off reckoned a climb of
+            // 124 m/s through an outage of every sensor, and with the barometer failed against
+            // that it never disarmed: verify seed 6, flight 189). With the barometer the
+            // reckoning runs: it shows the climb of a take-off whose IMU went at its start.
             let h = self.altitude.altitude_m();
             self.altitude.set_state(h, 0.0, self.altitude.bias_m_s2());
             0.0
