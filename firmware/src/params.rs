@@ -194,11 +194,19 @@ pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
 /// touched down at 0.6 to 1.05 m/s (verify seed 6, flights 1510 and 1976).
 pub const LANDING_MIN_CLIMB_P: f32 = 2.5;
 
+/// The least climb-rate integral gain a landing is flown with, 1/s^2: without an integral the
+/// loop cannot take up an error of the mass it flies on, and a landing must reach the ground
+/// (an F450 that dropped most of its payload in a blind descent, flown with an integral gain
+/// of 0 on the mass from before the drop, hovered 0.86 m up at the rate its proportional term
+/// settled at, 0 m/s, until its deadline: verify seed 7, flight 1726).
+pub const LANDING_MIN_CLIMB_I: f32 = 0.5;
+
 /// The altitude gains a landing flies: [`stable_gains`] with the climb-rate gain at least
-/// [`LANDING_MIN_CLIMB_P`].
+/// [`LANDING_MIN_CLIMB_P`] and its integral gain at least [`LANDING_MIN_CLIMB_I`].
 pub fn landing_gains(p: &Params) -> (f32, f32, f32) {
     stable_gains(&Params {
         climb_p: p.climb_p.max(LANDING_MIN_CLIMB_P),
+        climb_i: p.climb_i.max(LANDING_MIN_CLIMB_I),
         ..*p
     })
 }
@@ -226,8 +234,9 @@ mod tests {
     use super::*;
 
     /// A landing's climb gain is the set one or `LANDING_MIN_CLIMB_P`, whichever is higher,
-    /// within the motors' lag limit, and the rest of the cascade stays inside its stable
-    /// region; at or above the floor the landing flies the set gains.
+    /// within the motors' lag limit, its integral gain at least `LANDING_MIN_CLIMB_I`, and the
+    /// rest of the cascade stays inside its stable region; at or above the floors the landing
+    /// flies the set gains.
     #[test]
     fn a_landing_flies_at_least_the_landing_climb_gain() {
         for climb_p in [1.0, 2.0, 2.5, 4.0, 8.0] {
@@ -244,6 +253,9 @@ mod tests {
                 if climb_p >= LANDING_MIN_CLIMB_P {
                     assert_eq!((a, c, i), stable_gains(&p));
                 }
+                // No integral set: the landing's own, within the stable region.
+                let (_, c, i) = landing_gains(&Params { climb_i: 0.0, ..p });
+                assert_eq!(i, LANDING_MIN_CLIMB_I.min(0.5 * c * c));
             }
         }
     }
