@@ -255,17 +255,6 @@ impl FlightController {
                 self.motor = [IDLE_COMMAND; 4];
                 return;
             }
-            // Neither sensor, and none saw the machine leave the ground: it idles on its legs, as
-            // in a silence (`control_sensorless`), and a landing there is over (flown blind, a
-            // machine that could not lift its payload stood armed on its legs for 26 s: verify
-            // seed 1, flight 1967).
-            _ if self.imu_missing && self.baro.failed() && !self.weight.left_ground() => {
-                self.motor = [IDLE_COMMAND; 4];
-                if matches!(self.mode, FlightMode::Land | FlightMode::Failsafe) {
-                    self.disarm_landed();
-                }
-                return;
-            }
             FlightMode::Takeoff | FlightMode::Hold => VerticalTarget::Altitude(self.setpoint_msl_m),
             FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
                 VerticalTarget::Altitude(self.setpoint_msl_m)

@@ -193,14 +193,16 @@ impl FlightController {
     /// at 1.16 m/s (campaign seed 1, flight 727).
     pub(super) fn estimate_without_imu(&mut self, s: &SensorFrame, baro_ok: bool, dt: f32) {
         let modelled = self.modelled_accel_m_s2;
-        let accel_up = if !self.weight.left_ground() && (!baro_ok || self.baro.failed()) {
-            // A take-off the sensors never saw leave the ground, with neither sensor now, stands
-            // on its legs, as in a silence (`control_sensorless`; the motors idle, `control`):
+        let accel_up = if self.weight.stood_on_legs() && (!baro_ok || self.baro.failed()) {
+            // A take-off the sensors watched on its legs and never saw leave the ground, with
+            // neither sensor now, stands there still, as in a silence (`control_sensorless`):
             // the thrust model, which knows no ground, would move it (told a thrust gain 20
-            // times its own, a machine idling on its legs in its take-off reckoned a climb of
-            // 124 m/s through an outage of every sensor, and with the barometer failed against
-            // that it never disarmed: verify seed 6, flight 189). With the barometer the
-            // reckoning runs: it shows the climb of a take-off whose IMU went at its start.
+            // times its own, a machine idling on its legs for 2 s of its take-off reckoned a
+            // climb of 124 m/s through a loss of every sensor, and with the barometer failed
+            // against that it never disarmed: verify seed 6, flight 189). Not one whose sensors
+            // went with the take-off (they could not see it lift: held still, and its motors
+            // idled or disarmed on the legs, such a machine was disarmed 0.12 m up at 1 m/s, an
+            // outside tester), nor with the barometer, which shows the climb.
             let h = self.altitude.altitude_m();
             self.altitude.set_state(h, 0.0, self.altitude.bias_m_s2());
             0.0

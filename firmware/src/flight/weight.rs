@@ -25,6 +25,11 @@ pub(super) const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
 pub(super) const LEFT_GROUND_CLIMB_M_S: f32 = 0.1;
 pub(super) const LEFT_GROUND_AGL_M: f32 = 0.3;
 
+/// How long the sensors must have watched a take-off on its legs, s, before a loss of both
+/// takes it for still there (`WeightMeter::stood_on_legs`): a lift-off shows within a few
+/// tenths of a second of happening.
+pub(super) const LEGS_SEEN_S: f32 = 1.0;
+
 /// Upward acceleration, m/s^2 (the specific force over 1 g), that shows a machine off its
 /// legs: there the ground can only push, so a specific force above 1 g is the thrust's alone.
 pub(super) const OFF_LEGS_ACCEL_M_S2: f32 = 0.3;
@@ -112,12 +117,15 @@ pub(super) struct WeightMeter {
     /// Whether the sensors have seen the machine leave the ground since it armed (its thrust
     /// carrying its weight, climbing at [`LEFT_GROUND_CLIMB_M_S`], or [`LEFT_GROUND_AGL_M`] up).
     left_ground: bool,
+    /// How long the sensors have watched it in a flying mode without seeing that, s.
+    legs_s: f32,
 }
 
 impl WeightMeter {
     /// Armed: the machine has not left the ground yet.
     pub(super) fn arm(&mut self) {
         self.left_ground = false;
+        self.legs_s = 0.0;
     }
 
     /// One step's sample.
@@ -151,6 +159,11 @@ impl WeightMeter {
         {
             self.left_ground = x.airborne;
         }
+        self.legs_s = if x.airborne && !self.left_ground {
+            self.legs_s + dt
+        } else {
+            0.0
+        };
         if !lifted {
             self.slow_s = 0.0;
         } else if x.climb_m_s.abs() < RESEAT_MAX_RATE_M_S && thrust.is_finite() && force.is_finite()
@@ -164,6 +177,12 @@ impl WeightMeter {
                 *lp += (x - *lp) * alpha;
             }
         }
+    }
+
+    /// Whether the sensors have watched the machine on its legs in a flying mode for
+    /// [`LEGS_SEEN_S`] without seeing it leave the ground (a take-off that has not lifted).
+    pub(super) fn stood_on_legs(&self) -> bool {
+        !self.left_ground && self.legs_s >= LEGS_SEEN_S
     }
 
     /// The thrust, N, and specific force, m/s^2, low-passed since lift-off.
