@@ -171,6 +171,8 @@ pub struct AltitudeEstimator {
     /// Whether a barometer sample has ever initialised it (a restart keeps the bias's variance).
     ever_initialised: bool,
     rejections: u32,
+    /// Time predicted since the barometer last started the filter, s.
+    age_s: f32,
 }
 
 impl AltitudeEstimator {
@@ -186,6 +188,7 @@ impl AltitudeEstimator {
             initialised: false,
             ever_initialised: false,
             rejections: 0,
+            age_s: 0.0,
         }
     }
 
@@ -228,6 +231,7 @@ impl AltitudeEstimator {
         self.ever_initialised = true;
         self.initialised = true;
         self.rejections = 0;
+        self.age_s = 0.0;
     }
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
@@ -242,6 +246,7 @@ impl AltitudeEstimator {
         if !self.initialised || dt_s <= 0.0 {
             return;
         }
+        self.age_s += dt_s;
         let a = accel_up_m_s2 - self.x[2];
         let dt = dt_s;
         self.x[0] += self.x[1] * dt + 0.5 * a * dt * dt;
@@ -268,6 +273,12 @@ impl AltitudeEstimator {
         p[2][2] += self.tuning.bias_walk * self.tuning.bias_walk * dt;
         self.p = p;
         self.recentre();
+    }
+
+    /// Time the filter has run since the barometer last started it, s: how long it has had to
+    /// learn the climb rate, which a start takes as rest or a guess.
+    pub fn age_s(&self) -> f32 {
+        self.age_s
     }
 
     /// Moves whole metres from the relative altitude into the origin (both exact), keeping the

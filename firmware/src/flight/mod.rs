@@ -500,7 +500,7 @@ impl FlightController {
             // taken for a barometer fault). Start again from the barometer, with the climb rate
             // the motors were holding.
             self.altitude
-                .restart_with_climb(self.altitude.climb_rate_m_s());
+                .restart_with_guess(self.altitude.climb_rate_m_s());
         }
         let imu_ok = Self::imu_plausible(s);
         self.imu_missing = !imu_ok;

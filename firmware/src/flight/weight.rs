@@ -46,6 +46,14 @@ pub(super) const GUST_AIRSPEED_M_S: f32 = 1.0;
 /// Longest correlation time taken for the hover estimator's gusts, s.
 pub(super) const GUST_CORRELATION_MAX_S: f32 = 300.0;
 
+/// How long the altitude filter must have run since its last start before its samples feed
+/// the hover-thrust estimator, s: a start takes the climb rate as rest or a guess, known to
+/// 2 m/s (a lockstep gap shorter than the link timeout held a landing's braking thrust while
+/// the machine fell; restarted, the filter read a sink of 0.06 m/s at 7, the samples of that
+/// free fall taught the estimator a third of the mass, and the machine, braking on it at two
+/// thirds of its weight, struck the ground at 6.9 m/s: an outside tester, eighteenth session).
+pub(super) const HOVER_SETTLE_S: f32 = 1.0;
+
 /// Height above the take-off point below which hover samples are not used (ground effect), m.
 pub(super) const HOVER_MIN_AGL_M: f32 = 1.0;
 
@@ -302,6 +310,7 @@ impl FlightController {
         ) && self.failsafe.is_none())
             || (runaway && self.mode == FlightMode::Failsafe && !self.baro.failed());
         let steady = flown
+            && self.altitude.age_s() >= HOVER_SETTLE_S
             && self.baro.unchanged_s() < crate::failsafe::BARO_FROZEN_S
             && self.altitude.altitude_m() - self.home_msl_m > HOVER_MIN_AGL_M
             && (climb.abs() < HOVER_MAX_RATE_M_S || runaway)
