@@ -94,15 +94,10 @@ impl FlightController {
     /// reckoned a climb of 2.7 m/s for its 1.6, the hold braked that at idle, and it fell from
     /// 0.5 m at 1.8 m/s (verify seed 3, flight 627).
     pub(super) fn control_sensorless(&mut self, dt: f32) {
+        if self.motors_on_ground() {
+            return;
+        }
         let target = match self.mode {
-            FlightMode::Disarmed => {
-                self.motor = [0.0; 4];
-                return;
-            }
-            FlightMode::Preflight => {
-                self.motor = [IDLE_COMMAND; 4];
-                return;
-            }
             _ if !self.weight.left_ground() => {
                 self.motor = [IDLE_COMMAND; 4];
                 let h = self.altitude.altitude_m();
@@ -117,6 +112,7 @@ impl FlightController {
             }
             FlightMode::Land => Some(VerticalTarget::ClimbRate(-self.descent_rate())),
             FlightMode::Failsafe => None,
+            FlightMode::Disarmed | FlightMode::Preflight => return,
         };
         let mass = self.flying_mass_kg();
         let h = self.altitude.altitude_m();
@@ -245,16 +241,23 @@ impl FlightController {
         rate.max(floor)
     }
 
+    /// The motors of a machine not flying: off disarmed, idle armed on the ground. Whether it
+    /// is so (nothing else to control).
+    fn motors_on_ground(&mut self) -> bool {
+        self.motor = match self.mode {
+            FlightMode::Disarmed => [0.0; 4],
+            FlightMode::Preflight => [IDLE_COMMAND; 4],
+            _ => return false,
+        };
+        true
+    }
+
     pub(super) fn control(&mut self, dt: f32) {
+        if self.motors_on_ground() {
+            return;
+        }
         let target = match self.mode {
-            FlightMode::Disarmed => {
-                self.motor = [0.0; 4];
-                return;
-            }
-            FlightMode::Preflight => {
-                self.motor = [IDLE_COMMAND; 4];
-                return;
-            }
+            FlightMode::Disarmed | FlightMode::Preflight => return,
             FlightMode::Takeoff | FlightMode::Hold => VerticalTarget::Altitude(self.setpoint_msl_m),
             FlightMode::Failsafe if self.failsafe_hold_s > 0.0 => {
                 VerticalTarget::Altitude(self.setpoint_msl_m)
