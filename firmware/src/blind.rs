@@ -163,6 +163,9 @@ pub struct BlindDescent {
     baro_still_s: f32,
     /// Whether the descent has flown a step with neither sensor ([`UNSENSED_FALL_PER_S`]).
     unsensed: bool,
+    /// The weight the accelerometer measures times the share that carries it at the target
+    /// rate, N ([`BlindDescent::measured_reference`]).
+    measured_ref_n: Option<f32>,
 }
 
 impl BlindDescent {
@@ -187,7 +190,19 @@ impl BlindDescent {
             rise_lp2_m: 0.0,
             baro_still_s: f32::INFINITY,
             unsensed: false,
+            measured_ref_n: None,
         }
+    }
+
+    /// The weight the accelerometer measures (the thrust model's thrust over the specific
+    /// force, so in the thrust model's units whatever its error) times the share that carries
+    /// it at the target rate, N: the band the thrust held keeps to reaches this one's too. The
+    /// hover thrust known before the fault carries the mass told, and a payload told 59 % light
+    /// that never hovered long enough to learn it had a band whose top held 6 % less than the
+    /// loop had settled on: the descent sped up from 0.62 m/s to 1.33 m/s at the ground
+    /// (verify seed 5, flight 53).
+    pub fn measured_reference(&mut self, reference_n: f32) {
+        self.measured_ref_n = (reference_n.is_finite() && reference_n > 0.0).then_some(reference_n);
     }
 
     /// This step is flown with neither sensor (no IMU, the barometer failed), its height
@@ -353,7 +368,14 @@ impl BlindDescent {
                 };
                 let reference_n = reference_n * dropped;
                 let h = if reference_n.is_finite() && reference_n > 0.0 {
-                    clamp(mean, lo * reference_n, hi * reference_n)
+                    let (lo_n, hi_n) = match self.measured_ref_n {
+                        Some(m) => (
+                            (lo * reference_n).min(lo * m),
+                            (hi * reference_n).max(hi * m),
+                        ),
+                        None => (lo * reference_n, hi * reference_n),
+                    };
+                    clamp(mean, lo_n, hi_n)
                 } else {
                     mean
                 };
@@ -497,6 +519,20 @@ mod tests {
             wild.step(30.0, 10.0, -0.6, f32::NAN, dt);
         }
         assert_eq!(wild.held_n(), Some(SETTLED_BAND.1 * 10.0));
+        // The band reaches the measured weight's too: a reference from a mass told light does
+        // not cut a settled loop's thrust, while a measured weight that agrees still bounds it.
+        let mut told_light = BlindDescent::new(20.0);
+        while told_light.calibrating() {
+            told_light.measured_reference(25.0);
+            told_light.step(30.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        assert!((told_light.held_n().unwrap() - 30.0).abs() < 1e-3);
+        let mut agreeing = BlindDescent::new(20.0);
+        while agreeing.calibrating() {
+            agreeing.measured_reference(10.0);
+            agreeing.step(30.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        assert_eq!(agreeing.held_n(), Some(SETTLED_BAND.1 * 10.0));
         // ... and one that never settled flies the loop to the longest first phase, then holds
         // the loop's low-passed thrust within the reference's narrower band.
         let mut swinging = BlindDescent::new(20.0);

@@ -370,6 +370,11 @@ impl FlightController {
                 self.weight.weight_n(g, AIR_LP_MIN_S)
             };
             let lost_imu_n = weight.map_or(reference_n, |w| w * self.blind_share(mass));
+            let measured_ref_n = if self.imu_missing || self.climb_unknown {
+                f32::NAN
+            } else {
+                weight.map_or(f32::NAN, |w| w * self.blind_share(mass))
+            };
             let descent = self
                 .blind
                 .get_or_insert(BlindDescent::new(agl).with_mass(mass));
@@ -379,6 +384,7 @@ impl FlightController {
             if self.imu_missing {
                 descent.unsensed(agl);
             }
+            descent.measured_reference(measured_ref_n);
             // Without this frame's IMU the filter's climb rate and the specific force are the
             // thrust model's own: no measurement to trim on.
             let climb = if self.imu_missing || self.climb_unknown {
