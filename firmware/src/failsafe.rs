@@ -290,7 +290,14 @@ impl BaroHealth {
                 self.rising = rising;
             }
         }
-        if !plausible || changed || !airborne {
+        // An implausible sample tells nothing of whether the reading moved: the run of repeats
+        // and the inertial solution go on through it, so that a reading frozen on both sides of
+        // a glitch is judged from where it froze. (Started again after the glitch, from a filter
+        // that had followed the frozen reading for half a second, the inertial solution the
+        // filter took at the judgement read a descent 0.4 m/s slow, and the blind descent on it
+        // touched down at 1.2 m/s: verify seed 4, flight 908.)
+        let glitch = !plausible && airborne;
+        if (plausible && changed) || !airborne {
             self.last_bits = pressure_bits;
             self.changed_share_at_change = self.changed_share;
             self.repeat_odds = 1.0;
@@ -301,8 +308,11 @@ impl BaroHealth {
             self.inertial_rate_m_s = filter.climb_rate_m_s;
             return;
         }
-        self.same_s += dt_s;
-        self.repeat_odds *= 1.0 - self.changed_share_at_change;
+        // (Its time does not count as the reading's: a glitch alone is never a freeze.)
+        if !glitch {
+            self.same_s += dt_s;
+            self.repeat_odds *= 1.0 - self.changed_share_at_change;
+        }
         let Some(accel_up_m_s2) = accel_up_m_s2 else {
             self.frozen_at_m = filter.altitude_m;
             self.bias_at_change_m_s2 = filter.bias_m_s2;
@@ -515,6 +525,53 @@ mod tests {
             "{state:?}"
         );
         assert!(b.failed() && b.judge().is_none(), "latched, reported once");
+    }
+
+    /// A reading that froze while the machine sank at 0.5 m/s, with a glitch (implausible
+    /// samples) inside the freeze, is judged on the inertial solution from where it froze: the
+    /// climb rate handed to the filter is the one at the freeze, not the filter's after the
+    /// glitch (which had followed the frozen reading). A glitch alone is never a freeze.
+    #[test]
+    fn a_glitch_inside_a_freeze_does_not_restart_its_inertial_solution() {
+        let dt = 0.004;
+        let mut b = BaroHealth::default();
+        let sinking = FilterNow {
+            climb_rate_m_s: -0.5,
+            ..still(10.0)
+        };
+        b.track(7, true, true, still(11.0), Some(0.0), dt);
+        b.track(8, true, true, sinking, Some(0.0), dt);
+        // The filter follows the frozen reading: its climb rate creeps to rest.
+        let mut judged = None;
+        for k in 0..2000 {
+            let followed = FilterNow {
+                climb_rate_m_s: (-0.5 + 0.005 * k as f32).min(0.0),
+                ..still(10.0)
+            };
+            let plausible = !(50..100).contains(&k);
+            b.track(
+                if plausible { 8 } else { 999 },
+                plausible,
+                true,
+                followed,
+                Some(0.0),
+                dt,
+            );
+            if let Some(x) = b.judge() {
+                judged = x;
+                break;
+            }
+        }
+        let state = judged.expect("judged frozen");
+        assert!((state[1] + 0.5).abs() < 1e-3, "{state:?}");
+        // Implausible samples alone, for longer than any freeze takes, while the inertial
+        // solution moves: no judgement as a freeze.
+        let mut b = BaroHealth::default();
+        b.track(7, true, true, sinking, Some(0.0), dt);
+        for _ in 0..2000 {
+            b.track(999, false, true, sinking, Some(0.0), dt);
+            assert!(b.judge().is_none());
+        }
     }
 
     /// A still hover whose quantized reading does not change for a minute, with an inertial
