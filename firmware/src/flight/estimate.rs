@@ -92,6 +92,12 @@ pub(super) const RECKONED_BELOW_M: f32 = 5.0;
 /// weight).
 pub(super) const RECKONED_NEAR_M: f32 = 2.0;
 pub(super) const RECKONED_ACCEL_ERROR_M_S2: f32 = 0.5;
+/// ... and as this share of the climb rate when the IMU went, over the stretch: the body's
+/// drag, which the reckoning does not know, takes most of a fast climb within seconds (both
+/// sensors lost in a take-off at 7.9 m/s: the reckoning still climbed at 1.6 m/s 10 s later
+/// while the machine sank at 0.4, 37 m below it; the barometer was never taken back, and the
+/// blind descent from 52 m at 0.44 m/s was not down by its deadline: verify seed 3, flight 118).
+pub(super) const RECKONED_SPEED_SHARE: f32 = 0.5;
 
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
 pub(super) const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
@@ -438,8 +444,10 @@ impl FlightController {
                 Some(up + rate * missing_s + RECKONED_MARGIN_M + RECKONED_MARGIN_SHARE * up);
             // The reckoning, on the weight the descent holds, drifts as its error in that
             // weight does (a few percent of a g), from a state the sensors knew.
-            self.reckoned_near_m =
-                RECKONED_NEAR_M + 0.5 * RECKONED_ACCEL_ERROR_M_S2 * missing_s * missing_s;
+            self.reckoned_near_m = RECKONED_NEAR_M
+                + (0.5 * RECKONED_ACCEL_ERROR_M_S2 * missing_s
+                    + RECKONED_SPEED_SHARE * if climb.is_finite() { climb.abs() } else { 0.0 })
+                    * missing_s;
             self.climb_unknown = true;
         }
         self.unsensed_s = 0.0;
