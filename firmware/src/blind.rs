@@ -65,6 +65,22 @@ const CLIMB_BOOST_MAX: f32 = 0.15;
 /// sped up from 0.6 to 1.3 m/s as the rotors' mean inflow changed, the inertial climb rate
 /// reading it, and touched down at up to 1.6 m/s; with the boost at most 1.1 m/s).
 const BOOST_GAIN: f32 = 3.0;
+/// Near the ground by the inertial height (below this, m), while the filter still knows the
+/// climb rate to [`FLARE_MAX_SD_M_S`] (its covariance grows with the bias's uncertainty as the
+/// inertial solution runs without the barometer), the descent is flown closer to its rate:
+/// ...
+const FLARE_AGL_M: f32 = 6.0;
+/// See [`FLARE_AGL_M`], m/s (1-sigma): a loop held on a climb rate drifted further would
+/// hover on its drift.
+pub const FLARE_MAX_SD_M_S: f32 = 0.25;
+/// ... thrust is given back from this descent rate, m/s, ...
+const FLARE_RETURN_M_S: f32 = -0.65;
+/// ... up to this share ...
+const FLARE_BOOST_MAX: f32 = 0.5;
+/// ... this many times faster than the climb trim, ...
+const FLARE_BOOST_GAIN: f32 = 12.0;
+/// ... and in proportion to the excess, at this gain, 1/s.
+const FLARE_P_PER_S: f32 = 3.0;
 /// Once late (its height at [`EXPECTED_RATE_M_S`]; without sensors, at [`TARGET_RATE_M_S`]),
 /// the thrust falls by this share a second ...
 const FALL_PER_S: f32 = 0.004;
@@ -166,6 +182,8 @@ pub struct BlindDescent {
     /// The weight the accelerometer measures times the share that carries it at the target
     /// rate, N ([`BlindDescent::measured_reference`]).
     measured_ref_n: Option<f32>,
+    /// The height above home the inertial solution holds, m (NaN: unknown).
+    agl_m: f32,
 }
 
 impl BlindDescent {
@@ -191,7 +209,13 @@ impl BlindDescent {
             baro_still_s: f32::INFINITY,
             unsensed: false,
             measured_ref_n: None,
+            agl_m: f32::NAN,
         }
+    }
+
+    /// The height above home the inertial solution holds this step, m (NaN: unknown).
+    pub fn height(&mut self, agl_m: f32) {
+        self.agl_m = agl_m;
     }
 
     /// The weight the accelerometer measures (the thrust model's thrust over the specific
@@ -413,10 +437,22 @@ impl BlindDescent {
         } else {
             (self.climb_lp_m_s, CLIMB_DEADBAND_M_S)
         };
-        let giving_back = if risen {
-            0.0
+        let near = self.agl_m.is_finite() && self.agl_m < FLARE_AGL_M;
+        let (ret, boost_max, boost_gain) = if near {
+            (FLARE_RETURN_M_S, FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
         } else {
-            (rate - TRIM_RETURN_M_S).min(0.0)
+            (TRIM_RETURN_M_S, CLIMB_BOOST_MAX, BOOST_GAIN)
+        };
+        let giving_back = if risen { 0.0 } else { (rate - ret).min(0.0) };
+        // Near the ground a descent faster than the flare's rate also gets thrust in proportion.
+        let flare = if near && !risen {
+            clamp(
+                -FLARE_P_PER_S * (rate - ret).min(0.0) / crate::estimator::G0,
+                0.0,
+                FLARE_BOOST_MAX,
+            )
+        } else {
+            0.0
         };
         let climbing = (rate - deadband)
             .max((self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S)
@@ -428,11 +464,11 @@ impl BlindDescent {
                     * climbing
                     * dt
                     * if self.climb_trim < 0.0 {
-                        BOOST_GAIN
+                        boost_gain
                     } else {
                         1.0
                     },
-            -CLIMB_BOOST_MAX,
+            -boost_max,
             CLIMB_TRIM_MAX,
         );
         let late = (self.elapsed_s
@@ -463,7 +499,7 @@ impl BlindDescent {
             } else {
                 (1.0 - FALL_PER_S * late).max(MIN_SHARE)
             }
-            * (1.0 + gust - self.climb_trim)
+            * (1.0 + gust - self.climb_trim + flare)
     }
 }
 
@@ -772,6 +808,39 @@ mod tests {
     /// A descent without sensors: its height is the highest reckoned; its thrust starts to fall
     /// once its height at the target rate has passed, faster than a sensed one's and to a
     /// higher floor; it is overdue only 7 s after its height at the expected rate.
+    /// Near the ground by a well-known inertial height, a descent read faster than the flare's
+    /// rate gets more thrust within a second; high up, or with the height unknown,
+    /// the same descent gets only the slow boost; a descent at the target rate gets nothing.
+    #[test]
+    fn the_flare_near_the_ground_resists_a_fast_descent() {
+        let dt = 0.01;
+        let fly = |agl: f32, climb: f32| {
+            let mut d = BlindDescent::new(10.0);
+            while d.calibrating() {
+                d.step(10.0, 10.0, -0.6, f32::NAN, dt);
+            }
+            let first = {
+                d.height(agl);
+                d.step(10.0, 10.0, climb, f32::NAN, dt)
+            };
+            let mut last = first;
+            for _ in 0..100 {
+                d.height(agl);
+                last = d.step(10.0, 10.0, climb, f32::NAN, dt);
+            }
+            (first, last)
+        };
+        let (near_first, near_last) = fly(2.0, -1.5);
+        let (high_first, high_last) = fly(20.0, -1.5);
+        let (unknown_first, unknown_last) = fly(f32::NAN, -1.5);
+        // (The first step's response is the gust term's, the same for both.)
+        assert_eq!(near_first, high_first);
+        assert!(near_last > high_last + 0.5, "{near_last} {high_last}");
+        assert_eq!((high_first, high_last), (unknown_first, unknown_last));
+        let (steady_first, steady_last) = fly(2.0, -0.6);
+        assert_eq!((steady_first, steady_last), fly(20.0, -0.6));
+    }
+
     #[test]
     fn a_descent_without_sensors_falls_sooner_to_a_higher_floor_and_ends_later() {
         let dt = 0.01;

@@ -418,6 +418,12 @@ impl AltitudeEstimator {
         self.origin_m + self.x[0]
     }
 
+    /// The climb rate's standard deviation by the filter's covariance, m/s: how far an
+    /// inertial solution without the barometer may have drifted.
+    pub fn climb_sd_m_s(&self) -> f32 {
+        sqrt(self.p[1][1].max(0.0))
+    }
+
     /// Climb rate, m/s.
     pub fn climb_rate_m_s(&self) -> f32 {
         self.x[1]
