@@ -73,6 +73,11 @@ const FLARE_AGL_M: f32 = 6.0;
 /// See [`FLARE_AGL_M`], m/s (1-sigma): a loop held on a climb rate drifted further would
 /// hover on its drift.
 pub const FLARE_MAX_SD_M_S: f32 = 0.25;
+/// A descent read faster than the flare's rate by this many standard deviations of the
+/// climb rate (the filter's) is flown as near the ground, wherever it is: a blind descent from
+/// 35 m in gusts of 14 m/s, whose held thrust could not follow them, sped up to 2.5 m/s with
+/// the inertial climb rate reading it within 0.05 m/s, and struck at 2.3 m/s.
+const FLARE_SIGMAS: f32 = 1.5;
 /// ... thrust is given back from this descent rate, m/s, ...
 const FLARE_RETURN_M_S: f32 = -0.65;
 /// ... up to this share ...
@@ -182,8 +187,10 @@ pub struct BlindDescent {
     /// The weight the accelerometer measures times the share that carries it at the target
     /// rate, N ([`BlindDescent::measured_reference`]).
     measured_ref_n: Option<f32>,
-    /// The height above home the inertial solution holds, m (NaN: unknown).
+    /// The height above home the inertial solution holds, m, and the climb rate's standard
+    /// deviation by the filter, m/s (NaN: unknown).
     agl_m: f32,
+    climb_sd_m_s: f32,
 }
 
 impl BlindDescent {
@@ -210,12 +217,15 @@ impl BlindDescent {
             unsensed: false,
             measured_ref_n: None,
             agl_m: f32::NAN,
+            climb_sd_m_s: f32::NAN,
         }
     }
 
-    /// The height above home the inertial solution holds this step, m (NaN: unknown).
-    pub fn height(&mut self, agl_m: f32) {
+    /// The height above home the inertial solution holds this step, m, and the standard
+    /// deviation of its climb rate by the filter's covariance, m/s (NaN: unknown).
+    pub fn height(&mut self, agl_m: f32, climb_sd_m_s: f32) {
         self.agl_m = agl_m;
+        self.climb_sd_m_s = climb_sd_m_s;
     }
 
     /// The weight the accelerometer measures (the thrust model's thrust over the specific
@@ -437,15 +447,22 @@ impl BlindDescent {
         } else {
             (self.climb_lp_m_s, CLIMB_DEADBAND_M_S)
         };
-        let near = self.agl_m.is_finite() && self.agl_m < FLARE_AGL_M;
+        let sd = self.climb_sd_m_s;
+        let near = self.agl_m.is_finite() && self.agl_m < FLARE_AGL_M && sd <= FLARE_MAX_SD_M_S;
+        // Anywhere, a descent read faster than the flare's rate by more than its drift could
+        // explain ([`FLARE_SIGMAS`] of it) is surely too fast, and is flown so as well.
+        let sure = -(-FLARE_RETURN_M_S + FLARE_SIGMAS * sd);
         let (ret, boost_max, boost_gain) = if near {
             (FLARE_RETURN_M_S, FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
+        } else if sd.is_finite() && rate < sure {
+            (sure, FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
         } else {
             (TRIM_RETURN_M_S, CLIMB_BOOST_MAX, BOOST_GAIN)
         };
+        let strong = near || (sd.is_finite() && rate < sure);
         let giving_back = if risen { 0.0 } else { (rate - ret).min(0.0) };
         // Near the ground a descent faster than the flare's rate also gets thrust in proportion.
-        let flare = if near && !risen {
+        let flare = if strong && !risen {
             clamp(
                 -FLARE_P_PER_S * (rate - ret).min(0.0) / crate::estimator::G0,
                 0.0,
@@ -820,12 +837,12 @@ mod tests {
                 d.step(10.0, 10.0, -0.6, f32::NAN, dt);
             }
             let first = {
-                d.height(agl);
+                d.height(agl, 0.1);
                 d.step(10.0, 10.0, climb, f32::NAN, dt)
             };
             let mut last = first;
             for _ in 0..100 {
-                d.height(agl);
+                d.height(agl, 0.1);
                 last = d.step(10.0, 10.0, climb, f32::NAN, dt);
             }
             (first, last)

@@ -1113,8 +1113,10 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
 
 /// A blind landing (the barometer failed) is warned against I3's budget for it, 1 m/s, not a
 /// landing's 0.5 m/s (an outside tester). (The freeze at 10 m in gusts of 13 m/s this flew
-/// until the seventeenth session is now found sooner and lands under 0.5 m/s; a blind descent
-/// from 20 m in gusts of 14 m/s still strikes at 1.03 m/s, an open class of docs/safety.md.)
+/// until the seventeenth session is now found sooner and lands under 0.5 m/s, and the blind
+/// descent from 20 m in gusts of 14 m/s it flew until the nineteenth, 1.03 m/s then, flares
+/// near the ground; a blind descent from 35 m in such gusts, begun in a fast climb, still
+/// strikes at 1.38 m/s (2.29 before the nineteenth session), an open class of docs/safety.md.)
 #[test]
 fn a_blind_touchdown_is_warned_against_its_own_budget() {
     let o = sim_host(&[
@@ -1122,15 +1124,15 @@ fn a_blind_touchdown_is_warned_against_its_own_budget() {
         "--airframe",
         "f450-3s",
         "--seed",
-        "2",
+        "5",
         "--event",
-        "sensor-glitch@10..200:baro",
+        "sensor-glitch@10..400:baro",
         "--gusts",
         "14",
         "--target-alt",
-        "20",
+        "60",
         "--duration",
-        "80",
+        "200",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);

@@ -385,18 +385,12 @@ impl FlightController {
                 descent.unsensed(agl);
             }
             descent.measured_reference(measured_ref_n);
-            // The inertial height, while the filter knows the climb rate well enough for the
-            // flare to be flown on it (`crate::blind::FLARE_MAX_SD_M_S`).
-            descent.height(
-                if self.imu_missing
-                    || self.climb_unknown
-                    || self.altitude.climb_sd_m_s() > crate::blind::FLARE_MAX_SD_M_S
-                {
-                    f32::NAN
-                } else {
-                    agl
-                },
-            );
+            // The inertial height and how well the filter knows the climb rate (the flare).
+            if self.imu_missing || self.climb_unknown {
+                descent.height(f32::NAN, f32::NAN);
+            } else {
+                descent.height(agl, self.altitude.climb_sd_m_s());
+            }
             // Without this frame's IMU the filter's climb rate and the specific force are the
             // thrust model's own: no measurement to trim on.
             let climb = if self.imu_missing || self.climb_unknown {
