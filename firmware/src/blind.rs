@@ -72,7 +72,7 @@ const BOOST_GAIN: f32 = 3.0;
 const FLARE_AGL_M: f32 = 6.0;
 /// See [`FLARE_AGL_M`], m/s (1-sigma): a loop held on a climb rate drifted further would
 /// hover on its drift.
-pub const FLARE_MAX_SD_M_S: f32 = 0.25;
+const FLARE_MAX_SD_M_S: f32 = 0.25;
 /// A descent read faster than the flare's rate by this many standard deviations of the
 /// climb rate (the filter's) is flown as near the ground, wherever it is: a blind descent from
 /// 35 m in gusts of 14 m/s, whose held thrust could not follow them, sped up to 2.5 m/s with
@@ -452,14 +452,18 @@ impl BlindDescent {
         // Anywhere, a descent read faster than the flare's rate by more than its drift could
         // explain ([`FLARE_SIGMAS`] of it) is surely too fast, and is flown so as well.
         let sure = -(-FLARE_RETURN_M_S + FLARE_SIGMAS * sd);
-        let (ret, boost_max, boost_gain) = if near {
-            (FLARE_RETURN_M_S, FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
+        let (ret, strong) = if near {
+            (FLARE_RETURN_M_S, true)
         } else if sd.is_finite() && rate < sure {
-            (sure, FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
+            (sure, true)
         } else {
-            (TRIM_RETURN_M_S, CLIMB_BOOST_MAX, BOOST_GAIN)
+            (TRIM_RETURN_M_S, false)
         };
-        let strong = near || (sd.is_finite() && rate < sure);
+        let (boost_max, boost_gain) = if strong {
+            (FLARE_BOOST_MAX, FLARE_BOOST_GAIN)
+        } else {
+            (CLIMB_BOOST_MAX, BOOST_GAIN)
+        };
         let giving_back = if risen { 0.0 } else { (rate - ret).min(0.0) };
         // Near the ground a descent faster than the flare's rate also gets thrust in proportion.
         let flare = if strong && !risen {
