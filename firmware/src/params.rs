@@ -1,7 +1,7 @@
 //! Flight-controller parameters: the vehicle model, limits and margins, each with its allowed
 //! range. A value out of range is refused and the old value kept.
 
-use aloft_shared::airframe::{Airframe, PAPER_LAB};
+use aloft_shared::airframe::Airframe;
 use aloft_shared::protocol::{ParamId, RejectReason};
 
 /// Every parameter the controller uses.
@@ -222,9 +222,37 @@ pub fn inertia_plausible(p: &Params) -> bool {
     within(ix, 0.02, 1.0) && within(iy, 0.02, 1.0) && within(iz, 0.04, 2.0)
 }
 
+/// [`Params::for_airframe`] of the paper's machine, written out: the parameters a board boots
+/// with before the host uploads its airframe's. The airframe's derived figures (thrust gain,
+/// disk area, torque arm) are `f64` physics on the host; as literals the board links none of
+/// it (no soft `f64` arithmetic in its flash). A test checks them bit for bit.
+pub const PAPER_LAB_PARAMS: Params = Params {
+    mass_kg: 1.2,
+    payload_kg: 0.0,
+    thrust_gain: 7.066_205_5,
+    arm_length_m: 0.2475,
+    inertia_kg_m2: [0.006, 0.006, 0.0117],
+    yaw_arm_m: 0.016_637,
+    motor_time_constant_s: 0.05,
+    service_margin: 1.15,
+    qnh_pa: 101_325.0,
+    max_climb_rate_m_s: 4.0,
+    max_descent_rate_m_s: 2.0,
+    battery_nominal_v: 5.0,
+    battery_critical_v: 4.25,
+    link_timeout_s: 0.5,
+    failsafe_hold_s: 3.0,
+    altitude_p: 2.5,
+    climb_p: 4.0,
+    climb_i: 1.5,
+    disk_area_m2: 0.050_670_747,
+    motor_load: 0.0,
+    no_load_share: 0.0,
+};
+
 impl Default for Params {
     fn default() -> Self {
-        Self::for_airframe(&PAPER_LAB)
+        PAPER_LAB_PARAMS
     }
 }
 
@@ -232,6 +260,17 @@ impl Default for Params {
 mod tests {
     extern crate std;
     use super::*;
+
+    /// The board's boot parameters are the paper machine's, bit for bit.
+    #[test]
+    fn the_written_out_defaults_are_the_paper_machine_s() {
+        let want = Params::for_airframe(&aloft_shared::airframe::PAPER_LAB);
+        let got = Params::default();
+        for id in ParamId::ALL {
+            assert_eq!(got.get(id).to_bits(), want.get(id).to_bits(), "{id:?}");
+        }
+        assert_eq!(got, want);
+    }
 
     /// A landing's climb gain is the set one or `LANDING_MIN_CLIMB_P`, whichever is higher,
     /// within the motors' lag limit, its integral gain at least `LANDING_MIN_CLIMB_I`, and the

@@ -378,59 +378,41 @@ fn ln_ratio(a: f32, b: f32) -> f32 {
 const R_AIR_F32: f32 = R_AIR_J_KG_K as f32;
 const G0_F32: f32 = G0_M_S2 as f32;
 const N_TROPO_F32: f32 = N_TROPO as f32;
+const T0_F32: f32 = T0_K as f32;
 const EARTH_RADIUS_F32: f32 = EARTH_RADIUS_M as f32;
 
-/// `ln r` for `r` near one (within a few per cent), `f64`: the series of
-/// `2 atanh((r - 1) / (r + 1))` to the eleventh power (relative error below 1e-18 there).
-fn ln_near_one(r: f64) -> f64 {
-    let u = (r - 1.0) / (r + 1.0);
-    let u2 = u * u;
-    2.0 * u
-        * (1.0
-            + u2 * (1.0 / 3.0 + u2 * (1.0 / 5.0 + u2 * (1.0 / 7.0 + u2 * (1.0 / 9.0 + u2 / 11.0)))))
-}
-
-/// `exp x` for `|x| <= 0.2`, `f64`, by its Taylor series to the fourteenth power (relative
-/// error below 1e-22 there).
-fn exp_near_zero(x: f64) -> f64 {
-    let mut sum = 1.0;
-    for k in (1..=14).rev() {
-        sum = 1.0 + x * sum / f64::from(k);
-    }
-    sum
-}
-
 impl AtmosphereTable {
-    /// Builds the nodes for `conditions` (done once, before flight): the exact model's laws
-    /// (the troposphere's power law and the isothermal layer's exponential)
-    /// carried from node to node by short series, with no `pow` or `exp`. The board then
-    /// links neither (they were 4 kB of its flash); the nodes agree with [`Isa`] to within
-    /// 1e-12 relative (a test).
+    /// Builds the nodes for `conditions` (done once, before flight, and again when the
+    /// altimeter setting changes), in `f32` as the board computes: each node by the exact
+    /// model's closed form, the troposphere's power law `p = QNH (T / T_sl)^N` or the
+    /// isothermal layer's `p = p_trop e^(-g0 (h - h_trop) / (R T_trop))`, with `powf`. No
+    /// node is carried from another, so no error accumulates: every node is within 1e-6 of
+    /// [`Isa`] (a test), and the board links no soft `f64` arithmetic for it.
     pub fn new(conditions: Conditions) -> Self {
-        let t_sl = conditions.sea_level_temperature_k();
+        let t_sl = T0_F32 + conditions.isa_dev_k as f32;
+        let qnh = conditions.qnh_pa as f32;
+        let tropopause = TROPOPAUSE_GP_M as f32;
+        let lapse = LAPSE_K_M as f32;
+        let t_trop = t_sl - lapse * tropopause;
+        let p_trop = qnh * libm::powf(t_trop / t_sl, N_TROPO_F32);
         let mut table = Self {
             conditions,
             pressure_pa: [0.0; TABLE_LEN],
             temperature_k: [0.0; TABLE_LEN],
             density_kg_m3: [0.0; TABLE_LEN],
         };
-        let step = f64::from(TABLE_STEP_GP_M);
-        let mut t = t_sl - LAPSE_K_M * f64::from(TABLE_BASE_GP_M);
-        let mut p = conditions.qnh_pa * exp_near_zero(N_TROPO * ln_near_one(t / t_sl));
         for i in 0..TABLE_LEN {
-            if i > 0 {
-                let h_gp = f64::from(TABLE_BASE_GP_M) + step * i as f64;
-                if h_gp <= TROPOPAUSE_GP_M {
-                    let next = t_sl - LAPSE_K_M * h_gp;
-                    p *= exp_near_zero(N_TROPO * ln_near_one(next / t));
-                    t = next;
-                } else {
-                    p *= exp_near_zero(-G0_M_S2 * step / (R_AIR_J_KG_K * t));
-                }
-            }
-            table.pressure_pa[i] = p as f32;
-            table.temperature_k[i] = t as f32;
-            table.density_kg_m3[i] = (p / (R_AIR_J_KG_K * t)) as f32;
+            let h = Self::node_gp(i);
+            let (t, p) = if h <= tropopause {
+                let t = t_sl - lapse * h;
+                (t, qnh * libm::powf(t / t_sl, N_TROPO_F32))
+            } else {
+                let x = -G0_F32 * (h - tropopause) / (R_AIR_F32 * t_trop);
+                (t_trop, p_trop * libm::powf(core::f32::consts::E, x))
+            };
+            table.pressure_pa[i] = p;
+            table.temperature_k[i] = t;
+            table.density_kg_m3[i] = p / (R_AIR_F32 * t);
         }
         table
     }
@@ -642,10 +624,11 @@ mod tests {
         }
     }
 
-    /// The nodes, carried from node to node by series (no `pow`, no `exp`), are the exact
-    /// model's at their heights to within rounding to `f32`, over the extremes of the days.
+    /// The nodes, each by the closed form in `f32`, are the exact model's at their heights to
+    /// within 1e-6 (a few units of `f32`'s last place: the power law multiplies the base's
+    /// rounding by N = 5.26), over the extremes of the days.
     #[test]
-    fn table_nodes_are_the_exact_model_s_to_f32_rounding() {
+    fn table_nodes_are_the_exact_model_s_to_a_few_f32_units() {
         for qnh in [85_000.0, 101_325.0, 110_000.0] {
             for dev in [-40.0, 0.0, 40.0] {
                 let day = Conditions::new(qnh, dev).unwrap();
@@ -660,7 +643,7 @@ mod tests {
                         (table.density_kg_m3[i], e.density_kg_m3),
                     ] {
                         assert!(
-                            rel(got.into(), want) < 1.5e-7,
+                            rel(got.into(), want) < 1e-6,
                             "{day:?}, node {i} ({h} m): {got} against {want}"
                         );
                     }

@@ -514,6 +514,19 @@ impl FlightController {
                 integrate,
             )
         };
+        // While the land detector probes the ground, the attitude gives way with the thrust
+        // (ArduPilot lowers its attitude's priority in the mix once a landing may be complete):
+        // on its legs the machine cannot turn, and the mixer, which keeps the attitude's
+        // authority over the collective, raised one side to full command against an attitude
+        // a link silence had left wrong, tipped the machine over its legs and back, and the
+        // fall of each rock ended the probe (a 3 s lockstep silence at 10 m hopped on the
+        // ground for 100 s, never disarmed). In the air the probe reads the fall and ends
+        // within a fifth of a second, and the torques come back with the thrust.
+        let torques = if landing && share < 1.0 {
+            torques.map(|t| t * share)
+        } else {
+            torques
+        };
         let mixer = Mixer {
             arm_length_m: self.params.arm_length_m,
             yaw_arm_m: self.params.yaw_arm_m,
