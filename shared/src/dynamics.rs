@@ -414,6 +414,111 @@ impl Plant {
         let a = d.velocity_m_s;
         s.rotation().apply_transpose([a[0], a[1], a[2] + g])
     }
+
+    /// Whether the machine climbs level and straight up, clear of the ground, with nothing to
+    /// turn or push it sideways: calm air, the same voltage on every rotor, the rotors at one
+    /// speed within 1e-4 of what their motors settle to at this density, and no tilt, turn or
+    /// sideways motion. Then only its altitude and climb rate change
+    /// ([`Plant::step_vertical`]).
+    pub fn climbs_straight(&self, s: &State, control_v: &[f64; 4]) -> bool {
+        let still = |x: &[f64; 3]| x.iter().all(|c| c.abs() < 1e-12);
+        let v = control_v[0];
+        let settled = self
+            .airframe
+            .steady_speed_rad_s(self.density.density_kg_m3(s.position_m[2]), v);
+        self.air.wind_m_s.iter().all(|w| *w == 0.0)
+            && control_v.iter().all(|c| *c == v)
+            && s.position_m[2] > self.ground_msl_m + 1.0
+            && still(&s.attitude_rad)
+            && still(&s.body_rate_rad_s)
+            && still(&[s.position_m[0], s.position_m[1], 0.0])
+            && still(&[s.velocity_m_s[0], s.velocity_m_s[1], 0.0])
+            && settled > 0.0
+            && s.rotor_speed_rad_s
+                .iter()
+                .all(|w| (w - settled).abs() <= 1e-4 * settled)
+    }
+
+    /// The state of a level machine at `altitude_m` climbing at `climb_m_s`, its rotors at the
+    /// speed their motors settle to on `control_v` in the air there, less their lag behind it:
+    /// a first-order lag `w' = (w_s - w) / tau` whose target moves as the machine climbs stays
+    /// `tau w_s'` behind it, to first order in `tau` (the slow manifold). The lag is what damps
+    /// a climb that swings about its ceiling without the inflow: left out, the swing never
+    /// died down.
+    fn vertical_state(&self, altitude_m: f64, climb_m_s: f64, control_v: f64) -> State {
+        let rho = self.density.density_kg_m3(altitude_m);
+        self.vertical_state_in(altitude_m, climb_m_s, control_v, rho)
+    }
+
+    /// [`Plant::vertical_state`] in air of density `rho` (the state's own).
+    fn vertical_state_in(
+        &self,
+        altitude_m: f64,
+        climb_m_s: f64,
+        control_v: f64,
+        rho: f64,
+    ) -> State {
+        let settled = |rho: f64| self.airframe.steady_speed_rad_s(rho, control_v);
+        let here = settled(rho);
+        // (By the paper's law the settled speed does not depend on the air.)
+        let per_m = match self.airframe.propulsion {
+            crate::rotor::Propulsion::Paper => 0.0,
+            crate::rotor::Propulsion::Brushless => {
+                settled(self.density.density_kg_m3(altitude_m + 1.0)) - here
+            }
+        };
+        let w = here - self.airframe.motor.time_constant_s * per_m * climb_m_s;
+        State {
+            position_m: [0.0, 0.0, altitude_m],
+            velocity_m_s: [0.0, 0.0, climb_m_s],
+            rotor_speed_rad_s: [w; 4],
+            ..State::default()
+        }
+    }
+
+    /// Vertical acceleration of that machine, m/s^2: the plant's own equations
+    /// ([`Plant::derivative`]) on [`Plant::vertical_state`].
+    fn vertical_accel(&self, altitude_m: f64, climb_m_s: f64, control_v: f64) -> f64 {
+        let rho = self.density.density_kg_m3(altitude_m);
+        let s = self.vertical_state_in(altitude_m, climb_m_s, control_v, rho);
+        self.derivative_at(&s, &[control_v; 4], rho).velocity_m_s[2]
+    }
+
+    /// One classical Runge-Kutta step of a machine climbing straight
+    /// ([`Plant::climbs_straight`]) on its altitude and climb rate alone, the rotors at their
+    /// settled speed; returns the step taken, s. The step is half the climb rate's time
+    /// constant (the drag's and the inflow's damping, measured here by a difference of the
+    /// acceleration: inside RK4's stability with a margin of five), at least `min_dt_s`, at
+    /// most 2 s.
+    pub fn step_vertical(&self, s: &mut State, control_v: f64, min_dt_s: f64) -> f64 {
+        let (z0, v0) = (s.position_m[2], s.velocity_m_s[2]);
+        let a0 = self.vertical_accel(z0, v0, control_v);
+        let dv = 1e-3;
+        let damping = (a0 - self.vertical_accel(z0, v0 + dv, control_v)) / dv;
+        let dt = if damping > 0.0 {
+            (0.5 / damping).clamp(min_dt_s, 2.0)
+        } else {
+            min_dt_s
+        };
+        let f = |z: f64, v: f64| self.vertical_accel(z, v, control_v);
+        let (k1z, k1v) = (v0, a0);
+        let (k2z, k2v) = {
+            let v = v0 + 0.5 * dt * k1v;
+            (v, f(z0 + 0.5 * dt * k1z, v))
+        };
+        let (k3z, k3v) = {
+            let v = v0 + 0.5 * dt * k2v;
+            (v, f(z0 + 0.5 * dt * k2z, v))
+        };
+        let (k4z, k4v) = {
+            let v = v0 + dt * k3v;
+            (v, f(z0 + dt * k3z, v))
+        };
+        let z = z0 + dt / 6.0 * (k1z + 2.0 * k2z + 2.0 * k3z + k4z);
+        let v = v0 + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v);
+        *s = self.vertical_state(z, v, control_v);
+        dt
+    }
 }
 
 /// The outcome of holding a constant command from rest until the climb stops: the dynamic
@@ -445,11 +550,33 @@ pub enum DynamicCeiling {
 /// Holds `control_v` on every motor from rest on the ground until the climb stops: the climb
 /// rate below `rate_tol_m_s` and the vertical acceleration below a hundredth of it per second,
 /// or the machine still on the ground once its motors have long reached their speed.
+///
+/// The whole plant is stepped at `dt_s` until the rotors have spun up and the machine climbs
+/// level and straight (calm air, every rotor on the same voltage: nothing turns it). From there
+/// the climb is slow and steady, and the plant is stepped on that motion alone
+/// ([`Plant::step_vertical`]): its altitude and climb rate, the rotors at the speed the motors
+/// settle to in the air there. That leaves out only the motors' lag behind a density that
+/// changes as the machine climbs (`tau v / H`, below 1e-4 of the thrust, and none at the end,
+/// where the climb stops), and takes steps of half the climb rate's own time constant instead
+/// of a fraction of the motors': about a hundred times fewer. The end state, where thrust and
+/// weight balance, is the same equilibrium of the same equations either way.
 pub fn climb_to_ceiling(
     plant: &Plant,
     control_v: f64,
     dt_s: f64,
     max_time_s: f64,
+) -> DynamicCeiling {
+    climb(plant, control_v, dt_s, max_time_s, true)
+}
+
+/// [`climb_to_ceiling`], with the vertical steps or (`vertical_steps` false) the whole plant
+/// all the way.
+fn climb(
+    plant: &Plant,
+    control_v: f64,
+    dt_s: f64,
+    max_time_s: f64,
+    vertical_steps: bool,
 ) -> DynamicCeiling {
     let rate_tol_m_s = 1e-3;
     let mut s = State::at_rest(plant.ground_msl_m);
@@ -458,16 +585,27 @@ pub fn climb_to_ceiling(
     let mut peak = s.position_m[2];
     let mut t = 0.0;
     let mut last_rate = 0.0;
+    let mut vertical = false;
     while t < max_time_s {
-        plant.step(&mut s, &v, dt_s);
-        t += dt_s;
+        // (Back to the whole plant should a climb ever come within a metre of the ground: the
+        // vertical step knows no ground.)
+        vertical = vertical_steps
+            && (vertical || (t > spin_up_s && plant.climbs_straight(&s, &v)))
+            && s.position_m[2] > plant.ground_msl_m + 1.0;
+        let step = if vertical {
+            plant.step_vertical(&mut s, control_v, dt_s)
+        } else {
+            plant.step(&mut s, &v, dt_s);
+            dt_s
+        };
+        t += step;
         let z = s.position_m[2];
         peak = peak.max(z);
         if z > crate::atmosphere::MAX_ALTITUDE_M {
             return DynamicCeiling::AboveModelTop;
         }
         let rate = s.velocity_m_s[2];
-        let accel = (rate - last_rate) / dt_s;
+        let accel = (rate - last_rate) / step;
         last_rate = rate;
         if t > spin_up_s {
             if plant.on_ground(&s) && peak <= plant.ground_msl_m {
@@ -764,6 +902,63 @@ mod tests {
             climb_to_ceiling(&p, 0.2 * F450_3S.motor.max_voltage_v, 0.02, 100.0),
             DynamicCeiling::CannotLift
         );
+    }
+
+    /// The vertical steps give the whole plant's climb: on every preset, with and without
+    /// payload, at sea level and 3,000 m up, with and without the inflow (an overdamped creep
+    /// and an underdamped swing), the steady ceiling within 1e-6 of the climb (2e-5 for the
+    /// swing) and the peak within 1e-5 of it; a machine that cannot lift cannot either way.
+    #[test]
+    fn the_vertical_steps_give_the_whole_plant_s_climb() {
+        use crate::airframe::{F450_3S_BRUSHLESS, FPV5_6S, LR7_6S};
+        let mut compared = 0;
+        for a in [PAPER_LAB, F450_3S, F450_3S_BRUSHLESS, FPV5_6S, LR7_6S] {
+            for (payload, field, inflow, share) in [
+                (0.0, 0.0, true, 1.0),
+                (0.3, 3_000.0, true, 0.9),
+                (0.0, 0.0, false, 1.0),
+                (3.0 * a.mass_kg, 0.0, true, 0.5),
+            ] {
+                let p = Plant {
+                    airframe: a,
+                    mass_kg: a.mass_kg + payload,
+                    density: DensityModel::Isa.profile(Conditions::STANDARD),
+                    ground_msl_m: field,
+                    air: Air::default(),
+                    inflow,
+                };
+                let volts = share * a.motor.max_voltage_v;
+                let fast = climb(&p, volts, 0.02, 200_000.0, true);
+                let whole = climb(&p, volts, 0.02, 200_000.0, false);
+                match (fast, whole) {
+                    (
+                        DynamicCeiling::Reached {
+                            steady_msl_m: s1,
+                            peak_msl_m: p1,
+                            ..
+                        },
+                        DynamicCeiling::Reached {
+                            steady_msl_m: s2,
+                            peak_msl_m: p2,
+                            ..
+                        },
+                    ) => {
+                        let climb_m = (s2 - field).max(1.0);
+                        // Without the inflow the climb swings about its ceiling, barely damped,
+                        // and either way stops where the swing has died down enough.
+                        let tol = if inflow { 1e-6 } else { 2e-5 };
+                        assert!((s1 - s2).abs() / climb_m < tol, "{a:?}: {s1} against {s2}");
+                        assert!(
+                            (p1 - p2).abs() / climb_m < 1e-5,
+                            "{a:?}: peak {p1} against {p2}"
+                        );
+                        compared += 1;
+                    }
+                    (x, y) => assert_eq!(x, y, "{a:?} {payload} kg at {field} m"),
+                }
+            }
+        }
+        assert!(compared >= 11, "{compared} climbs compared");
     }
 
     #[test]
