@@ -26,6 +26,15 @@ const STILL_S: f32 = 0.3;
 const STILL_RATE_NO_IMU_M_S: f32 = 0.05;
 /// See [`STILL_RATE_NO_IMU_M_S`].
 const STILL_NO_IMU_S: f32 = 1.0;
+/// How far the barometer's level ([`BaroRate::level_m`]) may move while a landing without the
+/// accelerometer reads still, m. The barometer's rate lags a change of motion by about twice
+/// [`BARO_RATE_TAU_S`], and across one it can read still while the machine moves: a paper-lab
+/// whose IMU failed 0.1 s into its take-off climbed 0.43 m and sank back at 0.32 m/s while the
+/// rate, its climb and its sink cancelling, read still for a second 0.2 m up; the probe cut the
+/// thrust and it struck at 0.52 m/s (verify seed 4, flight 1120). The level, one low-pass of a
+/// second, moved 0.08 m in the first 0.4 s of that stillness; on the legs its noise is a
+/// centimetre even at a 10,000 m field.
+const STILL_LEVEL_BAND_M: f32 = 0.08;
 /// Time still at any height before the probe starts, s: a landing that does not move stands
 /// on something, whatever its height reads (a barometer offset of -7 Pa, 1.7 m at a 10,000 m
 /// field, came within the filter's gate and left a landed machine reading 1.74 m up, armed on
@@ -109,6 +118,12 @@ impl BaroRate {
         }
     }
 
+    /// The barometric altitude low-passed over [`BARO_RATE_TAU_S`], m (NaN before the first
+    /// reading).
+    pub fn level_m(&self) -> f32 {
+        self.lp.map_or(f32::NAN, |[lp1, _]| self.origin_m + lp1)
+    }
+
     /// The climb rate, m/s (0 before the first reading).
     pub fn rate_m_s(&self) -> f32 {
         self.lp.map_or(0.0, |[_, diff]| diff / BARO_RATE_TAU_S)
@@ -139,6 +154,8 @@ pub struct LandInput {
     /// A blind descent that has taken longer than its height allows at its slowest plausible
     /// rate: it may be on the ground without a sign the detector could read, so it probes.
     pub overdue: bool,
+    /// The barometer's level ([`BaroRate::level_m`]), m; NaN if unknown.
+    pub baro_level_m: f32,
     /// Step, s.
     pub dt_s: f32,
 }
@@ -169,6 +186,8 @@ pub struct LandDetector {
     /// Time since the last probe found a fall, s (an overdue descent probes again after
     /// [`REPROBE_S`]).
     since_resume_s: f32,
+    /// The barometer's level when the stillness without the accelerometer began, m.
+    still_from_m: f32,
 }
 
 impl Default for LandDetector {
@@ -180,6 +199,7 @@ impl Default for LandDetector {
             idle_still_s: 0.0,
             carried_s: 0.0,
             since_resume_s: REPROBE_S,
+            still_from_m: f32::NAN,
         }
     }
 }
@@ -253,7 +273,18 @@ impl LandDetector {
                         } else {
                             (STILL_RATE_NO_IMU_M_S, STILL_NO_IMU_S)
                         };
-                        let still = i.climb_rate_m_s.abs() < rate;
+                        let mut still = i.climb_rate_m_s.abs() < rate;
+                        if !i.accel_known {
+                            if still_s <= 0.0 || !self.still_from_m.is_finite() {
+                                self.still_from_m = i.baro_level_m;
+                            } else if (i.baro_level_m - self.still_from_m).abs()
+                                > STILL_LEVEL_BAND_M
+                            {
+                                // Moved: a stillness begins again from here.
+                                still = false;
+                                self.still_from_m = i.baro_level_m;
+                            }
+                        }
                         let still_s = if still { still_s + dt } else { 0.0 };
                         self.phase = Phase::Descending { still_s };
                         (still_s >= low_s && i.agl_m < STILL_BELOW_AGL_M)
@@ -352,6 +383,27 @@ mod tests {
         assert!(r.rate_m_s().abs() < 0.01, "{}", r.rate_m_s());
     }
 
+    /// Without the accelerometer a still barometer rate is stillness only while the
+    /// barometer's level stays put: sinking at 0.3 m/s 0.2 m up with the lagging rate reading
+    /// still, the detector does not probe; standing, it probes after `STILL_NO_IMU_S`.
+    #[test]
+    fn without_the_imu_a_still_rate_over_a_moving_level_is_no_stillness() {
+        for (sink, probes) in [(0.3f32, false), (0.0, true)] {
+            let mut d = LandDetector::default();
+            let mut level = 0.2f32;
+            let mut t = 0.0;
+            while t < 1.5 {
+                let mut i = input(0.01, level, 0.0, false);
+                i.accel_known = false;
+                i.baro_level_m = level;
+                d.update(&i);
+                level -= sink * i.dt_s;
+                t += i.dt_s;
+            }
+            assert_eq!(d.suspects_ground(), probes, "sinking at {sink} m/s");
+        }
+    }
+
     fn input(climb: f32, agl: f32, accel: f32, blind: bool) -> LandInput {
         LandInput {
             climb_rate_m_s: climb,
@@ -362,6 +414,7 @@ mod tests {
             at_idle: false,
             ground_carries: false,
             overdue: false,
+            baro_level_m: f32::NAN,
             dt_s: 0.004,
         }
     }

@@ -596,6 +596,7 @@ impl FlightController {
                     at_idle: self.motor.iter().all(|m| *m <= IDLE_COMMAND * 1.01),
                     ground_carries: self.ground_carries(),
                     overdue: blind && self.blind.is_some_and(|d| d.overdue()),
+                    baro_level_m: self.baro_rate.level_m(),
                     dt_s: dt,
                 };
                 if self.land.update(&input) {
