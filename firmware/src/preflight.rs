@@ -33,7 +33,13 @@ pub fn check(
     if lowest < params.battery_critical_v {
         return Err(RejectReason::BatteryLow);
     }
-    if highest > BATTERY_MAX_SHARE * params.battery_nominal_v {
+    // A reading at the sensor's full scale is a pack of that voltage or more, whatever the
+    // nominal voltage allows (told a nominal 57.3 V, a 3S airframe armed on an 82.8 V pack that
+    // read 65.5 V, and no command could hold its motors below their full voltage: it climbed
+    // 3,420 m past its 170 m; verify seed 212666, flight 50).
+    if highest > BATTERY_MAX_SHARE * params.battery_nominal_v
+        || highest >= aloft_shared::protocol::counts::BATTERY_FULL_SCALE_V
+    {
         return Err(RejectReason::BatteryHigh);
     }
     match estimate {
@@ -170,6 +176,18 @@ mod tests {
             check(&p, Some((11.1, 13.5)), &FLIES, true),
             Err(RejectReason::BatteryHigh)
         );
+        // A saturated reading is refused whatever the nominal voltage would allow.
+        let high = Params {
+            battery_nominal_v: 57.3,
+            battery_critical_v: 40.0,
+            ..p
+        };
+        let full = aloft_shared::protocol::counts::BATTERY_FULL_SCALE_V;
+        assert_eq!(
+            check(&high, Some((60.0, full)), &FLIES, true),
+            Err(RejectReason::BatteryHigh)
+        );
+        assert!(check(&high, Some((60.0, full - 0.001)), &FLIES, true).is_ok());
         let thin = Some(Ceiling::Reached {
             absolute: Limit::Msl(3_000.0),
             service: None,

@@ -120,6 +120,9 @@ pub mod counts {
     pub const GYRO_RAD_S: f32 = core::f32::consts::PI / 180.0 / 16.4;
     /// Battery voltage, V per count (millivolts, unsigned).
     pub const BATTERY_V: f32 = 0.001;
+    /// The highest battery reading, V (65,534 counts): a pack above it reads it (the sensor
+    /// saturates), so a reading there says only "at least this".
+    pub const BATTERY_FULL_SCALE_V: f32 = 65_534.0 * BATTERY_V;
 }
 
 /// A [`SensorFrame`] as it travels: counts, each the reading over its [`counts`] resolution,
