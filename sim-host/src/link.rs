@@ -278,11 +278,23 @@ impl LinkSpec {
 pub const BUILD_FIRMWARE: &str =
     "cargo build --release -p aloft-firmware --features board --target thumbv7em-none-eabihf";
 
-/// The real cross-compiled firmware on an emulated STM32F405 (QEMU `netduinoplus2`), USART1 on
-/// the emulator's standard input and output.
+/// The real cross-compiled firmware on an emulated STM32F405 (QEMU `netduinoplus2`). In
+/// lockstep the frames ride two FIFOs the board opens through semihosting, a whole frame a
+/// trap (`firmware/src/bin/board.rs`, `mod fifo`); on the board's own clock, and for a
+/// firmware without them, USART1 on the emulator's standard input and output, whose model moves
+/// one byte a pass of QEMU's main loop. `ALOFT_QEMU_TRANSPORT=usart` keeps the USART throughout.
+/// The frames are the same bytes on either.
 pub struct Qemu {
     child: Child,
+    /// The stream in use.
     stream: ByteStream,
+    /// The other one while the FIFOs are open: the USART in lockstep, the FIFOs on the board's
+    /// clock.
+    standby: Option<ByteStream>,
+    /// Whether `stream` is the FIFOs.
+    on_fifo: bool,
+    /// The FIFOs' directory, removed with the link.
+    fifo_dir: Option<PathBuf>,
     /// The board's log, when it is read (`Qemu::spawn_logged`).
     log: Option<LogTail>,
 }
@@ -679,19 +691,59 @@ impl ByteStream {
     }
 }
 
+/// How a QEMU link carries the lockstep's frames (see [`Qemu`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QemuTransport {
+    /// Two host FIFOs the board reads and writes through semihosting, a frame a trap; the
+    /// USART for the board's own clock.
+    Semihosting,
+    /// USART1 throughout.
+    Usart,
+}
+
+impl QemuTransport {
+    /// The transport `ALOFT_QEMU_TRANSPORT` names (`semihosting`, the default, or `usart`).
+    pub fn from_env() -> Result<Self> {
+        match std::env::var("ALOFT_QEMU_TRANSPORT").as_deref() {
+            Ok("semihosting") | Err(_) => Ok(Self::Semihosting),
+            Ok("usart") => Ok(Self::Usart),
+            Ok(other) => Err(Error::Option {
+                option: "ALOFT_QEMU_TRANSPORT",
+                reason: format!("'{other}' is not a transport (semihosting, usart)"),
+            }),
+        }
+    }
+}
+
 impl Qemu {
-    /// Starts QEMU on `elf`. Fails with instructions when QEMU or the ELF is missing.
+    /// Starts QEMU on `elf` on the transport `ALOFT_QEMU_TRANSPORT` names. Fails with
+    /// instructions when QEMU or the ELF is missing.
     pub fn spawn(elf: &Path) -> Result<Self> {
-        Self::spawn_with(elf, None)
+        Self::spawn_with(elf, None, QemuTransport::from_env()?)
+    }
+
+    /// Starts QEMU on `elf` on a given transport.
+    pub fn spawn_on(elf: &Path, transport: QemuTransport) -> Result<Self> {
+        Self::spawn_with(elf, None, transport)
     }
 
     /// Starts QEMU on `elf` and reads the board's log: each decoded line goes to `sink` with
     /// the host's time of the last sensor frame sent (`fly --firmware-log`).
     pub fn spawn_logged(elf: &Path, sink: LogSink) -> Result<Self> {
-        Self::spawn_with(elf, Some(sink))
+        Self::spawn_with(elf, Some(sink), QemuTransport::from_env()?)
     }
 
-    fn spawn_with(elf: &Path, sink: Option<LogSink>) -> Result<Self> {
+    /// The transport the lockstep runs on: `Semihosting` once the board has opened the FIFOs
+    /// (a firmware without them keeps the USART).
+    pub fn transport(&self) -> QemuTransport {
+        if self.fifo_dir.is_some() && (self.on_fifo || self.standby.is_some()) {
+            QemuTransport::Semihosting
+        } else {
+            QemuTransport::Usart
+        }
+    }
+
+    fn spawn_with(elf: &Path, sink: Option<LogSink>, transport: QemuTransport) -> Result<Self> {
         if !elf.exists() {
             return Err(Error::Link(format!(
                 "firmware ELF {} not found; build it with `{BUILD_FIRMWARE}` (needs `rustup target add thumbv7em-none-eabihf`), or pass --firmware ELF",
@@ -719,11 +771,19 @@ impl Qemu {
             Some(l) => format!("file,id=semilog,path={}", l.path.display()),
             None => "null,id=semilog".to_string(),
         };
+        let fifo_dir = match transport {
+            QemuTransport::Usart => None,
+            QemuTransport::Semihosting => fifo_dir()?,
+        };
+        let mut semihosting = "enable=on,target=native,chardev=semilog".to_string();
+        if let Some(dir) = &fifo_dir {
+            semihosting.push_str(&format!(",arg=aloft-fifo:{}", dir.display()));
+        }
         let mut child = Command::new("qemu-system-arm")
             .args(["-M", "netduinoplus2", "-display", "none", "-monitor", "none"])
             .args(["-chardev", "stdio,id=uart,signal=off", "-serial", "chardev:uart"])
             .args(["-chardev", &console])
-            .args(["-semihosting-config", "enable=on,target=native,chardev=semilog"])
+            .args(["-semihosting-config", &semihosting])
             .args(
                 std::env::var("ALOFT_QEMU_ARGS")
                     .unwrap_or_default()
@@ -754,10 +814,25 @@ impl Qemu {
         let mut link = Self {
             child,
             stream: ByteStream::new(Box::new(stdin), Box::new(stdout), Duration::from_secs(5)),
+            standby: None,
+            on_fifo: false,
+            fifo_dir,
             log,
         };
-        // The board announces itself once its UART is up; bytes sent earlier could be lost.
-        match link.stream.next_frame(Duration::from_secs(20)) {
+        let boot = std::time::Instant::now() + Duration::from_secs(20);
+        if let Some(dir) = link.fifo_dir.clone() {
+            match link.open_fifos(&dir, boot)? {
+                Some(fifo) => {
+                    link.standby = Some(std::mem::replace(&mut link.stream, fifo));
+                    link.on_fifo = true;
+                }
+                // A firmware without the FIFOs announced itself on the USART.
+                None => return Ok(link),
+            }
+        }
+        // The board announces itself once its link is up; bytes sent earlier could be lost.
+        let left = boot.saturating_duration_since(std::time::Instant::now());
+        match link.stream.next_frame(left) {
             Ok(FirmwareMessage::Ready { reset_cause }) => {
                 link.stream.stats = LinkStats {
                     reset_cause: Some(reset_cause),
@@ -770,6 +845,94 @@ impl Qemu {
             ))),
             Err(StreamError::Version(v)) => Err(link.died(&StreamError::version_message(v))),
             Err(_) => Err(link.died("did not boot (no Ready frame within 20 s)")),
+        }
+    }
+
+    /// Opens the host's ends of the FIFOs in `dir` once the board has opened its own: its
+    /// output first (without a writer yet, so not to block), then its input, which opens only
+    /// once the board reads it. `None` when the board announced itself on the USART instead.
+    fn open_fifos(
+        &mut self,
+        dir: &Path,
+        deadline: std::time::Instant,
+    ) -> Result<Option<ByteStream>> {
+        use nix::fcntl::{fcntl, FcntlArg, OFlag};
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::OpenOptionsExt;
+        let io = |path: PathBuf| move |source| Error::Io { path, source };
+        let from_board = dir.join("from-board");
+        let to_board = dir.join("to-board");
+        let reader = std::fs::OpenOptions::new()
+            .read(true)
+            .custom_flags(OFlag::O_NONBLOCK.bits())
+            .open(&from_board)
+            .map_err(io(from_board.clone()))?;
+        let writer = loop {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .custom_flags(OFlag::O_NONBLOCK.bits())
+                .open(&to_board)
+            {
+                Ok(w) => break w,
+                // No reader yet: the board has not got there.
+                Err(e) if e.raw_os_error() == Some(nix::libc::ENXIO) => {}
+                Err(source) => {
+                    return Err(Error::Io {
+                        path: to_board,
+                        source,
+                    })
+                }
+            }
+            match self.stream.next_frame(Duration::from_millis(2)) {
+                Ok(FirmwareMessage::Ready { reset_cause }) => {
+                    self.stream.stats = LinkStats {
+                        reset_cause: Some(reset_cause),
+                        ..LinkStats::default()
+                    };
+                    return Ok(None);
+                }
+                Ok(other) => {
+                    return Err(Error::Link(format!(
+                        "expected the board's Ready frame, got {other:?}"
+                    )))
+                }
+                Err(StreamError::Timeout) => {}
+                Err(StreamError::Version(v)) => {
+                    return Err(self.died(&StreamError::version_message(v)))
+                }
+                Err(_) => return Err(self.died("did not boot")),
+            }
+            if std::time::Instant::now() > deadline {
+                return Err(self.died("did not boot (it opened no FIFO within 20 s)"));
+            }
+        };
+        for f in [reader.as_raw_fd(), writer.as_raw_fd()] {
+            fcntl(f, FcntlArg::F_SETFL(OFlag::empty()))
+                .map_err(|e| Error::Link(format!("FIFO in {}: {e}", dir.display())))?;
+        }
+        Ok(Some(ByteStream::new(
+            Box::new(writer),
+            Box::new(reader),
+            Duration::from_secs(5),
+        )))
+    }
+
+    /// Follows the board from one stream to the other when a `Clock` command it accepted
+    /// changes its trigger (the board answers on the stream the command came by, then moves).
+    fn follow_clock(&mut self, message: &HostMessage, reply: &FirmwareMessage) {
+        let (HostMessage::Command(c), FirmwareMessage::Reply(r)) = (message, reply) else {
+            return;
+        };
+        use aloft_shared::protocol::{Command as Cmd, Outcome};
+        let (Cmd::Clock { loop_hz }, Outcome::Accepted) = (c.command, r.outcome) else {
+            return;
+        };
+        if (loop_hz == 0) != self.on_fifo {
+            if let Some(mut other) = self.standby.take() {
+                other.stats = std::mem::take(&mut self.stream.stats);
+                self.standby = Some(std::mem::replace(&mut self.stream, other));
+                self.on_fifo = !self.on_fifo;
+            }
         }
     }
 
@@ -812,7 +975,9 @@ impl Qemu {
 impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
         self.note_time(message);
-        self.stream.exchange(message).map_err(|e| self.fail(e))
+        let reply = self.stream.exchange(message).map_err(|e| self.fail(e))?;
+        self.follow_clock(message, &reply);
+        Ok(reply)
     }
 
     fn stats(&self) -> LinkStats {
@@ -821,6 +986,9 @@ impl Link for Qemu {
 
     fn set_realtime(&mut self, step: Duration, loop_hz: u16) -> Result<()> {
         self.stream.set_realtime(step, loop_hz);
+        if let Some(s) = self.standby.as_mut() {
+            s.set_realtime(step, loop_hz);
+        }
         Ok(())
     }
 
@@ -983,7 +1151,45 @@ impl Drop for Qemu {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
+        if let Some(dir) = &self.fifo_dir {
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
+}
+
+/// A fresh directory with the two FIFOs of a QEMU link (`Qemu`), or `None` when its path
+/// cannot go on QEMU's command line and fit the board's buffer (it then keeps the USART).
+fn fifo_dir() -> Result<Option<PathBuf>> {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static NEXT: AtomicU64 = AtomicU64::new(0);
+    let dir = std::env::temp_dir().join(format!(
+        "aloft-qemu-{}-{}",
+        std::process::id(),
+        NEXT.fetch_add(1, Ordering::Relaxed)
+    ));
+    let plain = dir
+        .to_str()
+        .is_some_and(|d| d.len() <= 100 && !d.contains([' ', ',']));
+    if !plain {
+        return Ok(None);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir(&dir).map_err(|source| Error::Io {
+        path: dir.clone(),
+        source,
+    })?;
+    for name in ["to-board", "from-board"] {
+        let path = dir.join(name);
+        nix::unistd::mkfifo(
+            &path,
+            nix::sys::stat::Mode::S_IRUSR | nix::sys::stat::Mode::S_IWUSR,
+        )
+        .map_err(|e| Error::Io {
+            path,
+            source: std::io::Error::from(e),
+        })?;
+    }
+    Ok(Some(dir))
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 
 use aloft_shared::airframe::F450_3S;
 use sim_host::fly::{fly, FlightPlan, FlightReport};
-use sim_host::link::{InProcess, Link, Qemu};
+use sim_host::link::{InProcess, Link, Qemu, QemuTransport};
 use sim_host::sim::{Sim, SimConfig};
 
 fn flight(link: &mut dyn Link) -> FlightReport {
@@ -35,14 +35,24 @@ fn qemu_flight_gives_the_same_frames_as_in_process() {
     let Some(elf) = aloft_tests::board_elf() else {
         return;
     };
-    let mut qemu = Qemu::spawn(&elf).expect("QEMU starts and the board says Ready");
-    let on_target = flight(&mut qemu);
-    check_flight(&on_target);
     let host = flight(&mut InProcess::new());
-    assert_eq!(
-        on_target.frame_digest, host.frame_digest,
-        "frames differ:\n{on_target:?}\n{host:?}"
-    );
-    assert_eq!(on_target.max_altitude_m, host.max_altitude_m);
-    assert_eq!(on_target.final_altitude_m, host.final_altitude_m);
+    // The lockstep on the semihosting FIFOs (the default) and on the USART alone: the same
+    // bytes either way.
+    for transport in [QemuTransport::Semihosting, QemuTransport::Usart] {
+        let mut qemu =
+            Qemu::spawn_on(&elf, transport).expect("QEMU starts and the board says Ready");
+        assert_eq!(
+            qemu.transport(),
+            transport,
+            "the board took the other transport"
+        );
+        let on_target = flight(&mut qemu);
+        check_flight(&on_target);
+        assert_eq!(
+            on_target.frame_digest, host.frame_digest,
+            "{transport:?}: frames differ:\n{on_target:?}\n{host:?}"
+        );
+        assert_eq!(on_target.max_altitude_m, host.max_altitude_m);
+        assert_eq!(on_target.final_altitude_m, host.final_altitude_m);
+    }
 }

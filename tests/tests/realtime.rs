@@ -168,3 +168,47 @@ fn silences_of_one_and_five_seconds_are_flown_on_the_boards_clock() {
     flown_twice(&elf, 8.0, 9.0);
     flown_twice(&elf, 8.0, 13.0);
 }
+
+#[test]
+fn the_board_and_the_host_move_between_the_fifos_and_the_usart_together() {
+    use aloft_shared::protocol::{Command, CommandFrame, Outcome, RejectReason};
+    use sim_host::link::QemuTransport;
+    let Some(elf) = aloft_tests::board_elf() else {
+        return;
+    };
+    let mut qemu = Qemu::spawn_on(&elf, QemuTransport::Semihosting).expect("QEMU starts");
+    assert_eq!(qemu.transport(), QemuTransport::Semihosting);
+    // Commands in real time: the board's actuator frames on its clock are passed over while
+    // each reply is waited for. A reply that came on the stream the host is not reading (the
+    // two sides not agreeing on where the board is) would be a 5 s timeout, an error here.
+    qemu.set_realtime(Duration::from_millis(4), 1_000).unwrap();
+    let mut seq = 0u16;
+    let mut send = |qemu: &mut Qemu, command: Command| {
+        seq += 1;
+        match qemu.exchange(&HostMessage::Command(CommandFrame { seq, command })) {
+            Ok(FirmwareMessage::Reply(r)) if r.seq == seq => r.outcome,
+            other => panic!("{command:?}: {other:?}"),
+        }
+    };
+    for (command, outcome) in [
+        // Refused: the board stays in lockstep, on the FIFOs.
+        (
+            Command::Clock { loop_hz: 49 },
+            Outcome::Rejected(RejectReason::OutOfRange),
+        ),
+        (Command::Disarm, Outcome::Accepted),
+        // On its clock: the reply on the FIFOs, then the USART.
+        (Command::Clock { loop_hz: 1_000 }, Outcome::Accepted),
+        (Command::Disarm, Outcome::Accepted),
+        // Another rate: still the USART.
+        (Command::Clock { loop_hz: 250 }, Outcome::Accepted),
+        (Command::Disarm, Outcome::Accepted),
+        // Back to lockstep: the reply on the USART, then the FIFOs.
+        (Command::Clock { loop_hz: 0 }, Outcome::Accepted),
+        (Command::Disarm, Outcome::Accepted),
+        (Command::Clock { loop_hz: 0 }, Outcome::Accepted),
+        (Command::Disarm, Outcome::Accepted),
+    ] {
+        assert_eq!(send(&mut qemu, command), outcome, "{command:?}");
+    }
+}

@@ -15,7 +15,9 @@
 //! completed frame is answered at once; once the host has sent `Clock { loop_hz }`, SysTick
 //! ticks at that rate and each tick runs `Link::tick`, which steps the controller on the newest
 //! sensor frame or, in a link silence, without one. The core sleeps (WFI) until a byte or a
-//! tick. The `Ready` frame tells the host why the board reset. The registers are reached
+//! tick. Under QEMU, when `sim-host` names two FIFOs on the semihosting command line, the
+//! lockstep's frames go through them instead, a whole frame a trap (`mod fifo`); the board's
+//! own clock always runs on the USART. The `Ready` frame tells the host why the board reset. The registers are reached
 //! through the `stm32f4` PAC and `cortex-m`; this file is the only `unsafe` in aloft.
 #![no_std]
 #![no_main]
@@ -189,6 +191,94 @@ mod clock {
         /// Clears a pending tick before the flags are read, as for the USART.
         pub fn clear_pending(&self) {
             SCB::clear_pendst();
+        }
+    }
+}
+
+/// Under QEMU the lockstep's frames ride two host FIFOs through semihosting, a whole frame a
+/// trap, when `sim-host` names their directory (`-semihosting-config arg=aloft-fifo:DIR`):
+/// QEMU's USART model moves one byte a pass of its main loop, which bounds a round trip at
+/// about 1 ms. The USART stays the link for the board's own clock (a semihosting read blocks,
+/// and a ticking loop must not) and for every board launched without that argument.
+#[cfg(not(feature = "f405"))]
+mod fifo {
+    use cortex_m_semihosting::{nr, syscall, syscall1};
+
+    /// The argument that names the FIFOs' directory.
+    const MARK: &[u8] = b"aloft-fifo:";
+
+    /// The two host files, open.
+    pub struct Fifo {
+        rx: usize,
+        tx: usize,
+    }
+
+    /// Opens `DIR/name` in `mode`; `path` holds `DIR/`, `len` bytes of it.
+    fn open(path: &mut [u8; 128], len: usize, name: &[u8], mode: usize) -> Option<usize> {
+        let end = len + name.len();
+        path.get_mut(len..end)?.copy_from_slice(name);
+        *path.get_mut(end)? = 0;
+        // SAFETY: SYS_OPEN reads `end` bytes of the NUL-terminated name at the pointer.
+        let fd = unsafe { syscall(nr::OPEN, &[path.as_ptr() as usize, mode, end]) };
+        (fd as isize >= 0).then_some(fd)
+    }
+
+    impl Fifo {
+        /// The FIFOs the command line names, opened (the board's output first, as `sim-host`
+        /// waits for them), or `None`: no such argument, or a name too long.
+        pub fn open() -> Option<Self> {
+            let mut line = [0u8; 128];
+            let mut block = [line.as_mut_ptr() as usize, line.len() - 1];
+            // SAFETY: SYS_GET_CMDLINE writes at most the block's length into `line` and the
+            // length it wrote into the block.
+            if unsafe { syscall1(nr::GET_CMDLINE, block.as_mut_ptr() as usize) } != 0 {
+                return None;
+            }
+            let line = line.get(..block[1].min(127))?;
+            let at = line.windows(MARK.len()).position(|w| w == MARK)? + MARK.len();
+            let dir = line.get(at..)?;
+            let dir = dir.get(
+                ..dir
+                    .iter()
+                    .position(|&b| b == b' ' || b == 0)
+                    .unwrap_or(dir.len()),
+            )?;
+            let mut path = [0u8; 128];
+            path.get_mut(..dir.len())?.copy_from_slice(dir);
+            *path.get_mut(dir.len())? = b'/';
+            let len = dir.len() + 1;
+            let tx = open(&mut path, len, b"from-board", nr::open::W_TRUNC_BINARY)?;
+            let rx = open(&mut path, len, b"to-board", nr::open::R_BINARY)?;
+            Some(Self { rx, tx })
+        }
+
+        /// Waits for bytes from the host and returns how many came (at least one); ends the
+        /// emulation when the host has closed its end.
+        pub fn read(&self, buf: &mut [u8]) -> usize {
+            // SAFETY: SYS_READ writes at most `buf.len()` bytes into `buf`; it returns how many
+            // it did not.
+            let left =
+                unsafe { syscall(nr::READ, &[self.rx, buf.as_mut_ptr() as usize, buf.len()]) };
+            let n = buf.len().saturating_sub(left);
+            if n == 0 {
+                cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_SUCCESS);
+            }
+            n
+        }
+
+        /// Sends bytes to the host.
+        pub fn write_all(&self, mut bytes: &[u8]) {
+            while !bytes.is_empty() {
+                // SAFETY: SYS_WRITE reads `bytes.len()` bytes at the pointer; it returns how
+                // many it did not write.
+                let left =
+                    unsafe { syscall(nr::WRITE, &[self.tx, bytes.as_ptr() as usize, bytes.len()]) };
+                let done = bytes.len().saturating_sub(left);
+                if done == 0 {
+                    cortex_m_semihosting::debug::exit(cortex_m_semihosting::debug::EXIT_SUCCESS);
+                }
+                bytes = bytes.get(done..).unwrap_or(&[]);
+            }
         }
     }
 }
@@ -490,6 +580,8 @@ fn main() -> ! {
         reset_cause,
         brr
     );
+    #[cfg(not(feature = "f405"))]
+    let fifo = fifo::Fifo::open();
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
@@ -497,11 +589,39 @@ fn main() -> ! {
         .ok()
         .and_then(|n| hello.get(..n))
     {
+        #[cfg(not(feature = "f405"))]
+        match &fifo {
+            Some(f) => f.write_all(bytes),
+            None => uart.write_all(bytes),
+        }
+        #[cfg(feature = "f405")]
         uart.write_all(bytes);
     }
     loop {
         #[cfg(feature = "f405")]
         f405::feed(&iwdg);
+        // In lockstep with the FIFOs: wait for the host's bytes there, answer each frame on
+        // the FIFO it came by (a `Clock` command's reply too; after it the USART carries the
+        // board's own clock).
+        #[cfg(not(feature = "f405"))]
+        if let (Some(f), 0) = (&fifo, fc.loop_hz()) {
+            let mut bytes = [0u8; MAX_FRAME_LEN];
+            let n = f.read(&mut bytes);
+            for &byte in bytes.get(..n).unwrap_or(&[]) {
+                let lockstep = fc.loop_hz() == 0;
+                if let Some(answer) = link.push(&mut fc, byte) {
+                    if lockstep {
+                        f.write_all(answer);
+                    } else {
+                        uart.write_all(answer);
+                    }
+                }
+            }
+            if fc.loop_hz() != clock.rate() {
+                clock.set_rate(fc.loop_hz());
+            }
+            continue;
+        }
         uart.clear_pending();
         clock.clear_pending();
         if let Some(byte) = uart.try_read_byte() {
