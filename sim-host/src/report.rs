@@ -193,9 +193,13 @@ impl Report {
                     .map(|x| x.to_string())
                     .or_else(|| r.verdict.error.clone())
                     .or_else(|| {
-                        r.board.as_ref().map(|(b, same)| {
+                        r.board.as_ref().map(|(b, _)| {
                             b.error.clone().unwrap_or_else(|| {
-                                format!("the board's frames differ from in-process: {same}")
+                                format!(
+                                    "the board's frames differ from in-process (frame digest {} on the board, {} in-process)",
+                                    b.digest.as_deref().unwrap_or("none"),
+                                    r.verdict.digest.as_deref().unwrap_or("none")
+                                )
                             })
                         })
                     })
@@ -592,6 +596,42 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A board flight that differs from its in-process twin says so with both digests (it had
+    /// read "the board's frames differ from in-process: false").
+    #[test]
+    fn a_board_that_differs_names_both_digests() {
+        let mut in_process = Verdict::new("flight 0", "f.toml");
+        in_process.digest = Some("00112233aabbccdd".into());
+        let mut board = in_process.clone();
+        board.digest = Some("ffeeddccbbaa9988".into());
+        let r = FlightResult {
+            case: crate::verify::draw(1, 0, None),
+            verdict: in_process,
+            shrunk: None,
+            saved: None,
+            board: Some((board, false)),
+        };
+        assert!(r.failed());
+        let head = Head {
+            seed: 1,
+            link: "qemu".into(),
+            airframe: None,
+            first: 0,
+            campaign_flights: 1,
+            shard: Shard { k: 1, n: 1 },
+            allowed_failing: 0,
+            wall_time_s: 1.0,
+        };
+        let report = Report::of(&head, &[r]);
+        assert_eq!(report.board_differs, 1);
+        let why = &report.failures[0].first_violation;
+        assert!(
+            why.contains("ffeeddccbbaa9988 on the board")
+                && why.contains("00112233aabbccdd in-process"),
+            "{why}"
+        );
+    }
 
     #[test]
     fn shards_partition_the_flights() {

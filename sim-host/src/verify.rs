@@ -903,6 +903,22 @@ pub fn run(c: &Campaign, progress: &(dyn Fn() + Sync)) -> Result<Vec<FlightResul
                         r.saved = Some(path);
                     }
                     r.shrunk = Some((small, v));
+                } else if let (Some(dir), Some((b, false))) = (&c.save_failures, &r.board) {
+                    // A board flight whose frames are not the in-process ones: saved as drawn,
+                    // to fly on both links and compare.
+                    let path = dir.join(format!("verify-s{}-f{}.toml", c.seed, i));
+                    let note = format!(
+                        "sim-host verify --seed {} flight {i}, as drawn: the board's frames differ from in-process (digest {} on the board, {} in-process); fly it with `sim-host scenario {} --link qemu` and `--link in-process` and compare their `--log` files",
+                        c.seed,
+                        b.digest.as_deref().unwrap_or("none"),
+                        r.verdict.digest.as_deref().unwrap_or("none"),
+                        path.display(),
+                    );
+                    std::fs::write(&path, r.case.to_toml(&note)).map_err(|source| Error::Io {
+                        path: path.clone(),
+                        source,
+                    })?;
+                    r.saved = Some(path);
                 }
                 progress();
                 Ok(r)
