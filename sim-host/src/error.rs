@@ -13,6 +13,14 @@ pub enum Error {
         /// What is wrong and what is allowed.
         reason: String,
     },
+    /// An environment variable's value is invalid.
+    #[error("environment variable {variable}: {reason}")]
+    Environment {
+        /// The variable.
+        variable: &'static str,
+        /// What is wrong and what is allowed.
+        reason: String,
+    },
     /// A file could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {

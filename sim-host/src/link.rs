@@ -702,14 +702,23 @@ pub enum QemuTransport {
 }
 
 impl QemuTransport {
-    /// The transport `ALOFT_QEMU_TRANSPORT` names (`semihosting`, the default, or `usart`).
+    /// The transport `ALOFT_QEMU_TRANSPORT` names (`semihosting`, the default when it is unset
+    /// or empty, or `usart`).
     pub fn from_env() -> Result<Self> {
-        match std::env::var("ALOFT_QEMU_TRANSPORT").as_deref() {
-            Ok("semihosting") | Err(_) => Ok(Self::Semihosting),
-            Ok("usart") => Ok(Self::Usart),
-            Ok(other) => Err(Error::Option {
-                option: "ALOFT_QEMU_TRANSPORT",
-                reason: format!("'{other}' is not a transport (semihosting, usart)"),
+        match std::env::var_os("ALOFT_QEMU_TRANSPORT") {
+            None => Ok(Self::Semihosting),
+            Some(v) => Self::parse(&v.to_string_lossy()),
+        }
+    }
+
+    /// A transport by name (`semihosting`, `usart`; empty: the default).
+    pub fn parse(name: &str) -> Result<Self> {
+        match name {
+            "semihosting" | "" => Ok(Self::Semihosting),
+            "usart" => Ok(Self::Usart),
+            other => Err(Error::Environment {
+                variable: "ALOFT_QEMU_TRANSPORT",
+                reason: format!("'{other}' is not a QEMU transport (semihosting, usart)"),
             }),
         }
     }
@@ -750,11 +759,24 @@ impl Qemu {
                 elf.display()
             )));
         }
-        let mut magic = [0u8; 4];
-        let is_elf = std::fs::File::open(elf)
-            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut magic))
-            .is_ok()
-            && magic == *b"\x7fELF";
+        // The identification and `e_machine` (bytes 18-19, little-endian for ARM): an ELF
+        // for another machine made QEMU print a register dump and lock up.
+        let mut head = [0u8; 20];
+        let read = std::fs::File::open(elf)
+            .and_then(|mut f| std::io::Read::read_exact(&mut f, &mut head))
+            .is_ok();
+        let is_elf = read && head[..4] == *b"\x7fELF";
+        const EM_ARM: u16 = 40;
+        let machine = u16::from_le_bytes([head[18], head[19]]);
+        if is_elf && (head[4] != 1 || head[5] != 1 || machine != EM_ARM) {
+            return Err(Error::Option {
+                option: "firmware",
+                reason: format!(
+                    "{} is an ELF file, but not a 32-bit little-endian ARM one (e_machine {machine}); build the board binary with `{BUILD_FIRMWARE}`",
+                    elf.display()
+                ),
+            });
+        }
         if !is_elf {
             return Err(Error::Option {
                 option: "firmware",
@@ -1157,12 +1179,53 @@ impl Drop for Qemu {
     }
 }
 
+/// Removes the FIFO directories of processes that are gone (killed by a signal before their
+/// links were dropped): `aloft-qemu-PID-N` with only the two FIFOs in it, whose PID runs no
+/// process (by `/proc`; without it, nothing is removed).
+fn remove_stale_fifo_dirs(tmp: &Path) {
+    if !Path::new("/proc/self").exists() {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(tmp) else {
+        return;
+    };
+    for e in entries.flatten() {
+        let name = e.file_name();
+        let Some(pid) = name
+            .to_str()
+            .and_then(|n| n.strip_prefix("aloft-qemu-"))
+            .and_then(|rest| rest.split_once('-'))
+            .and_then(|(pid, _)| pid.parse::<u32>().ok())
+        else {
+            continue;
+        };
+        if pid == std::process::id() {
+            continue;
+        }
+        let alive = Path::new(&format!("/proc/{pid}")).exists();
+        // Only directories with nothing but the two FIFOs in them.
+        let ours = std::fs::read_dir(e.path()).is_ok_and(|d| {
+            d.flatten().all(|f| {
+                let n = f.file_name();
+                n == "to-board" || n == "from-board"
+            })
+        });
+        if !alive && ours && e.file_type().is_ok_and(|t| t.is_dir()) {
+            let _ = std::fs::remove_dir_all(e.path());
+        }
+    }
+}
+
 /// A fresh directory with the two FIFOs of a QEMU link (`Qemu`), or `None` when its path
 /// cannot go on QEMU's command line and fit the board's buffer (it then keeps the USART).
 fn fifo_dir() -> Result<Option<PathBuf>> {
     use std::sync::atomic::{AtomicU64, Ordering};
     static NEXT: AtomicU64 = AtomicU64::new(0);
-    let dir = std::env::temp_dir().join(format!(
+    let tmp = std::env::temp_dir();
+    if NEXT.load(Ordering::Relaxed) == 0 {
+        remove_stale_fifo_dirs(&tmp);
+    }
+    let dir = tmp.join(format!(
         "aloft-qemu-{}-{}",
         std::process::id(),
         NEXT.fetch_add(1, Ordering::Relaxed)
@@ -1195,6 +1258,47 @@ fn fifo_dir() -> Result<Option<PathBuf>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_qemu_transport_is_named_by_its_environment_variable() {
+        assert_eq!(
+            QemuTransport::parse("").unwrap(),
+            QemuTransport::Semihosting
+        );
+        assert_eq!(QemuTransport::parse("usart").unwrap(), QemuTransport::Usart);
+        let e = QemuTransport::parse("fifo").unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "environment variable ALOFT_QEMU_TRANSPORT: 'fifo' is not a QEMU transport (semihosting, usart)"
+        );
+    }
+
+    /// A run killed by a signal leaves its FIFOs' directory; the next run removes it, and
+    /// nothing else.
+    #[test]
+    fn fifo_directories_of_gone_processes_are_removed() {
+        if !Path::new("/proc/self").exists() {
+            return;
+        }
+        let tmp = std::env::temp_dir().join(format!("aloft-stale-test-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&tmp);
+        std::fs::create_dir(&tmp).unwrap();
+        // No process has a PID above the kernel's maximum (4,194,304).
+        let gone = tmp.join("aloft-qemu-4999999-0");
+        let foreign = tmp.join("aloft-qemu-4999998-0");
+        let living = tmp.join("aloft-qemu-1-0");
+        for d in [&gone, &foreign, &living] {
+            std::fs::create_dir(d).unwrap();
+            for f in ["to-board", "from-board"] {
+                nix::unistd::mkfifo(&d.join(f), nix::sys::stat::Mode::S_IRUSR).unwrap();
+            }
+        }
+        std::fs::write(foreign.join("notes.txt"), b"not a link's").unwrap();
+        remove_stale_fifo_dirs(&tmp);
+        assert!(!gone.exists());
+        assert!(foreign.exists() && living.exists());
+        std::fs::remove_dir_all(&tmp).unwrap();
+    }
     use aloft_shared::protocol::{Command as Cmd, CommandFrame, Outcome, RejectReason};
 
     /// A board on a lossy line: answers every sensor frame with its `time_us`, but drops the
@@ -1358,8 +1462,14 @@ mod tests {
         std::fs::write(&bogus, b"not an ELF at all").unwrap();
         let e = Qemu::spawn(&bogus).err().unwrap().to_string();
         assert!(e.contains("--firmware") && e.contains("not an ELF"), "{e}");
-        // An ELF that is not the board binary: QEMU runs it, it never says Ready.
+        // An ELF for another machine is refused too.
         std::fs::write(&bogus, b"\x7fELF and nothing after").unwrap();
+        let e = Qemu::spawn(&bogus).err().unwrap().to_string();
+        assert!(e.contains("not a 32-bit little-endian ARM"), "{e}");
+        // An ARM ELF that is not the board binary: QEMU runs it, it never says Ready.
+        let mut head = *b"\x7fELF\x01\x01\x01\0\0\0\0\0\0\0\0\0\x02\0\x28\0 and nothing after";
+        head[19] = 0;
+        std::fs::write(&bogus, head).unwrap();
         match Qemu::spawn(&bogus) {
             Ok(_) => panic!("a bogus kernel booted"),
             Err(e) => {
