@@ -1181,6 +1181,22 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             ),
         });
     }
+    // A board a timed command puts on its own clock answers each sensor frame at its next
+    // tick, on its time, while the host waits for every answer in lockstep: the flight is the
+    // link's (an outside tester: a 3 m flight overshot by 1 m and touched down at 0.99 m/s).
+    if a.realtime.is_none() && !matches!(spec, LinkSpec::InProcess) {
+        if let Some(c) = plan.commands.iter().find(|c| {
+            matches!(c.command, aloft_shared::protocol::Command::Clock { loop_hz } if loop_hz != 0)
+        }) {
+            return Err(Error::Option {
+                option: "command",
+                reason: format!(
+                    "{c} puts the board ({}) on its own clock, out of the lockstep this flight keeps; fly a board on its own clock in real time (--realtime), or the in-process firmware with --board-clock",
+                    a.link
+                ),
+            });
+        }
+    }
     let mut link = match (&spec, a.firmware_log) {
         (LinkSpec::Qemu(elf), true) => Box::new(sim_host::link::Qemu::spawn_logged(
             elf,
@@ -1242,11 +1258,17 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         // A link or a host that cannot keep the rate feeds the board stale frames: the flight
         // is then the link's, not the controller's (QEMU's UART takes one byte a pass of its
         // main loop: 250 frames a second keep up here, 500 lost a quarter and crashed).
+        // A busy host crashed flights with under 5 % of the steps late (84 of 1,700, and 24):
+        // 1 % is the bound, or any lateness in a flight that then broke an invariant.
         let sent = report.frames_sent.max(1) as f64;
-        if report.frames_lost as f64 > 0.05 * sent || report.steps_late as f64 > 0.05 * sent {
+        let late = report.frames_lost.max(report.steps_late) as f64;
+        if late > 0.01 * sent || !broken.is_empty() {
             eprintln!(
-                "sim-host: warning: the real-time link could not keep {} frames a second (more than 5 % lost or late): this flight does not test the controller; lower the rate",
-                a.realtime.unwrap_or_default()
+                "sim-host: warning: the real-time link did not keep {} frames a second ({} of {} frames lost or late{}): this flight may not test the controller; lower the rate or quiet the machine",
+                a.realtime.unwrap_or_default(),
+                report.frames_lost.max(report.steps_late),
+                report.frames_sent,
+                if broken.is_empty() { "" } else { ", and the flight broke a safety invariant" }
             );
         }
     }
@@ -1290,6 +1312,10 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > budget) {
         eprintln!(
             "sim-host: warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
+        );
+    } else if let Some(v) = report.touchdown_speed_m_s.filter(|v| blind && *v > 0.5) {
+        eprintln!(
+            "sim-host: note: a blind touchdown at {v:.2} m/s: within the 1 m/s a landing without a barometer is budgeted, harder than the 0.5 m/s of one with it"
         );
     }
     // Each invariant the flight broke, its first violation (docs/safety.md).
