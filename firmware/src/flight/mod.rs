@@ -65,6 +65,9 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// as smooth motion, the filter was restarted on it 20 m high, and the hold flew the machine
 /// into the ground at 2.0 m/s: verify seed 4, flight 1267.)
 const BARO_GAP_RATE_M_S: f32 = 20.0;
+/// How far from the ground, m, a reckoning and the barometer back after a silence take the
+/// machine to have come down in it (see `FlightController::on_sensor`).
+const RETURN_GROUND_M: f32 = 1.0;
 
 /// A gap between sensor frames longer than this, s, restarts the altitude filter on the
 /// barometer (one longer than `link_timeout_s` is a link loss).
@@ -471,8 +474,25 @@ impl FlightController {
                 // flies the climb rate it had; from rest, a descent at 2 m/s was taken for a
                 // standstill, the filter's bias took up the difference, and a barometer that
                 // froze then left a blind descent on it climbing.)
-                self.altitude
-                    .restart_with_climb(self.altitude.climb_rate_m_s());
+                // But a reckoning a metre and more below the ground, with the barometer back
+                // at the ground's height, is a machine that came down in the silence and sits
+                // there: the climb rate it reckoned is no longer flown (seeded with it, the
+                // loop took a machine on its legs for one sinking at 1.05 m/s, raised the
+                // thrust and lifted it off again: an outside tester's 37 s link loss).
+                let on_ground = dead_reckoned
+                    && self.altitude.altitude_m() <= self.home_msl_m - RETURN_GROUND_M
+                    && Self::baro_plausible(s)
+                    && (self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
+                        - self.baro_resync.offset_m
+                        - self.home_msl_m)
+                        .abs()
+                        <= RETURN_GROUND_M;
+                let climb = if on_ground {
+                    0.0
+                } else {
+                    self.altitude.climb_rate_m_s()
+                };
+                self.altitude.restart_with_climb(climb);
             } else if restartable {
                 // In lockstep the motors held their command through the gap: the climb rate
                 // from before it is the better guess, known to 2 m/s as rest would be (from
