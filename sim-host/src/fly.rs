@@ -402,6 +402,16 @@ pub fn fly_observed(
     )
 }
 
+/// An angle brought within [-pi, pi], rad.
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if (-PI..=PI).contains(&a) {
+        a
+    } else {
+        a - TAU * (a / TAU).round()
+    }
+}
+
 /// [`fly`] with a watcher shown every command, step and resend.
 pub fn fly_watched(
     sim: &mut Sim,
@@ -465,7 +475,10 @@ pub fn fly_watched(
     }
     // The log through `csv`: the header from `LogRow`'s fields, quoting and numbers its own.
     let mut log = log.map(csv::Writer::from_writer);
-    let log_err = |e: csv::Error| Error::Link(format!("log: {e}"));
+    let log_err = |e: csv::Error| Error::Option {
+        option: "log",
+        reason: format!("the per-step log could not be written: {e}"),
+    };
 
     let arm_at = plan.warmup_s;
     let takeoff_at = arm_at + 0.5;
@@ -620,9 +633,11 @@ pub fn fly_watched(
                 altitude_msl_m: z,
                 altitude_agl_m: z - field,
                 climb_rate_m_s: s.velocity_m_s[2],
-                roll_rad: s.attitude_rad[0],
-                pitch_rad: s.attitude_rad[1],
-                yaw_rad: s.attitude_rad[2],
+                // The plant integrates its Euler angles unbounded (a tumble through pitch
+                // -pi/2 wound roll and yaw to tens of radians): logged within [-pi, pi].
+                roll_rad: wrap_pi(s.attitude_rad[0]),
+                pitch_rad: wrap_pi(s.attitude_rad[1]),
+                yaw_rad: wrap_pi(s.attitude_rad[2]),
                 thrust_n: sim.plant.rotor_thrusts_n(s).iter().sum(),
                 baro_pressure_pa: sensors.baro_pressure_pa,
                 baro_temperature_k: sensors.baro_temperature_k,
@@ -701,7 +716,10 @@ pub fn fly_watched(
     .map(|(_, name)| *name)
     .collect();
     if let Some(w) = log.as_mut() {
-        w.flush().map_err(|e| Error::Link(format!("log: {e}")))?;
+        w.flush().map_err(|e| Error::Option {
+            option: "log",
+            reason: format!("the per-step log could not be written: {e}"),
+        })?;
     }
     Ok(FlightReport {
         max_altitude_m: max_alt.max(field),
@@ -804,6 +822,18 @@ mod tests {
     use super::*;
     use crate::link::InProcess;
     use crate::sim::SimConfig;
+
+    #[test]
+    fn angles_are_logged_within_pi() {
+        use std::f64::consts::PI;
+        for a in [-56.0, 1494.0, 3.0, -3.0, PI, -PI, 7.0, 1e6] {
+            let w = wrap_pi(a);
+            assert!((-PI..=PI).contains(&w), "{a} -> {w}");
+            let turns = (a - w) / (2.0 * PI);
+            assert!((turns - turns.round()).abs() < 1e-9, "{a} -> {w}");
+        }
+        assert_eq!(wrap_pi(0.25), 0.25);
+    }
     use aloft_shared::airframe::F450_3S;
 
     #[test]

@@ -396,8 +396,9 @@ struct FlyArgs {
     events: Vec<String>,
     /// A command sent at a time besides the flight's own (repeatable): arm@T, disarm@T, land@T,
     /// takeoff@T:ALT, set-altitude@T:ALT, param@T:NAME=VALUE, clock@T:LOOP_HZ (0 puts the board
-    /// back in lockstep, 50 to 2,000 Hz on its own clock; any other rate is sent and refused by
-    /// the firmware, `OutOfRange`).
+    /// back in lockstep, 50 to 2,000 Hz on its own clock; the firmware refuses any other rate,
+    /// `OutOfRange`, and any clock command while armed, `NotDisarmed`; on a board link only
+    /// with --realtime).
     #[arg(long = "command", allow_hyphen_values = true)]
     commands: Vec<String>,
     /// Fly on a LiPo battery of this capacity, A h, that the motors drain (open-circuit voltage
@@ -1235,7 +1236,20 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         &plan,
         log_file.as_mut().map(|w| w as &mut dyn Write),
         &mut sim_host::scenario::Both(&mut monitor, &mut record),
-    )?;
+    )
+    .map_err(|e| match (e, &a.log) {
+        (
+            Error::Option {
+                option: "log",
+                reason,
+            },
+            Some(p),
+        ) => Error::Option {
+            option: "log",
+            reason: format!("{}: {reason}", p.display()),
+        },
+        (e, _) => e,
+    })?;
     monitor.finish(&sim);
     let broken = monitor.violations();
     if let Some(p) = &a.plot {

@@ -273,6 +273,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         // The last flight number is a flight; one past it is not.
         case("verify --first 18446744073709551615 --flights 2", 2, &["--first"]),
         case("fly --link qemu --firmware /etc/hostname", 2, &["--firmware", "not an ELF"]),
+        // A log that cannot be written names the option and the file.
+        case("fly --log /dev/full --duration 2", 2, &["--log", "/dev/full", "could not be written"]),
         // A board put on its own clock by a timed command, in a lockstep flight.
         case("fly --link qemu --command clock@0.5:250", 2, &["--command", "own clock", "--realtime"]),
         // An ELF of the host's machine, not the board's.
