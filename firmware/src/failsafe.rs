@@ -145,8 +145,13 @@ impl BaroReturn {
 
 /// Time below the critical voltage that makes the battery critical, s.
 pub const BATTERY_LOW_S: f32 = 1.0;
-/// Time constant of the battery-voltage filter, s.
+/// Time constant of the battery-voltage filter the critical-voltage failsafe judges, s.
 const BATTERY_FILTER_S: f32 = 0.5;
+/// Time constant of the battery voltage the thrust model compensates, s: a pack's sag under
+/// load is at once, and the motors lose thrust with it. Compensated on the failsafe's filter,
+/// a sag from 11.1 V to 8.0 V 0.19 m up in a landing took 0.2 s to be half made up, thrust fell
+/// from 9.2 N to 6.6 N, and the machine struck at 0.84 m/s (an outside tester).
+const BATTERY_THRUST_FILTER_S: f32 = 0.02;
 
 /// Why the controller is in `Failsafe`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -375,6 +380,8 @@ impl BaroHealth {
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BatteryMonitor {
     filtered_v: Option<f32>,
+    /// On `BATTERY_THRUST_FILTER_S`.
+    thrust_v: Option<f32>,
     last_v: Option<f32>,
     low_s: f32,
 }
@@ -387,6 +394,10 @@ impl BatteryMonitor {
             None => v,
         };
         self.filtered_v = Some(filtered);
+        self.thrust_v = Some(match self.thrust_v {
+            Some(f) => f + (v - f) * clamp(dt_s / BATTERY_THRUST_FILTER_S, 0.0, 1.0),
+            None => v,
+        });
         self.last_v = Some(v);
         if filtered < critical_v {
             self.low_s += dt_s;
@@ -398,6 +409,12 @@ impl BatteryMonitor {
     /// The filtered voltage, V, once one was read.
     pub fn voltage(&self) -> Option<f32> {
         self.filtered_v
+    }
+
+    /// The voltage the thrust model compensates, V: filtered over 20 ms, as the motors lose
+    /// thrust at once when the pack sags.
+    pub fn thrust_voltage(&self) -> Option<f32> {
+        self.thrust_v
     }
 
     /// The lowest and highest of the filtered voltage and the latest reading, V: what the
@@ -423,6 +440,24 @@ impl BatteryMonitor {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A sag is compensated at once, judged slowly: 0.1 s after a step from 11.1 V to 8.0 V
+    /// the thrust's voltage is within 1 % of the new one, the failsafe's still above 10 V.
+    #[test]
+    fn a_sag_reaches_the_thrust_model_at_once_and_the_failsafe_slowly() {
+        let mut b = BatteryMonitor::default();
+        for _ in 0..1_000 {
+            b.update(11.1, 9.0, 0.001);
+        }
+        for _ in 0..100 {
+            b.update(8.0, 9.0, 0.001);
+        }
+        let thrust = b.thrust_voltage().unwrap();
+        let judged = b.voltage().unwrap();
+        assert!((thrust - 8.0).abs() < 0.08, "{thrust}");
+        assert!(judged > 10.0, "{judged}");
+        assert!(!b.critical());
+    }
 
     /// Flies `secs` of a descent at 0.6 m/s from 20 m: the inertial solution true, the
     /// reading `reading(t, true altitude)`; the time the barometer came back, if it did.

@@ -363,7 +363,7 @@ impl FlightController {
     fn thrust(&self) -> ThrustModel {
         ThrustModel::new(
             self.params.thrust_gain,
-            self.battery.voltage(),
+            self.battery.thrust_voltage(),
             self.params.battery_nominal_v,
         )
         .with_motor(self.params.motor_load, self.params.no_load_share)
