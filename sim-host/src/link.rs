@@ -797,10 +797,7 @@ impl Qemu {
             QemuTransport::Usart => None,
             QemuTransport::Semihosting => fifo_dir()?,
         };
-        let mut semihosting = "enable=on,target=native,chardev=semilog".to_string();
-        if let Some(dir) = &fifo_dir {
-            semihosting.push_str(&format!(",arg=aloft-fifo:{}", dir.display()));
-        }
+        let semihosting = semihosting_config(fifo_dir.as_deref());
         let mut child = Command::new("qemu-system-arm")
             .args(["-M", "netduinoplus2", "-display", "none", "-monitor", "none"])
             .args(["-chardev", "stdio,id=uart,signal=off", "-serial", "chardev:uart"])
@@ -1179,6 +1176,18 @@ impl Drop for Qemu {
     }
 }
 
+/// QEMU's `-semihosting-config` for a link: the board's log on the `semilog` chardev and, with
+/// FIFOs, their directory as the board's one argument (`aloft-fifo:DIR`, read to its end, so
+/// a directory may hold spaces; QEMU's option syntax takes a comma doubled).
+fn semihosting_config(fifo_dir: Option<&Path>) -> String {
+    let mut c = "enable=on,target=native,chardev=semilog".to_string();
+    if let Some(dir) = fifo_dir {
+        c.push_str(",arg=aloft-fifo:");
+        c.push_str(&dir.display().to_string().replace(',', ",,"));
+    }
+    c
+}
+
 /// Removes the FIFO directories of processes that are gone (killed by a signal before their
 /// links were dropped): `aloft-qemu-PID-N` with only the two FIFOs in it, whose PID runs no
 /// process (by `/proc`; without it, nothing is removed).
@@ -1230,9 +1239,9 @@ fn fifo_dir() -> Result<Option<PathBuf>> {
         std::process::id(),
         NEXT.fetch_add(1, Ordering::Relaxed)
     ));
-    let plain = dir
-        .to_str()
-        .is_some_and(|d| d.len() <= 100 && !d.contains([' ', ',']));
+    // The board's buffer holds the directory and a FIFO's name (`mod fifo`); QEMU's option
+    // takes any other text, its commas doubled (`semihosting_config`).
+    let plain = dir.to_str().is_some_and(|d| d.len() <= 100);
     if !plain {
         return Ok(None);
     }
@@ -1258,6 +1267,18 @@ fn fifo_dir() -> Result<Option<PathBuf>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fifo_directory_goes_on_qemu_s_command_line_whole() {
+        assert_eq!(
+            semihosting_config(None),
+            "enable=on,target=native,chardev=semilog"
+        );
+        assert_eq!(
+            semihosting_config(Some(Path::new("/tmp/a b,c/aloft-qemu-1-0"))),
+            "enable=on,target=native,chardev=semilog,arg=aloft-fifo:/tmp/a b,,c/aloft-qemu-1-0"
+        );
+    }
 
     #[test]
     fn the_qemu_transport_is_named_by_its_environment_variable() {

@@ -237,12 +237,7 @@ mod fifo {
             let line = line.get(..block[1].min(127))?;
             let at = line.windows(MARK.len()).position(|w| w == MARK)? + MARK.len();
             let dir = line.get(at..)?;
-            let dir = dir.get(
-                ..dir
-                    .iter()
-                    .position(|&b| b == b' ' || b == 0)
-                    .unwrap_or(dir.len()),
-            )?;
+            let dir = dir.get(..dir.iter().position(|&b| b == 0).unwrap_or(dir.len()))?;
             let mut path = [0u8; 128];
             path.get_mut(..dir.len())?.copy_from_slice(dir);
             *path.get_mut(dir.len())? = b'/';
