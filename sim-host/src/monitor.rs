@@ -591,7 +591,11 @@ impl Watch for Monitor {
         let t = sim.time_s();
         let agl = sim.altitude_agl_m();
         let up = airborne(sim);
-        let sent_at = t - sim.config().dt_s;
+        // The time the frame was sent at, computed as the simulator computed it when it chose
+        // to send it (`Sim::time_s` before the step): `t - dt` differs from it in the last bit
+        // at times, and a link loss ending on that frame's time was judged up by the one and
+        // lost by the other (a false I6: seed 20261224, flight 3968).
+        let sent_at = sim.steps().saturating_sub(1) as f64 * sim.config().dt_s;
         // Judged as the firmware receives it: beyond a sensor's range it reads full scale.
         let bad = !aloft_firmware::FlightController::plausible(&sent.quantized());
         self.last_sent_bad = bad;
