@@ -311,6 +311,8 @@ struct LogTail {
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     /// The host's time of the last sensor frame sent, us.
     now_us: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// Bytes of the log the thread has decoded and handed on.
+    consumed: std::sync::Arc<std::sync::atomic::AtomicU64>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -350,7 +352,9 @@ impl LogTail {
         })?;
         let stop = Arc::new(AtomicBool::new(false));
         let now_us = Arc::new(AtomicU64::new(0));
-        let (file, done, clock) = (path.clone(), stop.clone(), now_us.clone());
+        let consumed = Arc::new(AtomicU64::new(0));
+        let (file, done, clock, eaten) =
+            (path.clone(), stop.clone(), now_us.clone(), consumed.clone());
         let thread = std::thread::spawn(move || {
             let Ok(Some(table)) = defmt_decoder::Table::parse(&bytes) else {
                 return;
@@ -367,7 +371,7 @@ impl LogTail {
                     if stopping {
                         return;
                     }
-                    std::thread::sleep(Duration::from_millis(10));
+                    std::thread::sleep(Duration::from_millis(1));
                     continue;
                 }
                 decoder.received(&buf[..n]);
@@ -387,14 +391,34 @@ impl LogTail {
                         }
                     }
                 }
+                eaten.fetch_add(n as u64, Ordering::Release);
             }
         });
         Ok(Self {
             path,
             stop,
             now_us,
+            consumed,
             thread: Some(thread),
         })
+    }
+}
+
+impl LogTail {
+    /// Waits (at most 1 s) until the thread has decoded what the board has logged so far, so
+    /// that each line goes out with the time of the frame the board logged it in. The board
+    /// writes its log (a trap a byte) before it answers, so after an answer the file holds
+    /// that frame's lines. Taken as they came, at 8,000 frames a second on the FIFOs, a line
+    /// went out stamped 50 ms late.
+    fn catch_up(&self) {
+        use std::sync::atomic::Ordering;
+        let Ok(len) = std::fs::metadata(&self.path).map(|m| m.len()) else {
+            return;
+        };
+        let until = std::time::Instant::now() + Duration::from_secs(1);
+        while self.consumed.load(Ordering::Acquire) < len && std::time::Instant::now() < until {
+            std::thread::sleep(Duration::from_micros(100));
+        }
     }
 }
 
@@ -995,6 +1019,9 @@ impl Link for Qemu {
     fn exchange(&mut self, message: &HostMessage) -> Result<FirmwareMessage> {
         self.note_time(message);
         let reply = self.stream.exchange(message).map_err(|e| self.fail(e))?;
+        if let Some(l) = &self.log {
+            l.catch_up();
+        }
         self.follow_clock(message, &reply);
         Ok(reply)
     }
@@ -1019,7 +1046,14 @@ impl Link for Qemu {
         if let Some(s) = sensor {
             self.note_time(&HostMessage::Sensor(*s));
         }
-        self.stream.step(sensor, board_us).map_err(|e| self.fail(e))
+        let answer = self
+            .stream
+            .step(sensor, board_us)
+            .map_err(|e| self.fail(e))?;
+        if let Some(l) = &self.log {
+            l.catch_up();
+        }
+        Ok(answer)
     }
 }
 
