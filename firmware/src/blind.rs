@@ -14,6 +14,7 @@
 //! thrust falls slowly; the land detector's probe ramps it to idle at the ground.
 
 use crate::math::clamp;
+use crate::math::Bounds;
 
 /// Descent rate the first phase flies for on the inertial climb rate, m/s.
 pub const TARGET_RATE_M_S: f32 = 0.6;
@@ -198,7 +199,7 @@ impl BlindDescent {
     pub fn new(from_agl_m: f32) -> Self {
         Self {
             elapsed_s: 0.0,
-            from_agl_m: from_agl_m.max(0.0),
+            from_agl_m: from_agl_m.at_least(0.0),
             sum_n_s: 0.0,
             sum_s: 0.0,
             loop_lp_n: None,
@@ -298,7 +299,7 @@ impl BlindDescent {
     pub fn sensorless(from_agl_m: f32, held_n: f32) -> Self {
         let mut d = Self::new(from_agl_m);
         d.held_n = Some(if held_n.is_finite() {
-            held_n.max(0.0)
+            held_n.at_least(0.0)
         } else {
             0.0
         });
@@ -312,7 +313,7 @@ impl BlindDescent {
     pub fn hold_now(&mut self, reference_n: f32) {
         if self.held_n.is_none() {
             self.held_n = Some(if reference_n.is_finite() {
-                reference_n.max(0.0)
+                reference_n.at_least(0.0)
             } else {
                 self.loop_lp_n.unwrap_or(0.0)
             });
@@ -404,8 +405,8 @@ impl BlindDescent {
                 let h = if reference_n.is_finite() && reference_n > 0.0 {
                     let (lo_n, hi_n) = match self.measured_ref_n {
                         Some(m) => (
-                            (lo * reference_n).min(lo * m),
-                            (hi * reference_n).max(hi * m),
+                            (lo * reference_n).at_most(lo * m),
+                            (hi * reference_n).at_least(hi * m),
                         ),
                         None => (lo * reference_n, hi * reference_n),
                     };
@@ -464,11 +465,15 @@ impl BlindDescent {
         } else {
             (CLIMB_BOOST_MAX, BOOST_GAIN)
         };
-        let giving_back = if risen { 0.0 } else { (rate - ret).min(0.0) };
+        let giving_back = if risen {
+            0.0
+        } else {
+            (rate - ret).at_most(0.0)
+        };
         // Near the ground a descent faster than the flare's rate also gets thrust in proportion.
         let flare = if strong && !risen {
             clamp(
-                -FLARE_P_PER_S * (rate - ret).min(0.0) / crate::estimator::G0,
+                -FLARE_P_PER_S * (rate - ret).at_most(0.0) / crate::estimator::G0,
                 0.0,
                 FLARE_BOOST_MAX,
             )
@@ -476,8 +481,8 @@ impl BlindDescent {
             0.0
         };
         let climbing = (rate - deadband)
-            .max((self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S)
-            .max(0.0)
+            .at_least((self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S)
+            .at_least(0.0)
             + giving_back;
         self.climb_trim = clamp(
             self.climb_trim
@@ -499,7 +504,7 @@ impl BlindDescent {
                 } else {
                     EXPECTED_RATE_M_S
                 })
-        .max(0.0);
+        .at_least(0.0);
         let mass_share = match self.mass0_kg {
             Some(m0) if mass_kg.is_finite() => {
                 if mass_kg < MASS_DEADBAND * m0 {
@@ -516,9 +521,9 @@ impl BlindDescent {
         };
         held * mass_share
             * if self.unsensed {
-                (1.0 - UNSENSED_FALL_PER_S * late).max(UNSENSED_MIN_SHARE)
+                (1.0 - UNSENSED_FALL_PER_S * late).at_least(UNSENSED_MIN_SHARE)
             } else {
-                (1.0 - FALL_PER_S * late).max(MIN_SHARE)
+                (1.0 - FALL_PER_S * late).at_least(MIN_SHARE)
             }
             * (1.0 + gust - self.climb_trim + flare)
     }
@@ -635,7 +640,7 @@ mod tests {
         held(&mut gusty);
         let mut most: f32 = 0.0;
         for _ in 0..100 {
-            most = most.max(gusty.step(10.0, 10.0, -1.1, f32::NAN, dt));
+            most = most.at_least(gusty.step(10.0, 10.0, -1.1, f32::NAN, dt));
         }
         assert!(most > 10.5, "a 0.5 m/s sink met with {most} N");
         let mut drifting = BlindDescent::new(100.0);

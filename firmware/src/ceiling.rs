@@ -7,6 +7,7 @@
 //! to `m g / (4 k)` (thrust `T = rho k` per rotor at full command, eq. 5), read from the
 //! atmosphere table without transcendental functions.
 
+use crate::math::Bounds;
 use aloft_shared::atmosphere::{
     AtmosphereTable, Conditions, ISA_DEV_RANGE_K, LAPSE_K_M, R_AIR_J_KG_K, T0_K,
 };
@@ -187,7 +188,7 @@ impl CeilingEstimator {
     /// A machine lighter than it was told is held to the ceiling of its told mass.
     pub fn guard_service_msl_m(&self) -> Option<f32> {
         let (_, refined) = self.ceilings_msl_m()?;
-        Some(refined?.min(self.told_service_msl_m?))
+        Some(refined?.at_most(self.told_service_msl_m?))
     }
 
     /// The absolute ceiling's standard deviation, m: how far it falls for a machine one
@@ -205,8 +206,8 @@ impl CeilingEstimator {
         let heavier = self
             .crossing(model, field.elevation_m, mass_kg * (1.0 + rel), 1.0)
             .msl_or_top_m()
-            .max(field.elevation_m);
-        self.sigma_m = (absolute_msl_m - heavier).max(0.0);
+            .at_least(field.elevation_m);
+        self.sigma_m = (absolute_msl_m - heavier).at_least(0.0);
     }
 
     /// The altitude where full thrust is `margin` times the weight, m (or above the model): the

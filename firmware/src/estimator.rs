@@ -1,6 +1,7 @@
 //! State estimation: attitude from gyro and accelerometer (complementary filter), and altitude,
 //! climb rate and accelerometer bias from barometer and vertical acceleration (Kalman filter).
 
+use crate::math::Bounds;
 use aloft_shared::dynamics::euler_rates;
 
 use crate::math::{clamp, cos, sin_cos, sqrt};
@@ -344,7 +345,7 @@ impl AltitudeEstimator {
         if let Some(v) = self.seed_climb_m_s.take() {
             self.x[1] = v;
         }
-        self.p[1][1] = self.p[1][1].max(4.0);
+        self.p[1][1] = self.p[1][1].at_least(4.0);
         self.initialised = true;
         self.rejections = 0;
     }
@@ -421,7 +422,7 @@ impl AltitudeEstimator {
     /// The climb rate's standard deviation by the filter's covariance, m/s: how far an
     /// inertial solution without the barometer may have drifted.
     pub fn climb_sd_m_s(&self) -> f32 {
-        sqrt(self.p[1][1].max(0.0))
+        sqrt(self.p[1][1].at_least(0.0))
     }
 
     /// Climb rate, m/s.
@@ -521,7 +522,7 @@ mod tests {
                 est.predict(0.02 + 0.05 * noise.next(), 0.001);
                 est.update_baro(h + 0.3 * noise.next());
                 if k > 20_000 {
-                    worst = worst.max(est.climb_rate_m_s().abs());
+                    worst = worst.at_least(est.climb_rate_m_s().abs());
                 }
             }
             assert!(

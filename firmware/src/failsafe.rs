@@ -5,6 +5,7 @@
 //! and is judged where the frames arrive (`FlightController::on_sensor`).
 
 use crate::math::clamp;
+use crate::math::Bounds;
 
 /// Time in flight without a usable barometer sample that makes the barometer failed, s.
 pub const BARO_FAULT_S: f32 = 0.3;
@@ -34,7 +35,7 @@ const BARO_FROZEN_BIAS_ERROR_M_S2: f32 = 0.003;
 
 /// The departure that makes a reading unchanged for `unchanged_s` frozen, m.
 pub fn frozen_departure_m(unchanged_s: f32) -> f32 {
-    let t = unchanged_s.max(0.0);
+    let t = unchanged_s.at_least(0.0);
     BARO_FROZEN_DEPARTURE_M
         + BARO_FROZEN_RATE_ERROR_M_S * t
         + 0.5 * BARO_FROZEN_BIAS_ERROR_M_S2 * t * t
@@ -423,7 +424,7 @@ impl BatteryMonitor {
     pub fn range(&self) -> Option<(f32, f32)> {
         let f = self.filtered_v?;
         let v = self.last_v.unwrap_or(f);
-        Some((f.min(v), f.max(v)))
+        Some((f.at_most(v), f.at_least(v)))
     }
 
     /// Whether the battery has been below its critical voltage for `BATTERY_LOW_S`.
@@ -580,7 +581,7 @@ mod tests {
         let mut judged = None;
         for k in 0..2000 {
             let followed = FilterNow {
-                climb_rate_m_s: (-0.5 + 0.005 * k as f32).min(0.0),
+                climb_rate_m_s: (-0.5 + 0.005 * k as f32).at_most(0.0),
                 ..still(10.0)
             };
             let plausible = !(50..100).contains(&k);

@@ -23,6 +23,7 @@
 //! uncertainty that of such a mean: honest, not small (`docs/model.md`, "The in-flight
 //! estimate").
 
+use crate::math::Bounds;
 use crate::math::{clamp, sqrt};
 
 /// Time constant of the innovation's mean whose power measures the low-frequency noise, s.
@@ -166,25 +167,25 @@ impl HoverThrustEstimator {
         // Until they have been kept for their time constants, the averages are plain means
         // of what they have seen (started at zero, the powers said the first gusts were calm).
         self.watched_s += dt_s;
-        let a_mean = clamp(dt_s / MEAN_TAU_S.min(self.watched_s), 0.0, 1.0);
-        let a_power = clamp(dt_s / POWER_TAU_S.min(self.watched_s), 0.0, 1.0);
+        let a_mean = clamp(dt_s / MEAN_TAU_S.at_most(self.watched_s), 0.0, 1.0);
+        let a_power = clamp(dt_s / POWER_TAU_S.at_most(self.watched_s), 0.0, 1.0);
         self.innovation_mean += (y - self.innovation_mean) * a_mean;
         let m2 = self.innovation_mean * self.innovation_mean;
         self.mean_power += (m2 - self.mean_power) * a_power;
         self.power += (y * y - self.power) * a_power;
-        let raw = self.power.max(white);
+        let raw = self.power.at_least(white);
         // The coloured part: the mean's power less what white noise leaves in it, as white
         // noise of the same density at zero frequency over its correlation time.
         let floor = white * dt_s / (2.0 * MEAN_TAU_S);
-        let measured = (self.mean_power - floor).max(0.0);
-        let prior_s = correlation_s.max(MEAN_TAU_S);
+        let measured = (self.mean_power - floor).at_least(0.0);
+        let prior_s = correlation_s.at_least(MEAN_TAU_S);
         // Seen about the mean of a record only `w` long, a process that holds for `tau` shows
         // `1 - f(w / tau)` of its variance, `f(x) = 2 (x - 1 + exp(-x)) / x^2` (the variance of
         // that mean); `x / (x + 3)` is below it everywhere. Until the air has been watched for
         // a correlation time, the prior weighs as much as what was seen.
         let w = self.watched_s;
         let seen = measured * (w + 3.0 * prior_s) / (w + prior_s);
-        let coloured = seen + (GUST_PRIOR_POWER - seen).max(0.0) * prior_s / (w + prior_s);
+        let coloured = seen + (GUST_PRIOR_POWER - seen).at_least(0.0) * prior_s / (w + prior_s);
         let r = white + 2.0 * prior_s * coloured / dt_s;
         let s = t * t * self.p + r;
         let gate = t * t * self.p + raw;
@@ -215,7 +216,7 @@ impl HoverThrustEstimator {
         // No surer than a mean over the time learnt with the noise now measured: the first
         // samples, taken before the gusts' power was known, would otherwise keep the weight
         // they were given then.
-        self.p = self.p.max(r * dt_s / (t * t * (self.used_s + dt_s)));
+        self.p = self.p.at_least(r * dt_s / (t * t * (self.used_s + dt_s)));
         let s = t * t * self.p + r;
         self.accept(t, y, s, dt_s);
     }
@@ -234,7 +235,7 @@ impl HoverThrustEstimator {
                 // re-opened at 60 % it refused every sample again and climbed away (an outside
                 // tester).
                 let jump = y / t;
-                self.p = self.p.max(jump * jump);
+                self.p = self.p.at_least(jump * jump);
             }
             return;
         }
@@ -331,7 +332,7 @@ mod tests {
             (self.0 >> 8) as f32 / (1u32 << 24) as f32 - 0.5
         }
         fn normal(&mut self) -> f32 {
-            let u1 = (self.uniform() + 0.5).max(1e-7);
+            let u1 = (self.uniform() + 0.5).at_least(1e-7);
             let u2 = self.uniform() + 0.5;
             libm::sqrtf(-2.0 * libm::logf(u1)) * libm::cosf(2.0 * core::f32::consts::PI * u2)
         }
@@ -371,7 +372,7 @@ mod tests {
         for seed in 0..200 {
             let (err, sd) = gusty_hover(HoverTuning::coloured(), seed, 0.10, 10.0, 30.0);
             inside += usize::from(err.abs() <= 2.0 * sd);
-            worst = worst.max(err.abs());
+            worst = worst.at_least(err.abs());
             let (err_w, sd_w) = gusty_hover(HoverTuning::default(), seed, 0.10, 10.0, 30.0);
             inside_white += usize::from(err_w.abs() <= 2.0 * sd_w);
         }

@@ -7,6 +7,7 @@
 //! `link_timeout_s`, on none ([`FlightController::on_silence`]). The same code runs on the
 //! board and in `sim-host`'s in-process link.
 
+use crate::math::Bounds;
 use aloft_shared::protocol::{
     encode, ActuatorFrame, FirmwareMessage, HostMessage, SensorFrame, StreamDecoder, WireError,
     MAX_FRAME_LEN,
@@ -101,7 +102,7 @@ impl Link {
             a
         } else {
             let silent_s = now_us.saturating_sub(self.last_frame_us?) as f32 * 1e-6;
-            if silent_s < SENSORLESS_AFTER_S.min(fc.params.link_timeout_s) {
+            if silent_s < SENSORLESS_AFTER_S.at_most(fc.params.link_timeout_s) {
                 return None;
             }
             let mut a = fc.on_silence(silent_s, dt_s);

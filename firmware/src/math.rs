@@ -1,7 +1,31 @@
 //! The few `f32` functions the controller needs, in plain `f32` arithmetic and `libm` called by
 //! name (bit-identical on the host and on the Cortex-M4F, so both links give the same frames).
 
+use aloft_shared::real::Real;
 pub use aloft_shared::real::{clamp, sqrt_or_zero as sqrt};
+
+/// The larger and the smaller of two `f32`s by comparison (`Real::max`, `Real::min`), in
+/// place of `f32::max` and `f32::min`: the Cortex-M4F's FPU has no `VMAXNM` (that came with
+/// ARMv8), so those are calls of `fmaxf` and `fminf`, about 400 instructions of the board's
+/// control step (`BENCHMARKS.md`). The same values, NaN handled as they do (a NaN operand gives
+/// the other); of a +0 and a -0 the receiver. `clippy.toml` keeps the `f32` methods out.
+pub trait Bounds {
+    /// The larger of `self` and `lo` (`f32::max`).
+    fn at_least(self, lo: f32) -> f32;
+    /// The smaller of `self` and `hi` (`f32::min`).
+    fn at_most(self, hi: f32) -> f32;
+}
+
+impl Bounds for f32 {
+    #[inline]
+    fn at_least(self, lo: f32) -> f32 {
+        Real::max(self, lo)
+    }
+    #[inline]
+    fn at_most(self, hi: f32) -> f32 {
+        Real::min(self, hi)
+    }
+}
 
 /// Sine, rad: [`sin_cos`]'s.
 pub fn sin(x: f32) -> f32 {
@@ -103,7 +127,7 @@ impl Median3 {
             self.older = f32::NAN;
         }
         if a.is_finite() && b.is_finite() && x.is_finite() {
-            a.min(b).max(a.max(b).min(x))
+            a.at_most(b).at_least(a.at_least(b).at_most(x))
         } else {
             x
         }

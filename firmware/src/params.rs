@@ -1,6 +1,7 @@
 //! Flight-controller parameters: the vehicle model, limits and margins, each with its allowed
 //! range. A value out of range is refused and the old value kept.
 
+use crate::math::Bounds;
 use aloft_shared::airframe::Airframe;
 use aloft_shared::protocol::{ParamId, RejectReason};
 
@@ -182,10 +183,10 @@ impl Params {
 /// are well inside. A climb gain of 0.1 with the default integral made the climb-rate loop ring
 /// at a damping of 0.04 and touch down at 2.7 m/s.
 pub fn stable_gains(p: &Params) -> (f32, f32, f32) {
-    let lag_limit = 0.4 / p.motor_time_constant_s.max(1e-3);
-    let climb_p = p.climb_p.min(lag_limit);
-    let climb_i = p.climb_i.min(0.5 * climb_p * climb_p);
-    let altitude_p = p.altitude_p.min(0.7 * climb_p);
+    let lag_limit = 0.4 / p.motor_time_constant_s.at_least(1e-3);
+    let climb_p = p.climb_p.at_most(lag_limit);
+    let climb_i = p.climb_i.at_most(0.5 * climb_p * climb_p);
+    let altitude_p = p.altitude_p.at_most(0.7 * climb_p);
     (altitude_p, climb_p, climb_i)
 }
 
@@ -205,8 +206,8 @@ pub const LANDING_MIN_CLIMB_I: f32 = 0.5;
 /// [`LANDING_MIN_CLIMB_P`] and its integral gain at least [`LANDING_MIN_CLIMB_I`].
 pub fn landing_gains(p: &Params) -> (f32, f32, f32) {
     stable_gains(&Params {
-        climb_p: p.climb_p.max(LANDING_MIN_CLIMB_P),
-        climb_i: p.climb_i.max(LANDING_MIN_CLIMB_I),
+        climb_p: p.climb_p.at_least(LANDING_MIN_CLIMB_P),
+        climb_i: p.climb_i.at_least(LANDING_MIN_CLIMB_I),
         ..*p
     })
 }
@@ -287,14 +288,14 @@ mod tests {
                 };
                 let (a, c, i) = landing_gains(&p);
                 let lag_limit = 0.4 / tau;
-                assert_eq!(c, climb_p.max(LANDING_MIN_CLIMB_P).min(lag_limit));
+                assert_eq!(c, climb_p.at_least(LANDING_MIN_CLIMB_P).at_most(lag_limit));
                 assert!(a <= 0.7 * c && i <= 0.5 * c * c, "{climb_p} {tau}");
                 if climb_p >= LANDING_MIN_CLIMB_P {
                     assert_eq!((a, c, i), stable_gains(&p));
                 }
                 // No integral set: the landing's own, within the stable region.
                 let (_, c, i) = landing_gains(&Params { climb_i: 0.0, ..p });
-                assert_eq!(i, LANDING_MIN_CLIMB_I.min(0.5 * c * c));
+                assert_eq!(i, LANDING_MIN_CLIMB_I.at_most(0.5 * c * c));
             }
         }
     }

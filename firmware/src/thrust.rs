@@ -11,6 +11,7 @@
 //! The altitude loop, the mixer, the hover-thrust estimator and the ceiling estimator all speak
 //! through it, so a thrust and the command that gives it agree everywhere.
 
+use crate::math::Bounds;
 use crate::math::{clamp, sqrt};
 
 /// Highest battery voltage the controller arms on, as a share of `battery_nominal_v` (a full
@@ -84,7 +85,7 @@ impl ThrustModel {
         if w.is_nan() || w <= 0.0 {
             return 0.0;
         }
-        let x = self.motor_load * density_kg_m3.max(0.0) / RHO0;
+        let x = self.motor_load * density_kg_m3.at_least(0.0) / RHO0;
         w * (1.0 + sqrt(1.0 + self.motor_load)) / (1.0 + sqrt(1.0 + x * w))
     }
 
@@ -99,7 +100,7 @@ impl ThrustModel {
     /// The battery factor as far as it adds thrust: the driver clips the voltage at the rated
     /// one, so a fuller pack reaches full thrust at a lower command but gives no more.
     pub fn thrust_factor(&self) -> f32 {
-        self.battery_factor.min(1.0)
+        self.battery_factor.at_most(1.0)
     }
 
     /// Gain for commands: a command `u` gives `rho * command_gain * u^2` per rotor (below the
@@ -127,7 +128,7 @@ impl ThrustModel {
         } else {
             self.brushless_thrust(self.battery_factor, density_kg_m3)
         };
-        full.max(self.rotor_max_n(density_kg_m3))
+        full.at_least(self.rotor_max_n(density_kg_m3))
     }
 
     /// The command that gives a thrust now, unclamped (above 1: beyond full command).
@@ -164,11 +165,11 @@ impl ThrustModel {
     #[cfg_attr(target_os = "none", inline(never))]
     pub fn thrust_of(&self, command: f32, density_kg_m3: f32) -> f32 {
         if !self.is_paper() {
-            let e = (command * self.battery_factor).min(self.thrust_factor());
+            let e = (command * self.battery_factor).at_most(self.thrust_factor());
             return self.brushless_thrust(e, density_kg_m3);
         }
         (density_kg_m3 * self.command_gain() * command * command)
-            .min(self.rotor_max_n(density_kg_m3))
+            .at_most(self.rotor_max_n(density_kg_m3))
     }
 }
 
@@ -223,7 +224,7 @@ mod tests {
                 assert!(!m.is_paper());
                 for rho in [1.4f32, 1.225, 0.8, 0.4, 0.1] {
                     for u in [0.3f32, 0.5, 0.8, 1.0] {
-                        let volts = f64::from((u * bf).min(1.0)) * 11.1;
+                        let volts = f64::from((u * bf).at_most(1.0)) * 11.1;
                         let host = a.steady_thrust_n(f64::from(rho), volts) / 4.0;
                         let fw = f64::from(m.thrust_of(u, rho));
                         assert!(

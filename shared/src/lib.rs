@@ -1,10 +1,11 @@
 //! Types and physics shared by the aloft firmware and the host simulator.
 //!
-//! Everything here is `no_std`, allocation-free and free of `unsafe`, so the same code runs in the
-//! flight controller (Cortex-M4F) and in the host plant. Heights are geometric metres above mean sea
+//! Everything here is `no_std` and allocation-free, so the same code runs in the flight controller
+//! (Cortex-M4F) and in the host plant. It is free of `unsafe` but for one instruction: the
+//! Cortex-M4F's square root (`real::vsqrt`), which gives `libm`'s bits at a fiftieth of the cost. Heights are geometric metres above mean sea
 //! level unless a name says otherwise (`_agl`, `_gp` for geopotential).
 #![no_std]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 #![deny(missing_docs)]
 
 pub mod airframe;

@@ -102,7 +102,7 @@ macro_rules! real_via_libm {
             }
             #[inline]
             fn sqrt(self) -> Self {
-                libm::$sqrt(self)
+                $sqrt(self)
             }
             #[inline]
             fn sin(self) -> Self {
@@ -150,6 +150,36 @@ macro_rules! real_via_libm {
 
 real_via_libm!(f32, sqrtf, sinf, cosf, atan2f, powf, expf, logf, copysignf, fabsf);
 real_via_libm!(f64, sqrt, sin, cos, atan2, pow, exp, log, copysign, fabs);
+
+use libm::sqrt;
+
+/// `f32` square root: IEEE 754's correctly rounded one, the same bits on every machine.
+/// `libm::sqrtf` computes it in integer arithmetic (about 100 instructions a call on the
+/// Cortex-M4F, 8 % of the board's frame: `BENCHMARKS.md`); the Cortex-M4F's FPU has it as one
+/// instruction, [`vsqrt`], which rounds the same way (the FPU's default round-to-nearest-even).
+#[inline]
+fn sqrtf(x: f32) -> f32 {
+    #[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+    {
+        vsqrt(x)
+    }
+    #[cfg(not(all(target_arch = "arm", target_abi = "eabihf")))]
+    {
+        libm::sqrtf(x)
+    }
+}
+
+/// `VSQRT.F32` on the argument's register: the hard-float ABI passes and returns an `f32` in
+/// `s0`, and the instruction touches nothing else (no memory, no stack, no other register), so
+/// the function is safe to call. The one `unsafe` of the shared code (`.ci/run` lets only this
+/// line through): stable Rust has no square root in `core` (`core_float_math` is unstable), and
+/// inline assembly on an `f32` register needs the unstable `vfp2` target feature.
+#[cfg(all(target_arch = "arm", target_abi = "eabihf"))]
+#[allow(unsafe_code)]
+#[unsafe(naked)]
+extern "C" fn vsqrt(x: f32) -> f32 {
+    core::arch::naked_asm!("vsqrt.f32 s0, s0", "bx lr")
+}
 
 /// `x` limited to `[lo, hi]`; NaN becomes `lo` (never NaN out of a control path).
 #[inline]

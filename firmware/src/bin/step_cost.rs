@@ -3,7 +3,10 @@
 //! clock, so ticks become instructions. It feeds the controller a scripted flight's sensor
 //! frames (on the ground, armed, taking off with the full estimator, controller, hover-thrust
 //! estimator and ceiling refinement running), through the same frame decoder and encoder as the
-//! board binary, prints the figures over semihosting and exits.
+//! board binary, prints the figures over semihosting and exits. Then it measures the maths
+//! functions the control path calls (ours, `libm`'s and `micromath`'s: instructions a call and
+//! the worst error over the control path's range), and checks that the FPU's square root gives
+//! `libm::sqrtf`'s bits (exit 1 if not).
 //!
 //! `cargo build --release -p aloft-firmware --features board --target thumbv7em-none-eabihf`, then
 //! `qemu-system-arm -M netduinoplus2 -nographic -icount shift=0 -semihosting-config
@@ -189,7 +192,108 @@ fn main() -> ! {
         frame.mean(),
         frame.max
     );
+    let calib = calib_ticks as f32 / 30_000.0;
+    if !maths(&now, calib) {
+        halt(debug::EXIT_FAILURE);
+    }
     halt(debug::EXIT_SUCCESS);
+}
+
+/// Inputs a maths function is timed over.
+const N: u32 = 1_000;
+
+/// Ticks a call of `f` on `N` inputs `x(k)` costs, less the loop's and the input's own.
+fn per_call<T, R>(now: &dyn Fn() -> u32, x: &dyn Fn(u32) -> T, f: &dyn Fn(T) -> R) -> f32 {
+    let t = now();
+    for k in 0..N {
+        core::hint::black_box(x(k));
+    }
+    let empty = elapsed(t, now());
+    let t = now();
+    for k in 0..N {
+        core::hint::black_box(f(core::hint::black_box(x(k))));
+    }
+    let full = elapsed(t, now());
+    full.saturating_sub(empty) as f32 / N as f32
+}
+
+/// The maths table: instructions a call and worst error, over the control path's ranges.
+/// Returns whether the FPU's square root agreed with `libm::sqrtf` bit for bit.
+fn maths(now: &dyn Fn() -> u32, ticks_per_instr: f32) -> bool {
+    use micromath::F32Ext;
+    let instr = |ticks: f32| ticks / ticks_per_instr;
+    // Angles of the attitude loop: the whole turn.
+    let angle = |k: u32| -core::f32::consts::PI + 2.0 * core::f32::consts::PI * k as f32 / N as f32;
+    // Square roots: 1e-4 to 1e4 (rates, variances, thrusts), log-spaced.
+    let square = |k: u32| libm::powf(10.0, -4.0 + 8.0 * k as f32 / N as f32);
+    // The accelerometer's gravity on a circle (roll from 1 g).
+    let gy = |k: u32| (9.8 * libm::sinf(angle(k)), 9.8 * libm::cosf(angle(k)));
+    let worst = |f: &dyn Fn(u32) -> f64| (0..N).map(f).fold(0.0f64, f64::max);
+    let sin_err = |s: &dyn Fn(f32) -> f32| {
+        worst(&|k| (f64::from(s(angle(k))) - libm::sin(f64::from(angle(k)))).abs())
+    };
+    let sqrt_err = |s: &dyn Fn(f32) -> f32| {
+        worst(&|k| {
+            let x = f64::from(square(k));
+            (f64::from(s(square(k))) - libm::sqrt(x)).abs() / libm::sqrt(x)
+        })
+    };
+    let atan_err = |a: &dyn Fn(f32, f32) -> f32| {
+        worst(&|k| {
+            let (y, x) = gy(k);
+            (f64::from(a(y, x)) - libm::atan2(f64::from(y), f64::from(x))).abs()
+        })
+    };
+    hprintln!(
+        "maths, instructions a call over {} inputs, and the worst error:",
+        N
+    );
+    hprintln!(
+        "  sin+cos  aloft::math::sin_cos {:6.1}  abs {:.1e} | libm sinf+cosf {:6.1}  abs {:.1e} | micromath sin_cos {:6.1}  abs {:.1e}",
+        instr(per_call(now, &angle, &aloft_firmware::math::sin_cos)),
+        sin_err(&|x| aloft_firmware::math::sin_cos(x).0),
+        instr(per_call(now, &angle, &|x| (libm::sinf(x), libm::cosf(x)))),
+        sin_err(&libm::sinf),
+        instr(per_call(now, &angle, &|x: f32| x.sin_cos())),
+        sin_err(&|x: f32| x.sin_cos().0),
+    );
+    hprintln!(
+        "  sqrt     FPU vsqrt            {:6.1}  rel {:.1e} | libm sqrtf      {:6.1}  rel {:.1e} | micromath sqrt    {:6.1}  rel {:.1e}",
+        instr(per_call(now, &square, &aloft_shared::real::Real::sqrt)),
+        sqrt_err(&aloft_shared::real::Real::sqrt),
+        instr(per_call(now, &square, &libm::sqrtf)),
+        sqrt_err(&libm::sqrtf),
+        instr(per_call(now, &square, &|x: f32| F32Ext::sqrt(x))),
+        sqrt_err(&|x: f32| F32Ext::sqrt(x)),
+    );
+    hprintln!(
+        "  atan2                                  | libm atan2f     {:6.1}  abs {:.1e} | micromath atan2   {:6.1}  abs {:.1e}",
+        instr(per_call(now, &gy, &|(y, x)| libm::atan2f(y, x))),
+        atan_err(&libm::atan2f),
+        instr(per_call(now, &gy, &|(y, x): (f32, f32)| F32Ext::atan2(y, x))),
+        atan_err(&|y: f32, x: f32| F32Ext::atan2(y, x)),
+    );
+    // The FPU's square root is IEEE 754's correctly rounded one, as `libm::sqrtf` is: the same
+    // bits over every exponent (subnormals, 0, infinity and NaN's payload aside: NaN is NaN).
+    let mut differ = 0u32;
+    let mut bits = 0u32;
+    while bits < 0x7F80_0000 {
+        let x = f32::from_bits(bits);
+        if aloft_shared::real::Real::sqrt(x).to_bits() != libm::sqrtf(x).to_bits() {
+            differ += 1;
+        }
+        bits += 0x7F80_0000 / 200_000 + 1;
+    }
+    for x in [0.0f32, -0.0, f32::INFINITY, f32::MIN_POSITIVE, f32::MAX] {
+        if aloft_shared::real::Real::sqrt(x).to_bits() != libm::sqrtf(x).to_bits() {
+            differ += 1;
+        }
+    }
+    hprintln!(
+        "  FPU square root against libm::sqrtf: {} of 200,005 inputs differ",
+        differ
+    );
+    differ == 0
 }
 
 /// Ends the emulation with a status; on a real board, waits in a breakpoint.

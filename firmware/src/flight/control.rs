@@ -2,6 +2,7 @@
 //! descent's thrust, the attitude loop, the mixer, and a silence flown on the board's clock.
 
 use super::*;
+use crate::math::Bounds;
 
 /// The braking a landing's climb-rate loop may ask for, m/s^2.
 pub(super) const LANDING_MAX_ACCEL_UP_M_S2: f32 = G0;
@@ -211,14 +212,15 @@ impl FlightController {
         };
         // Without the IMU the climb rate is the barometer's, a fraction of a second late:
         // looked further ahead by that.
-        let ahead_s = 1.0 / climb_p.max(0.1) + if self.imu_lost { NO_IMU_AHEAD_S } else { 0.0 };
-        let sink = self.altitude.climb_rate_m_s().min(0.0);
+        let ahead_s =
+            1.0 / climb_p.at_least(0.1) + if self.imu_lost { NO_IMU_AHEAD_S } else { 0.0 };
+        let sink = self.altitude.climb_rate_m_s().at_most(0.0);
         // A height that nothing could check is flown as the lowest it may be (an offset of 40 Pa
         // that began as both sensors went, taken back 3.4 m high, came down at the rate for
         // that height and struck at 2.0 m/s).
         let agl = (self.altitude.altitude_m() - self.home_msl_m + sink * ahead_s
             - self.height_unsure_m)
-            .max(0.0);
+            .at_least(0.0);
         let mass = self.flying_mass_kg();
         let margin = 4.0 * self.rotor_max_n() / (mass * G0) - 1.0;
         let brake = clamp(0.5 * G0 * margin, 0.3, 5.0);
@@ -231,14 +233,14 @@ impl FlightController {
         // 0.11 to 0.14 m/s against 0.13 to 0.21.)
         let share = if self.imu_lost { 1.0 } else { 0.5 };
         let rate = (share * agl)
-            .min(braking)
-            .min(self.params.max_descent_rate_m_s);
+            .at_most(braking)
+            .at_most(self.params.max_descent_rate_m_s);
         let floor = if self.height_unsure_m > 0.0 {
             UNSURE_DESCENT_M_S
         } else {
             TOUCHDOWN_RATE_M_S
         };
-        rate.max(floor)
+        rate.at_least(floor)
     }
 
     /// The motors of a machine not flying: off disarmed, idle armed on the ground. Whether it
@@ -477,7 +479,7 @@ impl FlightController {
         // machine gives it (at least the default bound): a bound in angular acceleration alone
         // was too small for a light, small machine, whose weak motor at 80 % needed 91 rad/s^2.
         let [ixx, iyy, _] = self.params.inertia_kg_m2;
-        let authority = self.params.arm_length_m * rotor_max / ixx.max(iyy).max(1e-6);
+        let authority = self.params.arm_length_m * rotor_max / ixx.at_least(iyy).at_least(1e-6);
         self.attitude_ctl.gains.max_integral_rad_s2 = clamp(
             authority,
             AttitudeGains::default().max_integral_rad_s2,
@@ -488,7 +490,7 @@ impl FlightController {
         // inertia per unit of thrust) whose motor dropped to 74 % 1 m up rolled 1.3 rad in
         // 0.1 s and touched down at 4.2 m/s.
         self.attitude_ctl.gains.natural_frequency_rad_s = clamp(
-            ATTITUDE_LAG_WN / self.params.motor_time_constant_s.max(1e-3),
+            ATTITUDE_LAG_WN / self.params.motor_time_constant_s.at_least(1e-3),
             AttitudeGains::default().natural_frequency_rad_s,
             ATTITUDE_WN_MAX_RAD_S,
         );

@@ -2,6 +2,7 @@
 //! into it (spikes, steps, jumps after a gap, a barometer taken back after a fault).
 
 use super::*;
+use crate::math::Bounds;
 
 /// A barometric altitude that moves by more than this between two samples, m, jumped (an
 /// offset, a spike): no machine moves so fast.
@@ -403,7 +404,7 @@ impl FlightController {
     #[inline(never)]
     pub(super) fn baro_step_threshold_m(&self) -> f32 {
         let rho_g = self.density_kg_m3 * G0;
-        (BARO_STEP_PA / rho_g).max(BARO_STEP_RMS * sqrt(self.baro_resync.diff_ms_m2))
+        (BARO_STEP_PA / rho_g).at_least(BARO_STEP_RMS * sqrt(self.baro_resync.diff_ms_m2))
     }
 
     /// Follows the stretches flown with neither sensor (`unsensed_s`): `missing_s` is how long
@@ -436,7 +437,7 @@ impl FlightController {
             let [agl, climb] = self.imu_gone_at;
             let up = if agl.is_finite() { agl } else { 0.0 };
             let rate = if climb.is_finite() {
-                climb.max(0.0)
+                climb.at_least(0.0)
             } else {
                 0.0
             };

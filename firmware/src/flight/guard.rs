@@ -2,6 +2,7 @@
 //! a margin.
 
 use super::*;
+use crate::math::Bounds;
 
 /// Fastest the ceiling guard's limit rises while it clamps, m/s (0.2 before the full-thrust
 /// check, which now stops the climb the slow rise guarded against: a machine told 0.5 kg heavy
@@ -81,19 +82,19 @@ impl CeilingGuard {
             }
             (false, _) => f32::MAX,
             _ => {
-                let here = x.altitude_msl_m.max(x.home_msl_m);
+                let here = x.altitude_msl_m.at_least(x.home_msl_m);
                 *self.no_margin_msl_m.get_or_insert(here)
             }
         };
         let estimated = self
             .full_thrust_msl_m
-            .map_or(estimated, |h| estimated.min(h));
+            .map_or(estimated, |h| estimated.at_most(h));
         // A clamp that begins starts where the machine is (or is asked to be, if lower) and
         // falls from there at the guard's rate: started at the estimate, it dropped the
         // setpoint 7 m in one step each time an estimate that swung let go and caught on again.
         let held = self
             .limit_msl_m
-            .unwrap_or_else(|| estimated.max(wanted.min(x.altitude_msl_m)));
+            .unwrap_or_else(|| estimated.at_least(wanted.at_most(x.altitude_msl_m)));
         // Within its dead band the limit stays put: an estimate at a 10,000 m field swinging
         // 10 m about the hold dragged the setpoint up and down and the thrust between 65 %
         // and full.
@@ -110,7 +111,9 @@ impl CeilingGuard {
         self.limit_msl_m = clamped.then_some(limit);
         // Never into the ground: the margin is largest low down, but a hold is no landing.
         let setpoint = if clamped {
-            limit.max(x.home_msl_m + GUARD_FLOOR_AGL_M).min(wanted)
+            limit
+                .at_least(x.home_msl_m + GUARD_FLOOR_AGL_M)
+                .at_most(wanted)
         } else {
             wanted
         };

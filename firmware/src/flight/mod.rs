@@ -12,6 +12,7 @@
 //!   away from it: fly on the accelerometer alone, hold for `failsafe_hold_s`, then land;
 //! - battery critical: the filtered voltage below `battery_critical_v` for `BATTERY_LOW_S`: land.
 
+use crate::math::Bounds;
 use aloft_shared::atmosphere::{AtmosphereTable, Conditions, R_AIR_J_KG_K};
 use aloft_shared::protocol::{
     ActuatorFrame, Command, CommandFrame, CommandReply, FirmwareMessage, FlightMode, HostMessage,
@@ -387,7 +388,7 @@ impl FlightController {
         let total = self.params.total_mass_kg();
         clamp(
             mass_kg,
-            (0.3 * total).min(0.8 * self.params.mass_kg),
+            (0.3 * total).at_most(0.8 * self.params.mass_kg),
             3.0 * total,
         )
     }

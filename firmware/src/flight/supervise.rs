@@ -2,6 +2,7 @@
 //! failsafe; and the in-flight ceiling refinement.
 
 use super::*;
+use crate::math::Bounds;
 
 /// Tilt cosine below which the attitude counts as lost (60 degrees): the target is always
 /// level, and no gust or manoeuvre of this controller comes near it.
@@ -47,7 +48,13 @@ pub(super) struct TerminationWatch {
 impl TerminationWatch {
     /// One step in flight: whether the flight is to be terminated now.
     pub(super) fn step(&mut self, tipped: bool, thrashing: bool, dt: f32) -> bool {
-        let count = |t: f32, on: bool| if on { t + dt } else { (t - 0.25 * dt).max(0.0) };
+        let count = |t: f32, on: bool| {
+            if on {
+                t + dt
+            } else {
+                (t - 0.25 * dt).at_least(0.0)
+            }
+        };
         self.tipped_s = count(self.tipped_s, tipped);
         self.thrashing_s = count(self.thrashing_s, thrashing);
         self.tipped_s >= TERMINATE_AFTER_S || self.thrashing_s >= THRASH_AFTER_S
@@ -84,7 +91,9 @@ impl FlightController {
         let (lo, hi) = self
             .motor
             .iter()
-            .fold((f32::MAX, f32::MIN), |(lo, hi), &m| (lo.min(m), hi.max(m)));
+            .fold((f32::MAX, f32::MIN), |(lo, hi), &m| {
+                (lo.at_most(m), hi.at_least(m))
+            });
         let thrashing = matches!(self.mode, FlightMode::Land | FlightMode::Failsafe)
             && self.failsafe_hold_s <= 0.0
             && !self.baro.failed()

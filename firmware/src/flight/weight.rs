@@ -3,6 +3,7 @@
 //! altitude loop's integral seated on that weight when a landing or a silence begins.
 
 use super::*;
+use crate::math::Bounds;
 
 /// Largest vertical acceleration (specific force off 1 g, m/s^2) at which a landing's start may
 /// take the measured model error into the integral (the thrust model's thrust over the
@@ -255,7 +256,7 @@ impl WeightMeter {
 
     /// The low-passed specific force, m/s^2 (at least 1).
     pub(super) fn force_m_s2(&self) -> f32 {
-        self.air[1].max(1.0)
+        self.air[1].at_least(1.0)
     }
 }
 
@@ -294,7 +295,8 @@ impl FlightController {
         // body's drag brake it) is none. Taken for one, an F450 asked to come down 21 m at
         // 10 m/s that sank at 8 learnt a mass of 0.58 kg for its 0.89 and could not brake: it
         // struck the ground at 2 m/s in `hold` (verify seed 4, flight 1217).
-        self.runaway_s = if climb > self.last_climb_setpoint_m_s.max(0.0) + RUNAWAY_MARGIN_M_S {
+        self.runaway_s = if climb > self.last_climb_setpoint_m_s.at_least(0.0) + RUNAWAY_MARGIN_M_S
+        {
             self.runaway_s + dt
         } else {
             0.0
