@@ -26,6 +26,9 @@ ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
 ap.add_argument("--elf", default="target/thumbv7em-none-eabihf/release/aloft-step-cost")
 ap.add_argument("--per", type=float, default=6000.0, help="divide the counts by this")
 ap.add_argument("--top", type=int, default=40)
+ap.add_argument("--until", default="aloft_step_cost::maths",
+                help="stop counting at the first entry of a function whose name contains this "
+                     "(the step-cost binary's maths table, after its frames)")
 ap.add_argument("--callers", action="append", default=[],
                 help="also list the callers of functions whose name contains this")
 a = ap.parse_args()
@@ -58,6 +61,7 @@ with tempfile.TemporaryDirectory() as tmp:
     runs = collections.Counter()
     calls = collections.Counter()
     entry = {s[0]: s[2] for s in syms}
+    stop = {s[0] for s in syms if a.until and a.until in s[2]}
     block, n, prev = None, 0, None
     with open(log, errors="replace") as f:
         for line in f:
@@ -65,6 +69,8 @@ with tempfile.TemporaryDirectory() as tmp:
                 if block is not None:
                     size[block], block = n, None
                 pc = int(line.split("[", 1)[1].split("/", 2)[1], 16)
+                if pc in stop:
+                    break
                 runs[pc] += 1
                 if pc in entry and prev is not None:
                     calls[(entry[pc], prev)] += 1

@@ -15,6 +15,7 @@ pub mod dynamics;
 pub mod protocol;
 pub mod real;
 pub mod rotor;
+pub mod stuffing;
 
 use real::Real;
 

@@ -924,10 +924,10 @@ fn frame_raw(
         .ok_or(WireError::MessageTooLong)?
         .copy_from_slice(&crc.to_le_bytes());
     let raw = raw.get(..5 + body_len).ok_or(WireError::MessageTooLong)?;
-    if out.len() < cobs::max_encoding_length(raw.len()) + 1 {
+    if out.len() < crate::stuffing::max_encoded_len(raw.len()) + 1 {
         return Err(WireError::BufferTooSmall);
     }
-    let n = cobs::try_encode(raw, out).map_err(|_| WireError::BufferTooSmall)?;
+    let n = crate::stuffing::encode(raw, out).ok_or(WireError::BufferTooSmall)?;
     *out.get_mut(n).ok_or(WireError::BufferTooSmall)? = 0;
     Ok(n + 1)
 }
@@ -938,11 +938,8 @@ pub fn decode<T: DeserializeOwned>(frame: &[u8]) -> Result<T, WireError> {
     if frame.len() > MAX_FRAME_LEN - 1 {
         return Err(WireError::Overflow);
     }
-    // cobs::decode stops at an embedded zero; a valid frame has none.
-    if frame.contains(&0) {
-        return Err(WireError::Cobs);
-    }
-    let n = cobs::decode(frame, &mut raw).map_err(|_| WireError::Cobs)?;
+    // A zero in the frame is refused by the decoder (a valid frame has none).
+    let n = crate::stuffing::decode(frame, &mut raw).ok_or(WireError::Cobs)?;
     let raw = raw.get(..n).ok_or(WireError::Cobs)?;
     let (data, crc) = match raw.split_last_chunk::<4>() {
         Some((data, crc)) if n >= 6 => (data, u32::from_le_bytes(*crc)),

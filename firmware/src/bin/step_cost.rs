@@ -218,7 +218,9 @@ fn per_call<T, R>(now: &dyn Fn() -> u32, x: &dyn Fn(u32) -> T, f: &dyn Fn(T) -> 
 }
 
 /// The maths table: instructions a call and worst error, over the control path's ranges.
-/// Returns whether the FPU's square root agreed with `libm::sqrtf` bit for bit.
+/// Returns whether the FPU's square root agreed with `libm::sqrtf` bit for bit. (Not inlined:
+/// `scripts/target-profile.py` stops counting where it begins.)
+#[inline(never)]
 fn maths(now: &dyn Fn() -> u32, ticks_per_instr: f32) -> bool {
     use micromath::F32Ext;
     let instr = |ticks: f32| ticks / ticks_per_instr;
