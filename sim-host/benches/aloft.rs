@@ -171,6 +171,34 @@ fn flights(c: &mut Criterion) {
     g.finish();
 }
 
+/// Issue 14's `verify` figure: twenty-second flights at 250 Hz, watched by the safety monitor
+/// as `verify` watches them (`scenario::run`), 100 at a time on both cores (`rayon`). Each
+/// takes off to 5 m, holds 8.8 s and lands: 20.0 s of simulated time, 5,003 closed-loop steps. (A
+/// `verify` campaign draws flights of 5 to 150 s at 250 to 1,000 Hz, so its own flights per
+/// second are of other lengths.)
+fn campaign(c: &mut Criterion) {
+    use rayon::prelude::*;
+    use sim_host::scenario::{self, Scenario};
+    let text = "name = \"twenty seconds\"\n[world]\nrate_hz = 250.0\n\
+                [flight]\ntarget_alt_m = 5.0\nhold_s = 8.8\n[expect]\ninvariants = true\n";
+    let s = Scenario::parse(text, std::path::Path::new("twenty.toml")).unwrap();
+    let v = scenario::run(&s, &mut InProcess::new());
+    assert!(v.pass(), "the benchmark's flight flies: {v:?}");
+    let mut g = c.benchmark_group("verify");
+    g.sample_size(10);
+    g.throughput(Throughput::Elements(100));
+    g.bench_function("twenty_second_flights_250hz_x100_both_cores", |b| {
+        b.iter(|| {
+            (0..100)
+                .into_par_iter()
+                .map(|_| scenario::run(&s, &mut InProcess::new()).pass())
+                .filter(|&p| p)
+                .count()
+        })
+    });
+    g.finish();
+}
+
 fn ara(c: &mut Criterion) {
     let mut g = c.benchmark_group("ara");
     g.sample_size(10);
@@ -222,5 +250,5 @@ fn ara(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, steps, frames, flights, ara);
+criterion_group!(benches, steps, frames, flights, campaign, ara);
 criterion_main!(benches);
