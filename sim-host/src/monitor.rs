@@ -206,6 +206,11 @@ struct Landing {
 struct LinkCheck {
     from_s: f64,
     to_s: f64,
+    /// How long the silence looks by the sensor frames' timestamps, s: a firmware in lockstep
+    /// has no other clock, and a clock shifted back inside the silence shortens it (a 2.7 s
+    /// silence in which the timestamps stepped back 2.6 s reads 0.1 s, frames that are neither
+    /// older than the last nor far ahead of it).
+    visible_s: f64,
     flying_at_start: Option<bool>,
     /// When the first answer after the window came, s.
     back_s: Option<f64>,
@@ -278,12 +283,22 @@ impl Monitor {
                 _ => None,
             })
             .fold(0.0, f64::max);
+        let shift_at = |t: f64| -> f64 {
+            events
+                .iter()
+                .filter_map(|e| match *e {
+                    Event::TimeShift { at_s, by_s } if t >= at_s => Some(by_s),
+                    _ => None,
+                })
+                .sum()
+        };
         let links = events
             .iter()
             .filter_map(|e| match *e {
                 Event::LinkLoss { from_s, to_s } => Some(LinkCheck {
                     from_s,
                     to_s,
+                    visible_s: to_s - from_s + shift_at(to_s) - shift_at(from_s),
                     flying_at_start: None,
                     back_s: None,
                     judged: false,
@@ -781,7 +796,14 @@ impl Watch for Monitor {
             }
             if !c.judged && c.back_s.is_some_and(|b| t >= b + 0.1) {
                 c.judged = true;
-                let long = c.to_s - c.from_s > timeout + 2.0 * dt;
+                // On its own clock the firmware times the silence itself; in lockstep it
+                // sees the silence only through the timestamps of the frames around it.
+                let length = if self.clocked {
+                    c.to_s - c.from_s
+                } else {
+                    c.visible_s
+                };
+                let long = length > timeout + 2.0 * dt;
                 let entered = self.failsafe_entries.iter().any(|&f| f >= c.from_s - dt);
                 if long && c.flying_at_start == Some(true) && !entered {
                     missed.push(*c);
