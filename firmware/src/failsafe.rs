@@ -208,7 +208,15 @@ pub struct BaroHealth {
     repeat_odds: f32,
     /// Latched failure.
     failed: bool,
+    /// A reading that moved again after standing still while the inertial solution left it
+    /// (a freeze shorter than [`BARO_FROZEN_S`]): that solution, and how far from it the new
+    /// reading may be ([`BaroHealth::take_thawed`]).
+    thawed: Option<(InertialState, f32)>,
 }
+
+/// A reading unchanged at least this long, s, that moves again where the inertial solution
+/// left it, ended a freeze ([`BaroHealth::take_thawed`]).
+const BARO_THAW_MIN_S: f32 = 0.05;
 
 /// Time constant of the share of samples that change the reading, s.
 const CHANGE_TAU_S: f32 = 2.0;
@@ -303,6 +311,20 @@ impl BaroHealth {
         // filter took at the judgement read a descent 0.4 m/s slow, and the blind descent on it
         // touched down at 1.2 m/s: verify seed 4, flight 908.)
         let glitch = !plausible && airborne;
+        self.thawed = None;
+        if plausible && changed && airborne && !self.failed && self.same_s >= BARO_THAW_MIN_S {
+            let tolerance = frozen_departure_m(self.same_s);
+            if self.departure_m.abs() > tolerance {
+                self.thawed = Some((
+                    [
+                        self.frozen_at_m + self.departure_m,
+                        self.inertial_rate_m_s,
+                        self.bias_at_change_m_s2,
+                    ],
+                    tolerance,
+                ));
+            }
+        }
         if (plausible && changed) || !airborne {
             self.last_bits = pressure_bits;
             self.changed_share_at_change = self.changed_share;
@@ -329,6 +351,19 @@ impl BaroHealth {
         let a = accel_up_m_s2 - self.bias_at_change_m_s2;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
+    }
+
+    /// A freeze too short to be judged ([`BARO_FROZEN_S`]) that has just ended: the reading
+    /// moved again after standing still while the inertial solution departed from it by more
+    /// than its own errors explain. Returns that solution (the filter followed the frozen
+    /// reading, its bias too) and how far from its altitude, m, the new reading may be for the
+    /// freeze to have ended there. Once: the next call gives `None`. (Not taken, a freeze of
+    /// 0.39 s in a climb at 4 m/s left the filter 0.5 m/s slow, the reading's return a 1.8 m
+    /// step refused until the barometer failed, and the inertial solution it had to be taken
+    /// back against drifted from it at 0.09 m/s^2: a blind descent of a minute, down 3.4 m
+    /// late at 1.1 m/s; verify seed 1224001, flight 2044.)
+    pub fn take_thawed(&mut self) -> Option<(InertialState, f32)> {
+        self.thawed.take()
     }
 
     /// Whether the reading has repeated itself for longer than its noise allows
@@ -561,6 +596,41 @@ mod tests {
             "{state:?}"
         );
         assert!(b.failed() && b.judge().is_none(), "latched, reported once");
+    }
+
+    /// A freeze too short to be judged, in a climb at 4 m/s, that ends: the reading's change
+    /// hands over the inertial solution from where it froze (once), and a reading that stood
+    /// still while the machine did not move hands over nothing.
+    #[test]
+    fn a_short_freeze_that_ends_hands_over_the_inertial_solution() {
+        let dt = 0.002;
+        let climbing = FilterNow {
+            climb_rate_m_s: 4.0,
+            ..still(20.0)
+        };
+        let mut b = BaroHealth::default();
+        b.track(7, true, true, climbing, Some(0.0), dt);
+        b.track(8, true, true, climbing, Some(0.0), dt);
+        for _ in 0..195 {
+            // 0.39 s unchanged; the filter follows the frozen reading (it slows).
+            b.track(8, true, true, still(20.1), Some(0.0), dt);
+            assert_eq!(b.take_thawed(), None);
+            assert_eq!(b.judge(), None, "too short to be judged");
+        }
+        b.track(9, true, true, still(20.1), Some(0.0), dt);
+        let ([h, v, bias], tolerance) = b.take_thawed().expect("the freeze ended");
+        assert!((h - (20.0 + 4.0 * 196.0 * dt)).abs() < 0.01, "{h}");
+        assert!((v - 4.0).abs() < 1e-4 && bias == 0.0, "{v} {bias}");
+        assert!((tolerance - frozen_departure_m(195.0 * dt)).abs() < 1e-3);
+        assert_eq!(b.take_thawed(), None, "once");
+        // Unchanged while still (a quantized reading in a hover), then a change: nothing.
+        let mut b = BaroHealth::default();
+        b.track(7, true, true, still(20.0), Some(0.0), dt);
+        for _ in 0..1000 {
+            b.track(7, true, true, still(20.0), Some(0.0), dt);
+        }
+        b.track(8, true, true, still(20.0), Some(0.0), dt);
+        assert_eq!(b.take_thawed(), None);
     }
 
     /// A reading that froze while the machine sank at 0.5 m/s, with a glitch (implausible

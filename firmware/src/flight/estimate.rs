@@ -278,6 +278,19 @@ impl FlightController {
         } else {
             f32::NAN
         };
+        if let Some(([h, v, bias], tolerance)) = self.baro.take_thawed() {
+            // A short freeze that ended where the inertial solution says the machine is: the
+            // filter, which followed the frozen reading, takes that solution, and the reading's
+            // return is no step (its neighbours are the frozen samples).
+            if (raw_alt_m - self.baro_resync.offset_m - h).abs() <= tolerance {
+                self.altitude.set_state(h, v, bias);
+                self.baro_median = Median3::default();
+                self.baro_resync.prev_alt_m = None;
+                self.baro_resync.last_alt_m = None;
+                self.baro_resync.mean_m = [None; 2];
+                log_info!("barometer moved again: a short freeze ended");
+            }
+        }
         let baro_alt_m = self.baro_median.push(raw_alt_m);
         self.baro_rate.push(baro_alt_m, dt);
         if let Some(d) = self.blind.as_mut() {
