@@ -237,13 +237,26 @@ impl AltitudeEstimator {
 
     /// Prediction over `dt_s` with the measured vertical acceleration (gravity removed), m/s^2.
     pub fn predict(&mut self, accel_up_m_s2: f32, dt_s: f32) {
-        self.predict_with(accel_up_m_s2, self.tuning.accel_noise_m_s2, dt_s);
+        self.predict_with(
+            accel_up_m_s2,
+            self.tuning.accel_noise_m_s2,
+            self.tuning.bias_walk,
+            dt_s,
+        );
     }
 
-    /// [`AltitudeEstimator::predict`] on an acceleration known to `accel_sd_m_s2` (1-sigma):
-    /// a model's, not the accelerometer's, weighs less against the barometer.
+    /// [`AltitudeEstimator::predict`] on an acceleration known to `accel_sd_m_s2` (1-sigma),
+    /// its bias walking at `bias_walk` (m/s^2 per root second): a model's acceleration, not the
+    /// accelerometer's, weighs less against the barometer, and its error (the bias state then)
+    /// changes faster.
     #[allow(clippy::needless_range_loop)] // matrix products read best with indices
-    pub fn predict_with(&mut self, accel_up_m_s2: f32, accel_sd_m_s2: f32, dt_s: f32) {
+    pub fn predict_with(
+        &mut self,
+        accel_up_m_s2: f32,
+        accel_sd_m_s2: f32,
+        bias_walk: f32,
+        dt_s: f32,
+    ) {
         if !self.initialised || dt_s <= 0.0 {
             return;
         }
@@ -271,7 +284,7 @@ impl AltitudeEstimator {
         p[0][1] += q * dt * dt * dt / 2.0;
         p[1][0] += q * dt * dt * dt / 2.0;
         p[1][1] += q * dt * dt;
-        p[2][2] += self.tuning.bias_walk * self.tuning.bias_walk * dt;
+        p[2][2] += bias_walk * bias_walk * dt;
         self.p = p;
         self.recentre();
     }
@@ -374,6 +387,24 @@ impl AltitudeEstimator {
         if dh_m.is_finite() {
             self.x[0] += dh_m;
             self.recentre();
+        }
+    }
+
+    /// The bias's standard deviation, m/s^2.
+    pub fn bias_sd_m_s2(&self) -> f32 {
+        crate::math::sqrt(self.p[2][2])
+    }
+
+    /// Takes `bias_m_s2` for the bias, known to `sd_m_s2` (1-sigma): the bias state's meaning
+    /// changes (the accelerometer's, a model's error), and what was learnt of it with it.
+    pub fn reseat_bias(&mut self, bias_m_s2: f32, sd_m_s2: f32) {
+        if bias_m_s2.is_finite() && sd_m_s2.is_finite() {
+            self.x[2] = bias_m_s2;
+            self.p[0][2] = 0.0;
+            self.p[2][0] = 0.0;
+            self.p[1][2] = 0.0;
+            self.p[2][1] = 0.0;
+            self.p[2][2] = sd_m_s2 * sd_m_s2;
         }
     }
 
@@ -556,6 +587,54 @@ mod tests {
             a.update(bias, [0.0, 0.0, G0], 0.001);
         }
         assert!(a.attitude_rad[0].abs() < 0.01 && a.attitude_rad[1].abs() < 0.01);
+    }
+
+    /// With the bias state reseated for a model's error (an IMU outage), a thrust model whose
+    /// acceleration is 0.3 m/s^2 too strong is learnt from the barometer within seconds, and
+    /// the climb rate is then the machine's: kept as it was, the error stayed in it.
+    #[test]
+    fn a_model_s_error_is_learnt_in_the_bias_state() {
+        let dt = 0.004;
+        let run = |learn: bool| {
+            let mut f = AltitudeEstimator::new(AltitudeFilterTuning::default());
+            f.update_baro(100.0);
+            for _ in 0..500 {
+                f.predict(0.0, dt);
+                f.learn_bias_standing(0.0, dt);
+                f.update_baro(100.0);
+            }
+            if learn {
+                f.reseat_bias(0.0, 0.2);
+            }
+            // Sinking at 0.7 m/s, steady; the model says it brakes at 0.3 m/s^2.
+            let (mut h, v) = (100.0f32, -0.7f32);
+            f.set_state(h, v, f.bias_m_s2());
+            for _ in 0..1000 {
+                h += v * dt;
+                let walk = if learn { 0.05 } else { 0.003 };
+                let model = 0.3 + if learn { 0.0 } else { f.bias_m_s2() };
+                f.predict_with(model, 2.0, walk, dt);
+                f.update_baro(h);
+            }
+            f
+        };
+        let learnt = run(true);
+        assert!(
+            (learnt.climb_rate_m_s() + 0.7).abs() < 0.05,
+            "{}",
+            learnt.climb_rate_m_s()
+        );
+        assert!(
+            (learnt.bias_m_s2() - 0.3).abs() < 0.1,
+            "{}",
+            learnt.bias_m_s2()
+        );
+        let kept = run(false);
+        assert!(
+            (kept.climb_rate_m_s() + 0.7).abs() > 0.1,
+            "{}",
+            kept.climb_rate_m_s()
+        );
     }
 
     /// Standing on the ground the accelerometer's vertical error is learnt in a couple of

@@ -71,6 +71,13 @@ pub(super) const UNSURE_MARGIN_M: f32 = 4.0;
 /// How well the thrust model's acceleration is known in an IMU outage (1-sigma, m/s^2), for the
 /// altitude filter's prediction ([`crate::failsafe::IMU_LOST_S`]).
 pub(super) const MODEL_ACCEL_SD_M_S2: f32 = 2.0;
+/// In an IMU outage the altitude filter's bias state holds the thrust model's error (a mass
+/// told wrong, a payload dropped, the inflow): known at its start to this, m/s^2 (1-sigma) ...
+pub(super) const MODEL_ERROR_SD_M_S2: f32 = 0.2;
+/// A reading unchanged this long (s) teaches it nothing (`estimate_without_imu`).
+pub(super) const MODEL_ERROR_STILL_S: f32 = 0.1;
+/// ... and walking at this, m/s^2 per root second.
+pub(super) const MODEL_ERROR_WALK: f32 = 0.05;
 
 /// After a stretch without either sensor, how far above the height it had as the IMU went (as
 /// its climb then carried it) a machine may be, m and as a share of that height: a barometer
@@ -183,6 +190,9 @@ impl FlightController {
         };
         let accel_up = self.attitude.vertical(s.accel_m_s2) - local_gravity(here_m);
         self.accel_up_m_s2 = accel_up;
+        if let Some((bias, sd)) = self.accel_bias_kept.take() {
+            self.altitude.reseat_bias(bias, sd);
+        }
         self.altitude.predict(accel_up, dt);
         if !self.airborne() {
             self.altitude.learn_bias_standing(accel_up, dt);
@@ -224,13 +234,32 @@ impl FlightController {
         // failsafe) its error would stay in the climb rate, so it weighs less and the barometer
         // carries the climb rate (a 5.4 kg machine near its thrust limit, landing on the
         // model's acceleration, read a descent of 0.25 m/s while it sank at 0.6).
-        let accel = accel_up + self.altitude.bias_m_s2();
         if self.imu_lost {
-            self.altitude.predict_with(accel, MODEL_ACCEL_SD_M_S2, dt);
+            // Through an outage the filter's bias state learns the model's error from the
+            // barometer (kept as the accelerometer's, the error stayed in the climb rate: a
+            // machine sinking at 0.7 m/s on a thrust model 3 % strong read 0.3, and touched
+            // down at 0.56 m/s; verify seed 1224001, flight 124). The accelerometer's bias is
+            // kept for its return.
+            if self.accel_bias_kept.is_none() {
+                self.accel_bias_kept =
+                    Some((self.altitude.bias_m_s2(), self.altitude.bias_sd_m_s2()));
+                self.altitude.reseat_bias(0.0, MODEL_ERROR_SD_M_S2);
+            }
+            self.altitude
+                .predict_with(accel_up, MODEL_ACCEL_SD_M_S2, MODEL_ERROR_WALK, dt);
         } else {
-            self.altitude.predict(accel, dt);
+            self.altitude
+                .predict(accel_up + self.altitude.bias_m_s2(), dt);
         }
+        // A reading that stands still teaches the model's error nothing it can trust (frozen
+        // as the IMU went, it taught the filter that a machine sinking at 1.5 m/s stood
+        // still): the error is held through it.
+        let held = (self.imu_lost && self.baro.unchanged_s() > MODEL_ERROR_STILL_S)
+            .then(|| (self.altitude.bias_m_s2(), self.altitude.bias_sd_m_s2()));
         self.estimate_vertical(s, baro_ok, accel_up, dt);
+        if let Some((error, sd)) = held {
+            self.altitude.reseat_bias(error, sd);
+        }
     }
 
     /// The barometer's part of the estimate, after the prediction: its fault tracking, the

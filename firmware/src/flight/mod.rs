@@ -166,6 +166,9 @@ pub struct FlightController {
     /// The IMU failsafe began in this flight (status bit 13): the IMU stayed away for
     /// [`crate::failsafe::IMU_LOST_S`].
     imu_lost: bool,
+    /// The accelerometer's bias and its standard deviation (m/s^2) while the altitude filter's
+    /// bias state holds the thrust model's error instead (an IMU outage, `estimate_without_imu`).
+    accel_bias_kept: Option<(f32, f32)>,
     /// The barometer's own climb rate (the land detector's without the IMU).
     baro_rate: crate::land::BaroRate,
     /// The altitude filter was taken back after a restart the failed barometer never gave a
@@ -263,6 +266,7 @@ impl FlightController {
             imu_missing: false,
             imu_missing_s: 0.0,
             imu_lost: false,
+            accel_bias_kept: None,
             baro_rate: crate::land::BaroRate::default(),
             climb_unknown: false,
             unsensed_s: 0.0,
