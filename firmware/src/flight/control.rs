@@ -458,6 +458,9 @@ impl FlightController {
             }
             None => (model_weight_n > 0.0).then_some(model_weight_n),
         });
+        self.held_lift_n = weight_n
+            .filter(|w| w.is_finite() && *w > 0.0 && !(landing && self.land.suspects_ground()))
+            .map(|w| (out.thrust_n * tilt, w));
         self.modelled_accel_m_s2 = if landing && self.land.suspects_ground() {
             0.0
         } else if let Some(w) = weight_n.filter(|w| w.is_finite() && *w > 0.0) {

@@ -158,6 +158,9 @@ pub struct FlightController {
     last_climb_setpoint_m_s: f32,
     /// The vertical acceleration the last control step's thrust gives, m/s^2.
     modelled_accel_m_s2: f32,
+    /// The last control step's vertical thrust before the inflow and the weight it was
+    /// modelled against, N: what a lockstep gap held (`reckon_held_gap`).
+    held_lift_n: Option<(f32, f32)>,
     /// This frame's IMU reading was not plausible: the attitude loop holds its trim.
     imu_missing: bool,
     /// Time in flight every frame's IMU reading has been implausible, s
@@ -263,6 +266,7 @@ impl FlightController {
             weight: WeightMeter::default(),
             last_climb_setpoint_m_s: 0.0,
             modelled_accel_m_s2: 0.0,
+            held_lift_n: None,
             imu_missing: false,
             imu_missing_s: 0.0,
             imu_lost: false,
@@ -406,6 +410,41 @@ impl FlightController {
         )
     }
 
+    /// Carries the altitude filter through a lockstep gap whose end brings no barometer: the
+    /// motors held the last command all through it, and the thrust model says where that took
+    /// the machine (the inflow's share at each climb rate, steps of at most a 64th of the gap,
+    /// no lower than the ground). Carried on from before the gap, an F450 whose link went in
+    /// its take-off and whose sensors went inside the gap was reckoned on the ground while
+    /// the held take-off thrust had climbed it 10 m at 4 m/s, and the descent flown from
+    /// there struck at 7.8 m/s (verify seed 1224001, flight 272).
+    fn reckon_held_gap(&mut self, gap_s: f32) {
+        let Some((lift_n, weight_n)) = self.held_lift_n else {
+            return;
+        };
+        if !gap_s.is_finite() || !(weight_n > 0.0) || !self.altitude.is_initialised() {
+            return;
+        }
+        let mass = self.flying_mass_kg();
+        let n = clamp(libm::ceilf(gap_s / 0.02), 1.0, 64.0);
+        let dt = gap_s / n;
+        let (mut h, mut v) = (self.altitude.altitude_m(), self.altitude.climb_rate_m_s());
+        for _ in 0..n as u32 {
+            let g = local_gravity(h);
+            let a = clamp(
+                g * (lift_n * self.inflow_at(mass, v) / weight_n - 1.0),
+                -2.0 * G0,
+                2.0 * G0,
+            );
+            let v_next = v + a * dt;
+            h += 0.5 * (v + v_next) * dt;
+            v = v_next;
+            if h <= self.home_msl_m {
+                (h, v) = (self.home_msl_m, 0.0);
+            }
+        }
+        self.altitude.set_state(h, v, self.altitude.bias_m_s2());
+    }
+
     /// Share of the static thrust the rotors keep at a climb rate through their disks, m/s.
     #[cfg_attr(target_os = "none", inline(never))]
     fn inflow_at(&self, mass_kg: f32, climb_m_s: f32) -> f32 {
@@ -469,6 +508,9 @@ impl FlightController {
         }
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
+            if self.airborne() && !dead_reckoned && !Self::baro_plausible(s) {
+                self.reckon_held_gap(gap_s);
+            }
             // The prediction did not run through the gap: start again from the barometer
             // (after a silence the board's clock dead-reckoned, from the climb rate it flew: from
             // rest, the loop cut the thrust in a descent, and repeated short returns crashed;
