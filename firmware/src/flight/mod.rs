@@ -421,7 +421,8 @@ impl FlightController {
         let Some((lift_n, weight_n)) = self.held_lift_n else {
             return;
         };
-        if !gap_s.is_finite() || !(weight_n > 0.0) || !self.altitude.is_initialised() {
+        // (The weight was stored finite and positive.)
+        if !gap_s.is_finite() || !self.altitude.is_initialised() {
             return;
         }
         let mass = self.flying_mass_kg();
