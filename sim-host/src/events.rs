@@ -253,9 +253,14 @@ impl Event {
             }
             "motor-weak" => {
                 arity(2, 2)?;
+                // A motor is a whole number (1.5 was flown as motor 1, an outside tester).
+                let motor = num("motor", args[0], 0.0, 3.0)?;
+                if motor.fract() != 0.0 {
+                    return Err(bad(format!("motor {motor} is not a whole number (0 to 3)")));
+                }
                 Event::MotorWeak {
                     at_s: time(when)?,
-                    motor: num("motor", args[0], 0.0, 3.0)? as usize,
+                    motor: motor as usize,
                     factor: num("factor", args[1], 0.0, 1.0)?,
                 }
             }
@@ -560,6 +565,10 @@ mod tests {
             ("link-loss@6", "not a window"),
             ("payload-drop@x:1", "time 'x' is not a number"),
             ("motor-weak@1:7:0.5", "motor 7 is outside 0 to 3"),
+            (
+                "motor-weak@8:1.5:0.5",
+                "motor 1.5 is not a whole number (0 to 3)",
+            ),
             ("baro-offset@1..2", "takes 1 value(s)"),
         ] {
             let e = Event::parse(spec).unwrap_err().to_string();

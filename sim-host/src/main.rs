@@ -1327,7 +1327,19 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         eprintln!(
             "sim-host: warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
         );
-    } else if let Some(v) = report.touchdown_speed_m_s.filter(|v| blind && *v > 0.5) {
+    } else if let Some(v) = report
+        .touchdown_speed_m_s
+        // Not where the monitor judged the landing at 0.5 m/s (the barometer failed in the
+        // flight but not in this landing): its I3 warning below says so, and a note calling
+        // the touchdown within budget contradicted it (an outside tester).
+        .filter(|v| {
+            blind
+                && *v > 0.5
+                && !broken
+                    .iter()
+                    .any(|b| b.invariant == sim_host::monitor::Invariant::I3)
+        })
+    {
         eprintln!(
             "sim-host: note: a blind touchdown at {v:.2} m/s: within the 1 m/s a landing without a barometer is budgeted, harder than the 0.5 m/s of one with it"
         );

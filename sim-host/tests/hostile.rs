@@ -287,6 +287,7 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("paper --density bogus", 2, &["--density", "bogus"]),
         case("paper --method bogus", 2, &["--method", "bogus"]),
         case("paper --density fixed", 2, &["--density", "climbs for ever"]),
+        case("fly --event motor-weak@8:1.5:0.5", 2, &["motor 1.5 is not a whole number"]),
         case("frobnicate", 2, &["frobnicate"]),
         // Accepted, and answered right.
         case("fly --command arm@0.1 --duration 1 --target-alt 1", 0, &["disarmed"]),
@@ -518,6 +519,26 @@ fn hostile_inputs_are_refused_clearly_and_nothing_panics_or_hangs() {
         failures.len(),
         cases.len(),
         failures.join("\n")
+    );
+}
+
+/// A touchdown the monitor judges at the 0.5 m/s of a landing with a barometer (the barometer
+/// failed earlier in the flight, and was back) is not also called "within the 1 m/s" of a
+/// blind one: the two messages contradicted each other (an outside tester).
+#[test]
+fn a_touchdown_is_judged_by_one_limit_in_fly_s_messages() {
+    let dir = std::env::temp_dir();
+    let args: Vec<String> =
+        "fly --format json --event link-loss@1.8..2.60 --event sensor-glitch@2.60..4.60:all"
+            .split_whitespace()
+            .map(str::to_string)
+            .collect();
+    let (status, _, err, _) = run(&args, &dir);
+    assert_eq!(status, Some(0), "{err}");
+    let judged_at_half = err.contains("I3") && err.contains("at most 0.5 m/s");
+    assert!(
+        !(judged_at_half && err.contains("within the 1 m/s")),
+        "{err}"
     );
 }
 
