@@ -504,11 +504,18 @@ pub fn fly_watched(
     let mut landed_at: Option<f64> = None;
     let mut min_margin: Option<f64> = None;
 
+    // Whether the link was up at the last step: on the board's clock the firmware steps without
+    // sensors through a silence, and a command sent as the link comes back, ahead of the first
+    // sensor frame, found it so (a take-off due inside a link loss was refused as
+    // `SensorsNotReady` and `fly` stopped: an outside tester). Commands wait for that frame.
+    let mut link_was_up = true;
     loop {
         let t = sim.time_s();
         let link_up = !sim.link_lost();
+        let commands_go = link_up && (plan.loop_hz == 0 || link_was_up);
+        link_was_up = link_up;
         let ended_early = last.is_some_and(|a| a.mode == FlightMode::Disarmed) && took_off;
-        if link_up {
+        if commands_go {
             if !armed && t >= arm_at {
                 let armed_already = last.is_some_and(|a| a.mode != FlightMode::Disarmed);
                 if let Outcome::Rejected(reason) = command(link, watch, sim, Command::Arm)? {

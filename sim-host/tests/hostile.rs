@@ -288,6 +288,14 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("paper --method bogus", 2, &["--method", "bogus"]),
         case("paper --density fixed", 2, &["--density", "climbs for ever"]),
         case("fly --event motor-weak@8:1.5:0.5", 2, &["motor 1.5 is not a whole number"]),
+        // A take-off due inside a link loss on the board's clock goes when a sensor frame has
+        // (sent ahead of it, the firmware still stepping without sensors refused it and `fly`
+        // stopped with exit 2).
+        case(
+            "fly --board-clock --rate-hz 250 --event link-loss@1.496..1.8 --duration 8 --target-alt 2",
+            0,
+            &["true", "disarmed"],
+        ),
         case("frobnicate", 2, &["frobnicate"]),
         // Accepted, and answered right.
         case("fly --command arm@0.1 --duration 1 --target-alt 1", 0, &["disarmed"]),
