@@ -19,7 +19,17 @@ pub fn encode(raw: &[u8], out: &mut [u8]) -> Option<usize> {
     let mut code_at = 0;
     let mut next = 1;
     let mut code: u8 = 1;
+    // Whether a run is open (its code byte at `code_at` still to be written): a run of 254
+    // closes itself, and the next byte, if any, opens another (input that ends on a full run
+    // gets no empty run after it, as the crate writes it).
+    let mut open = true;
     for &byte in raw {
+        if !open {
+            code_at = next;
+            next += 1;
+            code = 1;
+            open = true;
+        }
         if byte == 0 {
             *out.get_mut(code_at)? = code;
             code_at = next;
@@ -31,13 +41,13 @@ pub fn encode(raw: &[u8], out: &mut [u8]) -> Option<usize> {
             code += 1;
             if code == 0xFF {
                 *out.get_mut(code_at)? = code;
-                code_at = next;
-                next += 1;
-                code = 1;
+                open = false;
             }
         }
     }
-    *out.get_mut(code_at)? = code;
+    if open {
+        *out.get_mut(code_at)? = code;
+    }
     Some(next)
 }
 
@@ -100,11 +110,19 @@ mod tests {
             [0x02, 0x11, 0x01, 0x01, 0x01]
         );
         assert_eq!(ours(&[]), [0x01]);
+        // A full run that ends the input is not followed by an empty one (a CI run's random
+        // case found the crate so, where this encoder had added `0x01`) ...
         let run: Vec<u8> = (1..=254).collect();
         let mut want = vec![0xFF];
         want.extend(&run);
-        want.push(0x01);
         assert_eq!(ours(&run), want);
+        // ... but a zero after it is: its own run, and the last.
+        let mut then_zero = run.clone();
+        then_zero.push(0);
+        want.extend([0x01, 0x01]);
+        assert_eq!(ours(&then_zero), want);
+        let mut back = vec![0u8; 300];
+        assert_eq!(decode(&want, &mut back), Some(255));
     }
 
     proptest! {
@@ -112,7 +130,18 @@ mod tests {
         /// all the crate writes nothing, which does not decode; here `[0x01]`, the paper's. A
         /// frame is never empty: it holds at least the version and the CRC.)
         #[test]
-        fn encodes_as_the_cobs_crate(raw in prop::collection::vec(any::<u8>(), 1..700)) {
+        fn encodes_as_the_cobs_crate(
+            raw in prop_oneof![
+                prop::collection::vec(any::<u8>(), 1..700),
+                // Runs of 253 to 255 non-zero bytes, with a zero or not around them.
+                (0usize..3, 253usize..256, any::<bool>()).prop_map(|(lead, n, tail)| {
+                    let mut v = vec![0u8; lead];
+                    v.extend((0..n).map(|i| (i % 255 + 1) as u8));
+                    if tail { v.push(0); }
+                    v
+                }),
+            ]
+        ) {
             let mut theirs = vec![0u8; cobs::max_encoding_length(raw.len())];
             let n = cobs::encode(&raw, &mut theirs);
             let mine = ours(&raw);
@@ -123,7 +152,9 @@ mod tests {
 
         /// Decoding gives back what was encoded.
         #[test]
-        fn round_trips(raw in prop::collection::vec(any::<u8>(), 0..700)) {
+        fn round_trips(raw in prop::collection::vec(1u8..=255, 0..600)
+            .prop_flat_map(|v| (Just(v.clone()), prop::collection::vec(0..v.len().max(1), 0..4)))
+            .prop_map(|(mut v, zeros)| { for z in zeros { if z < v.len() { v[z] = 0; } } v })) {
             let mut back = vec![0u8; raw.len()];
             prop_assert_eq!(decode(&ours(&raw), &mut back), Some(raw.len()));
             prop_assert_eq!(back, raw);
