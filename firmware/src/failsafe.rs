@@ -366,6 +366,15 @@ impl BaroHealth {
         self.thawed.take()
     }
 
+    /// Whether the reading has stood still for longer than its habit explains: a run of
+    /// repeats whose odds, at the share of samples that changed it before the run, are below
+    /// `odds`. A quantized reading in slow flight repeats itself for most of a second, and its
+    /// stillness is a measurement (within a quantum); one that changed on every sample and
+    /// stops is not.
+    pub fn repeats_beyond_habit(&self, odds: f32) -> bool {
+        self.same_s > 0.0 && self.repeat_odds < odds
+    }
+
     /// Whether the reading has repeated itself for longer than its noise allows
     /// ([`BARO_STUCK_ODDS`]).
     fn stuck(&self) -> bool {
@@ -764,6 +773,37 @@ mod tests {
             "a noise-free settling hover"
         );
         assert_eq!(run(100_000, true), None, "a reading that never changed");
+    }
+
+    /// A reading that changed on every sample stands still beyond its habit within a few
+    /// samples; a quantized one that changed on one sample in a hundred (slow flight) is
+    /// within its habit for the first hundred samples of a run, and beyond it by the
+    /// thousandth; a reading that changes again starts a new run.
+    #[test]
+    fn a_stillness_beyond_the_reading_s_habit() {
+        let dt = 0.004;
+        let run = |every: u32| {
+            let mut b = BaroHealth::default();
+            let mut p = 60_000.0_f32;
+            for k in 0..3_000u32 {
+                if k % every == 0 {
+                    p -= 1.2;
+                }
+                b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            }
+            p -= 1.2;
+            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            assert!(!b.repeats_beyond_habit(1e-3), "a reading that just changed");
+            (1..20_000u32)
+                .find(|_| {
+                    b.track(p.to_bits(), true, true, still(10.0), None, dt);
+                    b.repeats_beyond_habit(1e-3)
+                })
+                .expect("a run long enough is beyond any habit")
+        };
+        assert!(run(1) < 5, "{} samples", run(1));
+        let slow = run(100);
+        assert!((100..1_000).contains(&slow), "{slow} samples");
     }
 
     /// Without the IMU's reading a frozen barometer is found by its stillness alone: a jittery

@@ -74,8 +74,12 @@ pub(super) const MODEL_ACCEL_SD_M_S2: f32 = 2.0;
 /// In an IMU outage the altitude filter's bias state holds the thrust model's error (a mass
 /// told wrong, a payload dropped, the inflow): known at its start to this, m/s^2 (1-sigma) ...
 pub(super) const MODEL_ERROR_SD_M_S2: f32 = 0.2;
-/// A reading unchanged this long (s) teaches it nothing (`estimate_without_imu`).
+/// A reading unchanged this long (s), and longer than its habit explains (the odds of so
+/// long a run of repeats below [`MODEL_ERROR_STILL_ODDS`]), teaches it nothing
+/// (`estimate_without_imu`).
 pub(super) const MODEL_ERROR_STILL_S: f32 = 0.1;
+/// See [`MODEL_ERROR_STILL_S`].
+pub(super) const MODEL_ERROR_STILL_ODDS: f32 = 1e-3;
 /// ... and walking at this, m/s^2 per root second.
 pub(super) const MODEL_ERROR_WALK: f32 = 0.05;
 
@@ -253,9 +257,16 @@ impl FlightController {
         }
         // A reading that stands still teaches the model's error nothing it can trust (frozen
         // as the IMU went, it taught the filter that a machine sinking at 1.5 m/s stood
-        // still): the error is held through it.
-        let held = (self.imu_lost && self.baro.unchanged_s() > MODEL_ERROR_STILL_S)
-            .then(|| (self.altitude.bias_m_s2(), self.altitude.bias_sd_m_s2()));
+        // still): the error is held through it. Not a quantized reading's stillness in slow
+        // flight, which is its habit and a measurement: held through every run of repeats
+        // of a 1.2 Pa quantum, the error a heavy F450 had learnt was half its own, the
+        // estimate read a sink of 0.14 m/s as it hovered 0.37 m up, its landing stood there
+        // for 5 s, the probe cut the thrust and it struck at 2.2 m/s (verify seed 43500194,
+        // flight 3332).
+        let held = (self.imu_lost
+            && self.baro.unchanged_s() > MODEL_ERROR_STILL_S
+            && self.baro.repeats_beyond_habit(MODEL_ERROR_STILL_ODDS))
+        .then(|| (self.altitude.bias_m_s2(), self.altitude.bias_sd_m_s2()));
         self.estimate_vertical(s, baro_ok, accel_up, dt);
         if let Some((error, sd)) = held {
             self.altitude.reseat_bias(error, sd);
