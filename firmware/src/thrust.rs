@@ -190,6 +190,25 @@ impl MotorLag {
         }
     }
 
+    /// The collective thrust of the lagged commands by the model with each rotor's inflow at
+    /// an axial climb rate through the disks (m/s), N: each rotor's own static thrust sets its
+    /// induced velocity, as in the plant (`aloft_shared::rotor::climb_thrust_factor`).
+    pub fn thrust_in_climb_n(
+        &self,
+        model: &ThrustModel,
+        density_kg_m3: f32,
+        disk_area_m2: f32,
+        climb_m_s: f32,
+    ) -> f32 {
+        self.command
+            .iter()
+            .map(|u| {
+                let t = model.thrust_of(*u, density_kg_m3);
+                t * crate::altitude::inflow_factor(t, density_kg_m3, disk_area_m2, climb_m_s)
+            })
+            .sum()
+    }
+
     /// The collective thrust of the lagged commands by the model, N.
     pub fn thrust_n(&self, model: &ThrustModel, density_kg_m3: f32) -> f32 {
         self.command
@@ -209,6 +228,29 @@ mod tests {
         let a = F450_3S.with_brushless(920.0, resistance_ohm, no_load_current_a);
         assert_eq!(a.validate(), Ok(()));
         a
+    }
+
+    /// The lagged commands' thrust in a climb is each rotor's static thrust times the inflow
+    /// factor on its own induced velocity (the plant's law), and the static thrust at rest.
+    #[test]
+    fn each_rotor_s_inflow_is_on_its_own_thrust() {
+        let m = ThrustModel::new(12.0, Some(11.1), 11.1);
+        let (rho, area) = (1.2, 0.05);
+        let lag = MotorLag {
+            command: [0.5, 0.6, 0.7, 0.4],
+        };
+        assert_eq!(lag.thrust_in_climb_n(&m, rho, area, 0.0), lag.thrust_n(&m, rho));
+        for v in [-3.0, -0.6, 0.5, 4.0] {
+            let want: f32 = lag
+                .command
+                .iter()
+                .map(|u| {
+                    let t = m.thrust_of(*u, rho);
+                    t * crate::altitude::inflow_factor(t, rho, area, v)
+                })
+                .sum();
+            assert_eq!(lag.thrust_in_climb_n(&m, rho, area, v), want);
+        }
     }
 
     /// The controller's closed form gives the host's motor equation's thrust at every density,

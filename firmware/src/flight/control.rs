@@ -359,15 +359,22 @@ impl FlightController {
             // seats on it (`SILENCE_SEAT_LIMITS`), is what an IMU failsafe's blind descent holds
             // on: the loop's integral sampled before, in a landing at 2 m/s, carried a
             // paper-lab's weight 3 % light, and the held thrust sank at 1.1 m/s, not 0.6.
-            // With the IMU lost too, the weight of slow flight (`slow_lp`), or else the
-            // reference: in a climb the body's drag counts as weight, and a thrust held too
-            // high sinks too slowly for a descent that no sensor can end. But in a fast descent
-            // the weight measured in it, against the drag, errs toward a faster descent, which
-            // ends on the ground (the weight of slow flight, from the hold before a landing at
-            // 2 m/s, sank a paper-lab at 1.1 m/s).
+            // With the IMU lost too, the weight of slow flight (`slow_weight_n`, which leaves
+            // out the transients: a landing's start, its thrust cut to half, had left none of
+            // the hover's), wherever the machine is going: in a climb the body's drag counts
+            // as weight, and a thrust held too high sinks too slowly for a descent that no
+            // sensor can end; in a fast descent it counts against it (an F450 that lost both
+            // sensors landing at 2 m/s held the weight measured there, 3.6 % light, and touched
+            // down at 1.03 m/s; verify seed 5, flight 840). Without slow flight, in a fast
+            // descent the weight measured in it, which errs toward a faster descent that ends
+            // on the ground, or else the reference.
             let descending = self.weight.climb_lp_m_s() < -RESEAT_MAX_RATE_M_S;
-            let weight = if self.imu_missing && !descending {
-                self.weight.slow_weight_n(g, AIR_LP_MIN_S)
+            let weight = if self.imu_missing {
+                self.weight.slow_weight_n(g, AIR_LP_MIN_S).or_else(|| {
+                    descending
+                        .then(|| self.weight.weight_n(g, AIR_LP_MIN_S))
+                        .flatten()
+                })
             } else {
                 self.weight.weight_n(g, AIR_LP_MIN_S)
             };

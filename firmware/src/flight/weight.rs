@@ -35,6 +35,11 @@ pub(super) const LEGS_SEEN_S: f32 = 1.0;
 /// legs: there the ground can only push, so a specific force above 1 g is the thrust's alone.
 pub(super) const OFF_LEGS_ACCEL_M_S2: f32 = 0.3;
 
+/// Largest acceleration (the specific force off 1 g, m/s^2) of a sample of slow flight
+/// ([`WeightMeter::slow_weight_n`]): the thrust model errs most in a transient (the motors'
+/// lag), and a landing's start, its thrust cut to half to begin the descent, is slow flight
+/// for a moment.
+pub(super) const SLOW_MAX_ACCEL_M_S2: f32 = 3.0;
 /// The ground carries part of the weight when the thrust model's thrust over the specific
 /// force (the mass it measures) is below this share of the flying mass: in the air the two
 /// agree whatever the manoeuvre (the specific force along the thrust axis is thrust over mass),
@@ -175,7 +180,10 @@ impl WeightMeter {
         };
         if !lifted {
             self.slow_s = 0.0;
-        } else if x.climb_m_s.abs() < RESEAT_MAX_RATE_M_S && thrust.is_finite() && force.is_finite()
+        } else if x.climb_m_s.abs() < RESEAT_MAX_RATE_M_S
+            && thrust.is_finite()
+            && force.is_finite()
+            && (force - G0).abs() < SLOW_MAX_ACCEL_M_S2
         {
             self.slow[0] += (thrust - self.slow[0]) * alpha;
             self.slow[1] += (force - self.slow[1]) * alpha;
@@ -275,8 +283,15 @@ impl FlightController {
     pub(super) fn learn_hover(&mut self, specific_force_z: f32, dt: f32) {
         self.motor_lag
             .step(&self.motor, self.params.motor_time_constant_s, dt);
-        let thrust_model = self.motor_lag.thrust_n(&self.thrust(), self.density_kg_m3)
-            * self.inflow_factor(self.flying_mass_kg());
+        // Each rotor's inflow on its own induced velocity, as the plant's rotors have it: on
+        // the hover's (the weight's), the model read 1.4 % less thrust than an F450's rotors
+        // gave descending at 2 m/s.
+        let thrust_model = self.motor_lag.thrust_in_climb_n(
+            &self.thrust(),
+            self.density_kg_m3,
+            self.params.disk_area_m2,
+            self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine(),
+        );
         let carried =
             thrust_model >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg();
         self.weight.step(
