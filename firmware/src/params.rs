@@ -212,6 +212,18 @@ pub fn landing_gains(p: &Params) -> (f32, f32, f32) {
     })
 }
 
+/// The altitude gains a landing without the IMU flies (the IMU failsafe): [`stable_gains`],
+/// the climb rate being the barometer's and late (a higher gain struck), with the integral
+/// gain at least [`LANDING_MIN_CLIMB_I`] all the same: a paper-lab told 0.22 kg light and
+/// flown with an integral gain of 0 hovered 0.24 m up on its proportional term until the probe
+/// dropped it at 1.6 m/s (verify seed 43500194, flight 508).
+pub fn landing_gains_without_imu(p: &Params) -> (f32, f32, f32) {
+    stable_gains(&Params {
+        climb_i: p.climb_i.at_least(LANDING_MIN_CLIMB_I),
+        ..*p
+    })
+}
+
 /// Whether the configured inertia is that of a multirotor of the configured mass and arm
 /// length: `I / (m L^2)` is 0.08 (roll) for the paper's machine and 0.23 for an F450; outside
 /// 0.02 to 1 (roll, pitch) or 0.04 to 2 (yaw) the attitude gains, which scale with it, would be

@@ -239,7 +239,10 @@ mod tests {
         let lag = MotorLag {
             command: [0.5, 0.6, 0.7, 0.4],
         };
-        assert_eq!(lag.thrust_in_climb_n(&m, rho, area, 0.0), lag.thrust_n(&m, rho));
+        assert_eq!(
+            lag.thrust_in_climb_n(&m, rho, area, 0.0),
+            lag.thrust_n(&m, rho)
+        );
         for v in [-3.0, -0.6, 0.5, 4.0] {
             let want: f32 = lag
                 .command

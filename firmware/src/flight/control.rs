@@ -278,12 +278,13 @@ impl FlightController {
         // A landing on the IMU flies at least the landing's climb gain; without it the climb
         // rate is the barometer's, late, and a higher gain struck an IMU failsafe's landing at
         // a 9,000 m field at 1.6 m/s (`an_imu_glitch_at_take_off_is_no_lack_of_thrust.toml`).
-        let (altitude_p, climb_p, climb_i) =
-            if matches!(target, VerticalTarget::Altitude(_)) || self.imu_missing {
-                stable_gains(p)
-            } else {
-                landing_gains(p)
-            };
+        let (altitude_p, climb_p, climb_i) = if matches!(target, VerticalTarget::Altitude(_)) {
+            stable_gains(p)
+        } else if self.imu_missing {
+            landing_gains_without_imu(p)
+        } else {
+            landing_gains(p)
+        };
         gains.altitude_p = altitude_p;
         gains.climb_p = climb_p;
         gains.climb_i = climb_i;

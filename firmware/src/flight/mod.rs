@@ -35,7 +35,7 @@ use crate::land::{LandDetector, LandInput};
 use crate::math::{clamp, sqrt, Median3};
 use crate::mixer::Mixer;
 use crate::modes::{flying, transition, Actions, ModeEvent};
-use crate::params::{landing_gains, stable_gains, Params};
+use crate::params::{landing_gains, landing_gains_without_imu, stable_gains, Params};
 use crate::preflight;
 pub use crate::telemetry::Counters;
 use crate::telemetry::{self, Snapshot};
