@@ -10,8 +10,10 @@ use crate::math::Bounds;
 /// specific force measures the mass whatever the acceleration, but a gust's unmodelled inflow
 /// would be taken for weight). At 1 m/s^2, a take-off told 83 % light and landed at once, still
 /// gaining 1.4 m/s a second, began its descent on the mass it was told and touched down at
-/// 0.94 m/s (`a_take_off_told_light_that_lands_at_once.toml`).
-pub(super) const RESEAT_MAX_ACCEL_M_S2: f32 = 2.0;
+/// 0.94 m/s (`a_take_off_told_light_that_lands_at_once.toml`); at 2 m/s^2, an F450 told 28 %
+/// light, landed 0.3 s after lift-off while still gaining 3.2 m/s a second, touched down at
+/// 0.55 m/s (verify seed 7, flight 1629).
+pub(super) const RESEAT_MAX_ACCEL_M_S2: f32 = 3.5;
 
 /// A climb rate, m/s (low-passed over [`RESEAT_TAU_S`]), that shows the machine off its legs
 /// below the 5 cm a seat on the weight otherwise needs: a take-off told 0.78 kg light, rising
