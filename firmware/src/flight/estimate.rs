@@ -153,13 +153,7 @@ impl BaroResync {
         }
         self.mean_m = [mean.is_finite().then_some(mean), self.mean_m[0]];
         match self.step_m {
-            // (A sample without a neighbour, the first after a gap, is held too: it cannot
-            // show the step has ended.)
-            Some((before, step))
-                if !mean.is_finite() || (mean - filter_alt - before).abs() > 0.5 * step =>
-            {
-                true
-            }
+            Some((before, step)) if (mean - filter_alt - before).abs() > 0.5 * step => true,
             Some(_) => {
                 self.step_m = None;
                 false

@@ -66,10 +66,6 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// as smooth motion, the filter was restarted on it 20 m high, and the hold flew the machine
 /// into the ground at 2.0 m/s: verify seed 4, flight 1267.)
 const BARO_GAP_RATE_M_S: f32 = 20.0;
-/// The error of the thrust model's acceleration a gap in the sensor frames is judged with,
-/// m/s^2 (a tenth of the weight): a barometer sample after it further from where the machine
-/// can be than this and a step allow has jumped (`FlightController::jumped_in_gap`).
-const GAP_ACCEL_ERROR_M_S2: f32 = 3.0;
 /// How far from the ground, m, a reckoning and the barometer back after a silence take the
 /// machine to have come down in it (see `FlightController::on_sensor`).
 const RETURN_GROUND_M: f32 = 1.0;
@@ -422,18 +418,12 @@ impl FlightController {
     /// the held take-off thrust had climbed it 10 m at 4 m/s, and the descent flown from
     /// there struck at 7.8 m/s (verify seed 1224001, flight 272).
     fn reckon_held_gap(&mut self, gap_s: f32) {
-        if let Some((h, v)) = self.held_gap_reckoning(gap_s) {
-            self.altitude.set_state(h, v, self.altitude.bias_m_s2());
-        }
-    }
-
-    /// Where the motors' command held through a lockstep gap of `gap_s` took the machine by
-    /// the thrust model (`reckon_held_gap`): altitude, m, and climb rate, m/s.
-    fn held_gap_reckoning(&self, gap_s: f32) -> Option<(f32, f32)> {
-        let (lift_n, weight_n) = self.held_lift_n?;
+        let Some((lift_n, weight_n)) = self.held_lift_n else {
+            return;
+        };
         // (The weight was stored finite and positive.)
         if !gap_s.is_finite() || !self.altitude.is_initialised() {
-            return None;
+            return;
         }
         let mass = self.flying_mass_kg();
         let n = clamp(libm::ceilf(gap_s / 0.02), 1.0, 64.0);
@@ -453,37 +443,7 @@ impl FlightController {
                 (h, v) = (self.home_msl_m, 0.0);
             }
         }
-        Some((h, v))
-    }
-
-    /// Whether the first barometer sample after a gap in the sensor frames of `gap_s` lies
-    /// further from where the machine can be than the gap explains ([`GAP_ACCEL_ERROR_M_S2`]):
-    /// where the motors' held command took it in lockstep, or the dead-reckoned estimate after
-    /// a silence flown on the board's clock. Such a reading is an offset that began in the
-    /// gap, and the filter is not restarted on it.
-    fn jumped_in_gap(&self, s: &SensorFrame, gap_s: f32, dead_reckoned: bool) -> bool {
-        if !self.airborne() || !gap_s.is_finite() || !Self::baro_plausible(s) {
-            return false;
-        }
-        let predicted_m = if dead_reckoned {
-            self.altitude
-                .is_initialised()
-                .then(|| self.altitude.altitude_m())
-        } else {
-            self.held_gap_reckoning(gap_s).map(|(h, _)| h)
-        };
-        let Some(predicted_m) = predicted_m else {
-            return false;
-        };
-        let reading_m =
-            self.baro_table.altitude_for_pressure(s.baro_pressure_pa) - self.baro_resync.offset_m;
-        let near_m = BARO_MAX_STEP_M + crate::flight::estimate::RECKONED_NEAR_M;
-        let tolerance_m = near_m + 0.5 * GAP_ACCEL_ERROR_M_S2 * gap_s * gap_s;
-        // Nor near where the machine was before it, at the climb rate it had: a host clock
-        // that jumped forward leaves a gap in which nothing moved.
-        let before_m = self.altitude.altitude_m();
-        let still_m = near_m + self.altitude.climb_rate_m_s().abs() * gap_s;
-        (reading_m - predicted_m).abs() > tolerance_m && (reading_m - before_m).abs() > still_m
+        self.altitude.set_state(h, v, self.altitude.bias_m_s2());
     }
 
     /// Share of the static thrust the rotors keep at a climb rate through their disks, m/s.
@@ -537,24 +497,6 @@ impl FlightController {
         // stepped back, restarted on it, flew the descent for 4.4 m and struck at 1.44 m/s:
         // verify seed 2, flight 1478). The filter goes on inertially through the gap, and the
         // step is judged on as before.
-        // A reading after a gap further from where the machine can be than the gap explains
-        // is an offset that began in it: held as a step (refused, and failed if it stays), the
-        // filter carried on the reckoning. (Restarted on an offset of -274 Pa that began in a
-        // 2.4 s link loss, a paper-lab 0.13 m up took itself for 37 m up, and the landing's
-        // rate for that height struck at 1.2 m/s: verify seed 5, flight 1753.)
-        if gap_s > PREDICTION_GAP_S
-            && !self.baro.failed()
-            && self.baro_resync.step_m.is_none()
-            && self.jumped_in_gap(s, gap_s, dead_reckoned)
-        {
-            if !dead_reckoned {
-                self.reckon_held_gap(gap_s);
-            }
-            let reading_m = self.baro_table.altitude_for_pressure(s.baro_pressure_pa)
-                - self.baro_resync.offset_m;
-            self.baro_resync.step_m = Some((0.0, (reading_m - self.altitude.altitude_m()).abs()));
-            log_warn!("barometer jumped in a gap: held as a step");
-        }
         let stepped = self.airborne() && self.baro_resync.step_m.is_some();
         let restartable = !self.baro.failed() && !stepped;
         let restarted = restartable && gap_s > PREDICTION_GAP_S;
