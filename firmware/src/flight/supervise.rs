@@ -80,8 +80,12 @@ impl FlightController {
         // gale), so not falling and more than 45 degrees off it, something else carries the
         // machine (a link silence had left the estimate level on a wreck lying at 60 degrees,
         // which hopped on its rotors for minutes with its motors at full command).
+        // (The climb rate only while the barometer holds it: in a blind descent the inertial
+        // climb rate of a wreck struck at 12.9 m/s, the impact clipped, drifted from -4.5 to
+        // +20 m/s while it lay rolled 53 to 87 degrees with two motors at full command, armed
+        // for minutes: an outside tester, twenty-third session.)
         let lying = !self.imu_missing
-            && self.altitude.climb_rate_m_s().abs() < LYING_MAX_CLIMB_M_S
+            && (self.baro.failed() || self.altitude.climb_rate_m_s().abs() < LYING_MAX_CLIMB_M_S)
             && self.last_sensor.is_some_and(|s| {
                 let [ax, ay, az] = s.accel_m_s2;
                 let norm = sqrt(ax * ax + ay * ay + az * az);
