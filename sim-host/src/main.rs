@@ -599,6 +599,20 @@ fn run_verify(a: VerifyArgs) -> Result<(String, bool)> {
     if let Some(path) = &a.junit {
         write_file(path, &report.junit())?;
     }
+    // A campaign in which no flight left the ground tested nothing in the air: refusals pass
+    // I5, and a gate on such a campaign would pass whatever the controller does in flight (an
+    // outside tester: an airframe the firmware refuses, 20 of 20 refused, exit 0).
+    let flew = report
+        .flights
+        .saturating_sub(report.refused_to_arm)
+        .saturating_sub(report.errors);
+    if report.flights > 0 && flew == 0 {
+        eprintln!(
+            "sim-host: warning: no flight flew: {} of {} refused to arm and {} errors; the campaign tested nothing in the air",
+            report.refused_to_arm, report.flights, report.errors
+        );
+        return Ok((report.render(a.format), false));
+    }
     Ok((report.render(a.format), report.ok()))
 }
 
@@ -1433,6 +1447,13 @@ fn run_scenarios(a: ScenarioArgs) -> Result<(String, bool)> {
             option: "jobs",
             reason: format!("{j} scenarios at once: 1 to 256"),
         });
+    }
+    if let Some(path) = &a.junit {
+        // Found out now, not after the flights: the report's file must be writable.
+        std::fs::write(path, "").map_err(|source| Error::Option {
+            option: "junit",
+            reason: format!("{}: {source}", path.display()),
+        })?;
     }
     if a.log.is_some() && a.files.len() != 1 {
         return Err(Error::Option {

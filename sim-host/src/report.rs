@@ -71,6 +71,7 @@ impl std::fmt::Display for Shard {
 
 /// One invariant's line.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct InvariantRow {
     /// `I1` to `I8`.
     pub invariant: String,
@@ -84,6 +85,7 @@ pub struct InvariantRow {
 
 /// One failing flight's line.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FailureRow {
     /// Flight number.
     pub flight: u64,
@@ -97,6 +99,7 @@ pub struct FailureRow {
 
 /// What a campaign, or a shard of one, found.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Report {
     /// Flights flown.
     pub flights: u64,
@@ -295,6 +298,21 @@ impl Report {
                 &format!("invariants.{}.flights_failing", row.invariant),
                 row.flights_failing,
             )?;
+            // A flight that breaks an invariant is a failing flight, and breaks it at least
+            // once (an edited report said 0 failing above an I3 failing 1 flight, and merged
+            // into a pass).
+            if row.flights_failing > self.failing {
+                return Err(format!(
+                    "field 'invariants.{}.flights_failing' is {}, more than its {} failing flights",
+                    row.invariant, row.flights_failing, self.failing
+                ));
+            }
+            if row.violations < row.flights_failing {
+                return Err(format!(
+                    "field 'invariants.{}.violations' is {}, fewer than its {} failing flights",
+                    row.invariant, row.violations, row.flights_failing
+                ));
+            }
         }
         let mut last = None;
         for f in &self.failures {

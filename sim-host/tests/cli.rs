@@ -700,11 +700,77 @@ fn four_shards_merged_equal_one_run() {
         "{}",
         stderr(&o)
     );
+    // A report whose invariants table says more failing flights than it lists, or with a
+    // field no report has (an outside tester: "0 failing" above an I3 failing 1 flight merged
+    // into a pass).
+    let mut contradicts = parse(&std::fs::read_to_string(&files[2]).unwrap());
+    contradicts["invariants"][2]["flights_failing"] = serde_json::json!(1);
+    contradicts["invariants"][2]["violations"] = serde_json::json!(1);
+    let mut unknown = parse(&std::fs::read_to_string(&files[2]).unwrap());
+    unknown["bogus"] = serde_json::json!(1);
+    for (report, says) in [
+        (
+            &contradicts,
+            "field 'invariants.I3.flights_failing' is 1, more than its",
+        ),
+        (&unknown, "unknown field `bogus`"),
+    ] {
+        std::fs::write(&edited_path, report.to_string()).unwrap();
+        let o = sim_host(&[
+            "merge",
+            &files[0],
+            &files[1],
+            &edited_path.display().to_string(),
+            &files[3],
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{says}");
+        assert!(stderr(&o).contains(says), "{says}: {}", stderr(&o));
+    }
     for bad in ["0/4", "5/4", "2", "x/y"] {
         let o = sim_host(&["verify", "--flights", "4", "--shard", bad]);
         assert_eq!(o.status.code(), Some(2), "{bad}");
         assert!(stderr(&o).contains("--shard"), "{bad}: {}", stderr(&o));
     }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A campaign in which no flight flew (an airframe the firmware refuses to arm: motors too
+/// slow to hold the attitude) tested nothing in the air: warned, exit status 1.
+#[test]
+fn a_campaign_in_which_nothing_flew_fails() {
+    let dir = std::env::temp_dir().join(format!("aloft-nothing-flew-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("slow.toml");
+    let text = std::fs::read_to_string(format!(
+        "{}/../airframes/f450-3s.toml",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let slow: String = text
+        .lines()
+        .map(|l| {
+            if l.trim_start().starts_with("time_constant_s") {
+                "time_constant_s = 0.1201".to_string()
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    std::fs::write(&file, slow).unwrap();
+    let o = sim_host(&[
+        "verify",
+        "--flights",
+        "4",
+        "--airframe",
+        &file.display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no flight flew: 4 of 4 refused to arm"),
+        "{}",
+        stderr(&o)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -264,6 +264,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("scenario /nonexistent-aloft.toml", 2, &["/nonexistent-aloft.toml"]),
         case("scenario /dev/zero", 2, &["/dev/zero", "not a regular file"]),
         case("scenario --jobs 100000 x.toml", 2, &["--jobs", "1 to 256"]),
+        // The report's file is tried before the flights, and its flag named.
+        case("scenario --junit /tmp x.toml", 2, &["--junit", "/tmp"]),
         case("scenario --jobs 0 x.toml", 2, &["--jobs"]),
         // calibrate.
         case("calibrate --points /dev/zero", 2, &["/dev/zero"]),
