@@ -197,9 +197,13 @@ pub fn parse_points(text: &str, origin: &str) -> Result<PointSet> {
         let required = |name: &str, range| {
             number(name, range)?.ok_or_else(|| bad(line, name, "missing value".into()))
         };
+        // A ceiling above the field is no lower than the field (a machine that cannot lift
+        // there is an empty cell, not a negative height: an outside tester's -900 m was fitted
+        // as if measured); above sea level it may lie below it, down to the model's floor.
         let measured_range = match target {
-            Target::Pct => (-1_000.0, 1_000.0),
-            _ => (-1_000.0, MAX_ALTITUDE_M),
+            Target::Pct => (0.0, 1_000.0),
+            Target::AglM => (0.0, MAX_ALTITUDE_M),
+            Target::MslM => (MIN_ALTITUDE_M, MAX_ALTITUDE_M),
         };
         let location = match text_of("location") {
             "" => "1".to_string(),

@@ -81,6 +81,10 @@ fn files() -> PathBuf {
             "voltage,payload_kg,altitude_pct\n1.0,0.5,10\n2.0,zero,20\n".into(),
         ),
         (
+            "negative_agl.csv",
+            "voltage,payload_kg,ceiling_agl_m\n3,0.5,-900\n4,0.5,2000\n5,0.5,3000\n".to_string(),
+        ),
+        (
             "misspelt_column.csv",
             "voltage,payload_kg,altitude_pct,field_elevaton_m\n1.0,0.5,10,100\n".into(),
         ),
@@ -363,6 +367,11 @@ fn cases(dir: &Path) -> Vec<Case> {
         (
             format!("calibrate --points {}", f("misspelt_column.csv")),
             vec!["misspelt_column.csv:1", "field_elevaton_m"],
+        ),
+        // A ceiling above the field below the field (an outside tester's -900 m was fitted).
+        (
+            format!("calibrate --points {}", f("negative_agl.csv")),
+            vec!["negative_agl.csv:2", "ceiling_agl_m", "0 to 20000"],
         ),
         (
             format!("scenario {}", f("refused_and_flown.toml")),
