@@ -1315,9 +1315,23 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         eprintln!("sim-host: warning: the firmware refused a timed command: {c}");
     }
     let field = m.field_elevation;
-    if report.max_altitude_m - field < 0.1 && a.duration > 0.0 {
+    let reached_m = report.max_altitude_m - field;
+    let never_left = reached_m < 0.1 && a.duration > 0.0;
+    if never_left {
         eprintln!("sim-host: warning: the machine never left the ground");
-    } else if !report.landed {
+    } else if a.commands.is_empty()
+        && report.failsafes.is_empty()
+        && !report.setpoint_clamped
+        && reached_m < a.target_alt - (0.1 * a.target_alt).max(1.0)
+    {
+        // Neither clamped nor failed, and still short of what was asked: a climb too slow for
+        // the run (an outside tester: 7.3 m of 30 m at a service margin of 1.01 with 2.2 kg).
+        eprintln!(
+            "sim-host: warning: the machine reached {reached_m:.1} m of the {} m asked (the setpoint was not clamped): a climb too slow for the run, or a hold too short",
+            a.target_alt
+        );
+    }
+    if !never_left && !report.landed {
         eprintln!(
             "sim-host: warning: the flight ended in the air or armed (mode {}, {:.1} m above the field)",
             report.final_mode,

@@ -734,6 +734,30 @@ fn four_shards_merged_equal_one_run() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// A climb too slow to reach the target in the run, neither clamped nor failed, is warned
+/// about; a flight that reaches it is not.
+#[test]
+fn a_target_never_reached_is_warned_about() {
+    let o = sim_host(&[
+        "fly",
+        "--param",
+        "service_margin=1.01",
+        "--payload",
+        "2.2",
+        "--target-alt",
+        "30",
+        "--duration",
+        "5",
+    ]);
+    assert!(
+        stderr(&o).contains("of the 30 m asked (the setpoint was not clamped)"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&["fly", "--target-alt", "5", "--duration", "5"]);
+    assert!(!stderr(&o).contains("m asked"), "{}", stderr(&o));
+}
+
 /// A campaign in which no flight flew (an airframe the firmware refuses to arm: motors too
 /// slow to hold the attitude) tested nothing in the air: warned, exit status 1.
 #[test]

@@ -66,6 +66,11 @@ pub const MAX_STEP_S: f32 = 0.02;
 /// as smooth motion, the filter was restarted on it 20 m high, and the hold flew the machine
 /// into the ground at 2.0 m/s: verify seed 4, flight 1267.)
 const BARO_GAP_RATE_M_S: f32 = 20.0;
+/// The error of the thrust model's acceleration a gap in the sensor frames is judged with,
+/// m/s^2 (three tenths of the weight): a barometer sample after it further above where the
+/// machine can be than this and a step allow makes its height unsure
+/// (`FlightController::gap_jump_m`).
+const GAP_ACCEL_ERROR_M_S2: f32 = 3.0;
 /// How far from the ground, m, a reckoning and the barometer back after a silence take the
 /// machine to have come down in it (see `FlightController::on_sensor`).
 const RETURN_GROUND_M: f32 = 1.0;
@@ -418,12 +423,18 @@ impl FlightController {
     /// the held take-off thrust had climbed it 10 m at 4 m/s, and the descent flown from
     /// there struck at 7.8 m/s (verify seed 1224001, flight 272).
     fn reckon_held_gap(&mut self, gap_s: f32) {
-        let Some((lift_n, weight_n)) = self.held_lift_n else {
-            return;
-        };
+        if let Some((h, v)) = self.held_gap_reckoning(gap_s) {
+            self.altitude.set_state(h, v, self.altitude.bias_m_s2());
+        }
+    }
+
+    /// Where the motors' command held through a lockstep gap of `gap_s` took the machine by
+    /// the thrust model (`reckon_held_gap`): altitude, m, and climb rate, m/s.
+    fn held_gap_reckoning(&self, gap_s: f32) -> Option<(f32, f32)> {
+        let (lift_n, weight_n) = self.held_lift_n?;
         // (The weight was stored finite and positive.)
         if !gap_s.is_finite() || !self.altitude.is_initialised() {
-            return;
+            return None;
         }
         let mass = self.flying_mass_kg();
         let n = clamp(libm::ceilf(gap_s / 0.02), 1.0, 64.0);
@@ -443,7 +454,43 @@ impl FlightController {
                 (h, v) = (self.home_msl_m, 0.0);
             }
         }
-        self.altitude.set_state(h, v, self.altitude.bias_m_s2());
+        Some((h, v))
+    }
+
+    /// How far above where the machine can be the first barometer sample after a gap in the
+    /// sensor frames of `gap_s` reads, m, beyond what the gap explains
+    /// ([`GAP_ACCEL_ERROR_M_S2`]): above where the motors' held command took it in lockstep,
+    /// or the dead-reckoned estimate on the board's clock, and above where it was before at
+    /// the climb rate it had (a host clock that jumped forward leaves a gap in which nothing
+    /// moved). Zero when it does not. Such a reading may be an offset that began in the gap,
+    /// or a climb the reckoning did not know (a payload dropped in it): the barometer alone
+    /// cannot tell them apart.
+    fn gap_jump_m(&self, s: &SensorFrame, gap_s: f32, dead_reckoned: bool) -> f32 {
+        if !self.airborne() || !gap_s.is_finite() || !Self::baro_plausible(s) {
+            return 0.0;
+        }
+        let predicted_m = if dead_reckoned {
+            self.altitude
+                .is_initialised()
+                .then(|| self.altitude.altitude_m())
+        } else {
+            self.held_gap_reckoning(gap_s).map(|(h, _)| h)
+        };
+        let Some(predicted_m) = predicted_m else {
+            return 0.0;
+        };
+        let reading_m =
+            self.baro_table.altitude_for_pressure(s.baro_pressure_pa) - self.baro_resync.offset_m;
+        let near_m = BARO_MAX_STEP_M + crate::flight::estimate::RECKONED_NEAR_M;
+        let tolerance_m = near_m + 0.5 * GAP_ACCEL_ERROR_M_S2 * gap_s * gap_s;
+        let before_m = self.altitude.altitude_m();
+        let still_m = near_m + self.altitude.climb_rate_m_s().abs() * gap_s;
+        let jump_m = reading_m - predicted_m;
+        if jump_m > tolerance_m && reading_m - before_m > still_m {
+            jump_m
+        } else {
+            0.0
+        }
     }
 
     /// Share of the static thrust the rotors keep at a climb rate through their disks, m/s.
@@ -497,6 +544,23 @@ impl FlightController {
         // stepped back, restarted on it, flew the descent for 4.4 m and struck at 1.44 m/s:
         // verify seed 2, flight 1478). The filter goes on inertially through the gap, and the
         // step is judged on as before.
+        // A reading after a gap higher than where the machine can be, beyond what the gap
+        // explains, is flown as unsure by that much (the landing comes down as from that much
+        // lower, at `UNSURE_DESCENT_M_S` at least): restarted on an offset of -274 Pa that
+        // began in a 2.4 s link loss, a paper-lab 0.13 m up took itself for 37 m up, and the
+        // landing's rate for that height struck at 1.2 m/s (verify seed 5, flight 1753). The
+        // filter still starts again on it: refused as an offset, the same jump from a payload
+        // dropped in the gap failed a right barometer, and the blind descent of the light
+        // machine climbed to 82 m (an outside tester).
+        let jump_m = if gap_s > PREDICTION_GAP_S && !self.baro.failed() {
+            self.gap_jump_m(s, gap_s, dead_reckoned)
+        } else {
+            0.0
+        };
+        if jump_m > 0.0 {
+            self.height_unsure_m = self.height_unsure_m.at_least(jump_m);
+            log_warn!("barometer far above the reckoning after a gap: its height flown as unsure");
+        }
         let stepped = self.airborne() && self.baro_resync.step_m.is_some();
         let restartable = !self.baro.failed() && !stepped;
         let restarted = restartable && gap_s > PREDICTION_GAP_S;
