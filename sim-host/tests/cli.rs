@@ -682,33 +682,22 @@ fn four_shards_merged_equal_one_run() {
         "{}",
         stderr(&o)
     );
-    // A report edited so that it no longer holds together.
+    // A report edited so that it no longer holds together: a count beyond its flights, an
+    // invariants table that says more failing flights than it lists, a field no report has
+    // (an outside tester: "0 failing" above an I3 failing 1 flight merged into a pass).
+    let edited_path = dir.join("edited.json");
     let mut edited = parse(&std::fs::read_to_string(&files[2]).unwrap());
     edited["refused_to_arm"] = serde_json::json!(1_000_000);
-    let edited_path = dir.join("edited.json");
-    std::fs::write(&edited_path, edited.to_string()).unwrap();
-    let o = sim_host(&[
-        "merge",
-        &files[0],
-        &files[1],
-        &edited_path.display().to_string(),
-        &files[3],
-    ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        stderr(&o).contains("field 'refused_to_arm' is 1000000, more than its 15 flights"),
-        "{}",
-        stderr(&o)
-    );
-    // A report whose invariants table says more failing flights than it lists, or with a
-    // field no report has (an outside tester: "0 failing" above an I3 failing 1 flight merged
-    // into a pass).
     let mut contradicts = parse(&std::fs::read_to_string(&files[2]).unwrap());
     contradicts["invariants"][2]["flights_failing"] = serde_json::json!(1);
     contradicts["invariants"][2]["violations"] = serde_json::json!(1);
     let mut unknown = parse(&std::fs::read_to_string(&files[2]).unwrap());
     unknown["bogus"] = serde_json::json!(1);
     for (report, says) in [
+        (
+            &edited,
+            "field 'refused_to_arm' is 1000000, more than its 15 flights",
+        ),
         (
             &contradicts,
             "field 'invariants.I3.flights_failing' is 1, more than its",
