@@ -18,8 +18,11 @@ use crate::math::{clamp, sqrt};
 /// LiPo cell is 4.2 V against 3.7 V nominal, 1.135): above it the pack is not the airframe's
 /// (more cells) or the reading is wrong, and the thrust would be beyond the model.
 pub const BATTERY_MAX_SHARE: f32 = 1.2;
-/// Lowest battery share the thrust model uses (below it the battery failsafe has long acted).
-const BATTERY_MIN_SHARE: f32 = 0.2;
+/// Lowest battery share the thrust model uses (below it the battery failsafe has long acted);
+/// it only keeps the inverse finite. It was 0.2, and `estimate --battery-voltage 1` told a
+/// thrust/weight of 0.14 for a pack at 9 % (an outside tester): the thrust at 1 % of the rated
+/// voltage is 1e-4 of the rated, which no machine flies on.
+const BATTERY_MIN_SHARE: f32 = 0.01;
 
 /// Sea-level standard density, kg/m^3 (the density a brushless motor's load is given at).
 const RHO0: f32 = aloft_shared::atmosphere::RHO0_KG_M3 as f32;
@@ -321,7 +324,12 @@ mod tests {
         assert_eq!(over.battery_factor, BATTERY_MAX_SHARE);
         assert_eq!(
             ThrustModel::new(12.0, Some(f32::NAN), 11.1).battery_factor,
-            0.2
+            BATTERY_MIN_SHARE
         );
+        // A pack at 9 % of its rated voltage gives 0.8 % of the rated thrust, not the floor's.
+        let low = ThrustModel::new(12.0, Some(1.0), 11.1);
+        let share = low.rotor_max_n(1.0) / 12.0;
+        assert!((share - (1.0f32 / 11.1).powi(2)).abs() < 1e-6, "{share}");
+        assert!(ThrustModel::new(12.0, Some(0.0), 11.1).rotor_max_n(1.0) <= 12.0 * 1e-4 + 1e-9);
     }
 }

@@ -50,8 +50,9 @@ impl Cell {
                 let d = (*d).min(MAX_DECIMALS);
                 format!("{v:.d$}")
             }
-            // -0 is 0 (an input of -0 is the same value).
-            Cell::Given(v) => format!("{}", if *v == 0.0 { 0.0 } else { *v }),
+            // -0 is 0 (an input of -0 is the same value); 1e-300 in exponent form, not 300
+            // digits (an outside tester's `ara --voltages 1e-300`).
+            Cell::Given(v) => crate::spec::show(if *v == 0.0 { 0.0 } else { *v }),
             Cell::Int(i) => i.to_string(),
             Cell::Bool(b) => b.to_string(),
             Cell::Text(t) => t.clone(),
@@ -301,6 +302,17 @@ mod tests {
         assert_eq!(lines[1], "| ---: | --- | --- |");
         assert_eq!(lines[2], "| 1.23 | ----- | true |");
         assert_eq!(lines[3], "| 7 | x,y | false |");
+    }
+
+    /// An input is printed with every digit it has, in exponent form when it is tiny or huge
+    /// (an outside tester's `ara --voltages 1e-300` printed 300 digits).
+    #[test]
+    fn a_given_input_keeps_its_digits_in_exponent_form_at_the_extremes() {
+        assert_eq!(Cell::Given(4.001).plain(), "4.001");
+        assert_eq!(Cell::Given(-0.0).plain(), "0");
+        assert_eq!(Cell::Given(1e-300).plain(), "1e-300");
+        assert_eq!(Cell::Given(2.5e20).plain(), "2.5e20");
+        assert_eq!(Cell::Given(1e-300).plain().parse::<f64>(), Ok(1e-300));
     }
 
     #[test]

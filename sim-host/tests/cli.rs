@@ -225,6 +225,21 @@ fn estimate_json_has_the_spec_keys() {
     let o = sim_host(&["estimate", "--battery-voltage", "400"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("--battery-voltage") && stderr(&o).contains("0 to 100"));
+    // A nearly empty pack: the thrust/weight follows the voltage squared, not a floor (an
+    // outside tester saw 0.14 from 0 to 2 V, the firmware's thrust model stopping at 20 %).
+    let tw = |v: &str| {
+        let o = sim_host(&["estimate", "--battery-voltage", v, "--format", "json"]);
+        assert!(o.status.success(), "{v} V: {}", stderr(&o));
+        let j: serde_json::Value = serde_json::from_str(&stdout(&o)).unwrap();
+        j["thrust_to_weight"].as_f64().unwrap()
+    };
+    let (full, one, zero) = (tw("11.1"), tw("1"), tw("0"));
+    let expected = full / 11.1f64.powi(2);
+    assert!(
+        (one - expected).abs() < 0.01 * expected + 1e-4,
+        "{one} against {expected}"
+    );
+    assert!(zero < 1e-3, "{zero} at 0 V");
 }
 
 #[test]
