@@ -151,6 +151,9 @@ pub struct FlightController {
     termination: TerminationWatch,
     /// How long the machine has climbed faster than asked by [`RUNAWAY_MARGIN_M_S`], s.
     runaway_s: f32,
+    /// How long the loop's integral has carried a weight the machine no longer has while it
+    /// climbs faster than asked ([`DROP_EXCESS_SHARE`]), s.
+    drop_s: f32,
     /// The ceiling guard ([`CeilingGuard`]).
     guard: CeilingGuard,
     /// What the machine's weight measures as: its thrust by the model over the specific force.
@@ -267,6 +270,7 @@ impl FlightController {
             refine_s: 0.0,
             termination: TerminationWatch::default(),
             runaway_s: 0.0,
+            drop_s: 0.0,
             guard: CeilingGuard::default(),
             weight: WeightMeter::default(),
             last_climb_setpoint_m_s: 0.0,

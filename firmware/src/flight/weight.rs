@@ -91,6 +91,22 @@ pub(super) const RUNAWAY_AFTER_S: f32 = 1.0;
 /// Fastest climb a runaway's samples are taken at, m/s.
 pub(super) const RUNAWAY_MAX_RATE_M_S: f32 = 10.0;
 
+/// The loop's integral carries a weight the machine no longer has (a payload dropped) when it is
+/// above the integral the weight meter measures by this share of gravity ...
+pub(super) const DROP_EXCESS_SHARE: f32 = 0.15;
+/// ... while the machine climbs faster than the loop asks by this much, m/s ...
+pub(super) const DROP_CLIMB_MARGIN_M_S: f32 = 0.3;
+/// ... for this long, s: the integral is then seated on the weight measured. (Unwound by the
+/// loop's integral gain alone, a heavy machine told 1.2 kg light that dropped 1.2 kg as it
+/// touched down bounced to 1 m, and came down again at 0.14 m/s, the integral still carrying
+/// 0.2 g of the weight gone 3 s later; not down by I3's limit, verify seed 8137130, flight
+/// 3622. The hover estimator, which re-seats on a mass re-learnt by a fifth, learns only in
+/// slow, steady flight, after the climb the drop began.) In steady flight the loop's integral
+/// and the meter's share the thrust model's errors and agree; they part only when the mass
+/// changes or in a transient, which the climb condition and the meter's own acceleration limit
+/// leave out.
+pub(super) const DROP_AFTER_S: f32 = 0.2;
+
 /// One step's sample for the [`WeightMeter`].
 #[derive(Clone, Copy, Debug)]
 pub(super) struct WeightSample {
@@ -319,6 +335,7 @@ impl FlightController {
             0.0
         };
         let runaway = self.runaway_s >= RUNAWAY_AFTER_S && climb < RUNAWAY_MAX_RATE_M_S;
+        self.watch_for_a_drop(dt);
         // A runaway in a failsafe's landing on the barometer is learnt from too: the landing's
         // lowest thrust is the mass's, and a mass told far too heavy (an fpv5-6s told 5 kg that
         // carried none, its IMU lost for 1 s in the take-off) held 1.9 times the weight in the
@@ -379,8 +396,48 @@ impl FlightController {
         self.seat_integral_on_weight_with(mass, limits);
     }
 
-    pub(super) fn seat_integral_on_weight_with(&mut self, mass_kg: f32, (accel, rate): (f32, f32)) {
+    /// Seats the loop's integral on the weight measured once it has carried, for
+    /// [`DROP_AFTER_S`], a weight the machine no longer has ([`DROP_EXCESS_SHARE`]) while the
+    /// machine climbs faster than asked: a payload dropped. Only with both sensors, in a mode
+    /// the loop flies on them.
+    fn watch_for_a_drop(&mut self, dt: f32) {
+        let mass = self.flying_mass_kg();
+        let g = local_gravity(self.altitude.altitude_m());
+        let flown = matches!(
+            self.mode,
+            FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
+        );
+        let excess = self
+            .measured_integral_m_s2(mass)
+            .map(|m| self.altitude_ctl.integral_m_s2() - m);
+        let dropped = flown
+            && !self.imu_missing
+            && !self.baro.failed()
+            && self.airborne()
+            && excess.is_some_and(|e| e > DROP_EXCESS_SHARE * g)
+            && self.altitude.climb_rate_m_s()
+                > self.last_climb_setpoint_m_s + DROP_CLIMB_MARGIN_M_S;
+        self.drop_s = if dropped { self.drop_s + dt } else { 0.0 };
+        if self.drop_s >= DROP_AFTER_S {
+            self.drop_s = 0.0;
+            self.reseat_integral(mass);
+        }
+    }
+
+    /// The loop's integral that the weight measured gives on a mass, m/s^2 (`None` before the
+    /// meter has the air's samples).
+    fn measured_integral_m_s2(&self, mass_kg: f32) -> Option<f32> {
         let [thrust, force] = self.weight.air();
+        if self.weight.air_s() < AIR_LP_MIN_S || mass_kg <= 0.0 || force <= 0.0 {
+            return None;
+        }
+        let g = local_gravity(self.altitude.altitude_m());
+        let measured = g * thrust / (force * mass_kg) - g;
+        measured.is_finite().then_some(measured)
+    }
+
+    pub(super) fn seat_integral_on_weight_with(&mut self, mass_kg: f32, (accel, rate): (f32, f32)) {
+        let [_, force] = self.weight.air();
         // Not on a low-pass that still holds the ground carrying part of the weight (it starts
         // again at lift-off): 0.26 s after lift-off, an F450's take-off measured its weight 25 %
         // light, and the silence that began there was dead-reckoned on it (a climb of 0.4 m/s
@@ -397,12 +454,10 @@ impl FlightController {
                 // without it the silence flies on the mass told (an F450 told 0.5 kg light
                 // whose link went 0.15 s after lift-off, 7 mm up, struck at 2.0 m/s).
                 || accel >= SILENCE_SEAT_LIMITS.0);
-        if !steady || mass_kg <= 0.0 || force <= 0.0 {
+        if !steady {
             return;
         }
-        let g = local_gravity(self.altitude.altitude_m());
-        let measured = g * thrust / (force * mass_kg) - g;
-        if measured.is_finite() {
+        if let Some(measured) = self.measured_integral_m_s2(mass_kg) {
             self.altitude_ctl.seat_integral(measured);
         }
     }
