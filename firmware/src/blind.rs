@@ -146,6 +146,10 @@ const BARO_LIVE_S: f32 = 2.0;
 const RISE_ALARM_M: f32 = 2.0;
 /// See [`RISE_ALARM_M`].
 const RISE_GAIN_PER_S: f32 = 1.0;
+/// The barometer's own rate (its changes, low-passed) that reads a sink beyond doubt, m/s: its
+/// rise above the descent's start then no longer holds the trim (the rise is the same changes,
+/// late by their low-pass).
+const BARO_SINK_M_S: f32 = -0.8;
 
 /// From then on the thrust held follows the measured mass (a gust's dip does not ratchet it
 /// down), between this share and the whole.
@@ -430,30 +434,39 @@ impl BlindDescent {
             self.climb_lp_m_s
         };
         self.climb_lp_m_s += clamp(dt / GUST_TAU_S, 0.0, 1.0) * (climb - self.climb_lp_m_s);
+        // The barometer's rate, once it reads slower than half the target rate (a descent
+        // that hovered on a held thrust too high for it at 19 m for minutes), trims too.
+        let baro_live = self.baro_still_s < BARO_LIVE_S;
+        let (rate, deadband) = if baro_live {
+            (
+                (self.rise_lp_m - self.rise_lp2_m) / RISE_TAU_S,
+                -SLOWEST_RATE_M_S,
+            )
+        } else {
+            (self.climb_lp_m_s, CLIMB_DEADBAND_M_S)
+        };
         // Risen above the descent's start by the barometer's changes, the descent gives no
-        // thrust back, and a climb beyond the alarm is trimmed whatever the inertial reads.
-        let risen = self.rise_lp_m > 0.5 * RISE_ALARM_M;
+        // thrust back, and a climb beyond the alarm is trimmed whatever the inertial reads;
+        // unless those same changes now read a sink ([`BARO_SINK_M_S`]): a machine that had
+        // climbed 16 m on a payload dropped was trimmed to 30 % of its held thrust, and fell
+        // back through the height it rose from at 7 m/s, the alarm still holding the trim while
+        // its low-pass came down (verify seed 8137130, flight 5001).
+        let baro_sinks = baro_live && rate < BARO_SINK_M_S;
+        let risen = self.rise_lp_m > 0.5 * RISE_ALARM_M && !baro_sinks;
         let gust = clamp(
             -GUST_GAIN_PER_S * (climb - self.climb_lp_m_s) / crate::estimator::G0,
             -GUST_MAX_SHARE,
             if risen { 0.0 } else { GUST_MAX_SHARE },
         );
-        // The barometer's rate, once it reads slower than half the target rate (a descent
-        // that hovered on a held thrust too high for it at 19 m for minutes), trims too.
-        let (rate, deadband) = if self.baro_still_s < BARO_LIVE_S {
-            (
-                (self.rise_lp_m - self.rise_lp2_m) / RISE_TAU_S,
-                -0.5 * TARGET_RATE_M_S,
-            )
-        } else {
-            (self.climb_lp_m_s, CLIMB_DEADBAND_M_S)
-        };
         let sd = self.climb_sd_m_s;
         let near = self.agl_m.is_finite() && self.agl_m < FLARE_AGL_M && sd <= FLARE_MAX_SD_M_S;
         // Anywhere, a descent read faster than the flare's rate by more than its drift could
         // explain ([`FLARE_SIGMAS`] of it) is surely too fast, and is flown so as well.
         let sure = -(-FLARE_RETURN_M_S + FLARE_SIGMAS * sd);
         let (ret, strong) = if near {
+            (FLARE_RETURN_M_S, true)
+        } else if baro_sinks {
+            // The barometer's changes know no drift: a sink they read is flown as one.
             (FLARE_RETURN_M_S, true)
         } else if sd.is_finite() && rate < sure {
             (sure, true)
@@ -480,10 +493,12 @@ impl BlindDescent {
         } else {
             0.0
         };
-        let climbing = (rate - deadband)
-            .at_least((self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S)
-            .at_least(0.0)
-            + giving_back;
+        let alarm = if baro_sinks {
+            0.0
+        } else {
+            (self.rise_lp_m - RISE_ALARM_M) * RISE_GAIN_PER_S
+        };
+        let climbing = (rate - deadband).at_least(alarm).at_least(0.0) + giving_back;
         self.climb_trim = clamp(
             self.climb_trim
                 + CLIMB_TRIM_PER_M
@@ -780,6 +795,13 @@ mod tests {
             slow < 9.0,
             "descending at 0.1 m/s by the barometer held {slow} N"
         );
+        // Slower than the slowest rate budgeted (0.45 m/s) is trimmed too: with a deadband at
+        // half the target rate, 0.3 m/s, a descent from 58 m was not down in time.
+        let budget = fly(&|k| 1000.0 - 0.4 * t(k));
+        assert!(
+            budget < 9.8,
+            "descending at 0.4 m/s by the barometer held {budget} N"
+        );
         let descent = |k: u32| 1000.0 - 0.6 * t(k);
         for (what, got) in [
             ("frozen", fly(&|_| 1000.0)),
@@ -795,6 +817,44 @@ mod tests {
         ] {
             assert!((got - 10.0).abs() < 1e-3, "{what}: {got} N");
         }
+    }
+
+    /// A climb the barometer's changes show is trimmed; once those same changes read a fast
+    /// sink, the thrust comes back though the sum still stands above the descent's start (the
+    /// alarm held the trim there: a machine that climbed 16 m on a payload dropped fell back at
+    /// 7 m/s, verify seed 8137130, flight 5001). A descent they read at the slowest rate
+    /// budgeted is left alone; one slower is trimmed.
+    #[test]
+    fn a_sink_the_barometer_reads_lifts_the_rise_alarm() {
+        let dt = 0.01;
+        let mut d = BlindDescent::new(100.0);
+        let mut alt = 1000.0f32;
+        let mut thrust = 0.0;
+        // Calibrated on the inertial rate first.
+        while d.calibrating() {
+            d.baro(alt, dt);
+            d.step(10.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        // Up 16 m at 2 m/s by the barometer, the inertial solution reading the target descent.
+        for _ in 0..800 {
+            alt += 2.0 * dt;
+            d.baro(alt, dt);
+            thrust = d.step(10.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        assert!(thrust < 5.0, "climbing by the barometer held {thrust} N");
+        // Down at 4 m/s: within 3 s (the barometer's rate is low-passed twice over 1 s) the
+        // thrust is brought back towards the held one as near the ground (the flare's term),
+        // the machine still above where it rose from.
+        for _ in 0..300 {
+            alt -= 4.0 * dt;
+            d.baro(alt, dt);
+            thrust = d.step(10.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        assert!(alt > 1000.0 + RISE_ALARM_M, "{alt}");
+        assert!(
+            thrust > 7.5,
+            "falling at 4 m/s by the barometer held {thrust} N"
+        );
     }
 
     /// A payload dropped just before the descent began is seen against the mass known then:
