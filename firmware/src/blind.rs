@@ -159,6 +159,8 @@ const MASS_FLOOR: f32 = 0.4;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct BlindDescent {
     elapsed_s: f32,
+    /// Time the descent went on without steps, s ([`BlindDescent::carry`]).
+    silent_s: f32,
     from_agl_m: f32,
     sum_n_s: f32,
     sum_s: f32,
@@ -203,6 +205,7 @@ impl BlindDescent {
     pub fn new(from_agl_m: f32) -> Self {
         Self {
             elapsed_s: 0.0,
+            silent_s: 0.0,
             from_agl_m: from_agl_m.at_least(0.0),
             sum_n_s: 0.0,
             sum_s: 0.0,
@@ -336,10 +339,29 @@ impl BlindDescent {
     /// Without sensors ([`BlindDescent::unsensed`]), only [`UNSENSED_END_S`] after its height at
     /// [`EXPECTED_RATE_M_S`]: the probe then ends the flight whatever it meets.
     pub fn overdue(&self) -> bool {
+        let t = self.elapsed_s + self.silent_s;
         if self.unsensed {
-            self.elapsed_s > self.from_agl_m / EXPECTED_RATE_M_S + UNSENSED_END_S
+            t > self.from_agl_m / EXPECTED_RATE_M_S + UNSENSED_END_S
         } else {
-            self.elapsed_s > self.from_agl_m / SLOWEST_RATE_M_S + OVERDUE_SLACK_S
+            t > self.from_agl_m / SLOWEST_RATE_M_S + OVERDUE_SLACK_S
+        }
+    }
+
+    /// The descent's time so far, s, towards its deadline (silences included).
+    pub fn time_s(&self) -> f32 {
+        self.elapsed_s + self.silent_s
+    }
+
+    /// Time the descent went on without steps, s: a lockstep silence the firmware could not
+    /// act in (the motors held their command), or a descent flown before this one through a
+    /// silence on the board's clock, which this one continues. It counts towards the deadline
+    /// (`overdue`, the late fall of the thrust), not towards the first phase. Left out, a
+    /// machine that lost both sensors as it touched down, and then the link for 3.6 s, stood
+    /// armed on its legs past I3's limit, in lockstep and on the board's clock (verify seed 6,
+    /// flight 39).
+    pub fn carry(&mut self, gap_s: f32) {
+        if gap_s.is_finite() && gap_s > 0.0 {
+            self.silent_s += gap_s;
         }
     }
 
@@ -512,7 +534,7 @@ impl BlindDescent {
             -boost_max,
             CLIMB_TRIM_MAX,
         );
-        let late = (self.elapsed_s
+        let late = (self.elapsed_s + self.silent_s
             - self.from_agl_m
                 / if self.unsensed {
                     TARGET_RATE_M_S
@@ -816,6 +838,36 @@ mod tests {
             ),
         ] {
             assert!((got - 10.0).abs() < 1e-3, "{what}: {got} N");
+        }
+    }
+
+    /// Time carried from a silence or an earlier descent counts towards the deadline and the
+    /// late fall of the thrust, not towards the first phase.
+    #[test]
+    fn carried_time_counts_towards_the_deadline_only() {
+        let dt = 0.01;
+        let mut fresh = BlindDescent::sensorless(1.0, 10.0);
+        fresh.unsensed(1.0);
+        let mut carried = fresh;
+        carried.carry(10.0);
+        assert!(!fresh.overdue() && carried.overdue());
+        assert_eq!(carried.time_s(), 10.0);
+        let (a, b) = (
+            fresh.step(10.0, 10.0, f32::NAN, f32::NAN, dt),
+            carried.step(10.0, 10.0, f32::NAN, f32::NAN, dt),
+        );
+        assert!(b < a, "late by 10 s the thrust held {b} N against {a} N");
+        // A silence in the first phase leaves it as long as it was.
+        let mut first = BlindDescent::new(50.0);
+        first.carry(30.0);
+        for _ in 0..100 {
+            first.step(10.0, 10.0, -0.6, f32::NAN, dt);
+        }
+        assert!(first.calibrating());
+        for n in [f32::NAN, f32::INFINITY, -1.0] {
+            let mut d = BlindDescent::new(1.0);
+            d.carry(n);
+            assert_eq!(d.time_s(), 0.0, "{n}");
         }
     }
 

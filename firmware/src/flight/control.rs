@@ -385,9 +385,16 @@ impl FlightController {
             } else {
                 weight.map_or(f32::NAN, |w| w * self.blind_share(mass))
             };
-            let descent = self
-                .blind
-                .get_or_insert(BlindDescent::new(agl).with_mass(mass));
+            let carried = if self.blind.is_none() {
+                core::mem::take(&mut self.blind_carried_s)
+            } else {
+                0.0
+            };
+            let descent = self.blind.get_or_insert_with(|| {
+                let mut d = BlindDescent::new(agl).with_mass(mass);
+                d.carry(carried);
+                d
+            });
             if (self.imu_lost || self.climb_unknown) && descent.calibrating() {
                 descent.hold_now(lost_imu_n);
             }

@@ -154,6 +154,9 @@ pub struct FlightController {
     /// How long the loop's integral has carried a weight the machine no longer has while it
     /// climbs faster than asked ([`DROP_EXCESS_SHARE`]), s.
     drop_s: f32,
+    /// The time of a blind descent flown through a silence on the board's clock, s: the next
+    /// one, on sensor frames again, counts from its start.
+    blind_carried_s: f32,
     /// The ceiling guard ([`CeilingGuard`]).
     guard: CeilingGuard,
     /// What the machine's weight measures as: its thrust by the model over the specific force.
@@ -271,6 +274,7 @@ impl FlightController {
             termination: TerminationWatch::default(),
             runaway_s: 0.0,
             drop_s: 0.0,
+            blind_carried_s: 0.0,
             guard: CeilingGuard::default(),
             weight: WeightMeter::default(),
             last_climb_setpoint_m_s: 0.0,
@@ -537,6 +541,11 @@ impl FlightController {
             // Sensors again after a silence flown on the board's clock: the landing goes on
             // on them (a barometer fault later starts its own blind descent).
             self.sensorless = false;
+            // Its time goes on (the next blind descent, if the sensors still say nothing,
+            // counts from this one's start: begun afresh, a machine that lost both sensors as
+            // it touched down and then the link for 3.6 s on the board's clock stood armed on
+            // its legs past I3's limit; verify seed 6, flight 39).
+            self.blind_carried_s = self.blind.map_or(0.0, |d| d.time_s());
             self.blind = None;
         }
         let dt = clamp(gap_s, 0.0, MAX_STEP_S);
@@ -577,6 +586,9 @@ impl FlightController {
         }
         if gap_s > self.params.link_timeout_s {
             self.counters.link_losses = self.counters.link_losses.wrapping_add(1);
+            if let Some(descent) = self.blind.as_mut() {
+                descent.carry(gap_s - dt);
+            }
             if self.airborne() && !dead_reckoned && !Self::baro_plausible(s) {
                 self.reckon_held_gap(gap_s);
             }
