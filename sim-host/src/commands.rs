@@ -121,16 +121,20 @@ impl std::fmt::Display for TimedCommand {
     /// The command in the grammar of [`TimedCommand::parse`], which reads it back exactly (an
     /// `f32` prints as the shortest text that parses back to it).
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let t = self.at_s;
+        // Tiny and huge values in exponent form (1e30, not 31 digits), which parses back too.
+        let t = crate::spec::show(self.at_s);
+        let v = crate::spec::show_f32;
         match self.command {
             Command::Arm => write!(f, "arm@{t}"),
             Command::Disarm => write!(f, "disarm@{t}"),
             Command::Land => write!(f, "land@{t}"),
-            Command::TakeOff { altitude_agl_m } => write!(f, "takeoff@{t}:{altitude_agl_m}"),
+            Command::TakeOff { altitude_agl_m } => write!(f, "takeoff@{t}:{}", v(altitude_agl_m)),
             Command::SetAltitude { altitude_agl_m } => {
-                write!(f, "set-altitude@{t}:{altitude_agl_m}")
+                write!(f, "set-altitude@{t}:{}", v(altitude_agl_m))
             }
-            Command::SetParam { param, value } => write!(f, "param@{t}:{}={value}", param.name()),
+            Command::SetParam { param, value } => {
+                write!(f, "param@{t}:{}={}", param.name(), v(value))
+            }
             Command::Clock { loop_hz } => write!(f, "clock@{t}:{loop_hz}"),
         }
     }
@@ -151,6 +155,9 @@ mod tests {
             "param@5:climb_p=3.3",
             "param@6:qnh_pa=101325",
             "clock@0:1000",
+            // Tiny and huge values in exponent form (a refusal printed 1e30 as 31 digits).
+            "takeoff@5:1e30",
+            "land@1e-5",
         ] {
             let c = TimedCommand::parse(spec).unwrap();
             assert_eq!(c.to_string(), spec);

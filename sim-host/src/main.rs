@@ -144,7 +144,7 @@ struct ScenarioArgs {
     #[arg(long = "param")]
     params: Vec<String>,
     /// Scenarios flown at once (default: one per core).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = whole::<usize>)]
     jobs: Option<usize>,
     /// Output format.
     #[arg(long, value_enum, default_value_t = Format::Table)]
@@ -158,14 +158,14 @@ struct ScenarioArgs {
 #[derive(Args)]
 struct VerifyArgs {
     /// Flights to fly (1 to 1,000,000).
-    #[arg(long, default_value_t = 1000, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1000, allow_hyphen_values = true, value_parser = whole::<u64>)]
     flights: u64,
     /// Seed of the campaign (0 to 2^64 - 1): the same seed flies the same flights.
-    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true, value_parser = whole::<u64>)]
     seed: u64,
     /// Number of the first flight: flight N of a seed is the same flight whatever the others,
     /// so `--first N --flights 1` flies it alone.
-    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = whole::<u64>)]
     first: u64,
     /// Fly only this airframe (preset or file); default: the f450-3s and paper-lab presets and
     /// randomized airframes.
@@ -179,7 +179,7 @@ struct VerifyArgs {
     #[arg(long)]
     firmware: Option<PathBuf>,
     /// Flights at once (default: one per core; at most 256).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = whole::<usize>)]
     jobs: Option<usize>,
     /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
     #[arg(long)]
@@ -193,7 +193,7 @@ struct VerifyArgs {
     no_shrink: bool,
     /// Exit 0 while at most this many flights fail (a ratchet for CI while known violations
     /// remain open: more failing flights than this is a regression); default 0.
-    #[arg(long, default_value_t = 0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 0, allow_hyphen_values = true, value_parser = whole::<usize>)]
     allow_failing: usize,
     /// Fly only shard K of N of the campaign (flight `first + j` when `j mod N = K - 1`), for
     /// a CI matrix or a job array; `sim-host merge` joins the shards' JSON reports.
@@ -211,7 +211,7 @@ struct MergeArgs {
     #[arg(required = true)]
     reports: Vec<PathBuf>,
     /// Exit 0 while at most this many flights fail (default: what the shards allowed).
-    #[arg(long, allow_hyphen_values = true)]
+    #[arg(long, allow_hyphen_values = true, value_parser = whole::<u64>)]
     allow_failing: Option<u64>,
     /// Write a JUnit XML report here (one test case per invariant, one per failing flight).
     #[arg(long)]
@@ -361,7 +361,7 @@ struct FlyArgs {
     #[arg(long, default_value_t = 15.0, allow_hyphen_values = true)]
     duration: f64,
     /// Noise seed.
-    #[arg(long, default_value_t = 1, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1, allow_hyphen_values = true, value_parser = whole::<u64>)]
     seed: u64,
     /// Switch all sensor noise off.
     #[arg(long = "no-noise")]
@@ -1619,6 +1619,34 @@ fn run_estimate(a: EstimateArgs) -> Result<String> {
     Ok(estimate::table(&report).render(a.format, true))
 }
 
+/// A whole-number option: a value that is not one says so with the range (clap's own message,
+/// "invalid digit found in string", did not: an outside tester's `verify --seed -1`).
+fn whole<T>(s: &str) -> std::result::Result<T, String>
+where
+    T: std::str::FromStr + num_bounds::Bounded + std::fmt::Display,
+{
+    s.trim()
+        .parse::<T>()
+        .map_err(|_| format!("'{s}' is not a whole number from 0 to {}", T::MAX_VALUE))
+}
+
+mod num_bounds {
+    /// The largest value of an unsigned integer option.
+    pub trait Bounded {
+        /// The largest value.
+        const MAX_VALUE: Self;
+    }
+    impl Bounded for u64 {
+        const MAX_VALUE: Self = u64::MAX;
+    }
+    impl Bounded for usize {
+        const MAX_VALUE: Self = usize::MAX;
+    }
+}
+
+/// The finest `atmosphere --step`, m.
+const ATMOSPHERE_MIN_STEP_M: f64 = 1e-6;
+
 fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
     let lo = aloft_shared::atmosphere::MIN_ALTITUDE_M;
     let hi = aloft_shared::atmosphere::MAX_ALTITUDE_M;
@@ -1640,6 +1668,18 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
         return Err(Error::Option {
             option: "step",
             reason: format!("{} m must be positive and finite", spec::show(a.step)),
+        });
+    }
+    // The rows are on a grid of a nanometre (`ara::tidy`): a finer step printed every row as
+    // the same altitude (an outside tester's `--step 1e-300`).
+    if a.step < ATMOSPHERE_MIN_STEP_M {
+        return Err(Error::Option {
+            option: "step",
+            reason: format!(
+                "{} m is finer than the table's {} m",
+                spec::show(a.step),
+                spec::show(ATMOSPHERE_MIN_STEP_M)
+            ),
         });
     }
     if (a.to - a.from) / a.step > 1e6 {
@@ -1665,7 +1705,12 @@ fn run_atmosphere(a: AtmosphereArgs) -> Result<String> {
     ]);
     let n = ((a.to - a.from) / a.step + 1e-9).floor() as usize;
     for i in 0..=n {
-        let z = ara::tidy(a.from + a.step * i as f64);
+        // The first row is the altitude asked for, every digit of it.
+        let z = if i == 0 {
+            a.from
+        } else {
+            ara::tidy(a.from + a.step * i as f64)
+        };
         let (rho, p, temp) = if a.exact {
             let s = exact.at(z);
             (s.density_kg_m3, s.pressure_pa, s.temperature_k)

@@ -150,7 +150,7 @@ impl Sim {
             .total_mass_kg(spec::PAYLOAD.check(config.payload_kg)?)
             .map_err(|e| spec::Invalid {
                 path: spec::PAYLOAD.path.into(),
-                value: format!("{} kg", config.payload_kg),
+                value: format!("{} kg", crate::spec::show(config.payload_kg)),
                 reason: e.to_string(),
             })?;
         spec::FIELD_ELEVATION.check(config.field_elevation_m)?;

@@ -41,7 +41,7 @@ impl Invalid {
     ) -> impl Fn(aloft_shared::atmosphere::AtmosphereError) -> Self {
         move |e| Invalid {
             path: QNH.path.into(),
-            value: format!("{qnh_pa} Pa"),
+            value: format!("{} Pa", show(qnh_pa)),
             reason: e.to_string(),
         }
     }
@@ -91,6 +91,16 @@ impl Bound {
 /// A number as a message shows it: every digit it has, in exponent form when it is very large
 /// or very small (1e308, not 309 digits).
 pub fn show(v: f64) -> String {
+    let a = v.abs();
+    if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
+    }
+}
+
+/// [`show`] for an `f32`, in its own shortest digits (which read back to it exactly).
+pub fn show_f32(v: f32) -> String {
     let a = v.abs();
     if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
         format!("{v:e}")
@@ -344,7 +354,7 @@ impl WorldSpec {
             .total_mass_kg(self.payload_kg)
             .map_err(|e| Invalid {
                 path: PAYLOAD.path.into(),
-                value: format!("{} kg", self.payload_kg),
+                value: format!("{} kg", show(self.payload_kg)),
                 reason: e.to_string(),
             })?;
         c.field_elevation_m = FIELD_ELEVATION.check(self.field_elevation_m)?;
@@ -373,7 +383,7 @@ impl WorldSpec {
             Some(_) if self.battery_v.is_some() => {
                 return Err(Invalid {
                     path: BATTERY_V.path.into(),
-                    value: format!("{} V", self.battery_v.unwrap_or_default()),
+                    value: format!("{} V", show(self.battery_v.unwrap_or_default())),
                     reason: format!(
                         "a draining battery's voltage follows its charge ({}, --{}): give one or the other",
                         BATTERY_CHARGE.path, BATTERY_CHARGE.flag
@@ -397,7 +407,7 @@ impl WorldSpec {
                     if let Some(v) = v {
                         return Err(Invalid {
                             path: bound.path.into(),
-                            value: format!("{v}{}", unit_suffix(bound.unit)),
+                            value: format!("{}{}", show(v), unit_suffix(bound.unit)),
                             reason: format!(
                                 "describes a draining battery: give its capacity as well ({}, --{})",
                                 BATTERY_CAPACITY.path, BATTERY_CAPACITY.flag
@@ -463,7 +473,7 @@ impl FlightSpec {
         if steps > MAX_STEPS {
             return Err(Invalid {
                 path: HOLD.path.into(),
-                value: format!("{} s", plan.hold_s),
+                value: format!("{} s", show(plan.hold_s)),
                 reason: format!(
                     "with a landing of up to {} s at {rate} Hz the flight may be {:.1} million steps; \
                      at most {} million (about half a minute of work): shorten it or lower the rate",
@@ -495,7 +505,7 @@ impl FlightSpec {
             if p.0 == ParamId::PayloadKg && self.told_payload_kg.is_some() {
                 return Err(Invalid {
                     path: format!("params.{name}"),
-                    value: format!("{value}"),
+                    value: show(*value),
                     reason: format!(
                         "the payload the firmware is told is {} (--{}): give one or the other",
                         TOLD_PAYLOAD.path, TOLD_PAYLOAD.flag
@@ -508,7 +518,7 @@ impl FlightSpec {
             {
                 return Err(Invalid {
                     path: format!("params.{name}"),
-                    value: format!("{value}"),
+                    value: show(*value),
                     reason: "given twice (the last would win silently)".into(),
                 });
             }
@@ -550,7 +560,7 @@ pub fn param(name: &str, value: f64) -> Result<(ParamId, f32), Invalid> {
     let path = format!("params.{name}");
     let id = ParamId::from_name(name.trim()).ok_or_else(|| Invalid {
         path: path.clone(),
-        value: format!("{value}"),
+        value: show(value),
         reason: format!(
             "not a parameter; the parameters are {}",
             ParamId::ALL.map(|p| p.name()).join(", ")
@@ -560,7 +570,7 @@ pub fn param(name: &str, value: f64) -> Result<(ParamId, f32), Invalid> {
         // The flight sends the day's QNH after the parameters: this one would be overwritten.
         return Err(Invalid {
             path,
-            value: format!("{value}"),
+            value: show(value),
             reason: format!(
                 "the altimeter setting is the world's {} (--{}); a timed command \
                  `param@T:qnh_pa=...` before the arming at 1 s sends another (once armed \
@@ -576,7 +586,7 @@ pub fn param(name: &str, value: f64) -> Result<(ParamId, f32), Invalid> {
     } else {
         Err(Invalid {
             path,
-            value: format!("{value}"),
+            value: show(value),
             reason: format!("outside {lo} to {hi}"),
         })
     }

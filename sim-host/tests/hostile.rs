@@ -162,6 +162,14 @@ fn cases(dir: &Path) -> Vec<Case> {
         case("ara --voltages 5:1:1", 2, &["--voltages", "start <= stop"]),
         case("ara --voltages 1,,2", 2, &["--voltages", "empty element"]),
         case("ara --voltages 1e308", 2, &["--voltages", "1e308"]),
+        // Tiny and huge values in exponent form, whole numbers with their range (an outside
+        // tester, twenty-fourth session: 301 digits, and clap's "invalid digit").
+        case("fly --param climb_i=1e300", 2, &["--param climb_i=1e300:", "0 to 30"]),
+        case("fly --param link_timeout_s=1e-300", 2, &["link_timeout_s=1e-300:"]),
+        case("fly --payload 1e300", 2, &["--payload", "1e300 kg"]),
+        case("atmosphere --from 1e-300 --to 1e-299 --step 1e-300", 2, &["--step", "1e-6"]),
+        case("verify --seed -1", 2, &["--seed", "whole number from 0 to 18446744073709551615"]),
+        case("verify --flights 1.5", 2, &["--flights", "whole number"]),
         case("ara --voltages nan", 2, &["--voltages", "NaN"]),
         case("ara --voltages 1:2:3:4", 2, &["--voltages"]),
         case("ara --throttles 1.5", 2, &["--throttles", "0 to 1"]),
@@ -258,7 +266,8 @@ fn cases(dir: &Path) -> Vec<Case> {
         // atmosphere.
         case("atmosphere --step inf", 2, &["--step"]),
         case("atmosphere --step 0", 2, &["--step"]),
-        case("atmosphere --step 1e-9", 2, &["--step", "rows"]),
+        case("atmosphere --step 1e-9", 2, &["--step", "finer"]),
+        case("atmosphere --step 1e-5", 2, &["--step", "rows"]),
         case("atmosphere --step 0.001", 2, &["--step", "rows"]),
         case("atmosphere --from 100 --to 0", 2, &["--to", "below --from"]),
         case("atmosphere --from -1000", 2, &["--from", "-1000"]),
