@@ -1166,7 +1166,14 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
             &["ara", "--service-margin", "1e300"][..],
             "1e300 must be in",
         ),
-        (&["atmosphere", "--step", "1e-300"][..], "gives 2e304 rows"),
+        (
+            &["atmosphere", "--step", "1e-5"][..],
+            "gives 2000000000 rows",
+        ),
+        (
+            &["atmosphere", "--step", "1e-300"][..],
+            "1e-300 m is finer than the table's 1e-6 m",
+        ),
         (&["fly", "--airframe", ""][..], "--airframe: is empty"),
         // Paths name their option (an outside tester), and an empty window says so.
         (
