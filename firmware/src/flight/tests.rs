@@ -259,3 +259,44 @@ fn local_gravity_is_the_shared_law_in_f32() {
         assert!(super::local_gravity(x).is_finite());
     }
 }
+
+/// The weight meter weighs a machine that dropped a payload in the air (judged against the
+/// mass flown alone, it took it for one on its legs and weighed nothing more), and still
+/// takes a thrust cut on the legs for the ground carrying the weight.
+#[test]
+fn the_weight_meter_weighs_a_machine_lighter_than_the_mass_flown() {
+    use weight::{WeightSample, GROUND_CARRIES_SHARE};
+    let dt = 0.004;
+    let flown_kg = 2.0;
+    let sample = |thrust_n: f32, force_m_s2: f32, mass_kg: f32| WeightSample {
+        thrust_n,
+        force_m_s2,
+        climb_m_s: 0.0,
+        agl_m: 1.0,
+        airborne: true,
+        carried: thrust_n >= GROUND_CARRIES_SHARE * force_m_s2 * mass_kg
+            || force_m_s2 > G0 + weight::OFF_LEGS_ACCEL_M_S2,
+    };
+    let mut m = WeightMeter::default();
+    for _ in 0..500 {
+        m.step(&sample(flown_kg * G0, G0, flown_kg), dt);
+    }
+    assert!((m.mass_kg() - flown_kg).abs() < 1e-3, "{}", m.mass_kg());
+    // A third of the mass dropped: the same thrust lifts the rest at half a g, and the loop
+    // brings the thrust down to its weight over 0.4 s.
+    let light_kg = 1.3;
+    for k in 0..500 {
+        let ramp = ((k as f32 - 50.0) / 100.0).clamp(0.0, 1.0);
+        let thrust = (flown_kg - (flown_kg - light_kg) * ramp) * G0;
+        m.step(&sample(thrust, thrust / light_kg, flown_kg), dt);
+    }
+    assert!(
+        m.air_s() > 1.9,
+        "the meter stopped weighing: {} s",
+        m.air_s()
+    );
+    assert!((m.mass_kg() - light_kg).abs() < 1e-2, "{} kg", m.mass_kg());
+    // On the legs: the thrust cut by half in a step, the accelerometer at 1 g.
+    m.step(&sample(0.5 * light_kg * G0, G0, flown_kg), dt);
+    assert_eq!(m.air_s(), 0.0);
+}

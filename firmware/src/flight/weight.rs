@@ -94,7 +94,10 @@ pub(super) const RUNAWAY_MAX_RATE_M_S: f32 = 10.0;
 /// The loop's integral carries a weight the machine no longer has (a payload dropped) when it is
 /// above the integral the weight meter measures by this share of gravity ...
 pub(super) const DROP_EXCESS_SHARE: f32 = 0.15;
-/// ... while the machine climbs faster than the loop asks by this much, m/s ...
+/// ... while the machine climbs faster than the loop asks, and than a standstill, by this
+/// much, m/s (a landing's start asks a descent the machine has not yet begun: with the meter
+/// measuring through it, the seat cut a plain landing's thrust, and it touched down at
+/// 0.56 m/s) ...
 pub(super) const DROP_CLIMB_MARGIN_M_S: f32 = 0.3;
 /// ... for this long, s: the integral is then seated on the weight measured. (Unwound by the
 /// loop's integral gain alone, a heavy machine told 1.2 kg light that dropped 1.2 kg as it
@@ -173,7 +176,17 @@ impl WeightMeter {
         let off_legs = force > G0 + OFF_LEGS_ACCEL_M_S2
             || self.climb_lp_m_s > SEAT_LIFTED_CLIMB_M_S
             || x.agl_m > 0.05;
-        let lifted = x.airborne && x.carried && (self.air_s > 0.0 || off_legs);
+        // Once in the air, the ground is judged against the weight measured there too: the
+        // mass flown may be one the machine no longer has. (Judged on the mass flown alone, a
+        // machine that had dropped a fifth of its mass was taken for one on its legs and never
+        // weighed again: an F450 flown with `climb_i = 0` that dropped half its payload 0.27 m
+        // up hovered 5 cm up for 17 s, an outside tester; one whose barometer came back after
+        // a drop in a blind descent hovered 0.7 m up until I3's limit, verify seed 7, flight
+        // 1726.)
+        let own = self.air_s > 0.0
+            && self.air[1] > 0.0
+            && thrust >= GROUND_CARRIES_SHARE * force * self.air[0] / self.air[1];
+        let lifted = x.airborne && (x.carried || own) && (self.air_s > 0.0 || off_legs);
         if lifted && self.air_s <= 0.0 {
             // Lift-off: the low-pass starts again on the air's samples alone.
             self.air = [thrust, force];
@@ -310,8 +323,11 @@ impl FlightController {
             self.params.disk_area_m2,
             self.altitude.climb_rate_m_s() * self.attitude.tilt_cosine(),
         );
-        let carried =
-            thrust_model >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg();
+        // Carried by the thrust on the mass flown, or lifting off (a specific force above 1 g
+        // is the thrust's alone: the ground only pushes).
+        let carried = thrust_model
+            >= GROUND_CARRIES_SHARE * specific_force_z * self.flying_mass_kg()
+            || specific_force_z > G0 + OFF_LEGS_ACCEL_M_S2;
         self.weight.step(
             &WeightSample {
                 thrust_n: thrust_model,
@@ -416,7 +432,7 @@ impl FlightController {
             && self.airborne()
             && excess.is_some_and(|e| e > DROP_EXCESS_SHARE * g)
             && self.altitude.climb_rate_m_s()
-                > self.last_climb_setpoint_m_s + DROP_CLIMB_MARGIN_M_S;
+                > self.last_climb_setpoint_m_s.at_least(0.0) + DROP_CLIMB_MARGIN_M_S;
         self.drop_s = if dropped { self.drop_s + dt } else { 0.0 };
         if self.drop_s >= DROP_AFTER_S {
             self.drop_s = 0.0;
