@@ -91,17 +91,16 @@ impl Bound {
 /// A number as a message shows it: every digit it has, in exponent form when it is very large
 /// or very small (1e308, not 309 digits).
 pub fn show(v: f64) -> String {
-    let a = v.abs();
-    if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
-    }
+    shown(v, v.abs())
 }
 
 /// [`show`] for an `f32`, in its own shortest digits (which read back to it exactly).
 pub fn show_f32(v: f32) -> String {
-    let a = v.abs();
+    shown(v, f64::from(v.abs()))
+}
+
+/// `v` (of magnitude `a`) in exponent form outside 1e-4 to 1e15, plainly inside.
+fn shown<T: std::fmt::Display + std::fmt::LowerExp>(v: T, a: f64) -> String {
     if a != 0.0 && a.is_finite() && !(1e-4..1e15).contains(&a) {
         format!("{v:e}")
     } else {
