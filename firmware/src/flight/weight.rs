@@ -414,25 +414,24 @@ impl FlightController {
 
     /// Seats the loop's integral on the weight measured once it has carried, for
     /// [`DROP_AFTER_S`], a weight the machine no longer has ([`DROP_EXCESS_SHARE`]) while the
-    /// machine climbs faster than asked: a payload dropped. Only with both sensors, in a mode
-    /// the loop flies on them.
+    /// machine rises faster than asked ([`DROP_CLIMB_MARGIN_M_S`]): a payload dropped. Only
+    /// with both sensors, in a mode the loop flies on them. The weight is looked at only while
+    /// the machine rises so (most steps, it does not).
     fn watch_for_a_drop(&mut self, dt: f32) {
-        let mass = self.flying_mass_kg();
-        let g = local_gravity(self.altitude.altitude_m());
-        let flown = matches!(
+        let rising = matches!(
             self.mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
-        );
-        let excess = self
-            .measured_integral_m_s2(mass)
-            .map(|m| self.altitude_ctl.integral_m_s2() - m);
-        let dropped = flown
-            && !self.imu_missing
+        ) && !self.imu_missing
             && !self.baro.failed()
             && self.airborne()
-            && excess.is_some_and(|e| e > DROP_EXCESS_SHARE * g)
             && self.altitude.climb_rate_m_s()
                 > self.last_climb_setpoint_m_s.at_least(0.0) + DROP_CLIMB_MARGIN_M_S;
+        let mass = self.flying_mass_kg();
+        let dropped = rising && {
+            let g = local_gravity(self.altitude.altitude_m());
+            self.measured_integral_m_s2(mass)
+                .is_some_and(|m| self.altitude_ctl.integral_m_s2() - m > DROP_EXCESS_SHARE * g)
+        };
         self.drop_s = if dropped { self.drop_s + dt } else { 0.0 };
         if self.drop_s >= DROP_AFTER_S {
             self.drop_s = 0.0;
