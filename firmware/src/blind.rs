@@ -152,8 +152,15 @@ const RISE_GAIN_PER_S: f32 = 1.0;
 const BARO_SINK_M_S: f32 = -0.8;
 
 /// From then on the thrust held follows the measured mass (a gust's dip does not ratchet it
-/// down), between this share and the whole.
+/// down), between this share and the whole ...
 const MASS_FLOOR: f32 = 0.4;
+/// ... or, for a machine whose payload outweighs it, this share of its own mass told over the
+/// mass measured before the drop (the thrust model's error left room for): an fpv5-6s of
+/// 0.52 kg that dropped 0.87 kg held 0.4 of its thrust for the 0.375 it needed, hovered 44 m
+/// up in its blind descent, and was not down in time. Never below [`LEAST_MASS_FLOOR`].
+const EMPTY_MARGIN: f32 = 0.85;
+/// See [`EMPTY_MARGIN`].
+const LEAST_MASS_FLOOR: f32 = 0.1;
 
 /// A blind descent under way.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -198,6 +205,14 @@ pub struct BlindDescent {
     /// deviation by the filter, m/s (NaN: unknown).
     agl_m: f32,
     climb_sd_m_s: f32,
+    /// The share of the hover thrust that carries the weight at the target rate, at the mass
+    /// measured this step, at the mass known when the descent began, and at the mass measured
+    /// when the thrust was first held ([`BlindDescent::inflow_share`]).
+    share_now: f32,
+    share_start: Option<f32>,
+    share_held: Option<f32>,
+    /// The machine's own mass told, without its payload, kg ([`BlindDescent::with_empty`]).
+    empty_kg: Option<f32>,
 }
 
 impl BlindDescent {
@@ -226,6 +241,56 @@ impl BlindDescent {
             measured_ref_n: None,
             agl_m: f32::NAN,
             climb_sd_m_s: f32::NAN,
+            share_now: 1.0,
+            share_start: None,
+            share_held: None,
+            empty_kg: None,
+        }
+    }
+
+    /// The share of the hover thrust that carries the weight at [`TARGET_RATE_M_S`] by the
+    /// rotors' inflow, at the mass the accelerometer measures this step (`measured`) and at the
+    /// mass known ([`BlindDescent::with_mass`]; `known`, taken at the first call): a lighter
+    /// machine's rotors, less loaded, gain more from the same descent rate, so the thrust held
+    /// for a payload dropped falls by that share's change as well as by the mass's. (Scaled by
+    /// the mass alone, an fpv5-6s that dropped 0.87 kg of 1.6 in a blind descent from 46 m
+    /// held 4 % too much and climbed at 0.3 m/s for a minute: 56 m up at I3's limit.)
+    pub fn inflow_share(&mut self, measured: f32, known: f32) {
+        if measured.is_finite() && measured > 0.0 {
+            self.share_now = measured;
+        }
+        if self.share_start.is_none() && known.is_finite() && known > 0.0 {
+            self.share_start = Some(known);
+        }
+    }
+
+    /// The machine's own mass told, kg: the lightest it can be once a payload is dropped
+    /// ([`EMPTY_MARGIN`]).
+    pub fn with_empty(mut self, empty_kg: f32) -> Self {
+        if empty_kg.is_finite() && empty_kg > 0.0 {
+            self.empty_kg = Some(empty_kg);
+        }
+        self
+    }
+
+    /// The least share of the thrust held a payload dropped leaves, against the mass
+    /// `reference_kg` measured before it.
+    fn mass_floor(&self, reference_kg: f32) -> f32 {
+        match self.empty_kg {
+            Some(e) => clamp(
+                EMPTY_MARGIN * e / reference_kg,
+                LEAST_MASS_FLOOR,
+                MASS_FLOOR,
+            ),
+            None => MASS_FLOOR,
+        }
+    }
+
+    /// The change of that share from `reference` (none: no change), for a payload dropped.
+    fn share_change(&self, reference: Option<f32>) -> f32 {
+        match reference {
+            Some(r) => clamp(self.share_now / r, 0.8, 1.0),
+            None => 1.0,
         }
     }
 
@@ -423,7 +488,8 @@ impl BlindDescent {
                 // climbed from 5 m to 15 m).
                 let dropped = match self.mass_start_kg {
                     Some(m) if mass_kg.is_finite() && mass_kg < MASS_DEADBAND * m => {
-                        clamp(mass_kg / m, MASS_FLOOR, 1.0)
+                        clamp(mass_kg / m, self.mass_floor(m), 1.0)
+                            * self.share_change(self.share_start)
                     }
                     _ => 1.0,
                 };
@@ -442,6 +508,7 @@ impl BlindDescent {
                 };
                 self.held_n = Some(h);
                 self.mass0_kg = (mass_kg.is_finite() && mass_kg > 0.0).then_some(mass_kg);
+                self.share_held = self.mass0_kg.map(|_| self.share_now);
                 self.climb_lp_m_s = if climb_m_s.is_finite() {
                     climb_m_s
                 } else {
@@ -549,7 +616,8 @@ impl BlindDescent {
                 }
                 if self.mass_dropped {
                     // A payload dropped: the thrust held follows the mass, never above it.
-                    clamp(mass_kg / m0, MASS_FLOOR, 1.0)
+                    clamp(mass_kg / m0, self.mass_floor(m0), 1.0)
+                        * self.share_change(self.share_held)
                 } else {
                     1.0
                 }
@@ -788,6 +856,38 @@ mod tests {
             last = d.step(10.0, 10.0, -0.6, 1.0, dt);
         }
         assert!((last - 5.0).abs() < 0.1, "after a dip it held {last} N");
+    }
+
+    /// A payload dropped lowers the thrust held by the change of the share that carries the
+    /// weight at the target rate as well as by the mass (a lighter machine's rotors gain more
+    /// from the descent's inflow); without a drop that share's wander changes nothing.
+    #[test]
+    fn a_dropped_payload_takes_the_lighter_rotors_inflow_gain_off_too() {
+        let dt = 0.01;
+        let mut d = BlindDescent::new(100.0);
+        while d.calibrating() {
+            d.inflow_share(0.94, 0.94);
+            d.step(10.0, 10.0, -0.6, 2.0, dt);
+        }
+        let mut last = 0.0;
+        for k in 0..500 {
+            // The share wanders with the measured mass, within the deadband: nothing changes.
+            d.inflow_share(0.94 - 0.01 * (k % 3) as f32, 0.94);
+            last = d.step(10.0, 10.0, -0.6, 2.0 - 0.1 * (k % 3) as f32, dt);
+        }
+        assert!((last - 10.0).abs() < 1e-3, "{last}");
+        for _ in 0..500 {
+            d.inflow_share(0.91, 0.94);
+            last = d.step(10.0, 10.0, -0.6, 1.0, dt);
+        }
+        let want = 5.0 * 0.91 / 0.94;
+        assert!((last - want).abs() < 1e-3, "held {last} N, not {want}");
+        // The change is bounded: a share gone wild takes off at most a fifth.
+        for _ in 0..10 {
+            d.inflow_share(0.1, 0.94);
+            last = d.step(10.0, 10.0, -0.6, 1.0, dt);
+        }
+        assert!((last - 4.0).abs() < 1e-3, "{last}");
     }
 
     /// A failed barometer whose reading moves tells a climb the inertial solution misses, and

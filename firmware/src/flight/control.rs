@@ -390,8 +390,18 @@ impl FlightController {
             } else {
                 0.0
             };
+            // The share that carries the weight at the target rate, at the mass weighed.
+            let weighed_kg = self.weight.mass_kg();
+            let weighed_share = if !self.imu_missing && weighed_kg.is_finite() && weighed_kg > 0.0 {
+                self.blind_share(weighed_kg)
+            } else {
+                f32::NAN
+            };
+            let known_share = self.blind_share(mass);
             let descent = self.blind.get_or_insert_with(|| {
-                let mut d = BlindDescent::new(agl).with_mass(mass);
+                let mut d = BlindDescent::new(agl)
+                    .with_mass(mass)
+                    .with_empty(self.params.mass_kg);
                 d.carry(carried);
                 d
             });
@@ -402,6 +412,7 @@ impl FlightController {
                 descent.unsensed(agl);
             }
             descent.measured_reference(measured_ref_n);
+            descent.inflow_share(weighed_share, known_share);
             // The inertial height and how well the filter knows the climb rate (the flare).
             if self.imu_missing || self.climb_unknown {
                 descent.height(f32::NAN, f32::NAN);
