@@ -3,6 +3,7 @@
 //! simulated seconds from the start of the run (the ground warm-up included).
 
 use crate::error::{Error, Result};
+use crate::spec;
 
 /// One event of a flight's timeline.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -120,6 +121,28 @@ impl GlitchPart {
 }
 
 /// The forms `--event` accepts.
+/// Checks that the payload-drop events drop no more than the payload carried, `payload_kg`:
+/// the reason, naming both, when they do.
+pub fn check_drops(events: &[Event], payload_kg: f64) -> std::result::Result<(), String> {
+    let dropped: f64 = events
+        .iter()
+        .map(|e| match e {
+            Event::PayloadDrop { kg, .. } => *kg,
+            _ => 0.0,
+        })
+        .sum();
+    if dropped > payload_kg + 1e-9 {
+        return Err(format!(
+            "the payload-drop events drop {} kg of a {} kg payload: only the payload can drop, \
+             at most {} kg in all",
+            spec::show(dropped),
+            spec::show(payload_kg),
+            spec::show(payload_kg)
+        ));
+    }
+    Ok(())
+}
+
 pub const FORMS: &str = "payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, \
 baro-offset@T1..T2:PA, baro-spikes@T1..T2:PA:EVERY_S, battery-sag@T:VOLTS[:OVER_S], \
 motor-weak@T:MOTOR:FACTOR, time-shift@T:SECONDS, resend@T:COUNT, \

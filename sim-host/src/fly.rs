@@ -58,6 +58,12 @@ impl FlightPlan {
             loop_hz: 0,
         }
     }
+
+    /// When the take-off is commanded, s from the start of the run (half a second after the
+    /// arming, which ends the warm-up).
+    pub fn takeoff_at_s(&self) -> f64 {
+        self.warmup_s + 0.5
+    }
 }
 
 /// The figures of a flight (the JSON keys of `sim-host fly --format json`).
@@ -481,7 +487,7 @@ pub fn fly_watched(
     };
 
     let arm_at = plan.warmup_s;
-    let takeoff_at = arm_at + 0.5;
+    let takeoff_at = plan.takeoff_at_s();
     let land_at = takeoff_at + plan.hold_s;
     let end_by = land_at + plan.landing_timeout_s;
     // The target the figures are judged against: the take-off's, then each accepted

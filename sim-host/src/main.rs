@@ -1148,25 +1148,14 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     if a.realtime.is_some() {
         plan.loop_hz = REALTIME_LOOP_HZ;
     }
-    let dropped: f64 = events
-        .iter()
-        .map(|e| match e {
-            sim_host::events::Event::PayloadDrop { kg, .. } => *kg,
-            _ => 0.0,
-        })
-        .sum();
     // (A payload out of range is the world's error, reported by the flight itself.)
-    if world.payload_kg >= 0.0 && dropped > world.payload_kg + 1e-9 {
-        return Err(Error::Option {
-            option: "event",
-            reason: format!(
-                "the payload-drop events drop {} kg of a {} kg payload (--payload): only the \
-                 payload can drop, at most {} kg in all",
-                spec::show(dropped),
-                spec::show(world.payload_kg),
-                spec::show(world.payload_kg)
-            ),
-        });
+    if world.payload_kg >= 0.0 {
+        sim_host::events::check_drops(&events, world.payload_kg).map_err(|reason| {
+            Error::Option {
+                option: "event",
+                reason: format!("{reason} (--payload)"),
+            }
+        })?;
     }
     if a.duration == 0.0 {
         eprintln!(
@@ -1180,6 +1169,19 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         .zip(&events)
         .map(|(text, e)| (e.start_s(), text.clone()))
         .collect();
+    // A drop before the take-off is a machine that flies without what it is told it carries
+    // (an outside tester: accepted without a word).
+    let takeoff_s = plan.takeoff_at_s();
+    for (text, e) in a.events.iter().zip(&events) {
+        if let sim_host::events::Event::PayloadDrop { at_s, .. } = e {
+            if *at_s < takeoff_s {
+                eprintln!(
+                    "sim-host: warning: event {text} drops the payload at {} s, before the take-off at {takeoff_s} s: the machine takes off without it while the firmware is told it carries it (as --told-payload would)",
+                    spec::show(*at_s)
+                );
+            }
+        }
+    }
     let config = world.sim_config(frame.airframe)?;
     // The safety monitor watches every flight, so that `fly` says which invariant a flight
     // broke (an outside tester: a disarm 31 m up was reported only as a hard touchdown).

@@ -276,6 +276,8 @@ impl Scenario {
             board_clock: f.board_clock,
         };
         let (plan, events) = flight.plan(raw.world.rate_hz).map_err(at)?;
+        crate::events::check_drops(&events, raw.world.payload_kg)
+            .map_err(|reason| fail("events", format!("{reason} (world.payload_kg)")))?;
         if let Some(list) = &raw.expect.failsafes {
             for (i, f) in list.iter().enumerate() {
                 if !FAILSAFES.contains(&f.as_str()) {

@@ -1273,3 +1273,40 @@ fn fly_names_the_invariants_a_flight_broke() {
     assert!(o.status.success());
     assert!(!stderr(&o).contains("safety invariant"), "{}", stderr(&o));
 }
+
+/// A scenario file is held to what `fly` is: its payload-drop events drop no more than the
+/// payload it carries (a file dropping 3 kg of 0.5 passed its invariants without a word); and a
+/// drop before the take-off is flown, with a warning that says what it means.
+#[test]
+fn payload_drops_are_checked_against_the_payload_everywhere() {
+    let file = scratch("over-drop").join("s.toml");
+    std::fs::write(
+        &file,
+        "name = \"x\"\nairframe = \"f450-3s\"\nevents = [\"payload-drop@5:3\"]\n[world]\npayload_kg = 0.5\n[flight]\ntarget_alt_m = 5.0\nhold_s = 2.0\n[expect]\ninvariants = true\n",
+    )
+    .unwrap();
+    let o = sim_host(&["scenario", file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(
+        e.contains(":3: events: the payload-drop events drop 3 kg of a 0.5 kg payload")
+            && e.contains("world.payload_kg"),
+        "{e}"
+    );
+    let _ = std::fs::remove_file(&file);
+    let o = sim_host(&[
+        "fly",
+        "--payload",
+        "0.5",
+        "--event",
+        "payload-drop@0.2:0.5",
+        "--duration",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("warning: event payload-drop@0.2:0.5 drops the payload at 0.2 s, before the take-off at 1.5 s"),
+        "{}",
+        stderr(&o)
+    );
+}
