@@ -23,7 +23,7 @@ import sys
 import tempfile
 
 ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-ap.add_argument("--elf", default="target/thumbv7em-none-eabihf/release/aloft-step-cost")
+ap.add_argument("--elf", default="target/thumbv7em-none-eabihf/firmware/aloft-step-cost")
 ap.add_argument("--per", type=float, default=6000.0, help="divide the counts by this")
 ap.add_argument("--top", type=int, default=40)
 ap.add_argument("--until", default="aloft_step_cost::maths",

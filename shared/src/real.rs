@@ -178,7 +178,7 @@ fn sqrtf(x: f32) -> f32 {
 #[allow(unsafe_code)]
 #[unsafe(naked)]
 extern "C" fn vsqrt(x: f32) -> f32 {
-    core::arch::naked_asm!("vsqrt.f32 s0, s0", "bx lr")
+    core::arch::naked_asm!(".fpu fpv4-sp-d16", "vsqrt.f32 s0, s0", "bx lr")
 }
 
 /// `x` limited to `[lo, hi]`; NaN becomes `lo` (never NaN out of a control path).

@@ -199,7 +199,7 @@ impl Link for InProcess {
 
 /// Where the release board binary is built.
 pub fn default_firmware_elf() -> PathBuf {
-    const REL: &str = "thumbv7em-none-eabihf/release/aloft-board";
+    const REL: &str = "thumbv7em-none-eabihf/firmware/aloft-board";
     if let Some(dir) = std::env::var_os("CARGO_TARGET_DIR") {
         return PathBuf::from(dir).join(REL);
     }
@@ -276,7 +276,7 @@ impl LinkSpec {
 
 /// The command that builds the board binary.
 pub const BUILD_FIRMWARE: &str =
-    "cargo build --release -p aloft-firmware --features board --target thumbv7em-none-eabihf";
+    "cargo build --profile firmware -p aloft-firmware --features board --target thumbv7em-none-eabihf";
 
 /// The real cross-compiled firmware on an emulated STM32F405 (QEMU `netduinoplus2`). In
 /// lockstep the frames ride two FIFOs the board opens through semihosting, a whole frame a
@@ -1541,6 +1541,9 @@ mod tests {
             .err()
             .unwrap()
             .to_string();
-        assert!(e.contains("cargo build --release -p aloft-firmware"), "{e}");
+        assert!(
+            e.contains("cargo build --profile firmware -p aloft-firmware"),
+            "{e}"
+        );
     }
 }

@@ -8,9 +8,9 @@
 //! the worst error over the control path's range), and checks that the FPU's square root gives
 //! `libm::sqrtf`'s bits (exit 1 if not).
 //!
-//! `cargo build --release -p aloft-firmware --features board --target thumbv7em-none-eabihf`, then
+//! `cargo build --profile firmware -p aloft-firmware --features board --target thumbv7em-none-eabihf`, then
 //! `qemu-system-arm -M netduinoplus2 -nographic -icount shift=0 -semihosting-config
-//! enable=on,target=native -kernel target/thumbv7em-none-eabihf/release/aloft-step-cost`.
+//! enable=on,target=native -kernel target/thumbv7em-none-eabihf/firmware/aloft-step-cost`.
 #![no_std]
 #![no_main]
 
