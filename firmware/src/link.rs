@@ -9,8 +9,8 @@
 
 use crate::math::Bounds;
 use aloft_shared::protocol::{
-    encode, ActuatorFrame, FirmwareMessage, HostMessage, SensorFrame, StreamDecoder, WireError,
-    MAX_FRAME_LEN,
+    encode_firmware_message, ActuatorFrame, FirmwareMessage, HostMessage, SensorFrame,
+    StreamDecoder, WireError, MAX_FRAME_LEN,
 };
 
 use crate::FlightController;
@@ -80,7 +80,7 @@ impl Link {
             return None;
         }
         let answer = self.clocked_step(fc, now_us)?;
-        match encode(&FirmwareMessage::Actuator(answer), &mut self.out) {
+        match encode_firmware_message(&FirmwareMessage::Actuator(answer), &mut self.out) {
             Ok(n) => self.out.get(..n),
             Err(e) => {
                 self.last_error = Some(e);
@@ -208,7 +208,7 @@ impl Link {
                 return None;
             }
         };
-        match encode(&answer, &mut self.out) {
+        match encode_firmware_message(&answer, &mut self.out) {
             Ok(n) => self.out.get(..n),
             Err(e) => {
                 self.last_error = Some(e);
@@ -222,7 +222,7 @@ impl Link {
 mod tests {
     use super::*;
     use aloft_shared::protocol::{
-        decode, encode_body, Command, CommandFrame, Outcome, RejectReason, Status,
+        decode, encode, encode_body, Command, CommandFrame, Outcome, RejectReason, Status,
     };
 
     fn send(

@@ -367,12 +367,24 @@ impl Plant {
     /// One classical Runge-Kutta step of `dt_s` with the control voltages held, then ground
     /// contact: a state that ends below the ground is put on it, at rest but for settling level.
     pub fn step(&self, s: &mut State, control_v: &[f64; 4], dt_s: f64) -> StepReport {
+        let rho0 = self.density.density_kg_m3(s.position_m[2]);
+        self.step_from(s, control_v, dt_s, rho0)
+    }
+
+    /// [`Plant::step`] with the density at the state's altitude given, `rho0` (kg/m^3: the
+    /// caller's, when it has just computed it for the same state; the same bits).
+    pub fn step_from(
+        &self,
+        s: &mut State,
+        control_v: &[f64; 4],
+        dt_s: f64,
+        rho0: f64,
+    ) -> StepReport {
         let x0 = s.to_array();
         // The density at the stages from its secant over the next metre: the exact law costs a
         // `pow` per call (a third of the step's time), and within a step the error of the
         // secant is below 1e-10 of the density.
         let z0 = s.position_m[2];
-        let rho0 = self.density.density_kg_m3(z0);
         let slope = self.density.density_kg_m3(z0 + 1.0) - rho0;
         let stage = |x: &[f64; N_STATE]| -> [f64; N_STATE] {
             let st = State::from_array(x);
@@ -409,7 +421,13 @@ impl Plant {
 
     /// Specific force the accelerometer feels, in body axes, m/s^2 (at rest: +g up).
     pub fn specific_force_body(&self, s: &State, control_v: &[f64; 4]) -> [f64; 3] {
-        let d = self.derivative(s, control_v);
+        let rho = self.density.density_kg_m3(s.position_m[2]);
+        self.specific_force_body_at(s, control_v, rho)
+    }
+
+    /// [`Plant::specific_force_body`] with the density at the state's altitude given, kg/m^3.
+    pub fn specific_force_body_at(&self, s: &State, control_v: &[f64; 4], rho: f64) -> [f64; 3] {
+        let d = self.derivative_at(s, control_v, rho);
         let g = gravity_m_s2(s.position_m[2]);
         let a = d.velocity_m_s;
         s.rotation().apply_transpose([a[0], a[1], a[2] + g])

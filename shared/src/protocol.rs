@@ -138,12 +138,34 @@ struct SensorCounts {
     battery: u16,
 }
 
+/// `q` rounded half away from zero, as `libm::roundf` rounds it, for the counts: the same
+/// value for every input but the sign of a zero, which the counts' integer conversion drops.
+/// Below 2^23 the conversion truncates exactly and the remainder, exact too, decides; beyond
+/// it every `f32` is whole (and infinities and NaN pass through). `libm`'s, through its own
+/// software truncation, was 2.6 % of the host's closed-loop instructions.
+#[inline]
+fn round_count(q: f32) -> f32 {
+    if q < 8_388_608.0 && q > -8_388_608.0 {
+        let t = q as i32 as f32;
+        let r = q - t;
+        if r >= 0.5 {
+            t + 1.0
+        } else if r <= -0.5 {
+            t - 1.0
+        } else {
+            t
+        }
+    } else {
+        q
+    }
+}
+
 fn signed_count(value: f32, lsb: f32) -> i16 {
     if value.is_nan() {
         return i16::MIN;
     }
     // `as` saturates (infinities included); i16::MIN stays reserved for NaN.
-    (libm::roundf(value / lsb) as i16).max(-i16::MAX)
+    (round_count(value / lsb) as i16).max(-i16::MAX)
 }
 
 fn signed_value(count: i16, lsb: f32) -> f32 {
@@ -158,7 +180,7 @@ fn unsigned_count(value: f32, lsb: f32, invalid: u32) -> u32 {
     if value.is_nan() {
         return invalid;
     }
-    (libm::roundf(value / lsb) as u32).min(invalid - 1)
+    (round_count(value / lsb) as u32).min(invalid - 1)
 }
 
 fn unsigned_value(count: u32, lsb: f32, invalid: u32) -> f32 {
@@ -901,6 +923,19 @@ pub fn encode<T: Serialize>(message: &T, out: &mut [u8]) -> Result<usize, WireEr
     frame_raw(&mut raw, body_len, out)
 }
 
+/// [`encode`] of a [`FirmwareMessage`], compiled in this crate: the firmware's one encoder.
+/// The board is built for size (`--profile firmware`), and at that level postcard's varint
+/// loop keeps an index check that the loop's bound makes dead (a panic path the `.ci/run`
+/// check finds); this crate is built for speed there, where the loop is unrolled and the check
+/// goes.
+#[inline(never)]
+pub fn encode_firmware_message(
+    message: &FirmwareMessage,
+    out: &mut [u8],
+) -> Result<usize, WireError> {
+    encode(message, out)
+}
+
 /// Frames body bytes as they stand (version, body, CRC, COBS, delimiter) into `out`, whatever
 /// they hold: for clients and tests that send bodies no Rust type writes (a newer protocol's
 /// command, a malformed one). Returns the frame's length.
@@ -1060,6 +1095,75 @@ impl StreamDecoder {
 
 #[cfg(test)]
 mod tests {
+    /// The counts' rounding is `libm::roundf`'s on any `f32` (zero's sign aside), and so are
+    /// the counts, signed and unsigned.
+    mod rounding {
+        use super::super::{round_count, signed_count, unsigned_count};
+        use proptest::prelude::*;
+
+        fn same(x: f32) {
+            let (a, b) = (round_count(x), libm::roundf(x));
+            assert!(
+                a == b || (a.is_nan() && b.is_nan()),
+                "{x:e}: {a:e} against {b:e}"
+            );
+            assert_eq!(a as i16, b as i16, "{x:e}");
+            assert_eq!(a as u32, b as u32, "{x:e}");
+        }
+
+        #[test]
+        fn at_the_edges() {
+            for x in [
+                0.0f32,
+                -0.0,
+                0.5,
+                -0.5,
+                1.5,
+                -1.5,
+                2.5,
+                0.49999997,
+                -0.49999997,
+                8_388_607.5,
+                -8_388_607.5,
+                8_388_608.0,
+                16_777_217.0,
+                f32::MAX,
+                f32::MIN,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NAN,
+                f32::MIN_POSITIVE,
+                32_767.5,
+                -32_767.5,
+                65_535.5,
+            ] {
+                same(x);
+                same(f32::from_bits(x.to_bits().wrapping_add(1)));
+                same(f32::from_bits(x.to_bits().wrapping_sub(1)));
+            }
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(200_000))]
+            #[test]
+            fn on_any_bits(bits in any::<u32>()) {
+                same(f32::from_bits(bits));
+            }
+
+            #[test]
+            fn near_the_counts(x in -70_000.0f32..70_000.0, lsb in 1e-3f32..10.0) {
+                same(x);
+                same(x / lsb);
+                let a = signed_count(x, lsb);
+                let b = if (x / lsb).is_nan() { i16::MIN } else { (libm::roundf(x / lsb) as i16).max(-i16::MAX) };
+                prop_assert_eq!(a, b);
+                let a = unsigned_count(x, lsb, 0xFFFF);
+                let b = (libm::roundf(x / lsb) as u32).min(0xFFFE);
+                prop_assert_eq!(a, b);
+            }
+        }
+    }
+
     use super::*;
 
     extern crate std;

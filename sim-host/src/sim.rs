@@ -122,6 +122,8 @@ pub struct Sim {
     voltages: [f64; 4],
     timeline: Timeline,
     frozen_pa: Option<f64>,
+    /// The altitude of the last sensor frame, m, and the plant's density there, kg/m^3.
+    density_here: Option<(f64, f64)>,
     /// Landing-gear contact after a touchdown: samples left and the deceleration they read,
     /// m/s^2 (the plant stops the machine within one step; the legs take `CONTACT_S`).
     contact: Option<(u32, f64)>,
@@ -185,6 +187,7 @@ impl Sim {
             voltages: [0.0; 4],
             timeline: Timeline::default(),
             frozen_pa: None,
+            density_here: None,
             contact: None,
             battery: config.battery.map(Battery::new),
             gusts: config.gusts_m_s.map(|w| Dryden::new(w, config.seed)),
@@ -270,8 +273,20 @@ impl Sim {
     /// What the sensors read now.
     pub fn sensor_frame(&mut self) -> SensorFrame {
         let n = self.config.noise;
-        let air = self.density.isa().at(self.state.position_m[2]);
-        let mut f = self.plant.specific_force_body(&self.state, &self.voltages);
+        let z = self.state.position_m[2];
+        let air = self.density.isa().at(z);
+        // The plant's density here: the ISA's is the air's own, computed once (a `pow` a call,
+        // the same bits), and the next step starts from it.
+        let rho = if self.plant.density == self.density && self.density.model() == DensityModel::Isa
+        {
+            air.density_kg_m3
+        } else {
+            self.plant.density.density_kg_m3(z)
+        };
+        self.density_here = Some((z, rho));
+        let mut f = self
+            .plant
+            .specific_force_body_at(&self.state, &self.voltages, rho);
         if let Some((_, decel)) = self.contact {
             f[2] += decel;
         }
@@ -361,9 +376,14 @@ impl Sim {
             let gust = g.step(self.config.dt_s, height, airspeed, mean);
             self.plant.air.wind_m_s = [mean[0] + gust[0], mean[1] + gust[1], mean[2] + gust[2]];
         }
+        let z0 = self.state.position_m[2];
+        let rho0 = match self.density_here.take() {
+            Some((z, rho)) if z.to_bits() == z0.to_bits() => rho,
+            _ => self.plant.density.density_kg_m3(z0),
+        };
         let report = self
             .plant
-            .step(&mut self.state, &self.voltages, self.config.dt_s);
+            .step_from(&mut self.state, &self.voltages, self.config.dt_s, rho0);
         self.step += 1;
         if let Some(b) = self.battery.as_mut() {
             let rho = self.density.density_kg_m3(self.state.position_m[2]);

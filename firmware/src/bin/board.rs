@@ -25,7 +25,7 @@
 use aloft_firmware::board;
 use aloft_firmware::link::Link;
 use aloft_firmware::FlightController;
-use aloft_shared::protocol::{encode, FirmwareMessage, MAX_FRAME_LEN};
+use aloft_shared::protocol::{encode_firmware_message, FirmwareMessage, MAX_FRAME_LEN};
 use cortex_m_rt::entry;
 use stm32f4::stm32f405 as pac;
 
@@ -580,9 +580,10 @@ fn main() -> ! {
     let mut fc = FlightController::default();
     let mut link = Link::new();
     let mut hello = [0u8; MAX_FRAME_LEN];
-    if let Some(bytes) = encode(&FirmwareMessage::Ready { reset_cause }, &mut hello)
-        .ok()
-        .and_then(|n| hello.get(..n))
+    if let Some(bytes) =
+        encode_firmware_message(&FirmwareMessage::Ready { reset_cause }, &mut hello)
+            .ok()
+            .and_then(|n| hello.get(..n))
     {
         #[cfg(not(feature = "f405"))]
         match &fifo {
