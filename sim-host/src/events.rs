@@ -121,9 +121,28 @@ impl GlitchPart {
 }
 
 /// The forms `--event` accepts.
-/// Checks that the payload-drop events drop no more than the payload carried, `payload_kg`:
-/// the reason, naming both, when they do.
+/// Checks that no payload-drop event drops more than the payload carried, `payload_kg`: the
+/// reason, naming the event and both masses, when one does. Drops that add up to more are
+/// flown as the plant flies them, each taking at most what is left (the campaign draws such
+/// pairs); [`drops_beyond`] tells by how much.
 pub fn check_drops(events: &[Event], payload_kg: f64) -> std::result::Result<(), String> {
+    for e in events {
+        if let Event::PayloadDrop { kg, .. } = e {
+            if *kg > payload_kg + 1e-9 {
+                return Err(format!(
+                    "{e} drops {} kg of a {} kg payload: a drop takes at most the payload carried",
+                    spec::show(*kg),
+                    spec::show(payload_kg)
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The payload-drop events' sum, kg, when it is more than the payload `payload_kg` (the later
+/// drops take only what is left).
+pub fn drops_beyond(events: &[Event], payload_kg: f64) -> Option<f64> {
     let dropped: f64 = events
         .iter()
         .map(|e| match e {
@@ -131,16 +150,7 @@ pub fn check_drops(events: &[Event], payload_kg: f64) -> std::result::Result<(),
             _ => 0.0,
         })
         .sum();
-    if dropped > payload_kg + 1e-9 {
-        return Err(format!(
-            "the payload-drop events drop {} kg of a {} kg payload: only the payload can drop, \
-             at most {} kg in all",
-            spec::show(dropped),
-            spec::show(payload_kg),
-            spec::show(payload_kg)
-        ));
-    }
-    Ok(())
+    (dropped > payload_kg + 1e-9).then_some(dropped)
 }
 
 pub const FORMS: &str = "payload-drop@T:KG, link-loss@T1..T2, baro-freeze@T1..T2, \

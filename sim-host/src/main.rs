@@ -1156,6 +1156,13 @@ fn run_fly(a: FlyArgs) -> Result<String> {
                 reason: format!("{reason} (--payload)"),
             }
         })?;
+        if let Some(sum) = sim_host::events::drops_beyond(&events, world.payload_kg) {
+            eprintln!(
+                "sim-host: warning: the payload-drop events add up to {} kg of a {} kg payload (--payload): the drops after it is gone take only what is left",
+                spec::show(sum),
+                spec::show(world.payload_kg)
+            );
+        }
     }
     if a.duration == 0.0 {
         eprintln!(

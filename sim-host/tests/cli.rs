@@ -1069,7 +1069,8 @@ fn fly_warns_of_what_it_will_not_do() {
     // flight that was not the one asked for).
     assert!(!o.status.success(), "{}", stderr(&o));
     assert!(
-        stderr(&o).contains("--event: the payload-drop events drop 1000 kg of a 0 kg payload"),
+        stderr(&o)
+            .contains("drops 1000 kg of a 0 kg payload: a drop takes at most the payload carried"),
         "no error: {}",
         stderr(&o)
     );
@@ -1195,7 +1196,7 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
         ),
         (
             &["fly", "--payload", "1", "--event", "payload-drop@5:5"][..],
-            "--event: the payload-drop events drop 5 kg of a 1 kg payload",
+            "--event: payload-drop@5:5 drops 5 kg of a 1 kg payload: a drop takes at most the payload carried",
         ),
     ] {
         let o = sim_host(args);
@@ -1274,9 +1275,9 @@ fn fly_names_the_invariants_a_flight_broke() {
     assert!(!stderr(&o).contains("safety invariant"), "{}", stderr(&o));
 }
 
-/// A scenario file is held to what `fly` is: its payload-drop events drop no more than the
-/// payload it carries (a file dropping 3 kg of 0.5 passed its invariants without a word); and a
-/// drop before the take-off is flown, with a warning that says what it means.
+/// A scenario file is held to what `fly` is: no payload-drop event drops more than the payload
+/// it carries (a file dropping 3 kg of 0.5 passed its invariants without a word); drops that
+/// add up to more are flown with a warning, and so is a drop before the take-off.
 #[test]
 fn payload_drops_are_checked_against_the_payload_everywhere() {
     let file = scratch("over-drop").join("s.toml");
@@ -1289,7 +1290,7 @@ fn payload_drops_are_checked_against_the_payload_everywhere() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(
-        e.contains(":3: events: the payload-drop events drop 3 kg of a 0.5 kg payload")
+        e.contains(":3: events: payload-drop@5:3 drops 3 kg of a 0.5 kg payload")
             && e.contains("world.payload_kg"),
         "{e}"
     );
@@ -1304,6 +1305,34 @@ fn payload_drops_are_checked_against_the_payload_everywhere() {
         "1",
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
+    // Drops that add up to more than the payload are flown, the later ones taking what is
+    // left (the campaign draws such pairs and replays them from its files), with a warning.
+    let o = sim_host(&[
+        "fly",
+        "--payload",
+        "0.5",
+        "--event",
+        "payload-drop@3:0.4",
+        "--event",
+        "payload-drop@4:0.4",
+        "--duration",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("the payload-drop events add up to 0.8 kg of a 0.5 kg payload"),
+        "{}",
+        stderr(&o)
+    );
+    let o = sim_host(&[
+        "fly",
+        "--payload",
+        "0.5",
+        "--event",
+        "payload-drop@0.2:0.5",
+        "--duration",
+        "1",
+    ]);
     assert!(
         stderr(&o).contains("warning: event payload-drop@0.2:0.5 drops the payload at 0.2 s, before the take-off at 1.5 s"),
         "{}",
