@@ -175,7 +175,7 @@ impl FlightController {
             }
             (Command::TakeOff { altitude_agl_m }, _) => {
                 transition(self.mode, ModeEvent::TakeOff)?;
-                if !(0.5..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
+                if !(MIN_SETPOINT_AGL_M..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
                 // As arming: not on a frame whose readings were refused (armed, then its IMU
@@ -191,7 +191,10 @@ impl FlightController {
             }
             (Command::SetAltitude { altitude_agl_m }, _) => {
                 transition(self.mode, ModeEvent::SetAltitude)?;
-                if !(0.0..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
+                // As a take-off's: a hold asked for the ground (0 m was in range) sat on its
+                // legs armed, the motors at hover throttle, with nothing to end it (an outside
+                // tester); the ground is `Land`'s.
+                if !(MIN_SETPOINT_AGL_M..=MAX_SETPOINT_AGL_M).contains(&altitude_agl_m) {
                     return Err(RejectReason::OutOfRange);
                 }
                 self.apply(ModeEvent::SetAltitude)?;

@@ -85,6 +85,10 @@ pub const CEILING_GUARD_M: f32 = 10.0;
 /// Highest altitude a take-off or setpoint may ask for, m above the take-off point.
 pub const MAX_SETPOINT_AGL_M: f32 = 20_000.0;
 
+/// Lowest altitude a take-off or setpoint may ask for, m above the take-off point: below it a
+/// hold would stand on the legs (the ground is `Land`'s).
+pub const MIN_SETPOINT_AGL_M: f32 = 0.5;
+
 /// The share of the hover thrust that carries the weight in a descent at the blind descent's
 /// rate, when the inflow model is off (no disk area): the reference of a blind descent's thrust.
 pub const BLIND_DESCENT_SHARE: f32 = 0.95;

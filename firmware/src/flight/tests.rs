@@ -71,6 +71,49 @@ fn arming_needs_sensors_and_modes_refuse_nonsense() {
     assert_eq!(fc.mode(), FlightMode::Takeoff);
 }
 
+/// A setpoint below the take-off's least height (the ground, which a hold would sit on armed
+/// at hover throttle) is refused in flight and changes nothing; the least height is taken.
+#[test]
+fn a_setpoint_on_the_ground_is_refused() {
+    let mut fc = FlightController::default();
+    fc.handle(&at_rest(0));
+    fc.handle(&at_rest(1000));
+    assert_eq!(cmd(&mut fc, Command::Arm), Outcome::Accepted);
+    assert_eq!(
+        cmd(
+            &mut fc,
+            Command::TakeOff {
+                altitude_agl_m: 5.0
+            }
+        ),
+        Outcome::Accepted
+    );
+    for below in [0.0, 0.49, -0.0, f32::NAN] {
+        let before = fc.setpoint_msl_m;
+        assert_eq!(
+            cmd(
+                &mut fc,
+                Command::SetAltitude {
+                    altitude_agl_m: below
+                }
+            ),
+            Outcome::Rejected(RejectReason::OutOfRange),
+            "{below}"
+        );
+        assert_eq!(fc.mode(), FlightMode::Takeoff);
+        assert_eq!(fc.setpoint_msl_m.to_bits(), before.to_bits());
+    }
+    assert_eq!(
+        cmd(
+            &mut fc,
+            Command::SetAltitude {
+                altitude_agl_m: MIN_SETPOINT_AGL_M
+            }
+        ),
+        Outcome::Accepted
+    );
+}
+
 #[test]
 fn a_resent_sensor_frame_gets_the_same_answer_and_changes_nothing() {
     let mut once = FlightController::default();

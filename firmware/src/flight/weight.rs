@@ -88,8 +88,13 @@ pub(super) const RUNAWAY_MARGIN_M_S: f32 = 1.0;
 /// See [`RUNAWAY_MARGIN_M_S`], s.
 pub(super) const RUNAWAY_AFTER_S: f32 = 1.0;
 
-/// Fastest climb a runaway's samples are taken at, m/s.
-pub(super) const RUNAWAY_MAX_RATE_M_S: f32 = 10.0;
+/// Fastest climb a runaway's samples are taken at, m/s (past it the rotors' inflow leaves
+/// them little thrust to measure by). At 10 m/s, a 5-inch that dropped 6 kg of its 6.5 kg in
+/// its take-off climbed at 10.7 m/s on the loop's lowest thrust for the mass it no longer had,
+/// learnt nothing, and flew away to 1,475 m in `land` (an outside tester, twenty-fifth
+/// session). The body's drag at such a rate makes the mass learnt heavier, not lighter: the
+/// loop's lowest thrust then still falls most of the way, and the rest is learnt slower.
+pub(super) const RUNAWAY_MAX_RATE_M_S: f32 = 30.0;
 
 /// The loop's integral carries a weight the machine no longer has (a payload dropped) when it is
 /// above the integral the weight meter measures by this share of gravity ...
