@@ -209,6 +209,12 @@ impl Event {
             let (a, b) = when
                 .split_once("..")
                 .ok_or_else(|| bad(format!("'{when}' is not a window T1..T2")))?;
+            // A third dot would read as the end's decimal point (`8...9` as 8 to 0.9).
+            if b.trim_start().starts_with('.') {
+                return Err(bad(format!(
+                    "'{when}' is not a window T1..T2: its two times are parted by two dots"
+                )));
+            }
             let (a, b) = (time(a)?, time(b)?);
             if b <= a {
                 return Err(bad(format!(
@@ -595,6 +601,7 @@ mod tests {
             ("payload-drop", "no '@'"),
             ("gremlins@3", "'gremlins' is not an event"),
             ("link-loss@6..5", "ends before it starts"),
+            ("link-loss@8...9", "parted by two dots"),
             ("link-loss@6", "not a window"),
             ("payload-drop@x:1", "time 'x' is not a number"),
             ("motor-weak@1:7:0.5", "motor 7 is outside 0 to 3"),

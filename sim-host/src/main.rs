@@ -1769,9 +1769,23 @@ fn with_ranges(cmd: clap::Command) -> clap::Command {
 }
 
 fn main() -> ExitCode {
-    let cli = match Cli::from_arg_matches(&with_ranges(Cli::command()).get_matches()) {
+    // Every error on stderr as `sim-host: error: ...`, clap's own too (an outside tester:
+    // `--format xml` read as another program's); help and version as clap prints them.
+    let parsed = with_ranges(Cli::command())
+        .try_get_matches()
+        .and_then(|m| Cli::from_arg_matches(&m));
+    let cli = match parsed {
         Ok(cli) => cli,
-        Err(e) => e.exit(),
+        Err(e)
+            if !e.use_stderr()
+                || e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand =>
+        {
+            e.exit()
+        }
+        Err(e) => {
+            eprint!("sim-host: {}", e.render());
+            return ExitCode::from(2);
+        }
     };
     // The text to print and whether every check passed (only `scenario` checks).
     let result = match cli.command {

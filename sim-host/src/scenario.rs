@@ -248,7 +248,11 @@ impl Scenario {
                 }
                 None => {
                     airframes::resolve(&frame_spec)
-                        .map_err(|e| fail("airframe", e.to_string()))?
+                        .map_err(|e| match e {
+                            // The reason alone: the file's field is named, not `--airframe`.
+                            Error::Option { reason, .. } => fail("airframe", reason),
+                            other => fail("airframe", other.to_string()),
+                        })?
                         .airframe
                 }
             };

@@ -1339,3 +1339,39 @@ fn payload_drops_are_checked_against_the_payload_everywhere() {
         stderr(&o)
     );
 }
+
+/// Every error is `sim-host: error: ...`, clap's own parse errors too (an outside tester:
+/// `--format xml` printed a bare `error:`), with exit status 2; help still goes to stdout
+/// with exit 0. A scenario's bad airframe names its field, not the `--airframe` option.
+#[test]
+fn every_error_is_prefixed_and_names_its_own_field() {
+    for args in [
+        &["fly", "--format", "xml"][..],
+        &["verify", "--seed", "-1"][..],
+        &["fly", "--nosuch"][..],
+    ] {
+        let o = sim_host(args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(
+            stderr(&o).starts_with("sim-host: error: "),
+            "{args:?}: {}",
+            stderr(&o)
+        );
+    }
+    let o = sim_host(&["fly", "--help"]);
+    assert!(o.status.success() && stdout(&o).contains("Usage"));
+    let file = scratch("airframe-dir").join("s.toml");
+    std::fs::write(
+        &file,
+        "name = \"x\"\nairframe = \"/\"\n[flight]\ntarget_alt_m = 5.0\nhold_s = 2.0\n[expect]\ninvariants = true\n",
+    )
+    .unwrap();
+    let o = sim_host(&["scenario", file.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = stderr(&o);
+    assert!(
+        e.contains(":2: airframe: /: not a regular file") && !e.contains("--airframe"),
+        "{e}"
+    );
+    let _ = std::fs::remove_file(&file);
+}
