@@ -1145,6 +1145,7 @@ fn run_fly(a: FlyArgs) -> Result<String> {
         board_clock: a.board_clock,
     };
     let (mut plan, events) = flight.plan(world.rate_hz)?;
+    let unsent_commands = plan.commands.clone();
     if a.realtime.is_some() {
         plan.loop_hz = REALTIME_LOOP_HZ;
     }
@@ -1322,6 +1323,22 @@ fn run_fly(a: FlyArgs) -> Result<String> {
     }
     for c in report.commands.iter().filter(|c| c.contains("Rejected")) {
         eprintln!("sim-host: warning: the firmware refused a timed command: {c}");
+    }
+    // Timed commands the run ended before (it stops once the machine is down and disarmed): never
+    // sent, and said so (an outside tester: `arm@30` after a landing at 13 s was dropped
+    // without a word).
+    let unsent: Vec<_> = unsent_commands
+        .iter()
+        .filter(|c| c.at_s > ended_s)
+        .collect();
+    if let Some(c) = unsent.first() {
+        let more = match unsent.len() {
+            1 => String::new(),
+            n => format!(" (and {} more commands timed after its end)", n - 1),
+        };
+        eprintln!(
+            "sim-host: warning: timed command {c} was never sent: the run ended at {ended_s:.1} s{more}"
+        );
     }
     let field = m.field_elevation;
     let reached_m = report.max_altitude_m - field;

@@ -1360,6 +1360,25 @@ fn every_error_is_prefixed_and_names_its_own_field() {
     }
     let o = sim_host(&["fly", "--help"]);
     assert!(o.status.success() && stdout(&o).contains("Usage"));
+    // Timed commands after the run's end were dropped without a word (an outside tester).
+    let o = sim_host(&[
+        "fly",
+        "--command",
+        "land@3",
+        "--command",
+        "arm@30",
+        "--command",
+        "takeoff@31:0.5",
+        "--duration",
+        "40",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("timed command arm@30 was never sent")
+            && stderr(&o).contains("and 1 more commands timed after its end"),
+        "{}",
+        stderr(&o)
+    );
     let file = scratch("airframe-dir").join("s.toml");
     std::fs::write(
         &file,
