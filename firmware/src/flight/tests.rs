@@ -17,6 +17,14 @@ fn cmd(fc: &mut FlightController, c: Command) -> Outcome {
     fc.on_command(&CommandFrame { seq: 1, command: c }).outcome
 }
 
+fn take_off(fc: &mut FlightController, altitude_agl_m: f32) -> Outcome {
+    cmd(fc, Command::TakeOff { altitude_agl_m })
+}
+
+fn set_altitude(fc: &mut FlightController, altitude_agl_m: f32) -> Outcome {
+    cmd(fc, Command::SetAltitude { altitude_agl_m })
+}
+
 #[test]
 fn arming_needs_sensors_and_modes_refuse_nonsense() {
     let mut fc = FlightController::default();
@@ -29,12 +37,7 @@ fn arming_needs_sensors_and_modes_refuse_nonsense() {
         Outcome::Rejected(RejectReason::NotFlying)
     );
     assert_eq!(
-        cmd(
-            &mut fc,
-            Command::TakeOff {
-                altitude_agl_m: 5.0
-            }
-        ),
+        take_off(&mut fc, 5.0),
         Outcome::Rejected(RejectReason::NotArmed)
     );
     fc.handle(&at_rest(0));
@@ -46,24 +49,11 @@ fn arming_needs_sensors_and_modes_refuse_nonsense() {
         Outcome::Rejected(RejectReason::NotDisarmed)
     );
     assert_eq!(
-        cmd(
-            &mut fc,
-            Command::TakeOff {
-                altitude_agl_m: f32::NAN
-            }
-        ),
+        take_off(&mut fc, f32::NAN),
         Outcome::Rejected(RejectReason::OutOfRange)
     );
     assert_eq!(fc.mode(), FlightMode::Preflight);
-    assert_eq!(
-        cmd(
-            &mut fc,
-            Command::TakeOff {
-                altitude_agl_m: 5.0
-            }
-        ),
-        Outcome::Accepted
-    );
+    assert_eq!(take_off(&mut fc, 5.0), Outcome::Accepted);
     assert_eq!(
         cmd(&mut fc, Command::Disarm),
         Outcome::Rejected(RejectReason::NotOnGround)
@@ -79,39 +69,18 @@ fn a_setpoint_on_the_ground_is_refused() {
     fc.handle(&at_rest(0));
     fc.handle(&at_rest(1000));
     assert_eq!(cmd(&mut fc, Command::Arm), Outcome::Accepted);
-    assert_eq!(
-        cmd(
-            &mut fc,
-            Command::TakeOff {
-                altitude_agl_m: 5.0
-            }
-        ),
-        Outcome::Accepted
-    );
+    assert_eq!(take_off(&mut fc, 5.0), Outcome::Accepted);
     for below in [0.0, 0.49, -0.0, f32::NAN] {
         let before = fc.setpoint_msl_m;
         assert_eq!(
-            cmd(
-                &mut fc,
-                Command::SetAltitude {
-                    altitude_agl_m: below
-                }
-            ),
+            set_altitude(&mut fc, below),
             Outcome::Rejected(RejectReason::OutOfRange),
             "{below}"
         );
         assert_eq!(fc.mode(), FlightMode::Takeoff);
         assert_eq!(fc.setpoint_msl_m.to_bits(), before.to_bits());
     }
-    assert_eq!(
-        cmd(
-            &mut fc,
-            Command::SetAltitude {
-                altitude_agl_m: MIN_SETPOINT_AGL_M
-            }
-        ),
-        Outcome::Accepted
-    );
+    assert_eq!(set_altitude(&mut fc, MIN_SETPOINT_AGL_M), Outcome::Accepted);
 }
 
 #[test]
@@ -270,15 +239,7 @@ fn ceiling_guard_clamps_the_setpoint() {
     fc.params.payload_kg = 1.0;
     fc.handle(&at_rest(0));
     assert_eq!(cmd(&mut fc, Command::Arm), Outcome::Accepted);
-    assert_eq!(
-        cmd(
-            &mut fc,
-            Command::TakeOff {
-                altitude_agl_m: 15_000.0
-            }
-        ),
-        Outcome::Accepted
-    );
+    assert_eq!(take_off(&mut fc, 15_000.0), Outcome::Accepted);
     match fc.handle(&at_rest(1000)) {
         FirmwareMessage::Actuator(a) => {
             assert!(a.status.has(Status::SETPOINT_CLAMPED));
