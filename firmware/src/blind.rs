@@ -382,13 +382,29 @@ impl BlindDescent {
     /// climb rate it flies on is gone with the IMU (the IMU failsafe), and the loop's thrust
     /// averaged so far followed a climb rate the thrust model made up. Then the descent goes on
     /// as a sensorless one.
-    pub fn hold_now(&mut self, reference_n: f32) {
+    ///
+    ///
+    /// `carries_kg` is the mass that reference carries (the weight measured before, or the
+    /// mass known): a payload dropped shows against it once the IMU is back (measured against
+    /// nothing, the thrust held for an fpv5-6s with 3.5 kg, which dropped 3 kg while every
+    /// sensor was lost for a second, was never scaled, and the machine climbed to 670 m on it:
+    /// an outside tester). Not the mass known when the reference is the weight measured: a
+    /// payload told heavy then reads as a drop it never made (verify seed 2412263, flight
+    /// 9020, touched down at 2.0 m/s so).
+    /// `carries_share` is the share of the hover thrust that carries it at the target rate
+    /// ([`BlindDescent::inflow_share`]).
+    pub fn hold_now(&mut self, reference_n: f32, carries_kg: f32, carries_share: f32) {
         if self.held_n.is_none() {
             self.held_n = Some(if reference_n.is_finite() {
                 reference_n.at_least(0.0)
             } else {
                 self.loop_lp_n.unwrap_or(0.0)
             });
+            if self.mass0_kg.is_none() && carries_kg.is_finite() && carries_kg > 0.0 {
+                self.mass0_kg = Some(carries_kg);
+                self.share_held =
+                    (carries_share.is_finite() && carries_share > 0.0).then_some(carries_share);
+            }
         }
     }
 
@@ -888,6 +904,31 @@ mod tests {
             last = d.step(10.0, 10.0, -0.6, 1.0, dt);
         }
         assert!((last - 4.0).abs() < 1e-3, "{last}");
+    }
+
+    /// A thrust held at once as the IMU went (`hold_now`, no measured mass then) follows a
+    /// payload dropped in the outage once the IMU is back and measures the lighter machine,
+    /// against the mass that thrust carried; a mass measured as carried changes nothing.
+    #[test]
+    fn a_thrust_held_as_the_imu_went_follows_a_drop_seen_on_its_return() {
+        let dt = 0.01;
+        let fly = |carries_kg: f32, measured_kg: f32| {
+            let mut d = BlindDescent::new(10.0).with_mass(4.0).with_empty(0.5);
+            d.hold_now(39.0, carries_kg, 0.95);
+            assert_eq!(d.step(39.0, 39.0, f32::NAN, f32::NAN, dt), 39.0);
+            let mut last = 0.0;
+            for _ in 0..100 {
+                d.inflow_share(0.95, 0.95);
+                last = d.step(39.0, 39.0, 0.0, measured_kg, dt);
+            }
+            last
+        };
+        let dropped = fly(4.0, 1.0);
+        assert!((dropped - 39.0 * 0.25).abs() < 0.1, "held {dropped} N");
+        // The thrust held was the weight measured, 3 kg (a payload told 1 kg heavy): 3 kg
+        // measured again is no drop.
+        let told_heavy = fly(3.0, 3.0);
+        assert!((told_heavy - 39.0).abs() < 0.1, "held {told_heavy} N");
     }
 
     /// A failed barometer whose reading moves tells a climb the inertial solution misses, and

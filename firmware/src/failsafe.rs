@@ -5,6 +5,7 @@
 //! and is judged where the frames arrive (`FlightController::on_sensor`).
 
 use crate::math::clamp;
+use crate::math::sqrt;
 use crate::math::Bounds;
 
 /// Time in flight without a usable barometer sample that makes the barometer failed, s.
@@ -141,6 +142,136 @@ impl BaroReturn {
             return None;
         }
         (self.window_s >= BARO_RETURN_S).then_some(lp - lp_inertial)
+    }
+}
+
+/// The barometer's departure from the inertial solution is fitted as a line over windows of
+/// this length, s, once the IMU is back from a stretch without either sensor ([`ReckonFit`]).
+pub const RECKON_FIT_S: f32 = 0.2;
+/// A reading that does not change for this long within a window starts the window again (a
+/// frozen reading fits the line the inertial solution's motion draws: at 0.3 s, longer than
+/// the window, a barometer frozen through an IMU glitch of 0.21 s was taken back, and the
+/// landing on it struck at 1.3 m/s; verify seed 3, flight 1071), s.
+const RECKON_FIT_STILL_S: f32 = 0.05;
+
+/// The line a [`ReckonFit`] window gives: the barometer's departure from the inertial
+/// solution when the IMU came back, m, how fast it grows, m/s (the error of the climb rate
+/// the reckoning left), that rate's standard error, m/s, and the residuals' RMS, m.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ReckonLine {
+    /// Departure at the IMU's return, m.
+    pub at_return_m: f32,
+    /// Its growth, m/s.
+    pub rate_m_s: f32,
+    /// The growth's standard error, m/s.
+    pub rate_sd_m_s: f32,
+    /// RMS of the residuals about the line, m.
+    pub rms_m: f32,
+}
+
+/// After a stretch flown with neither sensor, the thrust model's reckoning has left the
+/// altitude filter off in height and in climb rate, and the IMU, back, carries both errors on:
+/// a sound barometer then departs from the filter along a line, its slope the climb-rate error,
+/// where an offset that began in the stretch departs by a constant and a frozen reading does
+/// not move. The fit is that line, by least squares over windows of [`RECKON_FIT_S`], its time
+/// counted from the IMU's return (so that a later window still gives the departure then).
+/// (Judged on its distance alone, a barometer that read 9 m above the reckoning after a payload
+/// of 3 kg dropped in a loss of every sensor for a second was never taken back, and the blind
+/// descent on the filter's climb rate, 14 m/s off, climbed to 670 m: an outside tester.)
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ReckonFit {
+    /// Time since the IMU came back, s (`None`: no sample yet).
+    since_s: Option<f32>,
+    /// The first departure, m: the sums are of departures less it (their precision in `f32`).
+    origin_m: f32,
+    /// The window's sums: count, time, time squared, departure, time by departure, departure
+    /// squared; and its length, s.
+    n: f32,
+    st: f32,
+    stt: f32,
+    sr: f32,
+    s_tr: f32,
+    srr: f32,
+    window_s: f32,
+    /// How long the reading has not changed, s.
+    still_s: f32,
+}
+
+impl ReckonFit {
+    /// One sample after the IMU's return: the barometer's departure from the inertial altitude,
+    /// m, whether its reading changed since the last one, and the time since that one, s.
+    /// `Some` at the end of each window.
+    pub fn push(&mut self, departure_m: f32, changed: bool, dt_s: f32) -> Option<ReckonLine> {
+        if !departure_m.is_finite() {
+            self.restart_window();
+            return None;
+        }
+        let t = match self.since_s {
+            Some(t) => t + clamp(dt_s, 0.0, 1.0),
+            None => {
+                self.origin_m = departure_m;
+                0.0
+            }
+        };
+        self.since_s = Some(t);
+        self.still_s = if changed {
+            0.0
+        } else {
+            self.still_s + clamp(dt_s, 0.0, 1.0)
+        };
+        if self.still_s > RECKON_FIT_STILL_S {
+            self.restart_window();
+            return None;
+        }
+        if self.n > 0.0 {
+            self.window_s += clamp(dt_s, 0.0, 1.0);
+        }
+        let r = departure_m - self.origin_m;
+        self.n += 1.0;
+        self.st += t;
+        self.stt += t * t;
+        self.sr += r;
+        self.s_tr += t * r;
+        self.srr += r * r;
+        if self.window_s < RECKON_FIT_S || self.n < 3.0 {
+            return None;
+        }
+        let line = self.line();
+        self.restart_window();
+        line
+    }
+
+    fn restart_window(&mut self) {
+        *self = Self {
+            since_s: self.since_s,
+            origin_m: self.origin_m,
+            ..Self::default()
+        };
+    }
+
+    fn line(&self) -> Option<ReckonLine> {
+        let n = self.n;
+        let mt = self.st / n;
+        let mr = self.sr / n;
+        let stt = self.stt - n * mt * mt;
+        let s_tr = self.s_tr - n * mt * mr;
+        let srr = self.srr - n * mr * mr;
+        if stt.is_nan() || stt <= 0.0 {
+            return None;
+        }
+        let rate = s_tr / stt;
+        let rms = sqrt((srr - rate * s_tr).at_least(0.0) / (n - 2.0));
+        let line = ReckonLine {
+            at_return_m: self.origin_m + mr - rate * mt,
+            rate_m_s: rate,
+            rate_sd_m_s: rms / sqrt(stt),
+            rms_m: rms,
+        };
+        (line.at_return_m.is_finite()
+            && line.rate_m_s.is_finite()
+            && rms.is_finite()
+            && line.rate_sd_m_s.is_finite())
+        .then_some(line)
     }
 }
 
@@ -484,6 +615,7 @@ impl BatteryMonitor {
 
 #[cfg(test)]
 mod tests {
+    extern crate std;
     use super::*;
 
     /// A sag is compensated at once, judged slowly: 0.1 s after a step from 11.1 V to 8.0 V
@@ -879,5 +1011,106 @@ mod tests {
         assert!(t >= BATTERY_LOW_S);
         m.update(11.0, 9.4, 1.0);
         assert!(!m.critical());
+    }
+
+    /// Feeds a fit `departure(t)` for `secs` at 250 Hz (changed on every sample unless
+    /// `frozen`), returns the lines it gave.
+    fn fit_lines(
+        secs: f32,
+        frozen: bool,
+        departure: impl Fn(f32) -> f32,
+    ) -> std::vec::Vec<ReckonLine> {
+        let dt = 0.004;
+        let mut fit = ReckonFit::default();
+        let mut lines = std::vec::Vec::new();
+        for k in 0..(secs / dt) as usize {
+            if let Some(l) = fit.push(departure(k as f32 * dt), !frozen, dt) {
+                lines.push(l);
+            }
+        }
+        lines
+    }
+
+    /// A sound barometer after a stretch without sensors departs from the inertial solution
+    /// along a line: the fit gives its departure at the IMU's return and its slope (the climb
+    /// rate the reckoning missed), in every window, the later ones too.
+    #[test]
+    fn the_reckoning_fit_finds_the_departure_and_the_climb_rate_missed() {
+        let lines = fit_lines(1.0, false, |t| 5.4 + 14.2 * t);
+        assert!(lines.len() >= 4, "{lines:?}");
+        for l in &lines {
+            assert!((l.at_return_m - 5.4).abs() < 1e-2, "{l:?}");
+            assert!((l.rate_m_s - 14.2).abs() < 1e-2, "{l:?}");
+            assert!(l.rms_m < 1e-2 && l.rate_sd_m_s < 1e-2, "{l:?}");
+        }
+        // A reading that alternates by 0.3 m about the line: residuals of 0.3 m, the slope
+        // still known to a few tenths.
+        let lines = fit_lines(0.6, false, |t| {
+            let noise = if ((t / 0.004) as usize).is_multiple_of(2) {
+                0.3
+            } else {
+                -0.3
+            };
+            -2.0 - 3.0 * t + noise
+        });
+        let l = lines[0];
+        assert!(
+            (l.rms_m - 0.3).abs() < 0.05 && (l.rate_m_s + 3.0).abs() < 0.5,
+            "{l:?}"
+        );
+    }
+
+    /// A frozen reading (one that never changes) gives no line, however well it fits; nor
+    /// does a run of non-finite departures, and the fit starts again after one.
+    #[test]
+    fn a_frozen_reading_gives_no_line() {
+        assert!(fit_lines(2.0, true, |t| 3.0 - 0.6 * t).is_empty());
+        let mut fit = ReckonFit::default();
+        for _ in 0..100 {
+            assert_eq!(fit.push(f32::NAN, true, 0.004), None);
+        }
+    }
+
+    proptest::proptest! {
+        /// Totality: whatever the departures, flags and steps, the fit never panics and every
+        /// line it gives is finite, with a residual and a standard error at least zero.
+        #[test]
+        fn the_reckoning_fit_is_total(
+            samples in proptest::collection::vec(
+                (proptest::num::f32::ANY, proptest::bool::ANY, proptest::num::f32::ANY),
+                0..400,
+            )
+        ) {
+            let mut fit = ReckonFit::default();
+            for (d, changed, dt) in samples {
+                if let Some(l) = fit.push(d, changed, dt) {
+                    proptest::prop_assert!(l.at_return_m.is_finite() && l.rate_m_s.is_finite());
+                    proptest::prop_assert!(l.rms_m >= 0.0 && l.rate_sd_m_s >= 0.0);
+                }
+            }
+        }
+
+        /// On any line over the envelope's range (departures of +-500 m, slopes of +-100 m/s),
+        /// sampled at 50 to 1,000 Hz, every window recovers it.
+        #[test]
+        fn the_reckoning_fit_recovers_any_line(
+            a in -500.0f32..500.0,
+            b in -100.0f32..100.0,
+            hz in 50.0f32..1000.0,
+        ) {
+            let dt = 1.0 / hz;
+            let mut fit = ReckonFit::default();
+            let mut n = 0;
+            for k in 0..(1.0 / dt) as usize {
+                let t = k as f32 * dt;
+                if let Some(l) = fit.push(a + b * t, true, dt) {
+                    n += 1;
+                    let tol = 1e-3 * (1.0 + a.abs() + b.abs());
+                    proptest::prop_assert!((l.at_return_m - a).abs() < 20.0 * tol, "{l:?}");
+                    proptest::prop_assert!((l.rate_m_s - b).abs() < 100.0 * tol, "{l:?}");
+                }
+            }
+            proptest::prop_assert!(n >= 3);
+        }
     }
 }

@@ -515,6 +515,28 @@ impl Timeline {
             .reduce(f64::min)
     }
 
+    /// Since when the barometer tells nothing at `t` (a glitch of it, or a freeze), s.
+    pub fn baro_out_since(&self, t: f64) -> Option<f64> {
+        self.events
+            .iter()
+            .filter_map(|e| match *e {
+                Event::SensorGlitch { from_s, to_s, part }
+                    if matches!(part, GlitchPart::Baro | GlitchPart::All)
+                        && in_window(t, from_s, to_s) =>
+                {
+                    Some(from_s)
+                }
+                Event::BaroFreeze { from_s, to_s } if in_window(t, from_s, to_s) => Some(from_s),
+                _ => None,
+            })
+            .reduce(f64::min)
+    }
+
+    /// Since when neither the IMU nor the barometer tells anything at `t`, s.
+    pub fn unsensed_since(&self, t: f64) -> Option<f64> {
+        Some(self.imu_out_since(t)?.max(self.baro_out_since(t)?))
+    }
+
     /// Whether the barometer is frozen at `t`, and since when.
     pub fn baro_frozen_since(&self, t: f64) -> Option<f64> {
         self.events.iter().find_map(|e| match *e {

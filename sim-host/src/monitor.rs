@@ -252,6 +252,9 @@ pub struct Monitor {
     /// Where a machine still climbing when a silence ended could stop, m above mean sea level
     /// (the highest so far): I2's allowance after a silence.
     silence_limit_msl_m: Option<f64>,
+    /// The height above the field at which the present stretch without any sensor began to
+    /// count, m (I3's deadline after a climb no sensor showed).
+    unsensed_from_agl_m: Option<f64>,
     violations: Vec<Violation>,
 }
 
@@ -333,6 +336,7 @@ impl Monitor {
             silent: false,
             silent_since: None,
             silence_limit_msl_m: None,
+            unsensed_from_agl_m: None,
             violations: Vec::new(),
         }
     }
@@ -720,7 +724,20 @@ impl Watch for Monitor {
             // hopping on its rotors, is not disarmed in the air: its height, not its skid, says
             // so (a crash check's disarm, as ArduPilot's and PX4's make).
             let wrecked_on_ground = self.uncontrollable && agl <= 0.1;
-            if a.mode == FlightMode::Disarmed && Self::flying(before) && up && !wrecked_on_ground {
+            // Nor is the flight termination (status bit 11: tipped past 60 degrees for a
+            // second) of a machine already tumbling out of control, tipped in truth as it is
+            // cut: it falls whatever the motors do (a paper-lab whose motor weakened unseen in
+            // a loss of every sensor for 24 s turned over and fell at 13 m/s; cut 32 m up, it
+            // was reported as a disarm in the air: verify seed 4, flight 317).
+            let terminated_tumbling = self.uncontrollable
+                && a.status.has(Status::ATTITUDE_LOST)
+                && tipped_past_silence_tilt(sim);
+            if a.mode == FlightMode::Disarmed
+                && Self::flying(before)
+                && up
+                && !wrecked_on_ground
+                && !terminated_tumbling
+            {
                 let v = sim.state.velocity_m_s[2];
                 self.report(
                     Invariant::I1,
@@ -752,11 +769,38 @@ impl Watch for Monitor {
         // what a machine still climbing then needs to stop.
         let z = sim.altitude_msl_m();
         let silence_so_far = self.silent_since.map_or(0.0, |from| t - from);
-        if !quiet && self.silent && up && silence_so_far >= self.silence_counts_after_s() {
+        // Nor with every sensor out (the IMU's outage, the barometer's glitch or freeze
+        // with it) for as long as a silence that counts: the firmware then flies on its
+        // thrust model, which cannot see a payload dropped (3 kg of an fpv5-6s's 4 kg, dropped
+        // 0.3 s into a loss of every sensor for a second, climbed at 14.5 m/s by the IMU's
+        // return: an outside tester). What the machine's state then needs to stop is allowed.
+        let unsensed_since = sim.timeline().unsensed_since(sent_at);
+        let unsensed_long =
+            unsensed_since.is_some_and(|from| sent_at - from >= self.silence_counts_after_s());
+        if (unsensed_long
+            || (!quiet && self.silent && silence_so_far >= self.silence_counts_after_s()))
+            && up
+        {
             let v = sim.state.velocity_m_s[2].max(0.0);
             let g = aloft_shared::gravity_m_s2(z);
             let stop = z + v * SILENCE_REACTION_S + v * v / (2.0 * SILENCE_BRAKE_G * g);
             self.silence_limit_msl_m = Some(self.silence_limit_msl_m.map_or(stop, |l| l.max(stop)));
+            // A landing the stretch carried up (by more than a metre from where the stretch
+            // began to where the machine can stop) is judged as begun again there, at the
+            // stretch's end: what the thrust model could not see lifted it.
+            if unsensed_long {
+                let stop_agl = stop - self.config.field_elevation_m;
+                let from = *self.unsensed_from_agl_m.get_or_insert(agl);
+                if let Some(l) = &mut self.landing {
+                    if stop_agl > from + 1.0 {
+                        let again = t + stop_agl / LANDING_RATE_M_S + LANDING_SLACK_S;
+                        l.deadline_s = l.deadline_s.max(again);
+                    }
+                }
+            }
+        }
+        if !unsensed_long {
+            self.unsensed_from_agl_m = None;
         }
         let asked = self
             .limit_msl_m

@@ -380,6 +380,9 @@ impl FlightController {
                 self.weight.weight_n(g, AIR_LP_MIN_S)
             };
             let lost_imu_n = weight.map_or(reference_n, |w| w * self.blind_share(mass));
+            // The mass that thrust carries, in the thrust model's units (the weight meter's).
+            let lost_imu_kg = weight.map_or(mass, |w| w / g);
+            let lost_imu_share = self.blind_share(lost_imu_kg);
             let measured_ref_n = if self.imu_missing || self.climb_unknown {
                 f32::NAN
             } else {
@@ -406,7 +409,7 @@ impl FlightController {
                 d
             });
             if (self.imu_lost || self.climb_unknown) && descent.calibrating() {
-                descent.hold_now(lost_imu_n);
+                descent.hold_now(lost_imu_n, lost_imu_kg, lost_imu_share);
             }
             if self.imu_missing {
                 descent.unsensed(agl);

@@ -110,6 +110,11 @@ pub(super) const RECKONED_ACCEL_ERROR_M_S2: f32 = 0.5;
 /// while the machine sank at 0.4, 37 m below it; the barometer was never taken back, and the
 /// blind descent from 52 m at 0.44 m/s was not down by its deadline: verify seed 3, flight 118).
 pub(super) const RECKONED_SPEED_SHARE: f32 = 0.5;
+/// A barometer departing from the reckoning along a line ([`ReckonFit`]) is one whose residuals
+/// about it are within this, m (or twice its own noise) ...
+pub(super) const RECKON_FIT_RMS_M: f32 = 0.5;
+/// ... and the line's slope is taken less this many of its standard errors.
+pub(super) const RECKON_FIT_SIGMAS: f32 = 3.0;
 
 /// Time constant of the attitude estimate's accelerometer correction on the ground, s.
 pub(super) const ATTITUDE_TAU_GROUND_S: f32 = 2.0;
@@ -503,6 +508,9 @@ impl FlightController {
                     + RECKONED_SPEED_SHARE * if climb.is_finite() { climb.abs() } else { 0.0 })
                     * missing_s;
             self.climb_unknown = true;
+            self.reckon_fit = ReckonFit::default();
+            self.reckoned_stretch_s = missing_s;
+            self.reckoned_from_agl_m = self.altitude.altitude_m() - self.home_msl_m;
         }
         self.unsensed_s = 0.0;
         if !self.baro.failed() {
@@ -514,11 +522,16 @@ impl FlightController {
     /// with neither sensor (`reckoned_up_to_m`): nothing it could be judged against is left, the
     /// filter's state being the thrust model's guess. Only a height the machine could be at
     /// is taken: no more than `RECKONED_BELOW_M` under home, no higher than it could have
-    /// climbed (an offset that persists beyond that keeps it failed).
-    pub(super) fn readmit_baro_afresh(&mut self, pressure_pa: f32) {
+    /// climbed (an offset that persists beyond that keeps it failed). A reading further off is
+    /// taken back once its departure from the filter, the IMU back, shows a climb-rate error
+    /// that explains the distance ([`ReckonFit`], `reckoning_explained`).
+    pub(super) fn readmit_baro_afresh(&mut self, pressure_pa: f32, dt: f32) {
         let Some(up_to_m) = self.reckoned_up_to_m else {
             return;
         };
+        if !self.baro.failed() {
+            return;
+        }
         let alt = self.baro_table.altitude_for_pressure(pressure_pa) - self.baro_resync.offset_m;
         let agl = alt - self.home_msl_m;
         // Nor a reading the very one it was before (a freeze that failed the barometer, then
@@ -528,18 +541,52 @@ impl FlightController {
         // Nor one far from the reckoned height after a short stretch (an offset of -100 Pa
         // that began inside 2 s without either sensor was taken back 8.3 m high, within the
         // height the machine could reach, and the landing on it struck at 2.0 m/s).
-        let far = (alt - self.altitude.altitude_m()).abs() > self.reckoned_near_m;
-        if !self.baro.failed() || unchanged || far || !(-RECKONED_BELOW_M..=up_to_m).contains(&agl)
-        {
+        let departure = alt - self.altitude.altitude_m();
+        let far = departure.abs() > self.reckoned_near_m;
+        let line = self.reckon_fit.push(departure, !unchanged, dt);
+        if !unchanged && !far && (-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+            // Its climb rate unknown (the reckoned one is no guess; the barometer with the
+            // accelerometer finds the true one within a second), started now on this reading:
+            // the freeze detector takes its reference from the filter (waiting for the sample,
+            // its reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
+            self.take_back_afresh(alt, None);
             return;
         }
+        if let Some(climb) = line.and_then(|l| self.reckoning_explained(l, up_to_m)) {
+            self.take_back_afresh(alt, Some(climb));
+        }
+    }
+
+    /// The climb rate to start again at, m/s, if the line the barometer's departure drew since
+    /// the IMU's return is one the reckoning's own error explains: the departure then within
+    /// the distance that error's climb rate (the line's slope, less three of its standard
+    /// errors) could have opened over the stretch (`reckoned_stretch_s`) plus
+    /// `reckoned_near_m`, the height then one the machine could be at (`up_to_m`, raised by
+    /// that climb over the stretch), and the barometer's residuals about the line those of a
+    /// sensor (`RECKON_FIT_RMS_M`, and its own noise).
+    fn reckoning_explained(&self, line: ReckonLine, up_to_m: f32) -> Option<f32> {
+        let sure = (line.rate_m_s.abs() - RECKON_FIT_SIGMAS * line.rate_sd_m_s).at_least(0.0);
+        let opened = sure * self.reckoned_stretch_s.at_least(0.0);
+        let (lo, hi) = if line.rate_m_s >= 0.0 {
+            (-self.reckoned_near_m, opened + self.reckoned_near_m)
+        } else {
+            (-opened - self.reckoned_near_m, self.reckoned_near_m)
+        };
+        let agl_then = self.reckoned_from_agl_m + line.at_return_m;
+        let up_to = up_to_m + if line.rate_m_s > 0.0 { opened } else { 0.0 };
+        let noise = RECKON_FIT_RMS_M.at_least(2.0 * sqrt(0.5 * self.baro_resync.diff_ms_m2));
+        let fits = line.rms_m <= noise
+            && (lo..=hi).contains(&line.at_return_m)
+            && (-RECKONED_BELOW_M..=up_to).contains(&agl_then);
+        fits.then(|| self.altitude.climb_rate_m_s() + line.rate_m_s)
+    }
+
+    /// The barometer taken back after a stretch without either sensor, on the reading `alt`
+    /// (m, its offset removed), at `climb` (m/s; `None`: unknown).
+    fn take_back_afresh(&mut self, alt: f32, climb: Option<f32>) {
         self.reckoned_up_to_m = None;
         self.baro_median = Median3::default();
-        // Its climb rate unknown (the reckoned one is no guess; the barometer with the
-        // accelerometer finds the true one within a second), started now on this reading: the
-        // freeze detector takes its reference from the filter (waiting for the sample, its
-        // reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
-        self.readmit_baro(0.0, None);
+        self.readmit_baro(0.0, climb);
         self.altitude.update_baro(alt);
         self.height_unsure_m = UNSURE_MARGIN_M;
     }

@@ -28,7 +28,7 @@ use crate::clock::{FrameClock, Stamp};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
-use crate::failsafe::{BaroHealth, BaroReturn, BatteryMonitor, FilterNow};
+use crate::failsafe::{BaroHealth, BaroReturn, BatteryMonitor, FilterNow, ReckonFit, ReckonLine};
 pub use crate::failsafe::{FailsafeCause, BARO_FAULT_S, BATTERY_LOW_S};
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
@@ -203,6 +203,12 @@ pub struct FlightController {
     reckoned_up_to_m: Option<f32>,
     /// ... and how far from the filter's (reckoned) altitude the reading may be, m.
     reckoned_near_m: f32,
+    /// The barometer's departure from the filter since the IMU came back from that stretch,
+    /// fitted as a line; the stretch's length, s; and the filter's height above home at the
+    /// IMU's return, m (`FlightController::readmit_baro_afresh`).
+    reckon_fit: ReckonFit,
+    reckoned_stretch_s: f32,
+    reckoned_from_agl_m: f32,
     /// The bits of the last plausible pressure reading before this frame's.
     baro_last_bits: Option<u32>,
     /// A barometer was taken back so: its height may carry an offset nothing could see, of up
@@ -294,6 +300,9 @@ impl FlightController {
             imu_gone_at: [0.0; 2],
             reckoned_up_to_m: None,
             reckoned_near_m: 0.0,
+            reckon_fit: ReckonFit::default(),
+            reckoned_stretch_s: 0.0,
+            reckoned_from_agl_m: 0.0,
             baro_last_bits: None,
             height_unsure_m: 0.0,
             baro_resync: BaroResync::default(),
@@ -665,7 +674,7 @@ impl FlightController {
         self.watch_unsensed(imu_ok, missing_s, dt);
         let baro_ok = Self::baro_plausible(s);
         if imu_ok && baro_ok {
-            self.readmit_baro_afresh(s.baro_pressure_pa);
+            self.readmit_baro_afresh(s.baro_pressure_pa, dt);
         }
         if baro_ok {
             self.baro_last_bits = Some(s.baro_pressure_pa.to_bits());

@@ -28,6 +28,10 @@ pub(super) const SEAT_LIFTED_CLIMB_M_S: f32 = 0.05;
 pub(super) const LEFT_GROUND_CLIMB_M_S: f32 = 0.1;
 pub(super) const LEFT_GROUND_AGL_M: f32 = 0.3;
 
+/// A climb rate, m/s (low-passed over [`RESEAT_TAU_S`]), that shows the machine in the air
+/// whatever its thrust and mass read (`WeightMeter::step`).
+pub(super) const CLEARLY_FLYING_CLIMB_M_S: f32 = 1.0;
+
 /// How long the sensors must have watched a take-off on its legs, s, before a loss of both
 /// takes it for still there (`WeightMeter::stood_on_legs`): a lift-off shows within a few
 /// tenths of a second of happening.
@@ -114,6 +118,17 @@ pub(super) const DROP_CLIMB_MARGIN_M_S: f32 = 0.3;
 /// changes or in a transient, which the climb condition and the meter's own acceleration limit
 /// leave out.
 pub(super) const DROP_AFTER_S: f32 = 0.2;
+/// The fastest climb at which that seat is made, m/s: the body's drag then counts as weight,
+/// so the weight measured errs heavy, and the seat cuts less thrust than the drop took off.
+/// (Held to a landing's seat's 1.5 m/s, a 5-inch that dropped 3 kg of its 4 kg in a loss of
+/// every sensor braked from 7 m/s on the loop's lowest thrust for the mass it no longer had, a
+/// quarter of its weight: 7 m more before it stopped, past I2's limit; an outside tester.)
+pub(super) const DROP_SEAT_MAX_RATE_M_S: f32 = 20.0;
+/// ... and the largest acceleration (the specific force off 1 g), m/s^2: braking on a thrust
+/// below the weight, the drag in the climb is most of the specific force's fall, and it too
+/// makes the weight measured heavier (with the landing's 3.5, that 5-inch, braking at 4 m/s^2
+/// of specific force, was never seated).
+pub(super) const DROP_SEAT_MAX_ACCEL_M_S2: f32 = 8.0;
 
 /// One step's sample for the [`WeightMeter`].
 #[derive(Clone, Copy, Debug)]
@@ -191,7 +206,14 @@ impl WeightMeter {
         let own = self.air_s > 0.0
             && self.air[1] > 0.0
             && thrust >= GROUND_CARRIES_SHARE * force * self.air[0] / self.air[1];
-        let lifted = x.airborne && (x.carried || own) && (self.air_s > 0.0 || off_legs);
+        // And whatever the mass, a climb no machine on its legs reads: after a drop the mass
+        // flown and the air's low-pass are the heavy machine's, the thrust the light one's
+        // braking takes is below either, and judged on them alone the meter took a 5-inch
+        // that had dropped 3 kg of its 4 kg, climbing at 7 m/s 12 m up, for one on its legs,
+        // and never weighed it again (an outside tester).
+        let climbing = self.climb_lp_m_s > CLEARLY_FLYING_CLIMB_M_S;
+        let lifted =
+            x.airborne && (((x.carried || own) && (self.air_s > 0.0 || off_legs)) || climbing);
         if lifted && self.air_s <= 0.0 {
             // Lift-off: the low-pass starts again on the air's samples alone.
             self.air = [thrust, force];
@@ -440,7 +462,10 @@ impl FlightController {
         self.drop_s = if dropped { self.drop_s + dt } else { 0.0 };
         if self.drop_s >= DROP_AFTER_S {
             self.drop_s = 0.0;
-            self.reseat_integral(mass);
+            self.seat_integral_on_weight_with(
+                mass,
+                (DROP_SEAT_MAX_ACCEL_M_S2, DROP_SEAT_MAX_RATE_M_S),
+            );
         }
     }
 
