@@ -442,14 +442,18 @@ impl FlightController {
     /// Seats the loop's integral on the weight measured once it has carried, for
     /// [`DROP_AFTER_S`], a weight the machine no longer has ([`DROP_EXCESS_SHARE`]) while the
     /// machine rises faster than asked ([`DROP_CLIMB_MARGIN_M_S`]): a payload dropped. Only
-    /// with both sensors, in a mode the loop flies on them. The weight is looked at only while
-    /// the machine rises so (most steps, it does not).
+    /// with the IMU and a climb rate the filter knows, in a mode the loop flies on them; with
+    /// the barometer failed too, where the inertial climb rate flies a blind descent's first
+    /// phase (held to a sound barometer, a 5-inch that dropped 3.4 kg of its 4 kg just after
+    /// its barometer froze climbed at 2.2 m/s on the loop's lowest thrust for the mass it no
+    /// longer had, 41 m over what was asked: an outside tester). The weight is looked at only
+    /// while the machine rises so (most steps, it does not).
     fn watch_for_a_drop(&mut self, dt: f32) {
         let rising = matches!(
             self.mode,
             FlightMode::Takeoff | FlightMode::Hold | FlightMode::Land | FlightMode::Failsafe
         ) && !self.imu_missing
-            && !self.baro.failed()
+            && !self.climb_unknown
             && self.airborne()
             && self.altitude.climb_rate_m_s()
                 > self.last_climb_setpoint_m_s.at_least(0.0) + DROP_CLIMB_MARGIN_M_S;
