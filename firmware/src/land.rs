@@ -188,6 +188,9 @@ pub struct LandDetector {
     since_resume_s: f32,
     /// The barometer's level when the stillness without the accelerometer began, m.
     still_from_m: f32,
+    /// Whether the probe under way began with the accelerometer read (it then reads the fall
+    /// it would cause, and goes on only while it still can).
+    probe_saw_accel: bool,
 }
 
 impl Default for LandDetector {
@@ -200,6 +203,7 @@ impl Default for LandDetector {
             carried_s: 0.0,
             since_resume_s: REPROBE_S,
             still_from_m: f32::NAN,
+            probe_saw_accel: false,
         }
     }
 }
@@ -292,10 +296,17 @@ impl LandDetector {
                     };
                 if suspect {
                     self.phase = Phase::Probing { share: 1.0 };
+                    self.probe_saw_accel = i.accel_known;
                 }
             }
             Phase::Probing { share } => {
-                if Self::falling(i) {
+                // A probe begun with the accelerometer that no longer has it (an IMU glitch)
+                // gives the thrust back: going on, blind to the fall it made, a probe 0.23 m up
+                // ramped from 0.87 to 0.5 of its thrust through a loss of every sensor of
+                // 0.24 s, and the machine struck at 1.19 m/s (verify seed 7, flight 1328; held
+                // where it was, at 0.56 m/s). The descent goes on, and probes again once it
+                // sees.
+                if Self::falling(i) || (self.probe_saw_accel && !i.accel_known) {
                     self.resume();
                 } else {
                     let ramp = match (i.blind, i.accel_known) {
@@ -312,7 +323,9 @@ impl LandDetector {
                 }
             }
             Phase::Confirming { idle_s } => {
-                if Self::falling(i) {
+                // At idle and blind to a fall it would make, the confirmation gives the thrust
+                // back (the descent goes on, and probes again once it sees).
+                if Self::falling(i) || (self.probe_saw_accel && !i.accel_known) {
                     self.resume();
                 } else {
                     let idle_s = idle_s + dt;
@@ -563,6 +576,43 @@ mod tests {
                 0.3 + 0.5 + CONFIRM_S
             };
             assert!(landed_at >= least - 0.05, "blind {blind}: {landed_at} s");
+        }
+    }
+
+    /// A probe or confirmation begun with the accelerometer gives the thrust back the moment
+    /// the accelerometer stops reading (an IMU glitch: the fall it would cause goes unseen),
+    /// and lands once it reads again; one begun without it (the IMU failsafe's landing) goes
+    /// on as before.
+    #[test]
+    fn a_probe_that_loses_the_accelerometer_gives_the_thrust_back() {
+        let mut glitched = input(0.0, 0.1, 0.0, false);
+        glitched.accel_known = false;
+        for probing_for in [0.1f32, 0.7] {
+            let mut d = LandDetector::default();
+            let mut k = 0;
+            while !d.suspects_ground() || k < (probing_for / 0.004) as usize {
+                if d.suspects_ground() {
+                    k += 1;
+                }
+                assert!(!d.update(&input(0.0, 0.1, 0.0, false)));
+            }
+            assert!(d.thrust_share() < 1.0);
+            d.update(&glitched);
+            assert_eq!(d.thrust_share(), 1.0, "after {probing_for} s of probing");
+            assert!(!d.suspects_ground());
+            let mut t = 0.0;
+            while !d.update(&input(0.0, 0.1, 0.0, false)) {
+                t += 0.004;
+                assert!(t < 10.0, "never landed after the glitch");
+            }
+        }
+        // Without the accelerometer from the start it probes and lands on the barometer's
+        // stillness alone.
+        let mut d = LandDetector::default();
+        let mut t = 0.0;
+        while !d.update(&glitched) {
+            t += 0.004;
+            assert!(t < 20.0, "never landed without the accelerometer");
         }
     }
 
