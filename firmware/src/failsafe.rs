@@ -148,11 +148,17 @@ impl BaroReturn {
 /// The barometer's departure from the inertial solution is fitted as a line over windows of
 /// this length, s, once the IMU is back from a stretch without either sensor ([`ReckonFit`]).
 pub const RECKON_FIT_S: f32 = 0.2;
-/// A reading that does not change for this long within a window starts the window again (a
-/// frozen reading fits the line the inertial solution's motion draws: at 0.3 s, longer than
-/// the window, a barometer frozen through an IMU glitch of 0.21 s was taken back, and the
-/// landing on it struck at 1.3 m/s; verify seed 3, flight 1071), s.
-const RECKON_FIT_STILL_S: f32 = 0.05;
+/// A reading that does not change for this long within a window starts the window again, s
+/// ...
+const RECKON_FIT_STILL_S: f32 = 0.3;
+/// ... and a window gives a line only if the reading changed this many times in it: a frozen
+/// reading fits the line the inertial solution's motion draws (with a still run of 0.3 s
+/// alone, longer than the window, a barometer frozen through an IMU glitch of 0.21 s was
+/// taken back, and the landing on it struck at 1.3 m/s: verify seed 3, flight 1071), and a
+/// quantized one in slow flight repeats itself for tenths of a second (a stillness of 0.05 s
+/// that started the window again never let one of 1.2 Pa steps give a line: seed 4, flight
+/// 1959).
+const RECKON_FIT_CHANGES: u16 = 4;
 
 /// The line a [`ReckonFit`] window gives: the barometer's departure from the inertial
 /// solution when the IMU came back, m, how fast it grows, m/s (the error of the climb rate
@@ -193,8 +199,9 @@ pub struct ReckonFit {
     s_tr: f32,
     srr: f32,
     window_s: f32,
-    /// How long the reading has not changed, s.
+    /// How long the reading has not changed, s, and how many times it changed in the window.
     still_s: f32,
+    changes: u16,
 }
 
 impl ReckonFit {
@@ -215,6 +222,7 @@ impl ReckonFit {
         };
         self.since_s = Some(t);
         self.still_s = if changed {
+            self.changes = self.changes.saturating_add(1);
             0.0
         } else {
             self.still_s + clamp(dt_s, 0.0, 1.0)
@@ -236,7 +244,7 @@ impl ReckonFit {
         if self.window_s < RECKON_FIT_S || self.n < 3.0 {
             return None;
         }
-        let line = self.line();
+        let line = self.line().filter(|_| self.changes >= RECKON_FIT_CHANGES);
         self.restart_window();
         line
     }
