@@ -160,6 +160,13 @@ const RECKON_FIT_STILL_S: f32 = 0.3;
 /// 1959).
 const RECKON_FIT_CHANGES: u16 = 4;
 
+/// Windows that end later than this after the IMU's return give no line, s: by then the
+/// inertial solution's own drift (its bias error) bends the departure, and extrapolated back
+/// to the return the line's intercept walks (a barometer offset of -100 Pa begun in a loss of
+/// every sensor for 3 s, 9.2 m off at the return, was 7.9 m off by a window 9 s later and
+/// taken back: an outside tester, touchdown at 1.97 m/s).
+pub const RECKON_FIT_WITHIN_S: f32 = 1.0;
+
 /// The line a [`ReckonFit`] window gives: the barometer's departure from the inertial
 /// solution when the IMU came back, m, how fast it grows, m/s (the error of the climb rate
 /// the reckoning left), that rate's standard error, m/s, and the residuals' RMS, m.
@@ -242,6 +249,10 @@ impl ReckonFit {
         self.s_tr += t * r;
         self.srr += r * r;
         if self.window_s < RECKON_FIT_S || self.n < 3.0 {
+            return None;
+        }
+        if t > RECKON_FIT_WITHIN_S {
+            self.restart_window();
             return None;
         }
         let line = self.line().filter(|_| self.changes >= RECKON_FIT_CHANGES);

@@ -770,13 +770,13 @@ impl Watch for Monitor {
         let z = sim.altitude_msl_m();
         let silence_so_far = self.silent_since.map_or(0.0, |from| t - from);
         // Nor with every sensor out (the IMU's outage, the barometer's glitch or freeze
-        // with it) for as long as a silence that counts: the firmware then flies on its
-        // thrust model, which cannot see a payload dropped (3 kg of an fpv5-6s's 4 kg, dropped
-        // 0.3 s into a loss of every sensor for a second, climbed at 14.5 m/s by the IMU's
-        // return: an outside tester). What the machine's state then needs to stop is allowed.
-        let unsensed_since = sim.timeline().unsensed_since(sent_at);
-        let unsensed_long =
-            unsensed_since.is_some_and(|from| sent_at - from >= self.silence_counts_after_s());
+        // with it), however short: the firmware then flies on its thrust model, which cannot
+        // see a payload dropped (3 kg of an fpv5-6s's 4 kg, dropped 0.3 s into a loss of every
+        // sensor for a second, climbed at 14.5 m/s by the IMU's return; 2.85 kg of 3.5 dropped
+        // 0.1 s into one of 0.45 s, at 14 m/s: outside testers). What the machine's state then
+        // needs to stop is allowed (a stretch without a drop leaves it near what was asked,
+        // and allows nothing more).
+        let unsensed_long = sim.timeline().unsensed_since(sent_at).is_some();
         if (unsensed_long
             || (!quiet && self.silent && silence_so_far >= self.silence_counts_after_s()))
             && up

@@ -485,7 +485,7 @@ impl FlightController {
             }
             return;
         }
-        if self.unsensed_s >= UNSENSED_VOID_S && self.baro.failed() {
+        if self.unsensed_s > 0.0 && self.baro.failed() {
             // The IMU is back from a stretch without either sensor: the filter's height and
             // climb rate are the thrust model's reckoning (a payload told half its weight read
             // a climb of 5.1 m/s that the machine, sinking, never flew; on its legs with the IMU
@@ -507,7 +507,15 @@ impl FlightController {
                 + (0.5 * RECKONED_ACCEL_ERROR_M_S2 * missing_s
                     + RECKONED_SPEED_SHARE * if climb.is_finite() { climb.abs() } else { 0.0 })
                     * missing_s;
-            self.climb_unknown = true;
+            // A stretch shorter than `UNSENSED_VOID_S` leaves the reckoning's climb rate near
+            // enough to fly on, and the distance to judge a reading by: only the line
+            // (`ReckonFit`) may take the barometer back then, not the first near reading (a
+            // drop inside a loss of every sensor of 0.45 s, too short for the IMU failsafe and
+            // never looked at so, climbed at 11 m/s to 108 m: an outside tester).
+            self.reckoned_long = self.unsensed_s >= UNSENSED_VOID_S;
+            if self.reckoned_long {
+                self.climb_unknown = true;
+            }
             self.reckon_fit = ReckonFit::default();
             self.reckoned_stretch_s = missing_s;
             self.reckoned_from_agl_m = self.altitude.altitude_m() - self.home_msl_m;
@@ -544,7 +552,8 @@ impl FlightController {
         let departure = alt - self.altitude.altitude_m();
         let far = departure.abs() > self.reckoned_near_m;
         let line = self.reckon_fit.push(departure, !unchanged, dt);
-        if !unchanged && !far && (-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+        if self.reckoned_long && !unchanged && !far && (-RECKONED_BELOW_M..=up_to_m).contains(&agl)
+        {
             // Its climb rate unknown (the reckoned one is no guess; the barometer with the
             // accelerometer finds the true one within a second), started now on this reading:
             // the freeze detector takes its reference from the filter (waiting for the sample,
@@ -561,16 +570,18 @@ impl FlightController {
     /// the IMU's return is one the reckoning's own error explains: the departure then within
     /// the distance that error's climb rate (the line's slope, less three of its standard
     /// errors) could have opened over the stretch (`reckoned_stretch_s`) plus
-    /// `reckoned_near_m`, the height then one the machine could be at (`up_to_m`, raised by
+    /// `RECKONED_NEAR_M` (not `reckoned_near_m`, the first reading's allowance, which grows with
+    /// the stretch for an error the slope now shows), the height then one the machine could be
+    /// at (`up_to_m`, raised by
     /// that climb over the stretch), and the barometer's residuals about the line those of a
     /// sensor (`RECKON_FIT_RMS_M`, and its own noise).
     fn reckoning_explained(&self, line: ReckonLine, up_to_m: f32) -> Option<f32> {
         let sure = (line.rate_m_s.abs() - RECKON_FIT_SIGMAS * line.rate_sd_m_s).at_least(0.0);
         let opened = sure * self.reckoned_stretch_s.at_least(0.0);
         let (lo, hi) = if line.rate_m_s >= 0.0 {
-            (-self.reckoned_near_m, opened + self.reckoned_near_m)
+            (-RECKONED_NEAR_M, opened + RECKONED_NEAR_M)
         } else {
-            (-opened - self.reckoned_near_m, self.reckoned_near_m)
+            (-opened - RECKONED_NEAR_M, RECKONED_NEAR_M)
         };
         let agl_then = self.reckoned_from_agl_m + line.at_return_m;
         let up_to = up_to_m + if line.rate_m_s > 0.0 { opened } else { 0.0 };

@@ -207,6 +207,9 @@ pub struct FlightController {
     /// fitted as a line; the stretch's length, s; and the filter's height above home at the
     /// IMU's return, m (`FlightController::readmit_baro_afresh`).
     reckon_fit: ReckonFit,
+    /// Whether that stretch lasted `UNSENSED_VOID_S` or more (the first near reading is then
+    /// taken back).
+    reckoned_long: bool,
     reckoned_stretch_s: f32,
     reckoned_from_agl_m: f32,
     /// The bits of the last plausible pressure reading before this frame's.
@@ -301,6 +304,7 @@ impl FlightController {
             reckoned_up_to_m: None,
             reckoned_near_m: 0.0,
             reckon_fit: ReckonFit::default(),
+            reckoned_long: false,
             reckoned_stretch_s: 0.0,
             reckoned_from_agl_m: 0.0,
             baro_last_bits: None,
