@@ -498,38 +498,44 @@ impl Timeline {
         })
     }
 
+    /// The earliest start of the windows under way at `t` of the events `window` picks (it
+    /// gives an event's window, `None` for the others).
+    fn earliest_window_under_way(
+        &self,
+        t: f64,
+        window: impl Fn(&Event) -> Option<(f64, f64)>,
+    ) -> Option<f64> {
+        self.events
+            .iter()
+            .filter_map(|e| window(e).filter(|&(from_s, to_s)| in_window(t, from_s, to_s)))
+            .map(|(from_s, _)| from_s)
+            .reduce(f64::min)
+    }
+
     /// Whether the IMU is out at `t` (a `sensor-glitch` of the IMU or of all sensors), and since
     /// when (the earliest start of the outages under way).
     pub fn imu_out_since(&self, t: f64) -> Option<f64> {
-        self.events
-            .iter()
-            .filter_map(|e| match *e {
-                Event::SensorGlitch { from_s, to_s, part }
-                    if matches!(part, GlitchPart::Imu | GlitchPart::All)
-                        && in_window(t, from_s, to_s) =>
-                {
-                    Some(from_s)
-                }
-                _ => None,
-            })
-            .reduce(f64::min)
+        self.earliest_window_under_way(t, |e| match *e {
+            Event::SensorGlitch { from_s, to_s, part }
+                if matches!(part, GlitchPart::Imu | GlitchPart::All) =>
+            {
+                Some((from_s, to_s))
+            }
+            _ => None,
+        })
     }
 
     /// Since when the barometer tells nothing at `t` (a glitch of it, or a freeze), s.
     pub fn baro_out_since(&self, t: f64) -> Option<f64> {
-        self.events
-            .iter()
-            .filter_map(|e| match *e {
-                Event::SensorGlitch { from_s, to_s, part }
-                    if matches!(part, GlitchPart::Baro | GlitchPart::All)
-                        && in_window(t, from_s, to_s) =>
-                {
-                    Some(from_s)
-                }
-                Event::BaroFreeze { from_s, to_s } if in_window(t, from_s, to_s) => Some(from_s),
-                _ => None,
-            })
-            .reduce(f64::min)
+        self.earliest_window_under_way(t, |e| match *e {
+            Event::SensorGlitch { from_s, to_s, part }
+                if matches!(part, GlitchPart::Baro | GlitchPart::All) =>
+            {
+                Some((from_s, to_s))
+            }
+            Event::BaroFreeze { from_s, to_s } => Some((from_s, to_s)),
+            _ => None,
+        })
     }
 
     /// Since when neither the IMU nor the barometer tells anything at `t`, s.
