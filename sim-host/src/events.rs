@@ -516,11 +516,11 @@ impl Timeline {
     /// when (the earliest start of the outages under way).
     pub fn imu_out_since(&self, t: f64) -> Option<f64> {
         self.earliest_window_under_way(t, |e| match *e {
-            Event::SensorGlitch { from_s, to_s, part }
-                if matches!(part, GlitchPart::Imu | GlitchPart::All) =>
-            {
-                Some((from_s, to_s))
-            }
+            Event::SensorGlitch {
+                from_s,
+                to_s,
+                part: GlitchPart::Imu | GlitchPart::All,
+            } => Some((from_s, to_s)),
             _ => None,
         })
     }
@@ -528,11 +528,11 @@ impl Timeline {
     /// Since when the barometer tells nothing at `t` (a glitch of it, or a freeze), s.
     pub fn baro_out_since(&self, t: f64) -> Option<f64> {
         self.earliest_window_under_way(t, |e| match *e {
-            Event::SensorGlitch { from_s, to_s, part }
-                if matches!(part, GlitchPart::Baro | GlitchPart::All) =>
-            {
-                Some((from_s, to_s))
-            }
+            Event::SensorGlitch {
+                from_s,
+                to_s,
+                part: GlitchPart::Baro | GlitchPart::All,
+            } => Some((from_s, to_s)),
             Event::BaroFreeze { from_s, to_s } => Some((from_s, to_s)),
             _ => None,
         })
