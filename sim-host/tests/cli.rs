@@ -1269,7 +1269,10 @@ fn fly_names_the_invariants_a_flight_broke() {
         e.contains("safety invariant I1 (never disarms or cuts the motors while airborne) broken"),
         "{e}"
     );
-    assert!(e.contains("safety invariant I2"), "{e}");
+    // (Its climb in the stretch with every sensor out is the drop's, allowed by I2 as no
+    // sensor shows it; the disarm in the air and the touchdown are not.)
+    assert!(e.contains("safety invariant I3"), "{e}");
+    assert!(!e.contains("safety invariant I2"), "{e}");
     let o = sim_host(&["fly"]);
     assert!(o.status.success());
     assert!(!stderr(&o).contains("safety invariant"), "{}", stderr(&o));
