@@ -127,8 +127,11 @@ pub(super) const DROP_SEAT_MAX_RATE_M_S: f32 = 20.0;
 /// ... and the largest acceleration (the specific force off 1 g), m/s^2: braking on a thrust
 /// below the weight, the drag in the climb is most of the specific force's fall, and it too
 /// makes the weight measured heavier (with the landing's 3.5, that 5-inch, braking at 4 m/s^2
-/// of specific force, was never seated).
-pub(super) const DROP_SEAT_MAX_ACCEL_M_S2: f32 = 8.0;
+/// of specific force, was never seated). A machine told twelve times its mass takes off at
+/// 1.7 g of specific force on the loop's lowest thrust: at 8, the low-pass, still holding
+/// the lift-off's surge, waited 0.5 s for it, and an fpv5-6s told 6 kg and asked for 0.5 m
+/// climbed to 4.3 m (an outside tester); at 12, 2.5 m.
+pub(super) const DROP_SEAT_MAX_ACCEL_M_S2: f32 = 12.0;
 
 /// One step's sample for the [`WeightMeter`].
 #[derive(Clone, Copy, Debug)]
