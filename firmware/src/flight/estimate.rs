@@ -572,9 +572,8 @@ impl FlightController {
     /// errors) could have opened over the stretch (`reckoned_stretch_s`) plus
     /// `RECKONED_NEAR_M` (not `reckoned_near_m`, the first reading's allowance, which grows with
     /// the stretch for an error the slope now shows), the height then one the machine could be
-    /// at (`up_to_m`, raised by
-    /// that climb over the stretch), and the barometer's residuals about the line those of a
-    /// sensor (`RECKON_FIT_RMS_M`, and its own noise).
+    /// at (`up_to_m`, raised by that climb over the stretch), and the barometer's residuals
+    /// about the line those of a sensor (`RECKON_FIT_RMS_M`, and its own noise).
     fn reckoning_explained(&self, line: ReckonLine, up_to_m: f32) -> Option<f32> {
         let sure = (line.rate_m_s.abs() - RECKON_FIT_SIGMAS * line.rate_sd_m_s).at_least(0.0);
         let opened = sure * self.reckoned_stretch_s.at_least(0.0);
