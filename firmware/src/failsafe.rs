@@ -328,6 +328,33 @@ pub const IMU_LOST_S: f32 = 0.5;
 /// solution since the reading last changed (altitude m, climb rate m/s, accelerometer bias m/s^2).
 pub type InertialState = [f32; 3];
 
+/// The vertical acceleration the freeze detector's inertial solution moves on
+/// ([`BaroHealth::track`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum VerticalAccel {
+    /// The IMU's, m/s^2, gravity removed (the filter's bias is taken from it).
+    Measured(f32),
+    /// The thrust model's, m/s^2, as the filter moves on it (its error already taken out):
+    /// known only to [`MODEL_FROZEN_ACCEL_ERROR_M_S2`], so the departure that judges a freeze
+    /// grows by that. Only away from the ground, which the model does not know.
+    Modelled(f32),
+    /// Neither: the departure starts again from the filter, and only a reading that repeats
+    /// itself longer than its noise allows is found frozen.
+    Unknown,
+}
+
+/// How well the thrust model's acceleration is known to the freeze detector, m/s^2, and the
+/// climb-rate error it starts with, m/s. Without the IMU a noise-free reading is never found
+/// stuck, and a frozen one is found only by what the thrust model says the machine did: an
+/// IMU failsafe's landing on a reading frozen 25 m up held a thrust of half the hover's for
+/// 3 s, falling, while the unchanged reading read it still; the land detector's probe at any
+/// height cut the motors 11.4 m up (an outside tester, twenty-sixth session). A tenth of `g`
+/// is more than a measured weight's error; half `g` below the hover's thrust departs by it in
+/// half a second.
+pub const MODEL_FROZEN_ACCEL_ERROR_M_S2: f32 = 1.0;
+/// See [`MODEL_FROZEN_ACCEL_ERROR_M_S2`].
+pub const MODEL_FROZEN_RATE_ERROR_M_S: f32 = 0.3;
+
 /// The barometer's health.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BaroHealth {
@@ -356,6 +383,10 @@ pub struct BaroHealth {
     /// The size of the reading's changes, Pa, averaged alike.
     change_pa: f32,
     repeat_odds: f32,
+    /// The departure's allowance for the thrust model's error over the steps it moved on the
+    /// model ([`VerticalAccel::Modelled`]), m, and its growth, m/s.
+    model_slack_m: f32,
+    model_slack_rate_m_s: f32,
     /// Latched failure.
     failed: bool,
     /// A reading that moved again after standing still while the inertial solution left it
@@ -422,19 +453,19 @@ impl BaroHealth {
 
     /// Follows an inertial-only solution from the moment the reading last changed, so that a
     /// frozen barometer shows as a growing departure. `pressure_bits` is the reading's bits;
-    /// `accel_up_m_s2`, the IMU's vertical acceleration, `None` without this step's IMU
-    /// reading: the departure then starts again from the filter (the thrust model's
-    /// acceleration knows no ground: a landing on a noise-free barometer stood on its legs, the
-    /// model reading a sink of 0.2 m/s, and the unchanged reading was found frozen 1.5 s after
-    /// the touchdown), and only a reading that repeats itself longer than its noise allows
-    /// ([`BARO_STUCK_ODDS`]) is found frozen.
+    /// `accel`, the vertical acceleration it moves on: the IMU's, the thrust model's away
+    /// from the ground, or none (the thrust model's acceleration knows no ground: a landing on
+    /// a noise-free barometer stood on its legs, the model reading a sink of 0.2 m/s, and the
+    /// unchanged reading was found frozen 1.5 s after the touchdown); with none the departure
+    /// starts again from the filter, and only a reading that repeats itself longer than its
+    /// noise allows ([`BARO_STUCK_ODDS`]) is found frozen.
     pub fn track(
         &mut self,
         pressure_bits: u32,
         plausible: bool,
         airborne: bool,
         filter: FilterNow,
-        accel_up_m_s2: Option<f32>,
+        accel: VerticalAccel,
         dt_s: f32,
     ) {
         let changed = pressure_bits != self.last_bits;
@@ -463,7 +494,7 @@ impl BaroHealth {
         let glitch = !plausible && airborne;
         self.thawed = None;
         if plausible && changed && airborne && !self.failed && self.same_s >= BARO_THAW_MIN_S {
-            let tolerance = frozen_departure_m(self.same_s);
+            let tolerance = self.tolerance_m();
             if self.departure_m.abs() > tolerance {
                 self.thawed = Some((
                     [
@@ -480,10 +511,7 @@ impl BaroHealth {
             self.changed_share_at_change = self.changed_share;
             self.repeat_odds = 1.0;
             self.same_s = 0.0;
-            self.frozen_at_m = filter.altitude_m;
-            self.bias_at_change_m_s2 = filter.bias_m_s2;
-            self.departure_m = 0.0;
-            self.inertial_rate_m_s = filter.climb_rate_m_s;
+            self.restart_departure(filter);
             return;
         }
         // (Its time does not count as the reading's: a glitch alone is never a freeze.)
@@ -491,16 +519,39 @@ impl BaroHealth {
             self.same_s += dt_s;
             self.repeat_odds *= 1.0 - self.changed_share_at_change;
         }
-        let Some(accel_up_m_s2) = accel_up_m_s2 else {
-            self.frozen_at_m = filter.altitude_m;
-            self.bias_at_change_m_s2 = filter.bias_m_s2;
-            self.departure_m = 0.0;
-            self.inertial_rate_m_s = filter.climb_rate_m_s;
-            return;
+        let a = match accel {
+            VerticalAccel::Measured(a) => a - self.bias_at_change_m_s2,
+            VerticalAccel::Modelled(a) => {
+                if self.model_slack_rate_m_s <= 0.0 {
+                    self.model_slack_rate_m_s = MODEL_FROZEN_RATE_ERROR_M_S;
+                }
+                self.model_slack_rate_m_s += MODEL_FROZEN_ACCEL_ERROR_M_S2 * dt_s;
+                self.model_slack_m += self.model_slack_rate_m_s * dt_s;
+                a
+            }
+            VerticalAccel::Unknown => {
+                self.restart_departure(filter);
+                return;
+            }
         };
-        let a = accel_up_m_s2 - self.bias_at_change_m_s2;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
+    }
+
+    /// The inertial solution starts again from the filter.
+    fn restart_departure(&mut self, filter: FilterNow) {
+        self.frozen_at_m = filter.altitude_m;
+        self.bias_at_change_m_s2 = filter.bias_m_s2;
+        self.departure_m = 0.0;
+        self.inertial_rate_m_s = filter.climb_rate_m_s;
+        self.model_slack_m = 0.0;
+        self.model_slack_rate_m_s = 0.0;
+    }
+
+    /// The departure that makes the reading, unchanged so long, frozen: the inertial
+    /// solution's own errors ([`frozen_departure_m`]) and the thrust model's, m.
+    fn tolerance_m(&self) -> f32 {
+        frozen_departure_m(self.same_s) + self.model_slack_m
     }
 
     /// A freeze too short to be judged ([`BARO_FROZEN_S`]) that has just ended: the reading
@@ -558,7 +609,7 @@ impl BaroHealth {
             return None;
         }
         let frozen = self.same_s > BARO_FROZEN_S
-            && (self.departure_m.abs() > frozen_departure_m(self.same_s) || self.stuck());
+            && (self.departure_m.abs() > self.tolerance_m() || self.stuck());
         if self.unusable_s > BARO_FAULT_S || self.refused_share > BARO_REFUSED_SHARE || frozen {
             self.failed = true;
             return Some(frozen.then_some([
@@ -737,14 +788,28 @@ mod tests {
         let mut b = BaroHealth::default();
         // Frozen while still: the departure stays zero, nothing is judged.
         for _ in 0..1000 {
-            b.track(42, true, true, still(10.0), Some(0.0), 0.004);
+            b.track(
+                42,
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Measured(0.0),
+                0.004,
+            );
             b.sample(true, 0.004);
             assert_eq!(b.judge(), None);
         }
         // Frozen while the machine climbs at 1 m/s^2: judged failed, with the inertial state.
         let mut got = None;
         for _ in 0..1000 {
-            b.track(42, true, true, still(10.0), Some(1.0), 0.004);
+            b.track(
+                42,
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Measured(1.0),
+                0.004,
+            );
             if let Some(x) = b.judge() {
                 got = Some(x);
                 break;
@@ -758,6 +823,37 @@ mod tests {
         assert!(b.failed() && b.judge().is_none(), "latched, reported once");
     }
 
+    /// On the thrust model's motion a reading frozen while the model says the machine falls at
+    /// half `g` is judged failed within a second, and one unchanged while the model drifts by
+    /// its allowed error (a tenth of `g` off, for 5 s) is not.
+    #[test]
+    fn on_the_thrust_model_a_freeze_is_judged_only_beyond_its_error() {
+        let dt = 0.004;
+        let run = |a: f32, steps: usize| {
+            let mut b = BaroHealth::default();
+            b.track(
+                41,
+                true,
+                true,
+                still(25.0),
+                VerticalAccel::Measured(0.0),
+                dt,
+            );
+            (0..steps).find(|_| {
+                b.track(41, true, true, still(25.0), VerticalAccel::Modelled(a), dt);
+                b.judge().is_some()
+            })
+        };
+        let judged = (run(-0.5 * crate::estimator::G0, 1_000).expect("judged") + 1) as f32 * dt;
+        assert!(
+            (BARO_FROZEN_S..1.0).contains(&judged),
+            "judged at {judged} s"
+        );
+        for a in [0.98f32, -0.98] {
+            assert_eq!(run(a, 1_250), None, "judged on a model {a} m/s^2 off");
+        }
+    }
+
     /// A freeze too short to be judged, in a climb at 4 m/s, that ends: the reading's change
     /// hands over the inertial solution from where it froze (once), and a reading that stood
     /// still while the machine did not move hands over nothing.
@@ -769,15 +865,15 @@ mod tests {
             ..still(20.0)
         };
         let mut b = BaroHealth::default();
-        b.track(7, true, true, climbing, Some(0.0), dt);
-        b.track(8, true, true, climbing, Some(0.0), dt);
+        b.track(7, true, true, climbing, VerticalAccel::Measured(0.0), dt);
+        b.track(8, true, true, climbing, VerticalAccel::Measured(0.0), dt);
         for _ in 0..195 {
             // 0.39 s unchanged; the filter follows the frozen reading (it slows).
-            b.track(8, true, true, still(20.1), Some(0.0), dt);
+            b.track(8, true, true, still(20.1), VerticalAccel::Measured(0.0), dt);
             assert_eq!(b.take_thawed(), None);
             assert_eq!(b.judge(), None, "too short to be judged");
         }
-        b.track(9, true, true, still(20.1), Some(0.0), dt);
+        b.track(9, true, true, still(20.1), VerticalAccel::Measured(0.0), dt);
         let ([h, v, bias], tolerance) = b.take_thawed().expect("the freeze ended");
         assert!((h - (20.0 + 4.0 * 196.0 * dt)).abs() < 0.01, "{h}");
         assert!((v - 4.0).abs() < 1e-4 && bias == 0.0, "{v} {bias}");
@@ -785,11 +881,11 @@ mod tests {
         assert_eq!(b.take_thawed(), None, "once");
         // Unchanged while still (a quantized reading in a hover), then a change: nothing.
         let mut b = BaroHealth::default();
-        b.track(7, true, true, still(20.0), Some(0.0), dt);
+        b.track(7, true, true, still(20.0), VerticalAccel::Measured(0.0), dt);
         for _ in 0..1000 {
-            b.track(7, true, true, still(20.0), Some(0.0), dt);
+            b.track(7, true, true, still(20.0), VerticalAccel::Measured(0.0), dt);
         }
-        b.track(8, true, true, still(20.0), Some(0.0), dt);
+        b.track(8, true, true, still(20.0), VerticalAccel::Measured(0.0), dt);
         assert_eq!(b.take_thawed(), None);
     }
 
@@ -805,8 +901,8 @@ mod tests {
             climb_rate_m_s: -0.5,
             ..still(10.0)
         };
-        b.track(7, true, true, still(11.0), Some(0.0), dt);
-        b.track(8, true, true, sinking, Some(0.0), dt);
+        b.track(7, true, true, still(11.0), VerticalAccel::Measured(0.0), dt);
+        b.track(8, true, true, sinking, VerticalAccel::Measured(0.0), dt);
         // The filter follows the frozen reading: its climb rate creeps to rest.
         let mut judged = None;
         for k in 0..2000 {
@@ -820,7 +916,7 @@ mod tests {
                 plausible,
                 true,
                 followed,
-                Some(0.0),
+                VerticalAccel::Measured(0.0),
                 dt,
             );
             if let Some(x) = b.judge() {
@@ -833,9 +929,9 @@ mod tests {
         // Implausible samples alone, for longer than any freeze takes, while the inertial
         // solution moves: no judgement as a freeze.
         let mut b = BaroHealth::default();
-        b.track(7, true, true, sinking, Some(0.0), dt);
+        b.track(7, true, true, sinking, VerticalAccel::Measured(0.0), dt);
         for _ in 0..2000 {
-            b.track(999, false, true, sinking, Some(0.0), dt);
+            b.track(999, false, true, sinking, VerticalAccel::Measured(0.0), dt);
             assert!(b.judge().is_none());
         }
     }
@@ -848,15 +944,15 @@ mod tests {
     fn a_steady_reading_is_not_a_freeze_but_a_descent_on_one_is() {
         let mut b = BaroHealth::default();
         let dt = 0.004;
-        b.track(7, true, true, still(10.0), Some(0.0), dt);
+        b.track(7, true, true, still(10.0), VerticalAccel::Measured(0.0), dt);
         let mut wander = FilterNow {
             climb_rate_m_s: 0.02,
             ..still(10.0)
         };
         wander.bias_m_s2 = -0.002;
-        b.track(8, true, true, wander, Some(0.0), dt);
+        b.track(8, true, true, wander, VerticalAccel::Measured(0.0), dt);
         for _ in 0..15_000 {
-            b.track(8, true, true, wander, Some(0.0), dt);
+            b.track(8, true, true, wander, VerticalAccel::Measured(0.0), dt);
             b.sample(true, dt);
             assert_eq!(b.judge(), None, "judged frozen after {} s", b.unchanged_s());
         }
@@ -865,10 +961,10 @@ mod tests {
             climb_rate_m_s: -0.5,
             ..still(10.0)
         };
-        b.track(7, true, true, sinking, Some(0.0), dt);
+        b.track(7, true, true, sinking, VerticalAccel::Measured(0.0), dt);
         let mut found = None;
         for k in 0..1000 {
-            b.track(7, true, true, sinking, Some(0.0), dt);
+            b.track(7, true, true, sinking, VerticalAccel::Measured(0.0), dt);
             if b.judge().is_some() {
                 found = Some(k as f32 * dt);
                 break;
@@ -899,11 +995,25 @@ mod tests {
                         -step_pa
                     };
                 }
-                b.track(p.to_bits(), true, true, still(10.0), Some(0.0), dt);
+                b.track(
+                    p.to_bits(),
+                    true,
+                    true,
+                    still(10.0),
+                    VerticalAccel::Measured(0.0),
+                    dt,
+                );
                 assert_eq!(b.judge(), None, "judged a live reading");
             }
             (1..5_000u32).find(|_| {
-                b.track(p.to_bits(), true, true, still(10.0), Some(0.0), dt);
+                b.track(
+                    p.to_bits(),
+                    true,
+                    true,
+                    still(10.0),
+                    VerticalAccel::Measured(0.0),
+                    dt,
+                );
                 b.judge().is_some()
             })
         };
@@ -940,14 +1050,35 @@ mod tests {
                 if k % every == 0 {
                     p -= 1.2;
                 }
-                b.track(p.to_bits(), true, true, still(10.0), None, dt);
+                b.track(
+                    p.to_bits(),
+                    true,
+                    true,
+                    still(10.0),
+                    VerticalAccel::Unknown,
+                    dt,
+                );
             }
             p -= 1.2;
-            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            b.track(
+                p.to_bits(),
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Unknown,
+                dt,
+            );
             assert!(!b.repeats_beyond_habit(1e-3), "a reading that just changed");
             (1..20_000u32)
                 .find(|_| {
-                    b.track(p.to_bits(), true, true, still(10.0), None, dt);
+                    b.track(
+                        p.to_bits(),
+                        true,
+                        true,
+                        still(10.0),
+                        VerticalAccel::Unknown,
+                        dt,
+                    );
                     b.repeats_beyond_habit(1e-3)
                 })
                 .expect("a run long enough is beyond any habit")
@@ -967,11 +1098,25 @@ mod tests {
         let mut p = 60_000.0_f32;
         for k in 0..2_000u32 {
             p += if k % 2 == 0 { 1.2 } else { -1.2 };
-            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            b.track(
+                p.to_bits(),
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Unknown,
+                dt,
+            );
             assert_eq!(b.judge(), None, "judged a live reading");
         }
         let frozen_at = (1..5_000u32).find(|_| {
-            b.track(p.to_bits(), true, true, still(10.0), None, dt);
+            b.track(
+                p.to_bits(),
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Unknown,
+                dt,
+            );
             b.judge().is_some()
         });
         let samples = (BARO_FROZEN_S / dt) as u32;
@@ -984,9 +1129,9 @@ mod tests {
             climb_rate_m_s: -5.0,
             ..still(10.0)
         };
-        b.track(7, true, true, falling, None, dt);
+        b.track(7, true, true, falling, VerticalAccel::Unknown, dt);
         for _ in 0..5_000 {
-            b.track(7, true, true, falling, None, dt);
+            b.track(7, true, true, falling, VerticalAccel::Unknown, dt);
             assert_eq!(b.judge(), None, "a noise-free reading judged by the model");
         }
     }

@@ -68,6 +68,11 @@ pub(super) struct BaroResync {
 /// 0.4 m/s: verify seed 1, flight 744).
 pub(super) const UNSURE_MARGIN_M: f32 = 4.0;
 
+/// Height above the take-off point over which the barometer's freeze is judged on the thrust
+/// model's motion without the IMU ([`VerticalAccel::Modelled`]), m: lower, the ground may carry
+/// the machine, which the model does not know.
+pub(super) const FROZEN_MODEL_ABOVE_AGL_M: f32 = 3.0;
+
 /// How well the thrust model's acceleration is known in an IMU outage (1-sigma, m/s^2), for the
 /// altitude filter's prediction ([`crate::failsafe::IMU_LOST_S`]).
 pub(super) const MODEL_ACCEL_SD_M_S2: f32 = 2.0;
@@ -293,16 +298,31 @@ impl FlightController {
             bias_m_s2: self.altitude.bias_m_s2(),
         };
         let airborne = self.airborne();
-        // Without this frame's IMU a frozen reading is found by its stillness alone
-        // (`BaroHealth::track`): an IMU failsafe's landing on a barometer that froze 1.5 s into
-        // it read the frozen height and a sink of 1.5 m/s while the machine fell at 5 m/s, and
-        // struck at 5.3 (verify seed 5, flight 466).
+        // Without this frame's IMU a frozen reading is found by its stillness (an IMU
+        // failsafe's landing on a barometer that froze 1.5 s into it read the frozen height and
+        // a sink of 1.5 m/s while the machine fell at 5 m/s, and struck at 5.3: verify seed 5,
+        // flight 466) and, away from the ground, by the thrust model's motion
+        // (`VerticalAccel::Modelled`), as the filter moves on it: less the model's error it has
+        // learnt through an outage, which is then its bias.
+        let vertical = if !self.imu_missing {
+            VerticalAccel::Measured(accel_up)
+        } else if self.altitude.altitude_m() - self.home_msl_m > FROZEN_MODEL_ABOVE_AGL_M
+            && !self.weight.stood_on_legs()
+        {
+            VerticalAccel::Modelled(if self.imu_lost {
+                accel_up - self.altitude.bias_m_s2()
+            } else {
+                accel_up
+            })
+        } else {
+            VerticalAccel::Unknown
+        };
         self.baro.track(
             s.baro_pressure_pa.to_bits(),
             baro_ok,
             airborne,
             filter,
-            (!self.imu_missing).then_some(accel_up),
+            vertical,
             dt,
         );
         if !baro_ok {

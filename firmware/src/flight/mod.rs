@@ -28,7 +28,9 @@ use crate::clock::{FrameClock, Stamp};
 use crate::estimator::{
     AltitudeEstimator, AltitudeFilterTuning, AttitudeEstimator, BaroUpdate, G0,
 };
-use crate::failsafe::{BaroHealth, BaroReturn, BatteryMonitor, FilterNow, ReckonFit, ReckonLine};
+use crate::failsafe::{
+    BaroHealth, BaroReturn, BatteryMonitor, FilterNow, ReckonFit, ReckonLine, VerticalAccel,
+};
 pub use crate::failsafe::{FailsafeCause, BARO_FAULT_S, BATTERY_LOW_S};
 use crate::hover::{HoverThrustEstimator, HoverTuning};
 use crate::land::{LandDetector, LandInput};
