@@ -383,10 +383,14 @@ pub struct BaroHealth {
     /// The size of the reading's changes, Pa, averaged alike.
     change_pa: f32,
     repeat_odds: f32,
-    /// The departure's allowance for the thrust model's error over the steps it moved on the
-    /// model ([`VerticalAccel::Modelled`]), m, and its growth, m/s.
-    model_slack_m: f32,
-    model_slack_rate_m_s: f32,
+    /// The departure's allowance beyond the inertial solution's own errors, m, and its growth,
+    /// m/s: the thrust model's error over the steps it moved on the model
+    /// ([`VerticalAccel::Modelled`]), or the climb-rate error of a reckoning it started from
+    /// ([`BaroHealth::reckoned_from`]).
+    slack_m: f32,
+    slack_rate_m_s: f32,
+    /// Whether the departure has moved on the thrust model since it started.
+    modelled: bool,
     /// Latched failure.
     failed: bool,
     /// A reading that moved again after standing still while the inertial solution left it
@@ -522,11 +526,11 @@ impl BaroHealth {
         let a = match accel {
             VerticalAccel::Measured(a) => a - self.bias_at_change_m_s2,
             VerticalAccel::Modelled(a) => {
-                if self.model_slack_rate_m_s <= 0.0 {
-                    self.model_slack_rate_m_s = MODEL_FROZEN_RATE_ERROR_M_S;
+                if !self.modelled {
+                    self.modelled = true;
+                    self.slack_rate_m_s += MODEL_FROZEN_RATE_ERROR_M_S;
                 }
-                self.model_slack_rate_m_s += MODEL_FROZEN_ACCEL_ERROR_M_S2 * dt_s;
-                self.model_slack_m += self.model_slack_rate_m_s * dt_s;
+                self.slack_rate_m_s += MODEL_FROZEN_ACCEL_ERROR_M_S2 * dt_s;
                 a
             }
             VerticalAccel::Unknown => {
@@ -534,8 +538,37 @@ impl BaroHealth {
                 return;
             }
         };
+        self.slack_m += self.slack_rate_m_s * dt_s;
         self.departure_m += self.inertial_rate_m_s * dt_s + 0.5 * a * dt_s * dt_s;
         self.inertial_rate_m_s += a * dt_s;
+    }
+
+    /// The barometer just taken back on a reading (`pressure_bits`, its altitude `altitude_m`)
+    /// after a stretch with neither sensor, its climb rate unknown: until the reading changes,
+    /// the inertial solution that judges a freeze starts from it at the reckoning's climb
+    /// rate, known to `climb_error_m_s`, with the filter's bias. A reading that never moves
+    /// after the stretch teaches the filter nothing (it reads the machine still), and the
+    /// reckoning is then all there is: a reading frozen through a stretch in a landing at
+    /// 1.2 m/s, judged on the filter started at rest, handed the blind descent a climb rate
+    /// 1.2 m/s slow, and it struck at 1.78 m/s (an outside tester, twenty-sixth session).
+    pub fn reckoned_from(
+        &mut self,
+        pressure_bits: u32,
+        altitude_m: f32,
+        reckoned_climb_m_s: f32,
+        climb_error_m_s: f32,
+        bias_m_s2: f32,
+    ) {
+        self.last_bits = pressure_bits;
+        self.same_s = 0.0;
+        self.repeat_odds = 1.0;
+        self.frozen_at_m = altitude_m;
+        self.bias_at_change_m_s2 = bias_m_s2;
+        self.departure_m = 0.0;
+        self.inertial_rate_m_s = reckoned_climb_m_s;
+        self.slack_m = 0.0;
+        self.slack_rate_m_s = climb_error_m_s.at_least(0.0);
+        self.modelled = false;
     }
 
     /// The inertial solution starts again from the filter.
@@ -544,14 +577,15 @@ impl BaroHealth {
         self.bias_at_change_m_s2 = filter.bias_m_s2;
         self.departure_m = 0.0;
         self.inertial_rate_m_s = filter.climb_rate_m_s;
-        self.model_slack_m = 0.0;
-        self.model_slack_rate_m_s = 0.0;
+        self.slack_m = 0.0;
+        self.slack_rate_m_s = 0.0;
+        self.modelled = false;
     }
 
     /// The departure that makes the reading, unchanged so long, frozen: the inertial
     /// solution's own errors ([`frozen_departure_m`]) and the thrust model's, m.
     fn tolerance_m(&self) -> f32 {
-        frozen_departure_m(self.same_s) + self.model_slack_m
+        frozen_departure_m(self.same_s) + self.slack_m
     }
 
     /// A freeze too short to be judged ([`BARO_FROZEN_S`]) that has just ended: the reading
@@ -852,6 +886,39 @@ mod tests {
         for a in [0.98f32, -0.98] {
             assert_eq!(run(a, 1_250), None, "judged on a model {a} m/s^2 off");
         }
+    }
+
+    /// Started from a reckoning ([`BaroHealth::reckoned_from`]), an unchanged reading is judged
+    /// on the reckoned climb rate and hands it on (not the filter's, which the frozen reading
+    /// held at rest); within the reckoning's error it is not judged.
+    #[test]
+    fn a_reading_unchanged_after_a_reckoning_is_judged_on_it() {
+        let dt = 0.004;
+        let run = |accel: f32, steps: usize| {
+            let mut b = BaroHealth::default();
+            b.reckoned_from(41, 5.6, -1.2, 1.05, 0.0);
+            (0..steps).find_map(|k| {
+                b.track(
+                    41,
+                    true,
+                    true,
+                    still(5.6),
+                    VerticalAccel::Measured(accel),
+                    dt,
+                );
+                b.judge().map(|state| (k, state))
+            })
+        };
+        let (k, state) = run(-1.5, 500).expect("judged");
+        let [h, v, _] = state.expect("as a freeze");
+        let t = (k + 1) as f32 * dt;
+        assert!((BARO_FROZEN_S..1.0).contains(&t), "judged at {t} s");
+        assert!((v - (-1.2 - 1.5 * t)).abs() < 0.01, "handed {v} m/s");
+        assert!(
+            (h - (5.6 - 1.2 * t - 0.75 * t * t)).abs() < 0.01,
+            "handed {h} m"
+        );
+        assert_eq!(run(0.0, 500), None, "a reckoned sink within its error");
     }
 
     /// A freeze too short to be judged, in a climb at 4 m/s, that ends: the reading's change

@@ -408,7 +408,8 @@ impl FlightController {
                 d.carry(carried);
                 d
             });
-            if (self.imu_lost || self.climb_unknown) && descent.calibrating() {
+            if ((self.imu_lost && self.imu_missing) || self.climb_unknown) && descent.calibrating()
+            {
                 descent.hold_now(lost_imu_n, lost_imu_kg, lost_imu_share);
             }
             if self.imu_missing {

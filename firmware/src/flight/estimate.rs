@@ -117,6 +117,10 @@ pub(super) const RECKONED_ACCEL_ERROR_M_S2: f32 = 0.5;
 pub(super) const RECKONED_SPEED_SHARE: f32 = 0.5;
 /// A barometer departing from the reckoning along a line ([`ReckonFit`]) is one whose residuals
 /// about it are within this, m (or twice its own noise) ...
+/// The largest climb-rate error of a reckoning the freeze detector starts from when the
+/// barometer is taken back after a stretch with neither sensor, m/s
+/// (`FlightController::take_back_afresh`): beyond it, from the filter at rest.
+pub(super) const RECKONED_FROM_MAX_ERROR_M_S: f32 = 1.5;
 pub(super) const RECKON_FIT_RMS_M: f32 = 0.5;
 /// ... and the line's slope is taken less this many of its standard errors.
 pub(super) const RECKON_FIT_SIGMAS: f32 = 3.0;
@@ -578,11 +582,11 @@ impl FlightController {
             // accelerometer finds the true one within a second), started now on this reading:
             // the freeze detector takes its reference from the filter (waiting for the sample,
             // its reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
-            self.take_back_afresh(alt, None);
+            self.take_back_afresh(alt, None, pressure_pa.to_bits());
             return;
         }
         if let Some(climb) = line.and_then(|l| self.reckoning_explained(l, up_to_m)) {
-            self.take_back_afresh(alt, Some(climb));
+            self.take_back_afresh(alt, Some(climb), pressure_pa.to_bits());
         }
     }
 
@@ -613,12 +617,24 @@ impl FlightController {
 
     /// The barometer taken back after a stretch without either sensor, on the reading `alt`
     /// (m, its offset removed), at `climb` (m/s; `None`: unknown).
-    fn take_back_afresh(&mut self, alt: f32, climb: Option<f32>) {
+    fn take_back_afresh(&mut self, alt: f32, climb: Option<f32>, bits: u32) {
         self.reckoned_up_to_m = None;
         self.baro_median = Median3::default();
+        let reckoned = self.altitude.climb_rate_m_s();
+        let bias = self.altitude.bias_m_s2();
         self.readmit_baro(0.0, climb);
         self.altitude.update_baro(alt);
         self.height_unsure_m = UNSURE_MARGIN_M;
+        // Until the reading moves, a freeze is judged from the reckoning (a frozen reading
+        // would teach the restarted filter that the machine stands still), if it knows the
+        // climb rate well enough to be worth more than rest: after 24 s with neither sensor,
+        // its allowance of 12 m/s let a reading frozen through the stretch stand for 3 s, and
+        // the landing on it struck at 7 m/s (verify seed 2412263, flight 1914).
+        let error = RECKONED_ACCEL_ERROR_M_S2 * self.reckoned_stretch_s.at_least(0.0)
+            + RECKONED_SPEED_SHARE * reckoned.abs();
+        if climb.is_none() && reckoned.is_finite() && error <= RECKONED_FROM_MAX_ERROR_M_S {
+            self.baro.reckoned_from(bits, alt, reckoned, error, bias);
+        }
     }
 
     /// A failed barometer back ([`BaroReturn`]): the altitude filter starts again on it, at
