@@ -408,6 +408,10 @@ impl FlightController {
                 d.carry(carried);
                 d
             });
+            // Held at once only while the loop has nothing to fly on: not once the IMU is back
+            // after its failsafe, the climb rate known (held so, a descent handed a sink of
+            // 2.4 m/s 4.6 m up braked on the gust term alone and struck at 1.33 m/s; an
+            // outside tester).
             if ((self.imu_lost && self.imu_missing) || self.climb_unknown) && descent.calibrating()
             {
                 descent.hold_now(lost_imu_n, lost_imu_kg, lost_imu_share);
