@@ -121,6 +121,12 @@ pub(super) const RECKONED_SPEED_SHARE: f32 = 0.5;
 /// barometer is taken back after a stretch with neither sensor, m/s
 /// (`FlightController::take_back_afresh`): beyond it, from the filter at rest.
 pub(super) const RECKONED_FROM_MAX_ERROR_M_S: f32 = 1.5;
+/// The least slope of a line the reckoning does not explain that the filter takes as the
+/// climb rate it missed, m/s: a smaller error the blind descent rides out, and the slope of
+/// a window of 0.2 s on a noisy barometer is known to a few tenths of a metre a second only
+/// (at 3 of its standard errors, a window's 0.58 m/s of noise put a right descent of 0.6 m/s
+/// to rest 0.4 m up, and it struck at 1.19 m/s: verify seed 517204117, flight 1101).
+pub(super) const RECKON_SLOPE_MIN_M_S: f32 = 1.0;
 pub(super) const RECKON_FIT_RMS_M: f32 = 0.5;
 /// ... and the line's slope is taken less this many of its standard errors.
 pub(super) const RECKON_FIT_SIGMAS: f32 = 3.0;
@@ -585,9 +591,33 @@ impl FlightController {
             self.take_back_afresh(alt, None, pressure_pa.to_bits());
             return;
         }
-        if let Some(climb) = line.and_then(|l| self.reckoning_explained(l, up_to_m)) {
+        let Some(line) = line else {
+            return;
+        };
+        if let Some(climb) = self.reckoning_explained(line, up_to_m) {
             self.take_back_afresh(alt, Some(climb), pressure_pa.to_bits());
+        } else if line.rms_m <= self.reckon_fit_noise_m()
+            && line.rate_m_s.abs()
+                > RECKON_SLOPE_MIN_M_S.at_least(RECKON_FIT_SIGMAS * line.rate_sd_m_s)
+        {
+            // A line the reckoning cannot explain (an offset that began in the stretch, or a
+            // height out of reach) keeps the barometer failed, but its slope is still the climb
+            // rate the reckoning missed, as an offset moves no reading's changes: the filter
+            // takes it, and the climb rate is known again. (Left unknown, a payload dropped
+            // with an offset of -1,155 Pa in one loss of every sensor left the filter reading a
+            // sink of 1 m/s as the machine climbed at 2.4; the blind descent climbed 3 m over
+            // what was asked and struck at 6.4 m/s: an outside tester.)
+            let h = self.altitude.altitude_m();
+            let v = self.altitude.climb_rate_m_s() + line.rate_m_s;
+            self.altitude.set_state(h, v, self.altitude.bias_m_s2());
+            self.climb_unknown = false;
         }
+    }
+
+    /// The residuals about a [`ReckonLine`] that are a sensor's, m: `RECKON_FIT_RMS_M`, or the
+    /// barometer's own noise if larger.
+    fn reckon_fit_noise_m(&self) -> f32 {
+        RECKON_FIT_RMS_M.at_least(2.0 * sqrt(0.5 * self.baro_resync.diff_ms_m2))
     }
 
     /// The climb rate to start again at, m/s, if the line the barometer's departure drew since
@@ -608,8 +638,7 @@ impl FlightController {
         };
         let agl_then = self.reckoned_from_agl_m + line.at_return_m;
         let up_to = up_to_m + if line.rate_m_s > 0.0 { opened } else { 0.0 };
-        let noise = RECKON_FIT_RMS_M.at_least(2.0 * sqrt(0.5 * self.baro_resync.diff_ms_m2));
-        let fits = line.rms_m <= noise
+        let fits = line.rms_m <= self.reckon_fit_noise_m()
             && (lo..=hi).contains(&line.at_return_m)
             && (-RECKONED_BELOW_M..=up_to).contains(&agl_then);
         fits.then(|| self.altitude.climb_rate_m_s() + line.rate_m_s)
