@@ -589,6 +589,11 @@ impl FlightController {
             // the freeze detector takes its reference from the filter (waiting for the sample,
             // its reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
             self.take_back_afresh(alt, None, pressure_pa.to_bits());
+            // A reading above the reckoning is either the reckoning low or an offset as large
+            // (one of -60 Pa begun in 3 s without either sensor, 4.9 m high, was landed on as
+            // sure past the 4 m margin and struck at 0.61 m/s: an outside tester): the height
+            // is unsure by all of it.
+            self.height_unsure_m = self.height_unsure_m.at_least(departure);
             return;
         }
         let Some(line) = line else {
