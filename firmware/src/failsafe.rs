@@ -391,6 +391,13 @@ pub struct BaroHealth {
     slack_rate_m_s: f32,
     /// Whether the departure has moved on the thrust model since it started.
     modelled: bool,
+    /// Whether the inertial solution starts from a filter that has not found the climb rate
+    /// since a take-back with nothing to start it on ([`BaroHealth::unknown_from_here`]).
+    unknown_start: bool,
+    /// A take-back after a stretch with neither sensor whose filter has not yet found the
+    /// climb rate: an inertial solution started from it knows none; and the time since, s.
+    after_take_back: bool,
+    take_back_s: f32,
     /// Latched failure.
     failed: bool,
     /// A reading that moved again after standing still while the inertial solution left it
@@ -398,6 +405,12 @@ pub struct BaroHealth {
     /// reading may be ([`BaroHealth::take_thawed`]).
     thawed: Option<(InertialState, f32)>,
 }
+
+/// The filter's climb-rate standard deviation under which it has found the climb rate after a
+/// take-back with nothing to start it on ([`BaroHealth::unknown_from_here`]), m/s.
+const UNKNOWN_START_SD_M_S: f32 = 0.5;
+/// ... and the time after it past which it is judged as any other, s.
+const UNKNOWN_START_MAX_S: f32 = 1.0;
 
 /// A reading unchanged at least this long, s, that moves again where the inertial solution
 /// left it, ended a freeze ([`BaroHealth::take_thawed`]).
@@ -434,6 +447,8 @@ pub struct FilterNow {
     pub altitude_m: f32,
     /// Climb rate, m/s.
     pub climb_rate_m_s: f32,
+    /// How well the filter knows that climb rate (1-sigma), m/s.
+    pub climb_sd_m_s: f32,
     /// Accelerometer bias, m/s^2.
     pub bias_m_s2: f32,
 }
@@ -473,6 +488,17 @@ impl BaroHealth {
         dt_s: f32,
     ) {
         let changed = pressure_bits != self.last_bits;
+        if self.after_take_back {
+            self.take_back_s += dt_s.at_least(0.0);
+            // Within a second the barometer with the accelerometer has found the climb rate,
+            // or is refused and judged as any other (its filter's climb rate then knows only
+            // the accelerometer: an offset refused for 7 s after a take-back kept a later
+            // freeze's climb rate, which was right, unknown, and the descent holding a thrust
+            // struck at 1.36 m/s: verify seed 2412263, flight 1705).
+            if self.take_back_s > UNKNOWN_START_MAX_S {
+                self.after_take_back = false;
+            }
+        }
         if plausible {
             let alpha = clamp(dt_s / CHANGE_TAU_S, 0.0, 1.0);
             let c = if changed { 1.0 } else { 0.0 };
@@ -515,6 +541,23 @@ impl BaroHealth {
             self.changed_share_at_change = self.changed_share;
             self.repeat_odds = 1.0;
             self.same_s = 0.0;
+            if self.after_take_back
+                && !self.unknown_start
+                && filter.climb_sd_m_s > UNKNOWN_START_SD_M_S
+                && plausible
+                && changed
+                && airborne
+            {
+                // A reading that moves once after a take-back started on the reckoning, the
+                // filter not yet knowing the climb rate: the inertial solution goes on at the
+                // reckoning's rate (and allowance) from the new reading's height (started from
+                // the filter, restarted at rest 0.09 s before, a reading then frozen would hand
+                // on its rest).
+                self.frozen_at_m = filter.altitude_m;
+                self.departure_m = 0.0;
+                self.slack_m = 0.0;
+                return;
+            }
             self.restart_departure(filter);
             return;
         }
@@ -566,6 +609,9 @@ impl BaroHealth {
         self.bias_at_change_m_s2 = bias_m_s2;
         self.departure_m = 0.0;
         self.inertial_rate_m_s = reckoned_climb_m_s;
+        self.unknown_start = false;
+        self.after_take_back = true;
+        self.take_back_s = 0.0;
         self.slack_m = 0.0;
         self.slack_rate_m_s = climb_error_m_s.at_least(0.0);
         self.modelled = false;
@@ -580,6 +626,30 @@ impl BaroHealth {
         self.slack_m = 0.0;
         self.slack_rate_m_s = 0.0;
         self.modelled = false;
+        if filter.climb_sd_m_s <= UNKNOWN_START_SD_M_S {
+            self.after_take_back = false;
+        }
+        self.unknown_start = self.after_take_back;
+    }
+
+    /// The barometer just taken back after a stretch with neither sensor, with nothing to
+    /// start its climb rate on (the filter restarted at rest, known to 2 m/s): until the
+    /// filter has found the climb rate, a freeze judged hands on none it knows
+    /// ([`BaroHealth::start_unknown`]).
+    pub fn unknown_from_here(&mut self) {
+        self.unknown_start = true;
+        self.after_take_back = true;
+        self.take_back_s = 0.0;
+    }
+
+    /// Whether the inertial solution of the freeze judged started from a filter that had not
+    /// found the climb rate since a take-back with nothing to start it on: its climb rate is
+    /// then no better than that filter's. (Handed on, an fpv5-6s climbing at 1.2 m/s as its
+    /// IMU came back, the reading taken back and frozen a sample later, was given a sink of
+    /// 2.1 m/s, and the blind descent on that climbed for ever: an outside tester,
+    /// twenty-seventh session.)
+    pub fn start_unknown(&self) -> bool {
+        self.unknown_start
     }
 
     /// The departure that makes the reading, unchanged so long, frozen: the inertial
@@ -813,6 +883,7 @@ mod tests {
         FilterNow {
             altitude_m: h,
             climb_rate_m_s: 0.0,
+            climb_sd_m_s: 0.1,
             bias_m_s2: 0.0,
         }
     }
@@ -919,6 +990,45 @@ mod tests {
             "handed {h} m"
         );
         assert_eq!(run(0.0, 500), None, "a reckoned sink within its error");
+    }
+
+    /// After a take-back with nothing to start on, a freeze judged from a filter that had not
+    /// found the climb rate (its standard deviation over half a metre a second) knows none;
+    /// from one that had, it does. After a take-back started on the reckoning, a reading that
+    /// moves once before the filter knows keeps the reckoning's climb rate.
+    #[test]
+    fn a_freeze_judged_from_an_unconverged_filter_after_a_take_back_knows_no_climb_rate() {
+        let dt = 0.004;
+        let unsure = FilterNow {
+            climb_sd_m_s: 2.0,
+            ..still(30.0)
+        };
+        for (filter, unknown) in [(unsure, true), (still(30.0), false)] {
+            let mut b = BaroHealth::default();
+            b.unknown_from_here();
+            b.track(41, true, true, filter, VerticalAccel::Measured(0.0), dt);
+            b.track(42, true, true, filter, VerticalAccel::Measured(0.0), dt);
+            let judged = (0..1000).find_map(|_| {
+                b.track(42, true, true, filter, VerticalAccel::Measured(-3.0), dt);
+                b.judge()
+            });
+            assert!(judged.is_some(), "judged");
+            assert_eq!(b.start_unknown(), unknown, "{filter:?}");
+        }
+        let mut b = BaroHealth::default();
+        b.reckoned_from(41, 30.0, -1.0, 0.5, 0.0);
+        b.track(42, true, true, unsure, VerticalAccel::Measured(0.0), dt);
+        let [_, v, _] = (0..1000)
+            .find_map(|_| {
+                b.track(42, true, true, unsure, VerticalAccel::Measured(0.0), dt);
+                b.judge()
+            })
+            .flatten()
+            .expect("judged as a freeze");
+        assert!(
+            (v + 1.0).abs() < 1e-3 && !b.start_unknown(),
+            "handed {v} m/s"
+        );
     }
 
     /// A freeze too short to be judged, in a climb at 4 m/s, that ends: the reading's change

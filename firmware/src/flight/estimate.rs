@@ -305,6 +305,7 @@ impl FlightController {
         let filter = FilterNow {
             altitude_m: self.altitude.altitude_m(),
             climb_rate_m_s: self.altitude.climb_rate_m_s(),
+            climb_sd_m_s: self.altitude.climb_sd_m_s(),
             bias_m_s2: self.altitude.bias_m_s2(),
         };
         let airborne = self.airborne();
@@ -668,6 +669,8 @@ impl FlightController {
             + RECKONED_SPEED_SHARE * reckoned.abs();
         if climb.is_none() && reckoned.is_finite() && error <= RECKONED_FROM_MAX_ERROR_M_S {
             self.baro.reckoned_from(bits, alt, reckoned, error, bias);
+        } else if climb.is_none() {
+            self.baro.unknown_from_here();
         }
     }
 

@@ -115,6 +115,10 @@ impl FlightController {
             if let Some([h, v, bias]) = frozen {
                 // The filter followed the frozen reading; the inertial solution did not.
                 self.altitude.set_state(h, v, bias);
+                if self.baro.start_unknown() {
+                    // Nor did it know the climb rate it started from.
+                    self.climb_unknown = true;
+                }
             }
             self.enter_failsafe(FailsafeCause::Baro);
         }
