@@ -91,6 +91,20 @@ impl BaroReturn {
     /// within the level allowance: the controller removes it, so that an offset smaller than a
     /// step that stayed is not flown).
     pub fn step(&mut self, baro_m: f32, inertial_m: f32, step_m: f32, dt_s: f32) -> Option<f32> {
+        self.step_within(baro_m, inertial_m, step_m, 0.0, dt_s)
+    }
+
+    /// As [`BaroReturn::step`], the level allowed wider by `extra_level_m`, m: for a reading
+    /// after a stretch with neither sensor, which may lie as far from the reckoning as the
+    /// reckoning from the truth.
+    pub fn step_within(
+        &mut self,
+        baro_m: f32,
+        inertial_m: f32,
+        step_m: f32,
+        extra_level_m: f32,
+        dt_s: f32,
+    ) -> Option<f32> {
         let dt = clamp(dt_s, 0.0, 1.0);
         self.failed_s += dt;
         if !baro_m.is_finite() || !inertial_m.is_finite() {
@@ -123,7 +137,9 @@ impl BaroReturn {
             )
         };
         self.last = Some((lp, lp_inertial, inertial_m));
-        let level = BARO_RETURN_LEVEL_M + BARO_RETURN_LEVEL_M_S * self.failed_s;
+        let level = BARO_RETURN_LEVEL_M
+            + BARO_RETURN_LEVEL_M_S * self.failed_s
+            + extra_level_m.at_least(0.0);
         let level_ok = (lp - lp_inertial).abs() <= level;
         if stepped || self.still_s > BARO_RETURN_STILL_S || !level_ok {
             self.from = None;
@@ -258,6 +274,11 @@ impl ReckonFit {
         let line = self.line().filter(|_| self.changes >= RECKON_FIT_CHANGES);
         self.restart_window();
         line
+    }
+
+    /// Time since the first sample after the IMU's return, s (0 before it).
+    pub fn since_s(&self) -> f32 {
+        self.since_s.unwrap_or(0.0)
     }
 
     fn restart_window(&mut self) {

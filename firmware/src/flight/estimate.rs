@@ -548,6 +548,7 @@ impl FlightController {
                 self.climb_unknown = true;
             }
             self.reckon_fit = ReckonFit::default();
+            self.late_return = BaroReturn::default();
             self.reckoned_stretch_s = missing_s;
             self.reckoned_from_agl_m = self.altitude.altitude_m() - self.home_msl_m;
         }
@@ -583,19 +584,50 @@ impl FlightController {
         let departure = alt - self.altitude.altitude_m();
         let far = departure.abs() > self.reckoned_near_m;
         let line = self.reckon_fit.push(departure, !unchanged, dt);
-        if self.reckoned_long && !unchanged && !far && (-RECKONED_BELOW_M..=up_to_m).contains(&agl)
+        // Only soon after the return, as the line: later, the filter's own drift (the
+        // reckoning's climb-rate error, carried on) can meet an offset the first readings
+        // showed far (one of -150 Pa begun in 0.9 s without either sensor in a climb, 12.5 m
+        // high, was met 22 s later by a filter drifting at 0.38 m/s, taken back, and the landing
+        // on it struck at 2.0 m/s: an outside tester, twenty-seventh session).
+        let soon = self.reckon_fit.since_s() <= crate::failsafe::RECKON_FIT_WITHIN_S;
+        if self.reckoned_long
+            && soon
+            && !unchanged
+            && !far
+            && (-RECKONED_BELOW_M..=up_to_m).contains(&agl)
         {
             // Its climb rate unknown (the reckoned one is no guess; the barometer with the
             // accelerometer finds the true one within a second), started now on this reading:
             // the freeze detector takes its reference from the filter (waiting for the sample,
             // its reckoned climb of 5.1 m/s on the legs failed the barometer again in 0.4 s).
             self.take_back_afresh(alt, None, pressure_pa.to_bits());
+            self.late_return = BaroReturn::default();
             // A reading above the reckoning is either the reckoning low or an offset as large
             // (one of -60 Pa begun in 3 s without either sensor, 4.9 m high, was landed on as
             // sure past the 4 m margin and struck at 0.61 m/s: an outside tester): the height
             // is unsure by all of it.
             self.height_unsure_m = self.height_unsure_m.at_least(departure);
             return;
+        }
+        if self.reckoned_long && !soon {
+            // Later, a reading near the reckoning (a fault that ended after the stretch) is
+            // taken back once it has moved as the filter does for `BARO_RETURN_S`, as a
+            // barometer that returns, its level allowed as far off as the first reading's.
+            let step_m = self.baro_step_threshold_m();
+            let back = self.late_return.step_within(
+                alt,
+                self.altitude.altitude_m(),
+                step_m,
+                self.reckoned_near_m,
+                dt,
+            );
+            if back.is_some() && (-RECKONED_BELOW_M..=up_to_m).contains(&agl) {
+                let climb = self.altitude.climb_rate_m_s();
+                self.take_back_afresh(alt, Some(climb), pressure_pa.to_bits());
+                self.late_return = BaroReturn::default();
+                self.height_unsure_m = self.height_unsure_m.at_least(departure);
+                return;
+            }
         }
         let Some(line) = line else {
             return;

@@ -145,6 +145,9 @@ pub struct FlightController {
     blind: Option<BlindDescent>,
     /// A failed barometer watched for its return.
     baro_return: BaroReturn,
+    /// The barometer's return judged after a stretch with neither sensor, once the first
+    /// readings after it are past (`FlightController::readmit_baro_afresh`).
+    late_return: BaroReturn,
     clock: FrameClock,
     home_msl_m: f32,
     requested_agl_m: f32,
@@ -278,6 +281,7 @@ impl FlightController {
             land: LandDetector::default(),
             blind: None,
             baro_return: BaroReturn::default(),
+            late_return: BaroReturn::default(),
             clock: FrameClock::default(),
             home_msl_m: 0.0,
             requested_agl_m: 0.0,
