@@ -1182,6 +1182,16 @@ mod tests {
         let dt = 0.004;
         // `every`: the reading changes on one sample in so many; `jitter`: its changes
         // alternate in sign (noise) rather than all fall (a climb).
+        let still_track = |b: &mut BaroHealth, p: f32| {
+            b.track(
+                p.to_bits(),
+                true,
+                true,
+                still(10.0),
+                VerticalAccel::Measured(0.0),
+                dt,
+            );
+        };
         let run_sized = |every: u32, jitter: bool, step_pa: f32| {
             let mut b = BaroHealth::default();
             let mut p = 60_000.0_f32;
@@ -1193,25 +1203,11 @@ mod tests {
                         -step_pa
                     };
                 }
-                b.track(
-                    p.to_bits(),
-                    true,
-                    true,
-                    still(10.0),
-                    VerticalAccel::Measured(0.0),
-                    dt,
-                );
+                still_track(&mut b, p);
                 assert_eq!(b.judge(), None, "judged a live reading");
             }
             (1..5_000u32).find(|_| {
-                b.track(
-                    p.to_bits(),
-                    true,
-                    true,
-                    still(10.0),
-                    VerticalAccel::Measured(0.0),
-                    dt,
-                );
+                still_track(&mut b, p);
                 b.judge().is_some()
             })
         };
