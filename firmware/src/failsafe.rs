@@ -900,6 +900,11 @@ mod tests {
         }
     }
 
+    /// One plausible reading `p`, Pa, in flight, the filter still at 10 m.
+    fn track_still(b: &mut BaroHealth, p: f32, accel: VerticalAccel, dt: f32) {
+        b.track(p.to_bits(), true, true, still(10.0), accel, dt);
+    }
+
     fn still(h: f32) -> FilterNow {
         FilterNow {
             altitude_m: h,
@@ -1182,16 +1187,6 @@ mod tests {
         let dt = 0.004;
         // `every`: the reading changes on one sample in so many; `jitter`: its changes
         // alternate in sign (noise) rather than all fall (a climb).
-        let still_track = |b: &mut BaroHealth, p: f32| {
-            b.track(
-                p.to_bits(),
-                true,
-                true,
-                still(10.0),
-                VerticalAccel::Measured(0.0),
-                dt,
-            );
-        };
         let run_sized = |every: u32, jitter: bool, step_pa: f32| {
             let mut b = BaroHealth::default();
             let mut p = 60_000.0_f32;
@@ -1203,11 +1198,11 @@ mod tests {
                         -step_pa
                     };
                 }
-                still_track(&mut b, p);
+                track_still(&mut b, p, VerticalAccel::Measured(0.0), dt);
                 assert_eq!(b.judge(), None, "judged a live reading");
             }
             (1..5_000u32).find(|_| {
-                still_track(&mut b, p);
+                track_still(&mut b, p, VerticalAccel::Measured(0.0), dt);
                 b.judge().is_some()
             })
         };
@@ -1244,35 +1239,14 @@ mod tests {
                 if k % every == 0 {
                     p -= 1.2;
                 }
-                b.track(
-                    p.to_bits(),
-                    true,
-                    true,
-                    still(10.0),
-                    VerticalAccel::Unknown,
-                    dt,
-                );
+                track_still(&mut b, p, VerticalAccel::Unknown, dt);
             }
             p -= 1.2;
-            b.track(
-                p.to_bits(),
-                true,
-                true,
-                still(10.0),
-                VerticalAccel::Unknown,
-                dt,
-            );
+            track_still(&mut b, p, VerticalAccel::Unknown, dt);
             assert!(!b.repeats_beyond_habit(1e-3), "a reading that just changed");
             (1..20_000u32)
                 .find(|_| {
-                    b.track(
-                        p.to_bits(),
-                        true,
-                        true,
-                        still(10.0),
-                        VerticalAccel::Unknown,
-                        dt,
-                    );
+                    track_still(&mut b, p, VerticalAccel::Unknown, dt);
                     b.repeats_beyond_habit(1e-3)
                 })
                 .expect("a run long enough is beyond any habit")
@@ -1292,25 +1266,11 @@ mod tests {
         let mut p = 60_000.0_f32;
         for k in 0..2_000u32 {
             p += if k % 2 == 0 { 1.2 } else { -1.2 };
-            b.track(
-                p.to_bits(),
-                true,
-                true,
-                still(10.0),
-                VerticalAccel::Unknown,
-                dt,
-            );
+            track_still(&mut b, p, VerticalAccel::Unknown, dt);
             assert_eq!(b.judge(), None, "judged a live reading");
         }
         let frozen_at = (1..5_000u32).find(|_| {
-            b.track(
-                p.to_bits(),
-                true,
-                true,
-                still(10.0),
-                VerticalAccel::Unknown,
-                dt,
-            );
+            track_still(&mut b, p, VerticalAccel::Unknown, dt);
             b.judge().is_some()
         });
         let samples = (BARO_FROZEN_S / dt) as u32;
