@@ -19,7 +19,18 @@ pub struct AttitudeEstimator {
     pub tau_s: f32,
     /// Gyro bias learnt on the ground, rad/s.
     gyro_bias_rad_s: [f32; 3],
+    /// The body rates of the last update, bias removed, rad/s (`None` once a step went
+    /// without the gyro).
+    last_rates_rad_s: Option<[f32; 3]>,
 }
+
+/// Longest sub-step of a gap's rotation bridged by [`AttitudeEstimator::bridge_gap`], s.
+const BRIDGE_STEP_S: f32 = 0.01;
+/// Most sub-steps of such a bridge.
+const BRIDGE_MAX_STEPS: f32 = 256.0;
+/// The longest gap bridged, s: through a longer one the held command has tumbled the machine
+/// or put it on the ground, and a torque held constant is no model of it.
+const BRIDGE_MAX_GAP_S: f32 = 5.0;
 
 /// Time constant of the gyro-bias learning on the ground, s.
 const GYRO_BIAS_TAU_S: f32 = 0.5;
@@ -32,6 +43,7 @@ impl Default for AttitudeEstimator {
             attitude_rad: [0.0; 3],
             tau_s: 2.0,
             gyro_bias_rad_s: [0.0; 3],
+            last_rates_rad_s: None,
         }
     }
 }
@@ -62,11 +74,57 @@ impl AttitudeEstimator {
         ]
     }
 
+    /// A step without the gyro: the rate before it is no longer the one a gap began at.
+    pub fn forget_rates(&mut self) {
+        self.last_rates_rad_s = None;
+    }
+
+    /// The rotation through a gap of `gap_s` with no gyro sample (lockstep's silence, the
+    /// motors holding their command and so their torque) that the change of the body rates
+    /// across it explains: at a constant angular acceleration from the rates before it to the
+    /// rates `gyro_rad_s` read after it, the rotation the acceleration added is half the change
+    /// times the gap (exact for the held torque from rest; gusts and the rotors' damping are
+    /// its error). The rate already flown before the gap is not carried through it: a stamp
+    /// that jumps forward is a gap with no time in it, and, carried, a manoeuvre's 0.4 rad/s
+    /// through such a jump of 4.3 s turned the estimate 2.8 rad from the machine, which fell
+    /// from 20 m at 19 m/s (verify seed 2412263, flight 2550); under a jump the rates either
+    /// side are one step apart, and their change turns nothing. Not bridged without a rate
+    /// from just before the gap, nor a gap that is no time or longer than
+    /// [`BRIDGE_MAX_GAP_S`].
+    ///
+    /// Not bridged, the estimate stood where the gap found it while the machine turned: a
+    /// 3.9 s link loss at 22 m left it 24 degrees off (in flight the accelerometer reads the
+    /// thrust axis and corrects that only over tens of seconds), and a blind descent on its
+    /// tilted inertial solution read a sink as the machine climbed at 6 m/s (verify seed
+    /// 798175736, flight 95).
+    pub fn bridge_gap(&mut self, gyro_rad_s: [f32; 3], gap_s: f32) {
+        let Some(before) = self.last_rates_rad_s else {
+            return;
+        };
+        if !(gap_s > 0.0 && gap_s <= BRIDGE_MAX_GAP_S) {
+            return;
+        }
+        let after = self.rates(gyro_rad_s);
+        let n = clamp(libm::ceilf(gap_s / BRIDGE_STEP_S), 1.0, BRIDGE_MAX_STEPS);
+        let h = gap_s / n;
+        let mut i = 0.0;
+        while i < n {
+            let w = (i + 0.5) / n;
+            let rate = [0, 1, 2].map(|k| w * (after[k] - before[k]));
+            let [phi, theta, psi] = self.attitude_rad;
+            let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
+            let d = euler_rates(sf, cf, st, ct, rate, 1e-3);
+            self.attitude_rad = [phi + h * d[0], theta + h * d[1], psi + h * d[2]];
+            i += 1.0;
+        }
+    }
+
     /// One update with body rates and specific force over `dt_s`.
     /// The gyro's learnt bias is removed first.
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
         let [phi, theta, psi] = self.attitude_rad;
         let [p, q, r] = self.rates(gyro_rad_s);
+        self.last_rates_rad_s = Some([p, q, r]);
         let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
         let rates = euler_rates(sf, cf, st, ct, [p, q, r], 1e-3);
         let mut next = [
@@ -692,5 +750,66 @@ mod tests {
         }
         assert!((att.attitude_rad[0] - 0.1).abs() < 1e-3);
         assert!((att.vertical(f) - G0).abs() < 1e-3);
+    }
+
+    /// A level machine whose roll rate a held torque took from rest to 0.4 rad/s through a
+    /// 2 s gap turned 0.4 rad (half the change times the gap: the closed form of a constant
+    /// angular acceleration); the bridge gives that, and the rate after it is not flown
+    /// twice. Equal rates either side (a stamp that jumped forward) turn nothing, and no rate
+    /// from before the gap, or a gap that is no time, bridges nothing.
+    #[test]
+    fn a_gap_is_bridged_by_the_change_of_the_rates_across_it() {
+        let gap_s = 2.0;
+        let mut att = AttitudeEstimator::default();
+        att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
+        att.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        assert!((att.attitude_rad[0] - 0.5 * 0.4 * gap_s).abs() < 1e-4);
+        assert!(att.attitude_rad[1].abs() < 1e-6);
+
+        let mut jumped = AttitudeEstimator::default();
+        jumped.update([0.3, -0.2, 0.1], [0.0, 0.0, G0], 0.001);
+        let before = jumped.attitude_rad;
+        jumped.bridge_gap([0.3, -0.2, 0.1], 4.3);
+        for (now, was) in jumped.attitude_rad.iter().zip(before) {
+            assert!((now - was).abs() < 1e-6);
+        }
+
+        let mut unknown = AttitudeEstimator::default();
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        unknown.update([0.0; 3], [0.0, 0.0, G0], 0.001);
+        unknown.forget_rates();
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        assert_eq!(unknown.attitude_rad, [0.0; 3]);
+        let mut att = AttitudeEstimator::default();
+        att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
+        for gap in [0.0, -1.0, f32::NAN, f32::INFINITY, BRIDGE_MAX_GAP_S + 0.1] {
+            att.bridge_gap([0.4, 0.0, 0.0], gap);
+        }
+        assert_eq!(att.attitude_rad, [0.0; 3]);
+    }
+
+    proptest::proptest! {
+        /// Whatever the rates and the gap, the bridge leaves a finite attitude, and equal rates
+        /// either side turn nothing.
+        #[test]
+        fn a_bridge_is_finite_and_bounded(
+            before in proptest::array::uniform3(-35.0f32..35.0),
+            after in proptest::array::uniform3(-35.0f32..35.0),
+            gap_s in proptest::num::f32::ANY,
+        ) {
+            let mut att = AttitudeEstimator::default();
+            att.update(before, [0.0, 0.0, G0], 0.0);
+            att.bridge_gap(after, gap_s);
+            for a in att.attitude_rad {
+                proptest::prop_assert!(a.is_finite());
+            }
+            // (35 rad/s of change over the longest gap: 88 rad at most, and the Euler
+            // rates' 1e-3 floor on the pitch's cosine bounds their coupling.)
+            let turned = att.attitude_rad.iter().fold(0.0f32, |m, a| m.at_least(a.abs()));
+            proptest::prop_assert!(turned < 1e5);
+            if after == before {
+                proptest::prop_assert_eq!(att.attitude_rad, [0.0; 3]);
+            }
+        }
     }
 }

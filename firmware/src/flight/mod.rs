@@ -699,6 +699,13 @@ impl FlightController {
             self.battery
                 .update(s.battery_v, self.params.battery_critical_v, dt);
         }
+        if imu_ok && self.airborne() && !dead_reckoned && gap_s > PREDICTION_GAP_S {
+            // The motors held their command through the gap: so did their torque.
+            self.attitude.bridge_gap(s.gyro_rad_s, gap_s - dt);
+        }
+        if !imu_ok {
+            self.attitude.forget_rates();
+        }
         if imu_ok {
             self.estimate(s, baro_ok, dt);
             self.last_sensor = Some(*s);
