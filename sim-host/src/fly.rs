@@ -830,9 +830,59 @@ fn out_of_range_detail(
     })
 }
 
+/// What `fly` says of the hardest touchdown `touchdown_m_s` beside the monitor's I3: a
+/// warning past the budget (1 m/s for a flight whose barometer failed, `blind`, as I3 has a
+/// blind descent; 0.5 otherwise), a note for a blind one between the two, and nothing where
+/// the monitor found it too hard (`judged_hard`): the monitor judges each landing on the limit
+/// of that landing (0.5 m/s once the barometer is back, though it failed earlier in the
+/// flight), its I3 warning names that limit, and a message naming the flight's contradicted
+/// it (outside testers, the twenty-sixth and twenty-seventh sessions).
+pub fn touchdown_message(
+    touchdown_m_s: Option<f64>,
+    blind: bool,
+    judged_hard: bool,
+) -> Option<String> {
+    let v = touchdown_m_s.filter(|v| !judged_hard && v.is_finite())?;
+    let (budget, what) = if blind {
+        (1.0, "a blind landing, without a barometer,")
+    } else {
+        (0.5, "a landing")
+    };
+    if v > budget {
+        Some(format!(
+            "warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
+        ))
+    } else if blind && v > 0.5 {
+        Some(format!(
+            "note: a blind touchdown at {v:.2} m/s: within the 1 m/s a landing without a barometer is budgeted, harder than the 0.5 m/s of one with it"
+        ))
+    } else {
+        None
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One limit in `fly`'s messages: none where the monitor judged the touchdown too hard
+    /// (its I3 names the limit), the blind budget only for a flight whose barometer failed.
+    #[test]
+    fn a_touchdown_message_never_contradicts_the_monitor() {
+        for v in [0.3, 0.7, 1.4, 5.0] {
+            for blind in [false, true] {
+                assert_eq!(touchdown_message(Some(v), blind, true), None);
+            }
+        }
+        let said = |v, blind| touchdown_message(Some(v), blind, false).unwrap_or_default();
+        assert!(said(1.4, true).contains("budgeted 1 m/s"));
+        assert!(said(0.7, true).starts_with("note:"));
+        assert!(said(0.7, false).contains("budgeted 0.5 m/s"));
+        assert_eq!(said(0.3, true), "");
+        assert_eq!(said(0.3, false), "");
+        assert_eq!(touchdown_message(None, true, false), None);
+        assert_eq!(touchdown_message(Some(f64::NAN), false, false), None);
+    }
     use crate::link::InProcess;
     use crate::sim::SimConfig;
 

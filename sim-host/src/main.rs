@@ -1370,33 +1370,12 @@ fn run_fly(a: FlyArgs) -> Result<String> {
             report.failsafes.join(", ")
         );
     }
-    // A blind descent (the barometer failed) is budgeted 1 m/s, as invariant I3 has it.
     let blind = report.failsafes.contains(&"baro_fault");
-    let (budget, what) = if blind {
-        (1.0, "a blind landing, without a barometer,")
-    } else {
-        (0.5, "a landing")
-    };
-    if let Some(v) = report.touchdown_speed_m_s.filter(|v| *v > budget) {
-        eprintln!(
-            "sim-host: warning: a hard touchdown at {v:.2} m/s ({what} is budgeted {budget} m/s)"
-        );
-    } else if let Some(v) = report
-        .touchdown_speed_m_s
-        // Not where the monitor judged the landing at 0.5 m/s (the barometer failed in the
-        // flight but not in this landing): its I3 warning below says so, and a note calling
-        // the touchdown within budget contradicted it (an outside tester).
-        .filter(|v| {
-            blind
-                && *v > 0.5
-                && !broken
-                    .iter()
-                    .any(|b| b.invariant == sim_host::monitor::Invariant::I3)
-        })
+    let judged_hard = broken.iter().any(|b| b.is_hard_touchdown());
+    if let Some(message) =
+        sim_host::fly::touchdown_message(report.touchdown_speed_m_s, blind, judged_hard)
     {
-        eprintln!(
-            "sim-host: note: a blind touchdown at {v:.2} m/s: within the 1 m/s a landing without a barometer is budgeted, harder than the 0.5 m/s of one with it"
-        );
+        eprintln!("sim-host: {message}");
     }
     // Each invariant the flight broke, its first violation (docs/safety.md).
     let mut told = Vec::new();

@@ -98,6 +98,17 @@ pub struct Violation {
     pub detail: String,
 }
 
+impl Violation {
+    /// Whether this is I3's judgement of a touchdown too hard for the limit the monitor
+    /// applied to that landing (its detail names the limit).
+    pub fn is_hard_touchdown(&self) -> bool {
+        self.invariant == Invariant::I3 && self.detail.starts_with(TOUCHED_DOWN)
+    }
+}
+
+/// How an I3 touchdown violation's detail begins.
+const TOUCHED_DOWN: &str = "touched down at";
+
 impl std::fmt::Display for Violation {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
@@ -945,7 +956,7 @@ impl Watch for Monitor {
                     Invariant::I3,
                     t,
                     format!(
-                        "touched down at {v:.2} m/s (at most {lim} m/s) in mode {}",
+                        "{TOUCHED_DOWN} {v:.2} m/s (at most {lim} m/s) in mode {}",
                         self.mode.name()
                     ),
                 );
