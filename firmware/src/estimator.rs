@@ -19,9 +19,14 @@ pub struct AttitudeEstimator {
     pub tau_s: f32,
     /// Gyro bias learnt on the ground, rad/s.
     gyro_bias_rad_s: [f32; 3],
-    /// The body rates of the last update, bias removed, rad/s (`None` once a step went
-    /// without the gyro).
+    /// The body rates of the last update, bias removed, rad/s (`None` until one, and once
+    /// forgotten).
     last_rates_rad_s: Option<[f32; 3]>,
+    /// Time in flight since that update without the gyro, s, bridged at the next update:
+    /// in stamp gaps (a lockstep silence, or a stamp that jumped) and ...
+    unseen_gap_s: f32,
+    /// ... in frames without the IMU (time that passed).
+    unseen_frames_s: f32,
 }
 
 /// Longest sub-step of a gap's rotation bridged by [`AttitudeEstimator::bridge_gap`], s.
@@ -44,6 +49,8 @@ impl Default for AttitudeEstimator {
             tau_s: 2.0,
             gyro_bias_rad_s: [0.0; 3],
             last_rates_rad_s: None,
+            unseen_gap_s: 0.0,
+            unseen_frames_s: 0.0,
         }
     }
 }
@@ -74,43 +81,66 @@ impl AttitudeEstimator {
         ]
     }
 
-    /// A step without the gyro: the rate before it is no longer the one a gap began at.
-    pub fn forget_rates(&mut self) {
-        self.last_rates_rad_s = None;
+    /// A gap between frames' stamps in flight, s, with no gyro in it (a lockstep silence, the
+    /// motors holding their command; or a stamp that jumped forward, no time at all): the
+    /// next update first bridges it ([`AttitudeEstimator::bridge_gap`]).
+    pub fn unseen_gap(&mut self, gap_s: f32) {
+        if gap_s.is_finite() && gap_s > 0.0 {
+            self.unseen_gap_s += gap_s;
+        }
     }
 
-    /// The rotation through a gap of `gap_s` with no gyro sample (lockstep's silence, the
-    /// motors holding their command and so their torque) that the change of the body rates
-    /// across it explains: at a constant angular acceleration from the rates before it to the
-    /// rates `gyro_rad_s` read after it, the rotation the acceleration added is half the change
-    /// times the gap (exact for the held torque from rest; gusts and the rotors' damping are
-    /// its error). The rate already flown before the gap is not carried through it: a stamp
-    /// that jumps forward is a gap with no time in it, and, carried, a manoeuvre's 0.4 rad/s
-    /// through such a jump of 4.3 s turned the estimate 2.8 rad from the machine, which fell
-    /// from 20 m at 19 m/s (verify seed 2412263, flight 2550); under a jump the rates either
-    /// side are one step apart, and their change turns nothing. Not bridged without a rate
-    /// from just before the gap, nor a gap that is no time or longer than
-    /// [`BRIDGE_MAX_GAP_S`].
+    /// A frame's step in flight without the IMU, s (the loop holds its trim open loop): as
+    /// [`AttitudeEstimator::unseen_gap`], but time that passed.
+    pub fn unseen_frame(&mut self, dt_s: f32) {
+        if dt_s.is_finite() && dt_s > 0.0 {
+            self.unseen_frames_s += dt_s;
+        }
+    }
+
+    /// Nothing to bridge from (on the ground, which stops any rotation).
+    pub fn forget_rates(&mut self) {
+        self.last_rates_rad_s = None;
+        self.unseen_gap_s = 0.0;
+        self.unseen_frames_s = 0.0;
+    }
+
+    /// The rotation through `gap_s` of stamp gaps and `frames_s` of frames without the gyro
+    /// (the held command or trim holding the torque) at a constant angular acceleration from
+    /// the rates before to the rates `gyro_rad_s` read after: the rate flown before times the
+    /// time that passed, `frames_s`, plus half the change times the whole (exact for a held
+    /// torque; gusts and the rotors' damping are its error). The rate flown before is not
+    /// carried through a stamp gap: a stamp that jumps forward is a gap with no time in it,
+    /// and, carried, a manoeuvre's 0.4 rad/s through such a jump of 4.3 s turned the estimate
+    /// 2.8 rad from the machine, which fell from 20 m at 19 m/s (verify seed 2412263, flight
+    /// 2550); under a jump the rates either side are one step apart, and their change turns
+    /// nothing. In frames without the IMU it is: time passed, and the loop's last rate, from
+    /// its fight with a motor weakened just before, was the machine's (left out, an F450 came
+    /// back 0.14 rad from its estimate and touched down at 0.89 m/s: verify seed 8137130,
+    /// flight 985, in the campaign of a first version). Not bridged without a rate from just
+    /// before, nor through no time or more than [`BRIDGE_MAX_GAP_S`].
     ///
     /// Not bridged, the estimate stood where the gap found it while the machine turned: a
     /// 3.9 s link loss at 22 m left it 24 degrees off (in flight the accelerometer reads the
     /// thrust axis and corrects that only over tens of seconds), and a blind descent on its
     /// tilted inertial solution read a sink as the machine climbed at 6 m/s (verify seed
     /// 798175736, flight 95).
-    pub fn bridge_gap(&mut self, gyro_rad_s: [f32; 3], gap_s: f32) {
+    pub fn bridge_gap(&mut self, gyro_rad_s: [f32; 3], gap_s: f32, frames_s: f32) {
         let Some(before) = self.last_rates_rad_s else {
             return;
         };
-        if !(gap_s > 0.0 && gap_s <= BRIDGE_MAX_GAP_S) {
+        let total_s = gap_s + frames_s;
+        if !(gap_s >= 0.0 && frames_s >= 0.0 && total_s > 0.0 && total_s <= BRIDGE_MAX_GAP_S) {
             return;
         }
+        let passed = frames_s / total_s;
         let after = self.rates(gyro_rad_s);
-        let n = clamp(libm::ceilf(gap_s / BRIDGE_STEP_S), 1.0, BRIDGE_MAX_STEPS);
-        let h = gap_s / n;
+        let n = clamp(libm::ceilf(total_s / BRIDGE_STEP_S), 1.0, BRIDGE_MAX_STEPS);
+        let h = total_s / n;
         let mut i = 0.0;
         while i < n {
             let w = (i + 0.5) / n;
-            let rate = [0, 1, 2].map(|k| w * (after[k] - before[k]));
+            let rate = [0, 1, 2].map(|k| passed * before[k] + w * (after[k] - before[k]));
             let [phi, theta, psi] = self.attitude_rad;
             let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
             let d = euler_rates(sf, cf, st, ct, rate, 1e-3);
@@ -122,6 +152,12 @@ impl AttitudeEstimator {
     /// One update with body rates and specific force over `dt_s`.
     /// The gyro's learnt bias is removed first.
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
+        if self.unseen_gap_s > 0.0 || self.unseen_frames_s > 0.0 {
+            let (gap_s, frames_s) = (self.unseen_gap_s, self.unseen_frames_s);
+            self.unseen_gap_s = 0.0;
+            self.unseen_frames_s = 0.0;
+            self.bridge_gap(gyro_rad_s, gap_s, frames_s);
+        }
         let [phi, theta, psi] = self.attitude_rad;
         let [p, q, r] = self.rates(gyro_rad_s);
         self.last_rates_rad_s = Some([p, q, r]);
@@ -762,30 +798,46 @@ mod tests {
         let gap_s = 2.0;
         let mut att = AttitudeEstimator::default();
         att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
-        att.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        att.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
         assert!((att.attitude_rad[0] - 0.5 * 0.4 * gap_s).abs() < 1e-4);
         assert!(att.attitude_rad[1].abs() < 1e-6);
 
         let mut jumped = AttitudeEstimator::default();
         jumped.update([0.3, -0.2, 0.1], [0.0, 0.0, G0], 0.001);
         let before = jumped.attitude_rad;
-        jumped.bridge_gap([0.3, -0.2, 0.1], 4.3);
+        jumped.bridge_gap([0.3, -0.2, 0.1], 4.3, 0.0);
         for (now, was) in jumped.attitude_rad.iter().zip(before) {
             assert!((now - was).abs() < 1e-6);
         }
 
         let mut unknown = AttitudeEstimator::default();
-        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
         unknown.update([0.0; 3], [0.0, 0.0, G0], 0.001);
         unknown.forget_rates();
-        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s);
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
         assert_eq!(unknown.attitude_rad, [0.0; 3]);
         let mut att = AttitudeEstimator::default();
         att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
         for gap in [0.0, -1.0, f32::NAN, f32::INFINITY, BRIDGE_MAX_GAP_S + 0.1] {
-            att.bridge_gap([0.4, 0.0, 0.0], gap);
+            att.bridge_gap([0.4, 0.0, 0.0], gap, 0.0);
+            att.bridge_gap([0.4, 0.0, 0.0], 0.0, gap);
         }
         assert_eq!(att.attitude_rad, [0.0; 3]);
+
+        // Frames without the IMU are time that passed: a roll rate of 0.2 rad/s held through
+        // 1.5 s of them turns 0.3 rad, and a change from it to 0.4 adds half of 0.2 times the
+        // whole; through 0.5 s of gap and 1.5 s of frames, 0.2 * 1.5 + 0.5 * 0.2 * 2.0.
+        let mut held = AttitudeEstimator::default();
+        held.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        held.unseen_frame(1.5);
+        held.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        assert!((held.attitude_rad[0] - 0.3).abs() < 1e-4);
+        let mut both = AttitudeEstimator::default();
+        both.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        both.unseen_gap(0.5);
+        both.unseen_frame(1.5);
+        both.update([0.4, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        assert!((both.attitude_rad[0] - (0.2 * 1.5 + 0.5 * 0.2 * 2.0)).abs() < 1e-4);
     }
 
     proptest::proptest! {
@@ -796,10 +848,11 @@ mod tests {
             before in proptest::array::uniform3(-35.0f32..35.0),
             after in proptest::array::uniform3(-35.0f32..35.0),
             gap_s in proptest::num::f32::ANY,
+            frames_s in proptest::num::f32::ANY,
         ) {
             let mut att = AttitudeEstimator::default();
             att.update(before, [0.0, 0.0, G0], 0.0);
-            att.bridge_gap(after, gap_s);
+            att.bridge_gap(after, gap_s, 0.0);
             for a in att.attitude_rad {
                 proptest::prop_assert!(a.is_finite());
             }
@@ -809,6 +862,14 @@ mod tests {
             proptest::prop_assert!(turned < 1e5);
             if after == before {
                 proptest::prop_assert_eq!(att.attitude_rad, [0.0; 3]);
+            }
+            let mut att = AttitudeEstimator::default();
+            att.update(before, [0.0, 0.0, G0], 0.0);
+            att.unseen_gap(gap_s);
+            att.unseen_frame(frames_s);
+            att.update(after, [0.0, 0.0, G0], 0.0);
+            for a in att.attitude_rad {
+                proptest::prop_assert!(a.is_finite());
             }
         }
     }

@@ -699,11 +699,17 @@ impl FlightController {
             self.battery
                 .update(s.battery_v, self.params.battery_critical_v, dt);
         }
-        if imu_ok && self.airborne() && !dead_reckoned && gap_s > PREDICTION_GAP_S {
-            // The motors held their command through the gap: so did their torque.
-            self.attitude.bridge_gap(s.gyro_rad_s, gap_s - dt);
-        }
-        if !imu_ok {
+        if self.airborne() {
+            // Time the gyro did not see, bridged when it is back: a lockstep gap (the motors
+            // held their command, and so their torque) and a frame without the IMU (the loop
+            // holds its trim, open loop).
+            if !dead_reckoned && gap_s > PREDICTION_GAP_S {
+                self.attitude.unseen_gap(gap_s - dt);
+            }
+            if !imu_ok {
+                self.attitude.unseen_frame(dt);
+            }
+        } else {
             self.attitude.forget_rates();
         }
         if imu_ok {
