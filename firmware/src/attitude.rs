@@ -61,6 +61,10 @@ pub struct AttitudeController {
     /// The collective thrust the integrals were learnt at, low-passed over [`TRIM_TAU_S`], N
     /// (0 before any).
     trim_collective_n: f32,
+    /// The angular acceleration the last step's torques asked beyond the integrals' (which
+    /// carry the torques the model does not know, so cancel them), rad/s^2: what a held
+    /// command turns the machine at (none after a step on the trim alone).
+    steering_rad_s2: [f32; 3],
 }
 
 impl AttitudeController {
@@ -69,6 +73,19 @@ impl AttitudeController {
         self.integral_rad_s2 = [0.0; 3];
         self.trim_lp_rad_s2 = [0.0; 3];
         self.trim_collective_n = 0.0;
+        self.steering_rad_s2 = [0.0; 3];
+    }
+
+    /// The angular acceleration the last step's torques steered at beyond the trim, rad/s^2
+    /// (zero after a step on the trim alone, [`AttitudeController::hold_trim`]).
+    pub fn steering_rad_s2(&self) -> [f32; 3] {
+        self.steering_rad_s2
+    }
+
+    /// A step flown on the trim alone ([`AttitudeController::trim_torques`]): it steers at
+    /// nothing the trim does not cancel.
+    pub fn hold_trim(&mut self) {
+        self.steering_rad_s2 = [0.0; 3];
     }
 
     /// The collective thrust flown this step while the integrals learn, N (finite, positive).
@@ -149,10 +166,16 @@ impl AttitudeController {
             }
         }
         let i = self.integral_rad_s2;
+        let steer = [
+            kp * err[0] - kd * body_rate_rad_s[0],
+            kp * err[1] - kd * body_rate_rad_s[1],
+            -g.yaw_rate_gain * body_rate_rad_s[2],
+        ];
+        self.steering_rad_s2 = steer.map(|a| if a.is_finite() { a } else { 0.0 });
         [
-            inertia_kg_m2[0] * (kp * err[0] + i[0] - kd * body_rate_rad_s[0]),
-            inertia_kg_m2[1] * (kp * err[1] + i[1] - kd * body_rate_rad_s[1]),
-            inertia_kg_m2[2] * (-g.yaw_rate_gain * body_rate_rad_s[2] + i[2]),
+            inertia_kg_m2[0] * (steer[0] + i[0]),
+            inertia_kg_m2[1] * (steer[1] + i[1]),
+            inertia_kg_m2[2] * (steer[2] + i[2]),
         ]
     }
 }

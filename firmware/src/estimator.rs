@@ -27,6 +27,9 @@ pub struct AttitudeEstimator {
     unseen_gap_s: f32,
     /// ... in frames without the IMU (time that passed).
     unseen_frames_s: f32,
+    /// The turn the held command's steering gives through those gaps, rad (half its angular
+    /// acceleration times each gap squared).
+    steered_rad: [f32; 3],
 }
 
 /// Longest sub-step of a gap's rotation bridged by [`AttitudeEstimator::bridge_gap`], s.
@@ -51,6 +54,7 @@ impl Default for AttitudeEstimator {
             last_rates_rad_s: None,
             unseen_gap_s: 0.0,
             unseen_frames_s: 0.0,
+            steered_rad: [0.0; 3],
         }
     }
 }
@@ -82,11 +86,16 @@ impl AttitudeEstimator {
     }
 
     /// A gap between frames' stamps in flight, s, with no gyro in it (a lockstep silence, the
-    /// motors holding their command; or a stamp that jumped forward, no time at all): the
-    /// next update first bridges it ([`AttitudeEstimator::bridge_gap`]).
-    pub fn unseen_gap(&mut self, gap_s: f32) {
+    /// motors holding their command; or a stamp that jumped forward, no time at all), through
+    /// which the held command steered at `steering_rad_s2` (the attitude loop's angular
+    /// acceleration beyond its trim): the next update first bridges it
+    /// ([`AttitudeEstimator::bridge_gap`]).
+    pub fn unseen_gap(&mut self, gap_s: f32, steering_rad_s2: [f32; 3]) {
         if gap_s.is_finite() && gap_s > 0.0 {
             self.unseen_gap_s += gap_s;
+            for (turn, a) in self.steered_rad.iter_mut().zip(steering_rad_s2) {
+                *turn += 0.5 * a * gap_s * gap_s;
+            }
         }
     }
 
@@ -103,29 +112,37 @@ impl AttitudeEstimator {
         self.last_rates_rad_s = None;
         self.unseen_gap_s = 0.0;
         self.unseen_frames_s = 0.0;
+        self.steered_rad = [0.0; 3];
     }
 
-    /// The rotation through `gap_s` of stamp gaps and `frames_s` of frames without the gyro
-    /// (the held command or trim holding the torque) at a constant angular acceleration from
-    /// the rates before to the rates `gyro_rad_s` read after: the rate flown before times the
-    /// time that passed, `frames_s`, plus half the change times the whole (exact for a held
-    /// torque; gusts and the rotors' damping are its error). The rate flown before is not
-    /// carried through a stamp gap: a stamp that jumps forward is a gap with no time in it,
-    /// and, carried, a manoeuvre's 0.4 rad/s through such a jump of 4.3 s turned the estimate
-    /// 2.8 rad from the machine, which fell from 20 m at 19 m/s (verify seed 2412263, flight
-    /// 2550); under a jump the rates either side are one step apart, and their change turns
-    /// nothing. In frames without the IMU it is: time passed, and the loop's last rate, from
-    /// its fight with a motor weakened just before, was the machine's (left out, an F450 came
-    /// back 0.14 rad from its estimate and touched down at 0.89 m/s: verify seed 8137130,
-    /// flight 985, in the campaign of a first version). Not bridged without a rate from just
-    /// before, nor through no time or more than [`BRIDGE_MAX_GAP_S`].
+    /// The rotation through `gap_s` of stamp gaps and `frames_s` of frames without the gyro,
+    /// on each body axis the smaller of two accounts of it that agree in sign (none where they
+    /// do not):
+    /// - the **gyro's**: a constant angular acceleration from the rates before to the rates
+    ///   `gyro_rad_s` read after, the rate flown before times the time that passed
+    ///   (`frames_s`) plus half the change times the whole. The rate flown before is not
+    ///   carried through a stamp gap: a stamp that jumps forward is a gap with no time in it,
+    ///   and, carried, a manoeuvre's 0.4 rad/s through such a jump of 4.3 s turned the
+    ///   estimate 2.8 rad from the machine, which fell from 20 m at 19 m/s (verify seed
+    ///   2412263, flight 2550); under a jump the rates either side are one step apart.
+    /// - the **command's**: the rate flown before through the whole, plus `steered_rad`, the
+    ///   turn the held command's steering gave through the gaps (none through frames flown on
+    ///   the trim, which cancels what the model does not know).
     ///
-    /// Not bridged, the estimate stood where the gap found it while the machine turned: a
-    /// 3.9 s link loss at 22 m left it 24 degrees off (in flight the accelerometer reads the
-    /// thrust axis and corrects that only over tens of seconds), and a blind descent on its
-    /// tilted inertial solution read a sink as the machine climbed at 6 m/s (verify seed
-    /// 798175736, flight 95).
-    pub fn bridge_gap(&mut self, gyro_rad_s: [f32; 3], gap_s: f32, frames_s: f32) {
+    /// Each alone was wrong somewhere: on the gyro's, a motor weakened 0.1 s before a silence
+    /// or an IMU outage ended left a rate the machine had not yet turned through, the estimate
+    /// was turned by half of it times the gap, and the loop drove a true pitch of 0.13 rad to
+    /// 1.45 (an F450 struck at 14 m/s; a paper-lab was disarmed 3 m up falling at 8.3 m/s: an
+    /// outside tester, 37 of 192 such flights); the command's cannot see a motor weakened
+    /// early. Not bridged without a rate from just before, nor through no time or more than
+    /// [`BRIDGE_MAX_GAP_S`].
+    pub fn bridge_gap(
+        &mut self,
+        gyro_rad_s: [f32; 3],
+        gap_s: f32,
+        frames_s: f32,
+        steered_rad: [f32; 3],
+    ) {
         let Some(before) = self.last_rates_rad_s else {
             return;
         };
@@ -133,14 +150,26 @@ impl AttitudeEstimator {
         if !(gap_s >= 0.0 && frames_s >= 0.0 && total_s > 0.0 && total_s <= BRIDGE_MAX_GAP_S) {
             return;
         }
-        let passed = frames_s / total_s;
         let after = self.rates(gyro_rad_s);
+        let mut turn = [0.0; 3];
+        for k in 0..3 {
+            let gyro = before[k] * frames_s + 0.5 * (after[k] - before[k]) * total_s;
+            let command = before[k] * total_s + steered_rad[k];
+            turn[k] = if gyro * command > 0.0 {
+                if gyro > 0.0 {
+                    gyro.at_most(command)
+                } else {
+                    gyro.at_least(command)
+                }
+            } else {
+                0.0
+            };
+        }
         let n = clamp(libm::ceilf(total_s / BRIDGE_STEP_S), 1.0, BRIDGE_MAX_STEPS);
         let h = total_s / n;
+        let rate = turn.map(|t| t / total_s);
         let mut i = 0.0;
         while i < n {
-            let w = (i + 0.5) / n;
-            let rate = [0, 1, 2].map(|k| passed * before[k] + w * (after[k] - before[k]));
             let [phi, theta, psi] = self.attitude_rad;
             let ((sf, cf), (st, ct)) = (sin_cos(phi), sin_cos(theta));
             let d = euler_rates(sf, cf, st, ct, rate, 1e-3);
@@ -154,9 +183,11 @@ impl AttitudeEstimator {
     pub fn update(&mut self, gyro_rad_s: [f32; 3], accel_m_s2: [f32; 3], dt_s: f32) {
         if self.unseen_gap_s > 0.0 || self.unseen_frames_s > 0.0 {
             let (gap_s, frames_s) = (self.unseen_gap_s, self.unseen_frames_s);
+            let steered = self.steered_rad;
             self.unseen_gap_s = 0.0;
             self.unseen_frames_s = 0.0;
-            self.bridge_gap(gyro_rad_s, gap_s, frames_s);
+            self.steered_rad = [0.0; 3];
+            self.bridge_gap(gyro_rad_s, gap_s, frames_s, steered);
         }
         let [phi, theta, psi] = self.attitude_rad;
         let [p, q, r] = self.rates(gyro_rad_s);
@@ -790,54 +821,68 @@ mod tests {
 
     /// A level machine whose roll rate a held torque took from rest to 0.4 rad/s through a
     /// 2 s gap turned 0.4 rad (half the change times the gap: the closed form of a constant
-    /// angular acceleration); the bridge gives that, and the rate after it is not flown
-    /// twice. Equal rates either side (a stamp that jumped forward) turn nothing, and no rate
-    /// from before the gap, or a gap that is no time, bridges nothing.
+    /// angular acceleration, 0.2 rad/s^2, which its command steered at): the bridge gives
+    /// that. A command that steered at nothing (the rate came from a motor weakened late in
+    /// the gap) turns nothing, one that steered at more turns what the gyro shows, and equal
+    /// rates either side (a stamp that jumped forward) turn nothing. No rate from before the
+    /// gap, or a gap that is no time or too long, bridges nothing.
     #[test]
-    fn a_gap_is_bridged_by_the_change_of_the_rates_across_it() {
+    fn a_gap_is_bridged_where_the_gyro_and_the_command_agree() {
         let gap_s = 2.0;
-        let mut att = AttitudeEstimator::default();
-        att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
-        att.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
-        assert!((att.attitude_rad[0] - 0.5 * 0.4 * gap_s).abs() < 1e-4);
-        assert!(att.attitude_rad[1].abs() < 1e-6);
+        let level = [0.0, 0.0, G0];
+        let bridged = |after: [f32; 3], steering: [f32; 3]| {
+            let mut att = AttitudeEstimator::default();
+            att.update([0.0; 3], level, 0.001);
+            att.unseen_gap(gap_s, steering);
+            att.update(after, level, 0.0);
+            att.attitude_rad
+        };
+        let agreed = bridged([0.4, 0.0, 0.0], [0.2, 0.0, 0.0]);
+        assert!((agreed[0] - 0.5 * 0.4 * gap_s).abs() < 1e-4, "{agreed:?}");
+        assert!(agreed[1].abs() < 1e-6);
+        assert_eq!(bridged([0.4, 0.0, 0.0], [0.0; 3]), [0.0; 3]);
+        assert_eq!(bridged([0.4, 0.0, 0.0], [-0.2, 0.0, 0.0]), [0.0; 3]);
+        let less = bridged([0.1, 0.0, 0.0], [0.2, 0.0, 0.0]);
+        assert!((less[0] - 0.5 * 0.1 * gap_s).abs() < 1e-4, "{less:?}");
 
         let mut jumped = AttitudeEstimator::default();
-        jumped.update([0.3, -0.2, 0.1], [0.0, 0.0, G0], 0.001);
+        jumped.update([0.3, -0.2, 0.1], level, 0.001);
         let before = jumped.attitude_rad;
-        jumped.bridge_gap([0.3, -0.2, 0.1], 4.3, 0.0);
+        jumped.unseen_gap(4.3, [0.0; 3]);
+        jumped.update([0.3, -0.2, 0.1], level, 0.0);
         for (now, was) in jumped.attitude_rad.iter().zip(before) {
             assert!((now - was).abs() < 1e-6);
         }
 
         let mut unknown = AttitudeEstimator::default();
-        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
-        unknown.update([0.0; 3], [0.0, 0.0, G0], 0.001);
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0, [0.4, 0.0, 0.0]);
+        unknown.update([0.0; 3], level, 0.001);
         unknown.forget_rates();
-        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0);
+        unknown.bridge_gap([0.4, 0.0, 0.0], gap_s, 0.0, [0.4, 0.0, 0.0]);
         assert_eq!(unknown.attitude_rad, [0.0; 3]);
         let mut att = AttitudeEstimator::default();
-        att.update([0.0; 3], [0.0, 0.0, G0], 0.001);
+        att.update([0.0; 3], level, 0.001);
         for gap in [0.0, -1.0, f32::NAN, f32::INFINITY, BRIDGE_MAX_GAP_S + 0.1] {
-            att.bridge_gap([0.4, 0.0, 0.0], gap, 0.0);
-            att.bridge_gap([0.4, 0.0, 0.0], 0.0, gap);
+            att.bridge_gap([0.4, 0.0, 0.0], gap, 0.0, [1.0, 0.0, 0.0]);
+            att.bridge_gap([0.4, 0.0, 0.0], 0.0, gap, [1.0, 0.0, 0.0]);
         }
         assert_eq!(att.attitude_rad, [0.0; 3]);
 
         // Frames without the IMU are time that passed: a roll rate of 0.2 rad/s held through
-        // 1.5 s of them turns 0.3 rad, and a change from it to 0.4 adds half of 0.2 times the
-        // whole; through 0.5 s of gap and 1.5 s of frames, 0.2 * 1.5 + 0.5 * 0.2 * 2.0.
+        // 1.5 s of them turns 0.3 rad. Through 0.5 s of gap steered at 0.8 rad/s^2 and 1.5 s
+        // of frames, from 0.2 rad/s to 0.4: 0.2 * 1.5 + 0.5 * 0.2 * 2.0 by the gyro, and
+        // 0.2 * 2.0 + 0.5 * 0.8 * 0.25 by the command, 0.5 rad each.
         let mut held = AttitudeEstimator::default();
-        held.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        held.update([0.2, 0.0, 0.0], level, 0.0);
         held.unseen_frame(1.5);
-        held.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
+        held.update([0.2, 0.0, 0.0], level, 0.0);
         assert!((held.attitude_rad[0] - 0.3).abs() < 1e-4);
         let mut both = AttitudeEstimator::default();
-        both.update([0.2, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
-        both.unseen_gap(0.5);
+        both.update([0.2, 0.0, 0.0], level, 0.0);
+        both.unseen_gap(0.5, [0.8, 0.0, 0.0]);
         both.unseen_frame(1.5);
-        both.update([0.4, 0.0, 0.0], [0.0, 0.0, G0], 0.0);
-        assert!((both.attitude_rad[0] - (0.2 * 1.5 + 0.5 * 0.2 * 2.0)).abs() < 1e-4);
+        both.update([0.4, 0.0, 0.0], level, 0.0);
+        assert!((both.attitude_rad[0] - 0.5).abs() < 1e-4, "{both:?}");
     }
 
     proptest::proptest! {
@@ -847,30 +892,29 @@ mod tests {
         fn a_bridge_is_finite_and_bounded(
             before in proptest::array::uniform3(-35.0f32..35.0),
             after in proptest::array::uniform3(-35.0f32..35.0),
+            steering in proptest::array::uniform3(-1.0e4f32..1.0e4),
             gap_s in proptest::num::f32::ANY,
             frames_s in proptest::num::f32::ANY,
         ) {
             let mut att = AttitudeEstimator::default();
             att.update(before, [0.0, 0.0, G0], 0.0);
-            att.bridge_gap(after, gap_s, 0.0);
-            for a in att.attitude_rad {
-                proptest::prop_assert!(a.is_finite());
-            }
-            // (35 rad/s of change over the longest gap: 88 rad at most, and the Euler
-            // rates' 1e-3 floor on the pitch's cosine bounds their coupling.)
-            let turned = att.attitude_rad.iter().fold(0.0f32, |m, a| m.at_least(a.abs()));
-            proptest::prop_assert!(turned < 1e5);
-            if after == before {
-                proptest::prop_assert_eq!(att.attitude_rad, [0.0; 3]);
-            }
-            let mut att = AttitudeEstimator::default();
-            att.update(before, [0.0, 0.0, G0], 0.0);
-            att.unseen_gap(gap_s);
+            att.unseen_gap(gap_s, steering);
             att.unseen_frame(frames_s);
             att.update(after, [0.0, 0.0, G0], 0.0);
             for a in att.attitude_rad {
                 proptest::prop_assert!(a.is_finite());
             }
+            // (35 rad/s over the longest gap: 175 rad at most, and the Euler rates' 1e-3
+            // floor on the pitch's cosine bounds their coupling.)
+            let turned = att.attitude_rad.iter().fold(0.0f32, |m, a| m.at_least(a.abs()));
+            proptest::prop_assert!(turned < 1e6);
+            // Where the command steered at nothing and no time passed in frames, a stamp gap
+            // with equal rates either side turns nothing.
+            let mut jump = AttitudeEstimator::default();
+            jump.update(before, [0.0, 0.0, G0], 0.0);
+            jump.unseen_gap(gap_s, [0.0; 3]);
+            jump.update(before, [0.0, 0.0, G0], 0.0);
+            proptest::prop_assert_eq!(jump.attitude_rad, [0.0; 3]);
         }
     }
 }

@@ -169,6 +169,7 @@ impl FlightController {
         // learnt, still rolls the machine over (so does lockstep's held command). Holding the
         // last step's whole torque (its proportional and rate terms too) was tried and was
         // worse (seed 1: 44 failing against 41).
+        self.attitude_ctl.hold_trim();
         let trim = self
             .attitude_ctl
             .trim_torques(self.params.inertia_kg_m2, 4.0 * rotor_n);
@@ -541,6 +542,7 @@ impl FlightController {
             self.attitude_ctl.learn_collective(out.thrust_n, dt);
         }
         let torques = if self.imu_missing {
+            self.attitude_ctl.hold_trim();
             self.attitude_ctl
                 .trim_torques(self.params.inertia_kg_m2, out.thrust_n)
         } else {

@@ -704,7 +704,8 @@ impl FlightController {
             // held their command, and so their torque) and a frame without the IMU (the loop
             // holds its trim, open loop).
             if !dead_reckoned && gap_s > PREDICTION_GAP_S {
-                self.attitude.unseen_gap(gap_s - dt);
+                self.attitude
+                    .unseen_gap(gap_s - dt, self.attitude_ctl.steering_rad_s2());
             }
             if !imu_ok {
                 self.attitude.unseen_frame(dt);
