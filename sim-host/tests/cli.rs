@@ -1214,7 +1214,7 @@ fn huge_numbers_are_named_briefly_and_the_command_help_is_complete() {
 }
 
 /// A blind landing (the barometer failed) is warned against I3's budget for it, 1 m/s, not a
-/// landing's 0.5 m/s (an outside tester). (The freeze at 10 m in gusts of 13 m/s this flew
+/// landing's 0.5 m/s (an outside tester), and once. (The freeze at 10 m in gusts of 13 m/s this flew
 /// until the seventeenth session is now found sooner and lands under 0.5 m/s, and the blind
 /// descent from 20 m in gusts of 14 m/s it flew until the nineteenth, 1.03 m/s then, flares
 /// near the ground; a blind descent from 35 m in such gusts, begun in a fast climb, still
@@ -1239,8 +1239,15 @@ fn a_blind_touchdown_is_warned_against_its_own_budget() {
     assert!(o.status.success(), "{}", stderr(&o));
     let e = stderr(&o);
     assert!(e.contains("baro_fault"), "{e}");
+    // Said once, by the monitor's I3 where it judged the touchdown too hard (`fly` adds no
+    // message of its own there since the twenty-eighth session), else by `fly`'s warning.
     assert!(
-        e.contains("a blind landing, without a barometer, is budgeted 1 m/s"),
+        e.contains("touched down at") && e.contains("(at most 1 m/s)")
+            || e.contains("a blind landing, without a barometer, is budgeted 1 m/s"),
+        "{e}"
+    );
+    assert!(
+        !e.contains("budgeted 0.5") && !e.contains("at most 0.5"),
         "{e}"
     );
 }
